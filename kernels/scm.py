@@ -1,0 +1,539 @@
+"""Warp kernels of the Soil Contact Model (SCM): ray casts, the per-node soil law, contact patches, wrenches.
+
+Only kernels and functions live here; the launch code is :mod:`warpbiped.terrain`.
+
+Arrays are shaped by world. The node grid of each world is ``(world, nx, ny)``; node ``(i, j)`` sits at
+``origin + (i, j) * spacing`` in the world frame. Each collision shape that takes part in SCM owns a square
+*window* of ``size x size`` nodes around its centre, re-placed every step; kernels are launched over
+``(world, sum of window areas)`` threads so that only the nodes near shapes are visited, never the grid.
+A node covered by several windows is *owned* by the first of them and processed by that thread alone.
+"""
+
+import warp as wp
+from newton import GeoType
+
+RAY_BELOW = wp.constant(0.4)
+"""A node's ray starts this far [m] below the node's current level ..."""
+RAY_ABOVE = wp.constant(0.1)
+"""... and ends this far [m] above it."""
+NO_CONTACT_STEP = wp.constant(-1000000)
+"""``contact_step`` of a node never loaded (or reset)."""
+
+GEO_SPHERE = wp.constant(int(GeoType.SPHERE))
+GEO_CAPSULE = wp.constant(int(GeoType.CAPSULE))
+GEO_BOX = wp.constant(int(GeoType.BOX))
+GEO_MESH = wp.constant(int(GeoType.MESH))
+
+
+@wp.struct
+class SoilModel:
+    """One world's soil (see :class:`warpbiped.soil.SoilParams`); SI units."""
+
+    k_phi: float
+    k_c: float
+    n: float
+    cohesion: float
+    tan_phi: float
+    janosi: float
+    elastic: float
+    damping: float
+
+
+@wp.struct
+class SoilGrid:
+    """Node state of all worlds; every array is ``(world, nx, ny)``."""
+
+    origin: wp.vec2
+    spacing: float
+    z0: wp.array3d(dtype=float)
+    """Undeformed level [m]."""
+    level: wp.array3d(dtype=float)
+    """Current surface level [m] (keeps the ruts)."""
+    plastic: wp.array3d(dtype=float)
+    """Plastic sinkage s_p [m]."""
+    yield_pressure: wp.array3d(dtype=float)
+    """Yield pressure σ_y [Pa]: the highest Bekker pressure reached so far."""
+    shear_disp: wp.array3d(dtype=float)
+    """Accumulated shear displacement j [m] of the current contact."""
+    hit_z: wp.array3d(dtype=float)
+    """Lowest ray hit this step [m] (valid where ``contact_step`` is the current step)."""
+    hit_shape: wp.array3d(dtype=int)
+    """Shape of that hit (valid likewise)."""
+    pressure: wp.array3d(dtype=float)
+    """Normal pressure σ [Pa] of the step named in ``contact_step``."""
+    shear_stress: wp.array3d(dtype=float)
+    """Shear stress τ [Pa] of the step named in ``contact_step``."""
+    contact_step: wp.array3d(dtype=int)
+    """Last step in which the node carried load."""
+    label: wp.array3d(dtype=int)
+    """Contact patch label: flat index ``i * ny + j`` of the patch's root node."""
+    patch_area: wp.array3d(dtype=float)
+    """Patch area [m^2], stored at the patch's root node."""
+    patch_perimeter: wp.array3d(dtype=float)
+    """Patch perimeter [m], stored at the patch's root node."""
+
+
+@wp.struct
+class ShapeWindows:
+    """Which shapes take part in SCM and where their node windows are."""
+
+    shape: wp.array2d(dtype=int)
+    """Global shape index, ``(world, shape)``."""
+    radius: wp.array(dtype=float)
+    """Bounding radius [m] of each SCM shape, ``(shape,)``."""
+    size: wp.array(dtype=int)
+    """Window edge in nodes, ``(shape,)``."""
+    offset: wp.array(dtype=int)
+    """Prefix sum of window areas, ``(shape + 1,)``."""
+    start: wp.array2d(dtype=wp.vec3i)
+    """Per step: first node (i, j) of the window and 1 if the shape may touch the soil, ``(world, shape)``."""
+
+
+@wp.struct
+class ShapeGeometry:
+    """Collision geometry, indexed by global shape (Newton's ``Model.shape_*`` arrays)."""
+
+    body: wp.array(dtype=int)
+    transform: wp.array(dtype=wp.transform)
+    type: wp.array(dtype=int)
+    scale: wp.array(dtype=wp.vec3)
+    source: wp.array(dtype=wp.uint64)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Ray casts in a shape's local frame. Each returns the ray parameter t in [0, t_max] of the first
+# surface point along origin + t * direction, or -1 on a miss (0 when the origin is inside).
+# ----------------------------------------------------------------------------------------------------------
+
+
+@wp.func
+def ray_box(origin: wp.vec3, direction: wp.vec3, half: wp.vec3, t_max: float):
+    """Slab test: t_enter = max_k min((±h_k - o_k) / d_k), t_exit = min_k max(...)."""
+    t_enter = float(-1.0e30)
+    t_exit = float(1.0e30)
+    for k in range(3):
+        if wp.abs(direction[k]) < 1.0e-12:
+            if wp.abs(origin[k]) > half[k]:
+                return -1.0
+        else:
+            t0 = (-half[k] - origin[k]) / direction[k]
+            t1 = (half[k] - origin[k]) / direction[k]
+            t_enter = wp.max(t_enter, wp.min(t0, t1))
+            t_exit = wp.min(t_exit, wp.max(t0, t1))
+    if t_enter > t_exit or t_exit < 0.0:
+        return -1.0
+    t = wp.max(t_enter, 0.0)
+    if t > t_max:
+        return -1.0
+    return t
+
+
+@wp.func
+def ray_sphere(origin: wp.vec3, direction: wp.vec3, radius: float, t_max: float):
+    """|o + t d|^2 = r^2  =>  t = -(o.d) - sqrt((o.d)^2 - |o|^2 + r^2)  (d unit length)."""
+    b = wp.dot(origin, direction)
+    c = wp.dot(origin, origin) - radius * radius
+    disc = b * b - c
+    if disc < 0.0:
+        return -1.0
+    root = wp.sqrt(disc)
+    if -b + root < 0.0:
+        return -1.0
+    t = wp.max(-b - root, 0.0)
+    if t > t_max:
+        return -1.0
+    return t
+
+
+@wp.func
+def ray_capsule(origin: wp.vec3, direction: wp.vec3, radius: float, half_height: float, t_max: float):
+    """Capsule along local z: the nearest hit of the cylinder |(o + t d)_xy| = r, |z| <= h, and the end spheres."""
+    best = float(-1.0)
+    a = direction[0] * direction[0] + direction[1] * direction[1]
+    if a > 1.0e-12:
+        b = origin[0] * direction[0] + origin[1] * direction[1]
+        c = origin[0] * origin[0] + origin[1] * origin[1] - radius * radius
+        disc = b * b - a * c
+        if disc >= 0.0:
+            t = (-b - wp.sqrt(disc)) / a
+            if c < 0.0:
+                t = 0.0  # origin inside the infinite cylinder
+            z = origin[2] + t * direction[2]
+            if t <= t_max and (-b + wp.sqrt(disc)) / a >= 0.0 and wp.abs(z) <= half_height:
+                best = t
+    for k in range(2):
+        end = wp.vec3(0.0, 0.0, half_height * (2.0 * float(k) - 1.0))
+        t = ray_sphere(origin - end, direction, radius, t_max)
+        if t >= 0.0 and (best < 0.0 or t < best):
+            best = t
+    return best
+
+
+@wp.func
+def ray_mesh(mesh: wp.uint64, origin: wp.vec3, direction: wp.vec3, scale: wp.vec3, t_max: float):
+    """Mesh ray query in unscaled mesh coordinates: o' = o / scale, d' = d / scale keep the same t."""
+    inv = wp.cw_div(wp.vec3(1.0), scale)
+    query = wp.mesh_query_ray(mesh, wp.cw_mul(origin, inv), wp.cw_mul(direction, inv), t_max)
+    if query.result:
+        return query.t
+    return -1.0
+
+
+@wp.func
+def ray_shape(geometry: ShapeGeometry, shape: int, body_q: wp.array(dtype=wp.transform), origin: wp.vec3, t_max: float):
+    """First hit [m along +z] of the vertical ray from world point ``origin`` on one collision shape."""
+    x_ws = wp.transform_multiply(body_q[geometry.body[shape]], geometry.transform[shape])
+    inv = wp.transform_inverse(x_ws)
+    o = wp.transform_point(inv, origin)
+    d = wp.transform_vector(inv, wp.vec3(0.0, 0.0, 1.0))
+    scale = geometry.scale[shape]
+    kind = geometry.type[shape]
+    if kind == GEO_BOX:
+        return ray_box(o, d, scale, t_max)
+    if kind == GEO_SPHERE:
+        return ray_sphere(o, d, scale[0], t_max)
+    if kind == GEO_CAPSULE:
+        return ray_capsule(o, d, scale[0], scale[1], t_max)
+    if kind == GEO_MESH:
+        return ray_mesh(geometry.source[shape], o, d, scale, t_max)
+    return -1.0
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Windows and node ownership
+# ----------------------------------------------------------------------------------------------------------
+
+
+@wp.func
+def window_covers(start: wp.vec3i, size: int, i: int, j: int):
+    return start[2] != 0 and i >= start[0] and i < start[0] + size and j >= start[1] and j < start[1] + size
+
+
+@wp.func
+def owned_node(windows: ShapeWindows, world: int, tid: int, nx: int, ny: int):
+    """Node (i, j) that thread ``tid`` of ``world`` processes, as (shape slot, i, j); slot -1 when none.
+
+    Thread ``tid`` lies in the window of the slot k with offset[k] <= tid < offset[k + 1]; the node is
+    skipped when outside the grid or covered by the window of an earlier slot (that slot owns it).
+    """
+    num = windows.size.shape[0]
+    k = int(0)
+    while k < num - 1 and tid >= windows.offset[k + 1]:
+        k += 1
+    start = windows.start[world, k]
+    if start[2] == 0:
+        return wp.vec3i(-1, 0, 0)
+    local = tid - windows.offset[k]
+    size = windows.size[k]
+    i = start[0] + local / size
+    j = start[1] + local % size
+    if i < 0 or i >= nx or j < 0 or j >= ny:
+        return wp.vec3i(-1, 0, 0)
+    for t in range(k):
+        if window_covers(windows.start[world, t], windows.size[t], i, j):
+            return wp.vec3i(-1, 0, 0)
+    return wp.vec3i(k, i, j)
+
+
+@wp.func
+def node_position(grid: SoilGrid, i: int, j: int, z: float):
+    return wp.vec3(grid.origin[0] + float(i) * grid.spacing, grid.origin[1] + float(j) * grid.spacing, z)
+
+
+@wp.func
+def in_contact(grid: SoilGrid, world: int, i: int, j: int, step: int):
+    """True when node (i, j) is inside the grid and loaded in ``step``."""
+    nx = grid.level.shape[1]
+    ny = grid.level.shape[2]
+    if i < 0 or i >= nx or j < 0 or j >= ny:
+        return False
+    return grid.contact_step[world, i, j] == step
+
+
+@wp.kernel
+def advance_step(step: wp.array(dtype=int)):
+    """step <- step + 1 (a device-side counter, so that no host value enters a captured step)."""
+    step[0] = step[0] + 1
+
+
+@wp.kernel
+def place_windows(
+    windows: ShapeWindows,
+    geometry: ShapeGeometry,
+    body_q: wp.array(dtype=wp.transform),
+    grid: SoilGrid,
+    top: float,
+):
+    """Window of each SCM shape: the nodes under its bounding circle (centre p, radius r).
+
+    start = floor((p_xy - r - origin) / spacing); active when p_z - r < top + RAY_ABOVE, i.e. when the
+    shape can reach a ray (``top`` is the highest undeformed level: levels only go down).
+    """
+    world, k = wp.tid()
+    shape = windows.shape[world, k]
+    x_ws = wp.transform_multiply(body_q[geometry.body[shape]], geometry.transform[shape])
+    p = wp.transform_get_translation(x_ws)
+    r = windows.radius[k]
+    i0 = int(wp.floor((p[0] - r - grid.origin[0]) / grid.spacing)) + 1
+    j0 = int(wp.floor((p[1] - r - grid.origin[1]) / grid.spacing)) + 1
+    active = int(0)
+    if p[2] - r < top + RAY_ABOVE:
+        active = 1
+    windows.start[world, k] = wp.vec3i(i0, j0, active)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The per-node soil law
+# ----------------------------------------------------------------------------------------------------------
+
+
+@wp.func
+def probe_node(
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: ShapeGeometry,
+    body_q: wp.array(dtype=wp.transform),
+    world: int,
+    i: int,
+    j: int,
+    step: int,
+):
+    """Cast the node's ray on every shape whose window covers it; mark the node loaded if it is.
+
+    z_hit = lowest hit; sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure
+    K_e (s - s_p) is positive, i.e. s > s_p (and s > 0). A contact that did not continue from the previous
+    step starts with shear displacement j = 0. Returns True when the node is loaded.
+    """
+    origin = node_position(grid, i, j, grid.level[world, i, j] - RAY_BELOW)
+    best_t = RAY_BELOW + RAY_ABOVE
+    best = int(-1)
+    for k in range(windows.size.shape[0]):
+        if window_covers(windows.start[world, k], windows.size[k], i, j):
+            shape = windows.shape[world, k]
+            t = ray_shape(geometry, shape, body_q, origin, best_t)
+            if t >= 0.0 and (best < 0 or t < best_t):
+                best_t = t
+                best = shape
+    if best < 0:
+        return False
+    z_hit = origin[2] + best_t
+    sinkage = grid.z0[world, i, j] - z_hit
+    if sinkage <= 0.0 or sinkage <= grid.plastic[world, i, j]:
+        return False
+    if grid.contact_step[world, i, j] != step - 1:
+        grid.shear_disp[world, i, j] = 0.0
+    grid.contact_step[world, i, j] = step
+    grid.hit_z[world, i, j] = z_hit
+    grid.hit_shape[world, i, j] = best
+    return True
+
+
+@wp.func
+def load_node(
+    grid: SoilGrid,
+    soil: SoilModel,
+    bekker_k: float,
+    geometry: ShapeGeometry,
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    body_com: wp.array(dtype=wp.vec3),
+    body_f: wp.array(dtype=wp.spatial_vector),
+    world: int,
+    i: int,
+    j: int,
+    dt: float,
+):
+    """The SCM law at one loaded node, its force, and that force's share of the body wrench.
+
+    s = z0 - z_hit;  sigma_tr = K_e (s - s_p)
+    loading past yield (sigma_tr > sigma_y): sigma = k s^n with k = k_c / b + k_phi (``bekker_k``);
+        sigma_y <- sigma;  s_p <- s - sigma / K_e
+    else (unloading / reloading):            sigma = sigma_tr
+    damping: sigma <- max(sigma - R v_n, 0)  (suction is clamped to zero; Chrono does not clamp)
+    shear:   j <- j + |v_t| dt;  tau = (c + sigma tan(phi)) (1 - exp(-j / K))
+    force:   F = A (sigma n + tau t), n = +z, t = -v_t / |v_t|;  torque (p - x_com) x F
+    level:   z <- z0 - s
+    """
+    z_hit = grid.hit_z[world, i, j]
+    sinkage = grid.z0[world, i, j] - z_hit
+    plastic = grid.plastic[world, i, j]
+    sigma = soil.elastic * (sinkage - plastic)
+    if sigma > grid.yield_pressure[world, i, j]:
+        sigma = bekker_k * wp.pow(sinkage, soil.n)
+        grid.yield_pressure[world, i, j] = sigma
+        grid.plastic[world, i, j] = sinkage - sigma / soil.elastic
+
+    body = geometry.body[grid.hit_shape[world, i, j]]
+    p = node_position(grid, i, j, z_hit)
+    x_com = wp.transform_point(body_q[body], body_com[body])
+    qd = body_qd[body]
+    v = wp.spatial_top(qd) + wp.cross(wp.spatial_bottom(qd), p - x_com)
+    v_n = v[2]
+    v_t = wp.vec3(v[0], v[1], 0.0)
+    speed_t = wp.length(v_t)
+
+    sigma = wp.max(sigma - soil.damping * v_n, 0.0)
+    shear = grid.shear_disp[world, i, j] + speed_t * dt
+    tau = (soil.cohesion + sigma * soil.tan_phi) * (1.0 - wp.exp(-shear / soil.janosi))
+    grid.shear_disp[world, i, j] = shear
+    grid.pressure[world, i, j] = sigma
+    grid.shear_stress[world, i, j] = tau
+    grid.level[world, i, j] = z_hit
+
+    tangent = wp.vec3(0.0)
+    if speed_t > 0.0:
+        tangent = -v_t / speed_t
+    force = grid.spacing * grid.spacing * (sigma * wp.vec3(0.0, 0.0, 1.0) + tau * tangent)
+    wp.atomic_add(body_f, body, wp.spatial_vector(force, wp.cross(p - x_com, force)))
+
+
+@wp.kernel
+def probe_and_load_nodes(
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: ShapeGeometry,
+    soils: wp.array(dtype=SoilModel),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    body_com: wp.array(dtype=wp.vec3),
+    step_counter: wp.array(dtype=int),
+    dt: float,
+    body_f: wp.array(dtype=wp.spatial_vector),
+):
+    """Probe and load every owned node in one pass, for soils with k_c = 0 (b drops out: k = k_phi)."""
+    world, tid = wp.tid()
+    node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
+    if node[0] < 0:
+        return
+    if probe_node(grid, windows, geometry, body_q, world, node[1], node[2], step_counter[0]):
+        soil = soils[world]
+        load_node(grid, soil, soil.k_phi, geometry, body_q, body_qd, body_com, body_f, world, node[1], node[2], dt)
+
+
+@wp.kernel
+def probe_nodes(
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: ShapeGeometry,
+    body_q: wp.array(dtype=wp.transform),
+    step_counter: wp.array(dtype=int),
+):
+    """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
+    world, tid = wp.tid()
+    node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
+    if node[0] < 0:
+        return
+    if probe_node(grid, windows, geometry, body_q, world, node[1], node[2], step_counter[0]):
+        grid.label[world, node[1], node[2]] = node[1] * grid.level.shape[2] + node[2]
+
+
+@wp.func
+def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, tid: int, step: int):
+    """Owned node of thread ``tid`` if it is loaded in ``step``, else slot -1."""
+    node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
+    if node[0] >= 0 and not in_contact(grid, world, node[1], node[2], step):
+        node = wp.vec3i(-1, 0, 0)
+    return node
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Contact patches (4-neighbour connected loaded nodes) and their width b = 2 A / L
+# ----------------------------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
+    """label <- min(label, labels of loaded 4-neighbours, label of the node the label names).
+
+    Repeated, this converges to the smallest flat index of each connected patch (its root).
+    """
+    world, tid = wp.tid()
+    step = step_counter[0]
+    node = loaded_node(grid, windows, world, tid, step)
+    if node[0] < 0:
+        return
+    i = node[1]
+    j = node[2]
+    ny = grid.level.shape[2]
+    label = grid.label[world, i, j]
+    for k in range(4):
+        di = (k % 2) * (k - 2)  # 0, -1, 0, 1
+        dj = ((k + 1) % 2) * (k - 1)  # -1, 0, 1, 0
+        if in_contact(grid, world, i + di, j + dj, step):
+            label = wp.min(label, grid.label[world, i + di, j + dj])
+    label = wp.min(label, grid.label[world, label / ny, label % ny])
+    grid.label[world, i, j] = label
+
+
+@wp.kernel
+def clear_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
+    """Zero the area and perimeter sums at each patch root."""
+    world, tid = wp.tid()
+    node = loaded_node(grid, windows, world, tid, step_counter[0])
+    if node[0] < 0:
+        return
+    if grid.label[world, node[1], node[2]] == node[1] * grid.level.shape[2] + node[2]:
+        grid.patch_area[world, node[1], node[2]] = 0.0
+        grid.patch_perimeter[world, node[1], node[2]] = 0.0
+
+
+@wp.kernel
+def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
+    """A_patch += spacing^2 per node;  L_patch += spacing per side facing an unloaded node."""
+    world, tid = wp.tid()
+    step = step_counter[0]
+    node = loaded_node(grid, windows, world, tid, step)
+    if node[0] < 0:
+        return
+    i = node[1]
+    j = node[2]
+    ny = grid.level.shape[2]
+    label = grid.label[world, i, j]
+    open_sides = int(0)
+    for k in range(4):
+        if not in_contact(grid, world, i + (k % 2) * (k - 2), j + ((k + 1) % 2) * (k - 1), step):
+            open_sides += 1
+    h = grid.spacing
+    wp.atomic_add(grid.patch_area, world, label / ny, label % ny, h * h)
+    wp.atomic_add(grid.patch_perimeter, world, label / ny, label % ny, h * float(open_sides))
+
+
+@wp.kernel
+def load_patch_nodes(
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: ShapeGeometry,
+    soils: wp.array(dtype=SoilModel),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    body_com: wp.array(dtype=wp.vec3),
+    step_counter: wp.array(dtype=int),
+    dt: float,
+    body_f: wp.array(dtype=wp.spatial_vector),
+):
+    """Load every loaded node with its patch's Bekker modulus k = k_c / b + k_phi, b = 2 A_patch / L_patch."""
+    world, tid = wp.tid()
+    node = loaded_node(grid, windows, world, tid, step_counter[0])
+    if node[0] < 0:
+        return
+    ny = grid.level.shape[2]
+    label = grid.label[world, node[1], node[2]]
+    width = 2.0 * grid.patch_area[world, label / ny, label % ny] / grid.patch_perimeter[world, label / ny, label % ny]
+    soil = soils[world]
+    bekker_k = soil.k_c / width + soil.k_phi
+    load_node(grid, soil, bekker_k, geometry, body_q, body_qd, body_com, body_f, world, node[1], node[2], dt)
+
+
+@wp.kernel
+def reset_soil(grid: SoilGrid, world_mask: wp.array(dtype=wp.bool)):
+    """Restore the undeformed, unloaded soil of every world whose mask is set."""
+    world, i, j = wp.tid()
+    if not world_mask[world]:
+        return
+    grid.level[world, i, j] = grid.z0[world, i, j]
+    grid.plastic[world, i, j] = 0.0
+    grid.yield_pressure[world, i, j] = 0.0
+    grid.shear_disp[world, i, j] = 0.0
+    grid.pressure[world, i, j] = 0.0
+    grid.shear_stress[world, i, j] = 0.0
+    grid.contact_step[world, i, j] = NO_CONTACT_STEP

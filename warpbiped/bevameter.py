@@ -1,0 +1,277 @@
+"""A virtual bevameter: the classic terramechanics plate tests, run on the SCM soil.
+
+A rigid box plate (``lx`` x ``ly`` [m], 2 cm thick) on one world of soil:
+
+* :func:`sinkage_test` pushes it in at a slow constant speed and records pressure against sinkage;
+* :func:`load_test` ramps a weight onto it slowly and records where it settles;
+* :func:`shear_test` settles it under a normal pressure and drags it along x, recording the shear force.
+
+Each returns a :class:`BevameterResult`: a JSON-ready summary (measured, analytic and relative error) and
+the time series. The analytic formulas are the functions ``analytic_*`` below.
+For exact areas choose plate sides that are whole multiples of the grid spacing.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+
+import numpy as np
+import warp as wp
+from newton import GeoType
+
+from warpbiped.kernels import bevameter as kernels
+from warpbiped.soil import SoilParams
+from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+
+PLATE_THICKNESS = 0.02
+"""Plate thickness [m]."""
+GRAVITY = 9.81
+"""Standard gravity [m/s^2]."""
+
+
+def plate_width(lx: float, ly: float) -> float:
+    """Bekker's b = 2 A / L of an lx x ly plate: lx ly / (lx + ly) [m]."""
+    return lx * ly / (lx + ly)
+
+
+def analytic_pressure(soil: SoilParams, lx: float, ly: float, sinkage: np.ndarray, speed: float) -> np.ndarray:
+    """Plate pushed in at speed v: p(s) = (k_c / b + k_phi) s^n + R v [Pa]."""
+    return soil.bekker_modulus(plate_width(lx, ly)) * np.power(sinkage, soil.n) + soil.damping * speed
+
+
+def analytic_sinkage(soil: SoilParams, lx: float, ly: float, mass: float) -> float:
+    """Plate loaded quasi-statically by m g: s = (m g / (A (k_c / b + k_phi)))^(1/n) [m]."""
+    pressure = mass * GRAVITY / (lx * ly)
+    return (pressure / soil.bekker_modulus(plate_width(lx, ly))) ** (1.0 / soil.n)
+
+
+def analytic_shear_force(soil: SoilParams, lx: float, ly: float, pressure: float, displacement, janosi=None):
+    """Shear force [N] after dragging d along x under normal pressure sigma.
+
+    Nodes under the plate from the start have slid d, those that entered under the leading edge less:
+    F = (c + sigma tan phi) ly [(lx - d)(1 - e^(-d/K)) + d - K (1 - e^(-d/K))].
+    """
+    k = soil.janosi if janosi is None else janosi
+    d = np.asarray(displacement, dtype=float)
+    decay = 1.0 - np.exp(-d / k)
+    return shear_strength(soil, pressure) * ly * ((lx - d) * decay + d - k * decay)
+
+
+def shear_strength(soil: SoilParams, pressure: float) -> float:
+    """Mohr–Coulomb limit tau_max = c + sigma tan(phi) [Pa]."""
+    return soil.cohesion + pressure * math.tan(math.radians(soil.friction_deg))
+
+
+@dataclasses.dataclass
+class BevameterResult:
+    summary: dict
+    """Scalar results, printed as JSON."""
+    series: dict[str, np.ndarray]
+    """Time series by column name (SI units in the names)."""
+    curve: tuple[str, str, str]
+    """(x column, y column, analytic y column) of the test's characteristic curve."""
+
+    def write_csv(self, path: str):
+        names = list(self.series)
+        with open(path, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(names)
+            writer.writerows(np.column_stack([self.series[n] for n in names]).tolist())
+
+    def plot(self, path: str, title: str):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        x, y, analytic = self.curve
+        fig, ax = plt.subplots(figsize=(6, 4))
+        ax.plot(self.series[x], self.series[y], label="SCM (simulated)")
+        ax.plot(self.series[x], self.series[analytic], "--", label="analytic")
+        ax.set_xlabel(x)
+        ax.set_ylabel(y)
+        ax.set_title(title)
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+
+
+class PlateRig:
+    """One rigid plate (body 0) over one world of soil, centred so its edges fall between nodes."""
+
+    def __init__(self, soil: SoilParams, lx: float, ly: float, spacing: float, travel: float, device=None):
+        self.soil, self.lx, self.ly = soil, lx, ly
+        self.device = wp.get_device(device)
+        margin = 3  # nodes of free soil around the plate
+        config = TerrainConfig(
+            spacing=spacing, length=lx + travel + 2 * margin * spacing, width=ly + 2 * margin * spacing, origin=(0.0, 0.0)
+        )
+        # the plate covers nodes margin .. margin + n - 1 on each axis, its edges half a spacing beyond
+        self.start_x = spacing * (margin + 0.5 * (round(lx / spacing) - 1))
+        self.center_y = spacing * (margin + 0.5 * (round(ly / spacing) - 1))
+        half = np.array([0.5 * lx, 0.5 * ly, 0.5 * PLATE_THICKNESS])
+        shapes = ContactShapes.from_arrays(
+            body=[0], transform=[[0, 0, 0, 0, 0, 0, 1]], shape_type=[int(GeoType.BOX)], scale=[half], shape_ids=[[0]],
+            device=self.device,
+        )
+        self.terrain = Terrain(1, shapes, soil, config, self.device)
+        self.body_q = wp.zeros(1, dtype=wp.transform, device=self.device)
+        self.body_qd = wp.zeros(1, dtype=wp.spatial_vector, device=self.device)
+        self.body_com = wp.zeros(1, dtype=wp.vec3, device=self.device)
+        self.body_f = wp.zeros(1, dtype=wp.spatial_vector, device=self.device)
+
+    def drive(self, x: float, bottom: float, velocity: tuple[float, float, float]):
+        """Place the plate with its sole at height ``bottom`` [m] and centre at ``x`` [m]."""
+        position = wp.vec3(x, self.center_y, bottom + 0.5 * PLATE_THICKNESS)
+        wp.launch(kernels.drive_plate, 1, inputs=[self.body_q, self.body_qd, position, wp.vec3(*velocity)], device=self.device)
+
+    def soil_step(self, dt: float):
+        self.terrain.step(self.body_q, self.body_qd, self.body_com, self.body_f, dt)
+
+    def record(self, row: int, history: wp.array):
+        wp.launch(kernels.record_plate, 1, inputs=[self.body_q, self.body_f, row, history], device=self.device)
+
+    def sinkage_of(self, history: np.ndarray) -> np.ndarray:
+        """Sinkage [m] of the sole below the undeformed level, from recorded centre heights."""
+        return self.terrain.config.height - (history[:, 0] - 0.5 * PLATE_THICKNESS)
+
+
+def _rel_error(measured: float, analytic: float) -> float:
+    return float(abs(measured - analytic) / abs(analytic))
+
+
+def _fit_power_law(sinkage: np.ndarray, pressure: np.ndarray) -> tuple[float, float]:
+    """Least-squares line through log p = log k + n log s: returns (k, n)."""
+    n, log_k = np.polyfit(np.log(sinkage), np.log(pressure), 1)
+    return float(math.exp(log_k)), float(n)
+
+
+def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, device=None) -> BevameterResult:
+    """Push the plate in at ``speed`` [m/s] from just above the surface to ``depth`` [m]."""
+    rig = PlateRig(soil, lx, ly, spacing, 0.0, device)
+    gap = 2.0 * speed * dt
+    steps = int(math.ceil((depth + gap) / (speed * dt)))
+    history = wp.zeros((steps, 4), dtype=float, device=rig.device)
+    for k in range(steps):
+        bottom = rig.terrain.config.height + gap - speed * dt * (k + 1)
+        rig.drive(rig.start_x, bottom, (0.0, 0.0, -speed))
+        rig.soil_step(dt)
+        rig.record(k, history)
+    h = history.numpy()
+    sinkage = rig.sinkage_of(h)
+    pressure = h[:, 3] / (lx * ly)
+    analytic = analytic_pressure(soil, lx, ly, np.maximum(sinkage, 0.0), speed)
+    fit_range = sinkage > 0.1 * depth
+    fit_k, fit_n = _fit_power_law(sinkage[fit_range], pressure[fit_range] - soil.damping * speed)
+    summary = {
+        "test": "sinkage",
+        "sinkage_m": float(sinkage[-1]),
+        "pressure_pa": float(pressure[-1]),
+        "analytic_pressure_pa": float(analytic[-1]),
+        "rel_error": _rel_error(pressure[-1], analytic[-1]),
+        "fit_k": fit_k,
+        "analytic_k": soil.bekker_modulus(plate_width(lx, ly)),
+        "fit_n": fit_n,
+    }
+    series = {"time_s": dt * np.arange(1, steps + 1), "sinkage_m": sinkage, "pressure_pa": pressure, "analytic_pressure_pa": analytic}
+    return BevameterResult(summary, series, ("sinkage_m", "pressure_pa", "analytic_pressure_pa"))
+
+
+def load_test(soil, lx, ly, mass, ramp=2.0, settle=1.0, spacing=0.01, dt=1e-3, device=None) -> BevameterResult:
+    """Ramp the weight m g onto a free (vertical) plate over ``ramp`` [s], hold it ``settle`` [s]."""
+    if mass <= 0.0:
+        raise ValueError(f"plate mass={mass!r} kg must be positive")
+    rig = PlateRig(soil, lx, ly, spacing, 0.0, device)
+    rig.drive(rig.start_x, rig.terrain.config.height, (0.0, 0.0, 0.0))
+    steps = int(math.ceil((ramp + settle) / dt))
+    weights = mass * GRAVITY * np.minimum(dt * np.arange(1, steps + 1) / ramp, 1.0)
+    history = wp.zeros((steps, 4), dtype=float, device=rig.device)
+    for k in range(steps):
+        rig.soil_step(dt)
+        wp.launch(kernels.fall_plate, 1, inputs=[rig.body_q, rig.body_qd, rig.body_f, mass, float(weights[k]), dt], device=rig.device)
+        rig.record(k, history)
+    sinkage = rig.sinkage_of(history.numpy())
+    analytic = analytic_sinkage(soil, lx, ly, mass)
+    summary = {
+        "test": "load",
+        "mass_kg": mass,
+        "sinkage_m": float(sinkage[-1]),
+        "analytic_sinkage_m": analytic,
+        "rel_error": _rel_error(sinkage[-1], analytic),
+    }
+    analytic_series = np.array([analytic_sinkage(soil, lx, ly, w / GRAVITY) for w in np.maximum(weights, 1e-9)])
+    series = {"time_s": dt * np.arange(1, steps + 1), "weight_n": weights, "sinkage_m": sinkage, "analytic_sinkage_m": analytic_series}
+    return BevameterResult(summary, series, ("weight_n", "sinkage_m", "analytic_sinkage_m"))
+
+
+def shear_test(
+    soil, lx, ly, pressure, speed=0.01, distance=None, spacing=0.01, dt=1e-3, device=None
+) -> BevameterResult:
+    """Sink the plate until it carries ``pressure`` [Pa], then drag it ``distance`` [m] along x at ``speed``."""
+    distance = lx if distance is None else distance
+    if not 0.0 < distance <= lx:
+        raise ValueError(f"shear distance={distance!r} m must be in (0, lx={lx}]")
+    if pressure <= 0.0:
+        raise ValueError(f"normal pressure={pressure!r} Pa must be positive")
+    rig = PlateRig(soil, lx, ly, spacing, distance, device)
+    depth = (pressure / soil.bekker_modulus(plate_width(lx, ly))) ** (1.0 / soil.n)
+    push_speed = 0.01
+    push_steps = int(math.ceil(depth / (push_speed * dt)))
+    drag_steps = int(math.ceil(distance / (speed * dt)))
+    top = rig.terrain.config.height
+    history = wp.zeros((drag_steps, 4), dtype=float, device=rig.device)
+    scratch = wp.zeros((1, 4), dtype=float, device=rig.device)
+    for k in range(push_steps):
+        bottom = top - min(push_speed * dt * (k + 1), depth)
+        rig.drive(rig.start_x, bottom, (0.0, 0.0, -push_speed if k + 1 < push_steps else 0.0))
+        rig.soil_step(dt)
+        rig.record(0, scratch)
+    rig.drive(rig.start_x, top - depth, (0.0, 0.0, 0.0))  # hold still: damping off, pressure at yield
+    rig.soil_step(dt)
+    rig.record(0, scratch)
+    for k in range(drag_steps):
+        rig.drive(rig.start_x + speed * dt * (k + 1), top - depth, (speed, 0.0, 0.0))
+        rig.soil_step(dt)
+        rig.record(k, history)
+    h = history.numpy()
+    displacement = speed * dt * np.arange(1, drag_steps + 1)
+    force = -h[:, 1]
+    analytic = analytic_shear_force(soil, lx, ly, pressure, displacement)
+    summary = {
+        "test": "shear",
+        "pressure_pa": float(h[-1, 3] / (lx * ly)),
+        "displacement_m": float(displacement[-1]),
+        "shear_force_n": float(force[-1]),
+        "analytic_shear_force_n": float(analytic[-1]),
+        "rel_error": _rel_error(force[-1], analytic[-1]),
+        "fit_janosi_m": _fit_janosi(soil, lx, ly, pressure, displacement, force),
+    }
+    series = {"time_s": displacement / speed, "displacement_m": displacement, "shear_force_n": force, "analytic_shear_force_n": analytic}
+    return BevameterResult(summary, series, ("displacement_m", "shear_force_n", "analytic_shear_force_n"))
+
+
+def _fit_janosi(soil, lx, ly, pressure, displacement, force) -> float:
+    """K [m] that best fits the force curve, tau_max fitted with it (linear least squares for each K).
+
+    Golden-section search over log K in [1e-5, 1] m.
+    """
+
+    def residual(log_k):
+        shape = analytic_shear_force(soil, lx, ly, pressure, displacement, janosi=math.exp(log_k))
+        scale = np.dot(shape, force) / np.dot(shape, shape)
+        return float(np.sum((force - scale * shape) ** 2))
+
+    lo, hi = math.log(1e-5), 0.0
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(80):
+        a = hi - ratio * (hi - lo)
+        b = lo + ratio * (hi - lo)
+        if residual(a) < residual(b):
+            hi = b
+        else:
+            lo = a
+    return math.exp(0.5 * (lo + hi))

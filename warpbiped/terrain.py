@@ -1,0 +1,234 @@
+"""SCM terrain: per-world node grids and the launch code of one soil step.
+
+The kernels are in :mod:`warpbiped.kernels.scm`. One :meth:`Terrain.step` adds each shape's soil wrench
+(force, torque about the body's centre of mass, world frame) into ``body_f`` — Newton's ``state.body_f``
+convention — using only device-side data, so it can be captured in a CUDA graph.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import warp as wp
+from newton import GeoType
+
+from warpbiped.kernels import scm
+from warpbiped.soil import SoilParams, any_cohesive, soil_array
+
+
+@dataclasses.dataclass(frozen=True)
+class TerrainConfig:
+    """Geometry of each world's soil patch (the same for every world)."""
+
+    spacing: float = 0.01
+    """Node spacing δ [m]; each node carries the area δ²."""
+    length: float = 12.0
+    """Patch length along x, the walking direction [m]."""
+    width: float = 0.6
+    """Patch width along y [m]."""
+    origin: tuple[float, float] = (-1.0, -0.3)
+    """World-frame (x, y) of node (0, 0) [m]."""
+    height: float = 0.0
+    """Undeformed level z0 [m]."""
+
+    def __post_init__(self):
+        for name in ("spacing", "length", "width"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"terrain {name}={value!r} must be a positive number of metres")
+        if self.spacing > min(self.length, self.width):
+            raise ValueError(f"terrain spacing={self.spacing!r} is larger than the patch {self.length} x {self.width} m")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Nodes (nx, ny) of one world's grid."""
+        return (int(round(self.length / self.spacing)) + 1, int(round(self.width / self.spacing)) + 1)
+
+
+def bounding_radius(shape_type: int, scale: np.ndarray, vertices: np.ndarray | None = None) -> float:
+    """Radius [m] of a sphere about the shape's origin that holds the whole shape."""
+    if shape_type == GeoType.BOX:
+        return float(np.linalg.norm(scale))
+    if shape_type == GeoType.SPHERE:
+        return float(scale[0])
+    if shape_type == GeoType.CAPSULE:
+        return float(scale[0] + scale[1])
+    if shape_type == GeoType.MESH:
+        return float(np.max(np.linalg.norm(np.asarray(vertices) * scale, axis=1)))
+    raise ValueError(f"SCM supports box, sphere, capsule and mesh shapes, not {GeoType(shape_type).name}")
+
+
+@dataclasses.dataclass
+class ContactShapes:
+    """The collision shapes that press on the soil, as Warp arrays indexed by global shape id."""
+
+    geometry: scm.ShapeGeometry
+    shape_ids: np.ndarray
+    """Global shape index of each SCM shape, ``(world, shape)``."""
+    radius: np.ndarray
+    """Bounding radius [m] of each SCM shape slot, ``(shape,)`` (largest over the worlds)."""
+
+    @classmethod
+    def from_arrays(cls, body, transform, shape_type, scale, shape_ids, vertices=None, source=None, device=None):
+        """From per-shape numpy data: ``body (N,)``, ``transform (N, 7)``, ``shape_type (N,)``, ``scale (N, 3)``.
+
+        ``vertices`` maps a mesh shape's id to its vertices and ``source`` holds each shape's ``wp.Mesh``
+        id (0 for primitives).
+        """
+        shape_ids = np.atleast_2d(np.asarray(shape_ids, dtype=np.int32))
+        scale = np.asarray(scale, dtype=np.float32).reshape(-1, 3)
+        shape_type = np.asarray(shape_type, dtype=np.int32)
+        vertices = vertices or {}
+        radius = np.array(
+            [[bounding_radius(int(shape_type[s]), scale[s], vertices.get(int(s))) for s in row] for row in shape_ids]
+        ).max(axis=0)
+        geometry = scm.ShapeGeometry()
+        geometry.body = wp.array(np.asarray(body, dtype=np.int32), dtype=int, device=device)
+        geometry.transform = wp.array(np.asarray(transform, dtype=np.float32).reshape(-1, 7), dtype=wp.transform, device=device)
+        geometry.type = wp.array(shape_type, dtype=int, device=device)
+        geometry.scale = wp.array(scale, dtype=wp.vec3, device=device)
+        source = np.zeros(len(shape_type), dtype=np.uint64) if source is None else np.asarray(source, dtype=np.uint64)
+        geometry.source = wp.array(source, dtype=wp.uint64, device=device)
+        return cls(geometry=geometry, shape_ids=shape_ids, radius=radius)
+
+    @classmethod
+    def from_model(cls, model, shape_ids: np.ndarray):
+        """The shapes ``shape_ids (world, shape)`` of a finalized Newton model."""
+        shape_type = model.shape_type.numpy()
+        vertices = {
+            int(s): model.shape_source[s].vertices for s in np.unique(shape_ids) if shape_type[s] == GeoType.MESH
+        }
+        return cls.from_arrays(
+            model.shape_body.numpy(),
+            model.shape_transform.numpy(),
+            shape_type,
+            model.shape_scale.numpy(),
+            shape_ids,
+            vertices=vertices,
+            source=model.shape_source_ptr.numpy(),
+            device=model.device,
+        )
+
+
+class Terrain:
+    """Deformable SCM soil of ``num_worlds`` worlds, each an ``(nx, ny)`` node grid.
+
+    ``soil`` is one :class:`SoilParams` for all worlds or one per world.
+    """
+
+    def __init__(
+        self,
+        num_worlds: int,
+        shapes: ContactShapes,
+        soil: SoilParams | Sequence[SoilParams] = SoilParams(),
+        config: TerrainConfig = TerrainConfig(),
+        device=None,
+    ):
+        if shapes.shape_ids.shape[0] != num_worlds:
+            raise ValueError(f"shape_ids has {shapes.shape_ids.shape[0]} rows for {num_worlds} worlds")
+        self.num_worlds = num_worlds
+        self.config = config
+        self.device = wp.get_device(device)
+        self.soil = soil
+        self.soils = soil_array(soil, num_worlds, self.device)
+        self.shapes = shapes
+        self.nx, self.ny = config.shape
+        grid_shape = (num_worlds, self.nx, self.ny)  # (world, nx, ny)
+
+        def floats(value=0.0):
+            return wp.full(grid_shape, value, dtype=float, device=self.device)
+
+        def ints(value=0):
+            return wp.full(grid_shape, value, dtype=int, device=self.device)
+
+        g = scm.SoilGrid()
+        g.origin = wp.vec2(*config.origin)
+        g.spacing = config.spacing
+        g.z0 = floats(config.height)
+        g.level = floats(config.height)
+        g.plastic = floats()
+        g.yield_pressure = floats()
+        g.shear_disp = floats()
+        g.hit_z = floats()
+        g.hit_shape = ints()
+        g.pressure = floats()
+        g.shear_stress = floats()
+        g.contact_step = ints(scm.NO_CONTACT_STEP)
+        self.cohesive = any_cohesive(soil)
+        # label and patch sums are only read when some soil has k_c > 0
+        patch_shape = grid_shape if self.cohesive else (num_worlds, 1, 1)
+        g.label = wp.zeros(patch_shape, dtype=int, device=self.device)
+        g.patch_area = wp.zeros(patch_shape, dtype=float, device=self.device)
+        g.patch_perimeter = wp.zeros(patch_shape, dtype=float, device=self.device)
+        self.grid = g
+
+        size = np.floor(2.0 * shapes.radius / config.spacing).astype(np.int32) + 1
+        w = scm.ShapeWindows()
+        w.shape = wp.array(shapes.shape_ids, dtype=int, device=self.device)  # (world, shape)
+        w.radius = wp.array(shapes.radius.astype(np.float32), dtype=float, device=self.device)  # (shape,)
+        w.size = wp.array(size, dtype=int, device=self.device)  # (shape,)
+        w.offset = wp.array(np.concatenate([[0], np.cumsum(size * size)]).astype(np.int32), dtype=int, device=self.device)
+        w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec3i, device=self.device)  # (world, shape)
+        self.windows = w
+        self.nodes_per_world = int(np.sum(size * size))
+        """Candidate nodes visited per world and step (sum of the window areas)."""
+        # a patch spans at most the nodes of its windows; min-label propagation with pointer jumping
+        # needs at most its diameter in sweeps
+        self.label_sweeps = int(2 * size.max())
+        self.step_counter = wp.zeros(1, dtype=int, device=self.device)
+
+    def step(self, body_q: wp.array, body_qd: wp.array, body_com: wp.array, body_f: wp.array, dt: float):
+        """Advance the soil by one physics step of ``dt`` [s]; add the soil wrenches into ``body_f``.
+
+        ``body_q``/``body_qd``/``body_f`` are per-body (Newton's state arrays), ``body_com`` the body-frame
+        centres of mass. ``body_f`` is accumulated into, not cleared.
+        """
+        d = self.device
+        dims = (self.num_worlds, self.nodes_per_world)
+        g, w, geo = self.grid, self.windows, self.shapes.geometry
+        wp.launch(scm.advance_step, dim=1, inputs=[self.step_counter], device=d)
+        wp.launch(scm.place_windows, dim=w.start.shape, inputs=[w, geo, body_q, g, self.config.height], device=d)
+        load_inputs = [g, w, geo, self.soils, body_q, body_qd, body_com, self.step_counter, dt, body_f]
+        if not self.cohesive:
+            wp.launch(scm.probe_and_load_nodes, dim=dims, inputs=load_inputs, device=d)
+            return
+        wp.launch(scm.probe_nodes, dim=dims, inputs=[g, w, geo, body_q, self.step_counter], device=d)
+        for _ in range(self.label_sweeps):
+            wp.launch(scm.propagate_labels, dim=dims, inputs=[g, w, self.step_counter], device=d)
+        wp.launch(scm.clear_patches, dim=dims, inputs=[g, w, self.step_counter], device=d)
+        wp.launch(scm.sum_patches, dim=dims, inputs=[g, w, self.step_counter], device=d)
+        wp.launch(scm.load_patch_nodes, dim=dims, inputs=load_inputs, device=d)
+
+    def reset(self, world_mask: wp.array | np.ndarray | None = None):
+        """Restore the undeformed soil of the masked worlds (all when ``world_mask`` is None)."""
+        if world_mask is None:
+            world_mask = np.ones(self.num_worlds, dtype=bool)
+        if not isinstance(world_mask, wp.array):
+            world_mask = wp.array(np.asarray(world_mask, dtype=bool), dtype=wp.bool, device=self.device)
+        wp.launch(scm.reset_soil, dim=(self.num_worlds, self.nx, self.ny), inputs=[self.grid, world_mask], device=self.device)
+
+    # ---- host-side views for tests, plots and export (these copy to the host) ----
+
+    def loaded_mask(self) -> np.ndarray:
+        """Nodes loaded in the last step, ``(world, nx, ny)`` bool."""
+        return self.grid.contact_step.numpy() == int(self.step_counter.numpy()[0])
+
+    def pressure(self) -> np.ndarray:
+        """Normal pressure σ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
+        return np.where(self.loaded_mask(), self.grid.pressure.numpy(), 0.0)
+
+    def shear_stress(self) -> np.ndarray:
+        """Shear stress τ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
+        return np.where(self.loaded_mask(), self.grid.shear_stress.numpy(), 0.0)
+
+    def sinkage(self) -> np.ndarray:
+        """Depth of the surface below the undeformed level [m], ``(world, nx, ny)``."""
+        return self.grid.z0.numpy() - self.grid.level.numpy()
+
+    def node_xy(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame x (nx,) and y (ny,) of the node lines [m]."""
+        h = self.config.spacing
+        return self.config.origin[0] + h * np.arange(self.nx), self.config.origin[1] + h * np.arange(self.ny)
