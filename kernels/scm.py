@@ -87,6 +87,8 @@ class ShapeWindows:
     """Prefix sum of window areas, ``(shape + 1,)``."""
     start: wp.array2d(dtype=wp.vec3i)
     """Per step: first node (i, j) of the window and 1 if the shape may touch the soil, ``(world, shape)``."""
+    world_to_shape: wp.array2d(dtype=wp.transform)
+    """Per step: inverse of the shape's world transform, ``(world, shape)``."""
 
 
 @wp.struct
@@ -180,12 +182,10 @@ def ray_mesh(mesh: wp.uint64, origin: wp.vec3, direction: wp.vec3, scale: wp.vec
 
 
 @wp.func
-def ray_shape(geometry: ShapeGeometry, shape: int, body_q: wp.array(dtype=wp.transform), origin: wp.vec3, t_max: float):
+def ray_shape(geometry: ShapeGeometry, shape: int, world_to_shape: wp.transform, origin: wp.vec3, t_max: float):
     """First hit [m along +z] of the vertical ray from world point ``origin`` on one collision shape."""
-    x_ws = wp.transform_multiply(body_q[geometry.body[shape]], geometry.transform[shape])
-    inv = wp.transform_inverse(x_ws)
-    o = wp.transform_point(inv, origin)
-    d = wp.transform_vector(inv, wp.vec3(0.0, 0.0, 1.0))
+    o = wp.transform_point(world_to_shape, origin)
+    d = wp.transform_vector(world_to_shape, wp.vec3(0.0, 0.0, 1.0))
     scale = geometry.scale[shape]
     kind = geometry.type[shape]
     if kind == GEO_BOX:
@@ -264,7 +264,7 @@ def place_windows(
     grid: SoilGrid,
     top: float,
 ):
-    """Window of each SCM shape: the nodes under its bounding circle (centre p, radius r).
+    """Window of each SCM shape: the nodes under its bounding circle (centre p, radius r), and its pose.
 
     start = floor((p_xy - r - origin) / spacing); active when p_z - r < top + RAY_ABOVE, i.e. when the
     shape can reach a ray (``top`` is the highest undeformed level: levels only go down).
@@ -280,6 +280,7 @@ def place_windows(
     if p[2] - r < top + RAY_ABOVE:
         active = 1
     windows.start[world, k] = wp.vec3i(i0, j0, active)
+    windows.world_to_shape[world, k] = wp.transform_inverse(x_ws)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -292,7 +293,6 @@ def probe_node(
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: ShapeGeometry,
-    body_q: wp.array(dtype=wp.transform),
     world: int,
     i: int,
     j: int,
@@ -310,7 +310,7 @@ def probe_node(
     for k in range(windows.size.shape[0]):
         if window_covers(windows.start[world, k], windows.size[k], i, j):
             shape = windows.shape[world, k]
-            t = ray_shape(geometry, shape, body_q, origin, best_t)
+            t = ray_shape(geometry, shape, windows.world_to_shape[world, k], origin, best_t)
             if t >= 0.0 and (best < 0 or t < best_t):
                 best_t = t
                 best = shape
@@ -405,7 +405,7 @@ def probe_and_load_nodes(
     node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
     if node[0] < 0:
         return
-    if probe_node(grid, windows, geometry, body_q, world, node[1], node[2], step_counter[0]):
+    if probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
         soil = soils[world]
         load_node(grid, soil, soil.k_phi, geometry, body_q, body_qd, body_com, body_f, world, node[1], node[2], dt)
 
@@ -415,7 +415,6 @@ def probe_nodes(
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: ShapeGeometry,
-    body_q: wp.array(dtype=wp.transform),
     step_counter: wp.array(dtype=int),
 ):
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
@@ -423,7 +422,7 @@ def probe_nodes(
     node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
     if node[0] < 0:
         return
-    if probe_node(grid, windows, geometry, body_q, world, node[1], node[2], step_counter[0]):
+    if probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
         grid.label[world, node[1], node[2]] = node[1] * grid.level.shape[2] + node[2]
 
 

@@ -3,6 +3,6 @@
 import warp as wp
 
 wp.config.enable_backward = False  # no gradients anywhere: halves kernel compile time
-wp.config.quiet = True
+wp.config.log_level = wp.LOG_WARNING  # no init banner or per-module load lines
 
 __version__ = "0.1.0"

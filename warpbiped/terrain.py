@@ -172,6 +172,7 @@ class Terrain:
         w.size = wp.array(size, dtype=int, device=self.device)  # (shape,)
         w.offset = wp.array(np.concatenate([[0], np.cumsum(size * size)]).astype(np.int32), dtype=int, device=self.device)
         w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec3i, device=self.device)  # (world, shape)
+        w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
         self.windows = w
         self.nodes_per_world = int(np.sum(size * size))
         """Candidate nodes visited per world and step (sum of the window areas)."""
@@ -195,7 +196,7 @@ class Terrain:
         if not self.cohesive:
             wp.launch(scm.probe_and_load_nodes, dim=dims, inputs=load_inputs, device=d)
             return
-        wp.launch(scm.probe_nodes, dim=dims, inputs=[g, w, geo, body_q, self.step_counter], device=d)
+        wp.launch(scm.probe_nodes, dim=dims, inputs=[g, w, geo, self.step_counter], device=d)
         for _ in range(self.label_sweeps):
             wp.launch(scm.propagate_labels, dim=dims, inputs=[g, w, self.step_counter], device=d)
         wp.launch(scm.clear_patches, dim=dims, inputs=[g, w, self.step_counter], device=d)

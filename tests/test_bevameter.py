@@ -1,0 +1,60 @@
+"""The virtual bevameter command against the classic plate-test formulas, on every soil preset."""
+
+import csv
+import json
+import math
+
+import pytest
+
+from warpbiped.cli import main
+from warpbiped.soil import SOIL_PRESETS
+
+
+def run(capsys, *args):
+    assert main(["bevameter", *args]) == 0
+    return json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+
+
+def test_robot_on_one_foot_sinks_as_predicted(capsys):
+    out = run(capsys, "load", "--soil", "soft", "--mass", "17.5", "--plate", "0.09", "0.06")
+    expected = (17.5 * 9.81 / (0.09 * 0.06 * 0.2e6)) ** (1 / 1.1)  # (W / (A k_phi))^(1/n), about 0.19 m
+    assert out["sinkage_m"] == pytest.approx(expected, rel=0.02)
+    assert out["analytic_sinkage_m"] == pytest.approx(expected, rel=1e-9)
+    assert out["rel_error"] < 0.02
+
+
+@pytest.mark.parametrize("soil", sorted(SOIL_PRESETS))
+def test_sinkage_matches_bekker_on_every_preset(capsys, soil, tmp_path):
+    csv_path, png = tmp_path / "s.csv", tmp_path / "s.png"
+    out = run(capsys, "sinkage", "--soil", soil, "--plate", "0.09", "0.06", "--depth", "0.05", "--csv", str(csv_path), "--plot", str(png))
+    s = SOIL_PRESETS[soil]
+    k = s.k_c / (0.09 * 0.06 / 0.15) + s.k_phi
+    assert out["analytic_pressure_pa"] == pytest.approx(k * 0.05**s.n + s.damping * 0.01, rel=1e-6)
+    assert out["rel_error"] < 0.02
+    assert out["fit_k"] == pytest.approx(k, rel=0.02) and out["fit_n"] == pytest.approx(s.n, rel=0.02)
+    rows = list(csv.DictReader(open(csv_path)))
+    assert len(rows) > 1000 and float(rows[-1]["sinkage_m"]) == pytest.approx(0.05, rel=1e-3)
+    assert png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("soil", sorted(SOIL_PRESETS))
+def test_shear_matches_janosi_on_every_preset(capsys, soil):
+    out = run(capsys, "shear", "--soil", soil, "--plate", "0.09", "0.06", "--pressure", "2e4", "--speed", "0.02")
+    s = SOIL_PRESETS[soil]
+    tau_max = s.cohesion + 2e4 * math.tan(math.radians(s.friction_deg))
+    lx, ly, d, k = 0.09, 0.06, 0.09, s.janosi
+    expected = tau_max * ly * ((lx - d) * (1 - math.exp(-d / k)) + d - k * (1 - math.exp(-d / k)))
+    assert out["analytic_shear_force_n"] == pytest.approx(expected, rel=1e-9)
+    assert out["rel_error"] < 0.02
+    assert out["fit_janosi_m"] == pytest.approx(k, rel=0.1)
+
+
+@pytest.mark.parametrize("soil", ["mid", "lete_sand"])
+def test_load_matches_on_stiffer_presets(capsys, soil):
+    out = run(capsys, "load", "--soil", soil, "--mass", "10", "--plate", "0.1", "0.1")
+    assert out["rel_error"] < 0.02
+
+
+def test_bad_soil_value_is_a_clear_error(capsys):
+    assert main(["bevameter", "load", "--kphi", "-3", "--mass", "1", "--plate", "0.1", "0.1"]) == 2
+    assert "k_phi=-3.0" in capsys.readouterr().err

@@ -1,0 +1,275 @@
+"""SCM kernel tests on the CPU, each against numbers computed here from the spec's formulas."""
+
+import math
+
+import numpy as np
+import pytest
+import warp as wp
+from newton import GeoType
+
+from warpbiped.soil import SOIL_PRESETS, SoilParams
+from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+
+DT = 1e-3
+SPACING = 0.01
+CONFIG = TerrainConfig(spacing=SPACING, length=0.6, width=0.3, origin=(0.0, 0.0))
+COHESIVE = SoilParams(k_phi=0.2e6, k_c=2e4, n=1.1)
+
+
+class Bodies:
+    """Kinematic boxes, one body each, placed by hand: arrays laid out as Newton's state."""
+
+    def __init__(self, half_extents, world_of_body, soil, config=CONFIG, shape_types=None, com=None):
+        n = len(half_extents)
+        num_worlds = max(world_of_body) + 1
+        ids = [[s for s in range(n) if world_of_body[s] == w] for w in range(num_worlds)]
+        types = shape_types or [int(GeoType.BOX)] * n
+        self.shapes = ContactShapes.from_arrays(
+            body=list(range(n)), transform=[[0, 0, 0, 0, 0, 0, 1]] * n, shape_type=types,
+            scale=half_extents, shape_ids=ids, device="cpu",
+        )
+        self.terrain = Terrain(num_worlds, self.shapes, soil, config, "cpu")
+        self.q = np.tile(np.array([0, 0, 0, 0, 0, 0, 1], dtype=np.float32), (n, 1))
+        self.qd = np.zeros((n, 6), dtype=np.float32)
+        self.com = np.zeros((n, 3), dtype=np.float32) if com is None else np.asarray(com, dtype=np.float32)
+        self.body_f = wp.zeros(n, dtype=wp.spatial_vector, device="cpu")
+
+    def step(self):
+        self.body_f.zero_()
+        self.terrain.step(
+            wp.array(self.q, dtype=wp.transform, device="cpu"),
+            wp.array(self.qd, dtype=wp.spatial_vector, device="cpu"),
+            wp.array(self.com, dtype=wp.vec3, device="cpu"),
+            self.body_f,
+            DT,
+        )
+        return self.body_f.numpy()
+
+    def press(self, body, xy, bottom_path, half_z, velocity=(0.0, 0.0, 0.0)):
+        """Move ``body`` along the sole heights ``bottom_path``, one step each; the wrench after the last."""
+        for bottom in bottom_path:
+            self.q[body, :3] = (xy[0], xy[1], bottom + half_z)
+            self.qd[body, :3] = velocity
+            f = self.step()
+        return f
+
+
+def plate_centre(n_x, n_y, first=(5, 5)):
+    """Centre of a plate that covers n_x x n_y nodes starting at node ``first`` (edges between nodes)."""
+    return (SPACING * (first[0] + 0.5 * (n_x - 1)), SPACING * (first[1] + 0.5 * (n_y - 1)))
+
+
+def slow_push(depth, speed=0.01):
+    """Sole heights of a push from the surface to ``depth`` at ``speed``."""
+    steps = int(round(depth / (speed * DT)))
+    return -speed * DT * np.arange(1, steps + 1)
+
+
+@pytest.mark.parametrize("soil_name", ["soft", "lete_sand"])
+def test_pressure_sinkage_matches_bekker(soil_name):
+    """p(s) = (k_c / b + k_phi) s^n + R v for a 9 x 6 cm plate at 1 cm grid (k_c = 0 and k_c > 0)."""
+    soil = SOIL_PRESETS[soil_name]
+    b = 0.09 * 0.06 / (0.09 + 0.06)
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil)
+    path = slow_push(0.05)
+    f = rig.press(0, plate_centre(9, 6), path, 0.01, velocity=(0, 0, -0.01))
+    expected = (soil.k_c / b + soil.k_phi) * 0.05**soil.n + soil.damping * 0.01
+    assert f[0, 2] / (0.09 * 0.06) == pytest.approx(expected, rel=0.02)
+
+
+def test_unload_reload_slope_is_elastic_stiffness():
+    soil = SOIL_PRESETS["soft"]
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil)
+    xy = plate_centre(9, 6)
+    area = 0.09 * 0.06
+    p_loaded = rig.press(0, xy, slow_push(0.04), 0.01)[0, 2] / area
+    lift = 2e-5
+    p_unloaded = rig.press(0, xy, [-0.04 + lift], 0.01)[0, 2] / area
+    assert (p_loaded - p_unloaded) / lift == pytest.approx(soil.elastic, rel=0.02)
+    p_reloaded = rig.press(0, xy, [-0.04], 0.01)[0, 2] / area
+    assert p_reloaded == pytest.approx(p_loaded, rel=1e-3)
+    assert p_loaded == pytest.approx(soil.k_phi * 0.04**soil.n, rel=0.02)  # yield memory kept
+
+
+def _drag(soil, distance, speed=0.05, probe_at=()):
+    """Sink a 9 x 6 cm plate 1 cm, drag it along x; (d, sigma, tau) of the front node row at each ``probe_at`` step."""
+    config = TerrainConfig(spacing=SPACING, length=1.0, width=0.3, origin=(0, 0))
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil, config=config)
+    x0, y0 = plate_centre(9, 6)
+    rig.press(0, (x0, y0), slow_push(0.01), 0.01)
+    front_node = (5 + 8, 5 + 2)  # under the plate from the start until d = 8.5 cm
+    samples = []
+    for k in range(1, int(round(distance / (speed * DT))) + 1):
+        d = speed * DT * k
+        rig.press(0, (x0 + d, y0), [-0.01], 0.01, velocity=(speed, 0, 0))
+        if k in probe_at:
+            samples.append((d, rig.terrain.pressure()[0][front_node], rig.terrain.shear_stress()[0][front_node]))
+    return samples
+
+
+def test_janosi_build_up():
+    """A node under the plate from the start: tau(j) = (c + sigma tan phi)(1 - exp(-j / K)), j = d."""
+    soil = SOIL_PRESETS["lete_sand"]
+    for d, sigma, tau in _drag(soil, 0.008, probe_at=(20, 60, 100, 160)):
+        tau_max = soil.cohesion + sigma * math.tan(math.radians(soil.friction_deg))
+        assert tau == pytest.approx(tau_max * (1 - math.exp(-d / soil.janosi)), rel=1e-3)
+
+
+def test_mohr_coulomb_limit():
+    """After sliding 40 K the shear stress is the Mohr-Coulomb limit c + sigma tan phi."""
+    soil = SOIL_PRESETS["lete_sand"].replace(janosi=0.001)
+    (d, sigma, tau), = _drag(soil, 0.04, probe_at=(800,))
+    assert sigma > 0
+    assert tau == pytest.approx(soil.cohesion + sigma * math.tan(math.radians(soil.friction_deg)), rel=1e-4)
+
+
+def test_wrench_is_sum_of_node_forces_off_centre():
+    """Tilted plate, centre of mass 2 cm behind the geometric centre: force and torque about the COM."""
+    soil = SOIL_PRESETS["soft"]
+    com = [(-0.02, -0.005, 0.0)]
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil, com=com)
+    angle = 0.1
+    q = np.array([0, math.sin(angle / 2), 0, math.cos(angle / 2)])  # pitch about +y: front (+x) end lower
+    rig.q[0, 3:] = q
+    x, y = plate_centre(9, 6)
+    z = 0.01 - 0.002  # sole 2 mm deep at the centre: only the front part is loaded
+    rig.q[0, :3] = (x, y, z)
+    rig.qd[0] = (0.01, 0.0, -0.02, 0.0, 0.3, 0.0)  # moving and turning: damping and shear both act
+    f = rig.step()[0]
+    t = rig.terrain
+    sigma, tau = t.pressure()[0], t.shear_stress()[0]
+    loaded = sigma > 0
+    assert 10 < loaded.sum() < 54
+    xs, ys = t.node_xy()
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    p = np.stack([X, Y, t.grid.hit_z.numpy()[0]], axis=-1)[loaded]
+    rot = _rotation(q)
+    x_com = np.array([x, y, z]) + rot @ np.array(com[0])
+    v = rig.qd[0, :3] + np.cross(rig.qd[0, 3:], p - x_com)
+    v_t = v * np.array([1, 1, 0])
+    direction = -v_t / np.linalg.norm(v_t, axis=1, keepdims=True)
+    forces = SPACING**2 * (sigma[loaded][:, None] * np.array([0, 0, 1]) + tau[loaded][:, None] * direction)
+    np.testing.assert_allclose(f[:3], forces.sum(axis=0), rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(f[3:], np.cross(p - x_com, forces).sum(axis=0), rtol=1e-4, atol=1e-6)
+    # the loaded front end is ahead of the COM: pressure there pitches the plate nose-up (negative about +y)
+    assert f[4] < 0
+
+
+def _rotation(q):
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def test_two_separate_feet_make_two_patches_with_their_own_width():
+    """k_c > 0: each plate's pressure uses its own b = 2 A / L."""
+    plates = [(9, 6), (4, 4)]
+    half = [(0.5 * SPACING * nx, 0.5 * SPACING * ny, 0.01) for nx, ny in plates]
+    rig = Bodies(half, [0, 0], COHESIVE)
+    centres = [plate_centre(9, 6, first=(5, 5)), plate_centre(4, 4, first=(30, 5))]
+    for k, bottom in enumerate(slow_push(0.03)):
+        for body in range(2):
+            rig.q[body, :3] = (*centres[body], bottom + 0.01)
+        f = rig.step()
+    labels = rig.terrain.grid.label.numpy()[0][rig.terrain.loaded_mask()[0]]
+    assert len(np.unique(labels)) == 2
+    for body, (nx, ny) in enumerate(plates):
+        lx, ly = nx * SPACING, ny * SPACING
+        b = lx * ly / (lx + ly)
+        assert f[body, 2] / (lx * ly) == pytest.approx((COHESIVE.k_c / b + COHESIVE.k_phi) * 0.03**1.1, rel=0.02)
+
+
+def test_ruts_persist_after_lift_off():
+    soil = SOIL_PRESETS["soft"]
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil)
+    xy = plate_centre(9, 6)
+    rig.press(0, xy, slow_push(0.05), 0.01)
+    f = rig.press(0, xy, np.linspace(-0.05, 0.2, 50), 0.01)
+    assert np.all(f[0] == 0)
+    sinkage = rig.terrain.sinkage()[0]
+    under = sinkage[5:14, 5:11]
+    plastic = 0.05 - soil.k_phi * 0.05**soil.n / soil.elastic
+    assert np.all(under >= plastic - 1e-6) and np.all(under <= 0.05 + 1e-6)
+    assert np.count_nonzero(sinkage) == 54
+
+
+def test_two_worlds_with_different_soils_sink_differently_and_reset_alone():
+    soils = [SOIL_PRESETS["soft"], SOIL_PRESETS["mid"]]
+    rig = Bodies([(0.045, 0.03, 0.01)] * 2, [0, 1], soils)
+    xy = plate_centre(9, 6)
+    for bottom in slow_push(0.02):
+        for body in range(2):
+            rig.q[body, :3] = (*xy, bottom + 0.01)
+        f = rig.step()
+    for body, soil in enumerate(soils):
+        assert f[body, 2] / 0.0054 == pytest.approx(soil.k_phi * 0.02**soil.n, rel=0.02)
+    rig.terrain.reset(np.array([True, False]))
+    sinkage = rig.terrain.sinkage()
+    assert np.count_nonzero(sinkage[0]) == 0 and np.count_nonzero(sinkage[1]) == 54
+
+
+def test_capsule_sphere_and_mesh_rays():
+    """Lowest points: capsule lying along x and sphere at c_z - r; a box mesh acts like the box."""
+    soil = SOIL_PRESETS["mid"]
+    types = [int(GeoType.CAPSULE), int(GeoType.SPHERE)]
+    rig = Bodies([(0.02, 0.05, 0.0), (0.03, 0.0, 0.0)], [0, 0], soil, shape_types=types)
+    lying = np.array([0, math.sin(math.pi / 4), 0, math.cos(math.pi / 4)])  # capsule axis z -> x
+    rig.q[0] = (0.2, 0.15, 0.02 - 0.005, *lying)
+    rig.q[1] = (0.45, 0.15, 0.03 - 0.004, 0, 0, 0, 1)
+    rig.step()
+    t = rig.terrain
+    sink = (t.grid.z0.numpy() - t.grid.hit_z.numpy())[0] * t.loaded_mask()[0]
+    assert sink[20, 15] == pytest.approx(0.005, abs=1e-6)  # under the capsule's axis
+    assert sink[45, 15] == pytest.approx(0.004, abs=1e-6)  # under the sphere's centre
+    assert np.count_nonzero(sink[:32]) > np.count_nonzero(sink[32:])  # the capsule is longer
+
+    mesh_f = _box_mesh_force(soil)
+    box = Bodies([(0.045, 0.03, 0.01)], [0], soil)
+    box_f = box.press(0, plate_centre(9, 6), slow_push(0.01), 0.01)
+    np.testing.assert_allclose(mesh_f, box_f, rtol=1e-4, atol=1e-5)
+
+
+def _box_mesh_force(soil):
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float32)
+    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    mesh = wp.Mesh(points=wp.array(corners, dtype=wp.vec3, device="cpu"), indices=wp.array(np.array(faces).ravel(), dtype=int, device="cpu"))
+    shapes = ContactShapes.from_arrays(
+        body=[0], transform=[[0, 0, 0, 0, 0, 0, 1]], shape_type=[int(GeoType.MESH)], scale=[(0.045, 0.03, 0.01)],
+        shape_ids=[[0]], vertices={0: corners}, source=[mesh.id], device="cpu",
+    )
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil)
+    rig.shapes = shapes
+    rig.terrain = Terrain(1, shapes, soil, CONFIG, "cpu")
+    f = rig.press(0, plate_centre(9, 6), slow_push(0.01), 0.01)
+    del mesh
+    return f
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [("k_phi", -1.0), ("k_c", -5.0), ("n", 0.0), ("cohesion", -1.0), ("friction_deg", 90.0), ("janosi", 0.0), ("elastic", -4e7), ("damping", -1.0), ("k_phi", float("nan"))],
+)
+def test_invalid_soil_values_raise_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        SOIL_PRESETS["soft"].replace(**{field: value})
+
+
+def test_zero_total_modulus_raises():
+    with pytest.raises(ValueError, match="k_phi \\+ k_c"):
+        SoilParams(k_phi=0.0, k_c=0.0)
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not wp.is_cuda_available(), reason="needs CUDA")
+def test_cpu_and_cuda_agree():
+    results = []
+    for device in ("cpu", "cuda:0"):
+        from warpbiped import bevameter
+
+        results.append(bevameter.sinkage_test(COHESIVE, 0.09, 0.06, depth=0.02, device=device).series["pressure_pa"])
+    np.testing.assert_allclose(results[0], results[1], rtol=1e-4)
