@@ -15,7 +15,8 @@ foot ×2    1.0     0.09 × 0.06 × 0.02 (sole)                    ankle, at sha
 Every joint is revolute about +y (the lateral axis). Zero angles = standing straight with flat feet.
 Sign: a positive angle about +y turns +z towards +x, so a positive hip angle swings the leg *backwards*
 (foot to -x), a positive knee angle bends the knee (foot to -x relative to the thigh, the natural
-direction), and a positive ankle angle lifts the toe.
+direction), and a positive ankle angle turns +x towards -z: it lowers the toe. A sole is level when
+``pelvis pitch + hip + knee + ankle = 0``.
 """
 
 from __future__ import annotations

@@ -1,0 +1,245 @@
+"""Reference walking gait: a cycloidal ankle path turned into joint angles by inverse kinematics, and PD tracking.
+
+Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JOINT_NAMES` order):
+
+* Leg kinematics live in the sagittal plane of one hip: ``x`` forward, ``z`` up, origin at the hip joint.
+  A leg's pitch angles add up along the chain ``pelvis pitch → hip → knee → ankle`` (all about +y, see
+  :mod:`warpbiped.robot`), so the sole is level when ``pitch + hip + knee + ankle = 0``.
+* One gait cycle lasts ``2 T`` and holds two steps of duration ``T``. Each step starts with a double-support
+  phase of ``double_support · T`` and ends with the swing of one leg, ``T_sw = (1 − double_support) · T``.
+  ``t = 0`` starts a double support with the right foot ahead; the left leg swings first.
+* The hips move forward at the constant speed ``v = S / (2 T)`` at the constant height ``hip_height`` with a
+  level pelvis. A swing ankle follows :func:`cycloid` over the ground, so it travels ``S`` (the stride) and
+  lifts ``H``; a stance ankle rests on the ground and moves backwards under the hip at ``v``, from ``E / 2``
+  ahead to ``E / 2`` behind, ``E = v · (2 T − T_sw)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+
+import torch
+
+from warpbiped.robot import JOINT_NAMES, RobotConfig
+
+REACH_MARGIN = 1e-6
+"""Distance [m] kept from the edges of a leg's workspace by :func:`leg_ik`."""
+
+VELOCITY_STEP = 1e-3
+"""Time step [s] of the central difference that gives the reference joint velocities."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GaitConfig:
+    """One walking gait and the PD gains that track it (SI units; gains per joint class).
+
+    The defaults walk at 0.4 m/s with the hips 3 cm below straight-leg standing. The ankle limit binds
+    first: keeping the sole flat a third into the swing, the foot lifted and still behind the hip, takes the
+    ankle to −40° (limit ±45°), which caps the step height; the longest leg reach is 12 mm short of full stretch. ``kp`` holds a
+    stance leg's gravity torques (≈ 15 N·m) within a few degrees; ``kd`` damps each joint's link inertia
+    near critically.
+    """
+
+    step_length: float = 0.4
+    """Distance S [m] a swing ankle travels over the ground in one swing (the stride, the cycloid's length)."""
+    step_height: float = 0.04
+    """Height H [m] a swing ankle lifts at mid-swing."""
+    step_duration: float = 0.5
+    """Duration T [s] of one step: a double support and one leg's swing; a gait cycle is two steps."""
+    double_support: float = 0.2
+    """Fraction [-] of each step with both feet on the ground."""
+    hip_height: float = 0.45
+    """Height [m] of the hip joints above the ground, below straight-leg standing so the knees stay bent."""
+    torso_pitch: float = 0.0
+    """Torso joint angle [rad]; 0 is upright over a level pelvis."""
+    kp: tuple[float, float, float, float] = (150.0, 300.0, 300.0, 100.0)
+    """Stiffness [N·m/rad] of the (torso, hip, knee, ankle) joints."""
+    kd: tuple[float, float, float, float] = (6.0, 20.0, 12.0, 2.0)
+    """Damping [N·m·s/rad] of the (torso, hip, knee, ankle) joints."""
+
+    def __post_init__(self):
+        for name in ("step_length", "step_height", "step_duration", "hip_height"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"gait {name}={value!r} must be a positive number")
+        if not 0.0 <= self.double_support < 1.0:
+            raise ValueError(f"gait double_support={self.double_support!r} must be in [0, 1)")
+
+    @property
+    def period(self) -> float:
+        """Duration [s] of one gait cycle, ``2 T``."""
+        return 2.0 * self.step_duration
+
+    @property
+    def swing_duration(self) -> float:
+        """Duration [s] of one leg's swing, ``T_sw = (1 − double_support) T``."""
+        return (1.0 - self.double_support) * self.step_duration
+
+    @property
+    def speed(self) -> float:
+        """Walking speed [m/s], ``v = S / (2 T)``."""
+        return self.step_length / self.period
+
+    @property
+    def stance_excursion(self) -> float:
+        """Distance E [m] a stance ankle moves backwards relative to the hip, ``v (2 T − T_sw)``."""
+        return self.speed * (self.period - self.swing_duration)
+
+    def gains(self) -> tuple[list[float], list[float]]:
+        """(kp, kd) of each joint in :data:`~warpbiped.robot.JOINT_NAMES` order."""
+        return [self.kp[0], *self.kp[1:], *self.kp[1:]], [self.kd[0], *self.kd[1:], *self.kd[1:]]
+
+
+def cycloid(u, length, height):
+    """Ankle path of one swing at phase ``u`` in [0, 1]: ``(x, z)`` [m] over the ground from lift-off.
+
+    ``x = S (u − sin(2π u) / (2π))``, ``z = H (1 − cos(2π u)) / 2``: it starts and ends at rest, ``x(1) = S``,
+    and peaks at ``z(1/2) = H``. ``u`` is a float or a tensor.
+    """
+    sin, cos = (torch.sin, torch.cos) if isinstance(u, torch.Tensor) else (math.sin, math.cos)
+    angle = 2.0 * math.pi * u
+    return length * (u - sin(angle) / (2.0 * math.pi)), height * (1.0 - cos(angle)) / 2.0
+
+
+def leg_fk(hip, knee, thigh, shank, pitch=0.0):
+    """Ankle position ``(x, z)`` [m] relative to the hip of a leg at joint angles ``hip``, ``knee`` (tensors).
+
+    With the thigh's pitch ``α = pitch + hip`` (``pitch``: the pelvis'):
+    ``x = −l1 sin α − l2 sin(α + knee)``, ``z = −l1 cos α − l2 cos(α + knee)``.
+    """
+    thigh_pitch = pitch + hip
+    shank_pitch = thigh_pitch + knee
+    x = -thigh * torch.sin(thigh_pitch) - shank * torch.sin(shank_pitch)
+    z = -thigh * torch.cos(thigh_pitch) - shank * torch.cos(shank_pitch)
+    return x, z
+
+
+def leg_ik(x, z, thigh, shank, pitch=0.0):
+    """Joint angles ``(hip, knee, ankle)`` [rad] that put the ankle at ``(x, z)`` [m] relative to the hip, sole level.
+
+    The knee bends forwards (``knee ≥ 0``); ``pitch`` is the pelvis' pitch [rad]. With ``d = |(x, z)|``:
+    ``knee = acos((d² − l1² − l2²) / (2 l1 l2))``, the thigh's pitch
+    ``α = atan2(−x, −z) − atan2(l2 sin knee, l1 + l2 cos knee)``, ``hip = α − pitch``, ``ankle = −(α + knee)``.
+
+    A target out of reach is moved along its direction to the nearest distance in
+    ``[|l1 − l2| + REACH_MARGIN, l1 + l2 − REACH_MARGIN]``, and one :class:`UserWarning` tells so for the whole
+    call; the angles are always finite. The check reads the result back to the host: :class:`GaitReference`
+    calls it once at construction, never per step.
+    """
+    x, z = torch.as_tensor(x), torch.as_tensor(z)
+    low, high = _reach(thigh, shank)
+    distance = torch.hypot(x, z)
+    if bool(torch.any((distance < low) | (distance > high))):
+        warnings.warn(
+            f"leg IK target out of reach (ankle-hip distance outside [{low:.6g}, {high:.6g}] m): clamped",
+            stacklevel=2,
+        )
+    return _leg_angles(x, z, thigh, shank, pitch)
+
+
+def _reach(thigh, shank):
+    """Nearest and farthest ankle-hip distance [m] :func:`leg_ik` keeps to."""
+    return abs(thigh - shank) + REACH_MARGIN, thigh + shank - REACH_MARGIN
+
+
+def _leg_angles(x, z, thigh, shank, pitch):
+    """:func:`leg_ik` without the out-of-reach warning (no host sync)."""
+    distance = torch.hypot(x, z).clamp(*_reach(thigh, shank))
+    knee = torch.acos((distance**2 - thigh**2 - shank**2) / (2.0 * thigh * shank))
+    thigh_pitch = torch.atan2(-x, -z) - torch.atan2(shank * torch.sin(knee), thigh + shank * torch.cos(knee))
+    return thigh_pitch - pitch, knee, -(thigh_pitch + knee)
+
+
+def _joint_vector(torso, hip, knee, ankle):
+    """Stack a torso angle ``(...)`` and per-leg angles ``(..., 2)`` [left, right] into ``(..., 7)``."""
+    legs = torch.stack((hip, knee, ankle), dim=-1).flatten(-2)
+    return torch.cat((torso.unsqueeze(-1), legs), dim=-1)
+
+
+def standing_pose(crouch: float = 0.0, robot: RobotConfig | None = None) -> torch.Tensor:
+    """Joint angles ``(7,)`` [rad] of standing still, feet flat under the hips, torso upright.
+
+    ``crouch`` [m] lowers the hips below straight-leg standing by bending the knees; 0 gives the zero pose.
+    """
+    robot = robot or RobotConfig()
+    if crouch == 0.0:
+        return torch.zeros(len(JOINT_NAMES))
+    leg_length = robot.thigh_length + robot.shank_length
+    ankle_z = torch.full((2,), crouch - leg_length)
+    hip, knee, ankle = leg_ik(torch.zeros(2), ankle_z, robot.thigh_length, robot.shank_length)
+    return _joint_vector(torch.zeros(()), hip, knee, ankle)
+
+
+class GaitReference:
+    """Joint-angle and joint-velocity references ``(world, 7)`` of the walking gait at each world's own time ``t``."""
+
+    def __init__(self, gait: GaitConfig | None = None, robot: RobotConfig | None = None):
+        self.gait = gait or GaitConfig()
+        self.robot = robot or RobotConfig()
+        # Warns once here if any target of the cycle is out of the legs' reach.
+        x, z = self.ankle_targets(torch.linspace(0.0, self.gait.period, 2001, dtype=torch.float64))
+        leg_ik(x, z, self.robot.thigh_length, self.robot.shank_length)
+
+    def ankle_targets(self, t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Ankle positions ``(x, z)``, each ``(..., 2)`` [left, right], relative to the hips at times ``t`` [s].
+
+        With ``s`` the time since the leg's lift-off (``t − double_support · T`` for the left leg, ``T`` later
+        for the right), modulo ``2 T``:
+        swing (``s < T_sw``): ``x = −E/2 + cycloid_x(s / T_sw) − v s``, ``z = −z0 + cycloid_z(s / T_sw)``;
+        stance: ``x = E/2 − v (s − T_sw)``, ``z = −z0``; ``z0 = hip_height − foot thickness``.
+        """
+        g = self.gait
+        lift_off = g.double_support * g.step_duration
+        since_lift_off = torch.stack((t - lift_off, t - lift_off - g.step_duration), dim=-1).remainder(g.period)
+        swing_x, swing_z = cycloid(since_lift_off / g.swing_duration, g.step_length, g.step_height)
+        ankle_depth = g.hip_height - self.robot.foot_size[2]
+        half = g.stance_excursion / 2.0
+        swinging = since_lift_off < g.swing_duration
+        x = torch.where(
+            swinging, swing_x - half - g.speed * since_lift_off, half - g.speed * (since_lift_off - g.swing_duration)
+        )
+        z = torch.where(swinging, swing_z, torch.zeros_like(swing_z)) - ankle_depth
+        return x, z
+
+    def positions(self, t: torch.Tensor) -> torch.Tensor:
+        """Reference joint angles ``(..., 7)`` [rad] at times ``t`` ``(...)`` [s]: level pelvis, feet flat."""
+        x, z = self.ankle_targets(t)
+        hip, knee, ankle = _leg_angles(x, z, self.robot.thigh_length, self.robot.shank_length, 0.0)
+        return _joint_vector(torch.full_like(t, self.gait.torso_pitch), hip, knee, ankle)
+
+    def velocities(self, t: torch.Tensor) -> torch.Tensor:
+        """Reference joint velocities ``(..., 7)`` [rad/s]: ``(q(t + h) − q(t − h)) / (2 h)``, ``h = VELOCITY_STEP``.
+
+        ``t`` is first taken modulo the period, so the step ``h`` stays resolved in float32 at any time.
+        """
+        t = t.remainder(self.gait.period)
+        return (self.positions(t + VELOCITY_STEP) - self.positions(t - VELOCITY_STEP)) / (2.0 * VELOCITY_STEP)
+
+
+class ReferenceController:
+    """PD tracking of the gait: ``τ = clamp(kp (q_ref − q) + kd (qd_ref − qd), −τ_max, τ_max)`` [N·m].
+
+    Tensors ``(world, 7)``; the gains and limits live on ``device``, the inputs must too.
+    """
+
+    def __init__(self, gait: GaitConfig | None = None, robot: RobotConfig | None = None, device=None):
+        self.reference = GaitReference(gait, robot)
+        kp, kd = self.reference.gait.gains()
+        self.kp = torch.tensor(kp, device=device)
+        self.kd = torch.tensor(kd, device=device)
+        self.torque_limit = torch.tensor(self.reference.robot.torque_limits(), device=device)
+
+    def pd(self, q, qd, q_ref, qd_ref) -> torch.Tensor:
+        """Clamped PD torques ``(world, 7)`` [N·m] towards any reference, e.g. :func:`standing_pose`, ``qd_ref = 0``."""
+        torque = self.kp * (q_ref - q) + self.kd * (qd_ref - qd)
+        return torch.clamp(torque, -self.torque_limit, self.torque_limit)
+
+    def torques(self, q, qd, t) -> torch.Tensor:
+        """PD torques ``(world, 7)`` [N·m] tracking the gait at each world's time ``t`` ``(world,)`` [s]."""
+        return self.pd(q, qd, self.reference.positions(t), self.reference.velocities(t))
+
+    def actions(self, q, qd, t) -> torch.Tensor:
+        """:meth:`torques` as the env's normalised actions ``τ / τ_max`` in [−1, 1]."""
+        return self.torques(q, qd, t) / self.torque_limit
