@@ -4,9 +4,11 @@ Only kernels and functions live here; the launch code is :mod:`warpbiped.terrain
 
 Arrays are shaped by world. The node grid of each world is ``(world, nx, ny)``; node ``(i, j)`` sits at
 ``origin + (i, j) * spacing`` in the world frame. Each collision shape that takes part in SCM owns a square
-*window* of ``size x size`` nodes around its centre, re-placed every step; kernels are launched over
-``(world, sum of window areas)`` threads so that only the nodes near shapes are visited, never the grid.
-A node covered by several windows is *owned* by the first of them and processed by that thread alone.
+*window* of ``size x size`` nodes around its centre, re-placed every step. The node kernels are tiled
+launches over ``(world, shape)`` with one block per window, whose threads stride over the window's nodes:
+only the nodes near shapes are visited, never the grid. A node covered by several windows is *owned* by
+the first of them and processed by that window's block alone. Each block sums the wrench of its nodes in
+registers and adds it to the body with one atomic (block-wide ``tile_sum``).
 """
 
 import warp as wp
@@ -83,8 +85,6 @@ class ShapeWindows:
     """Bounding radius [m] of each SCM shape, ``(shape,)``."""
     size: wp.array(dtype=int)
     """Window edge in nodes, ``(shape,)``."""
-    offset: wp.array(dtype=int)
-    """Prefix sum of window areas, ``(shape + 1,)``."""
     start: wp.array2d(dtype=wp.vec3i)
     """Per step: first node (i, j) of the window and 1 if the shape may touch the soil, ``(world, shape)``."""
     world_to_shape: wp.array2d(dtype=wp.transform)
@@ -210,29 +210,22 @@ def window_covers(start: wp.vec3i, size: int, i: int, j: int):
 
 
 @wp.func
-def owned_node(windows: ShapeWindows, world: int, tid: int, nx: int, ny: int):
-    """Node (i, j) that thread ``tid`` of ``world`` processes, as (shape slot, i, j); slot -1 when none.
+def owned_node(windows: ShapeWindows, world: int, k: int, local: int, nx: int, ny: int):
+    """Node (i, j) number ``local`` of shape slot k's window, as (1, i, j); (0, 0, 0) when not this window's.
 
-    Thread ``tid`` lies in the window of the slot k with offset[k] <= tid < offset[k + 1]; the node is
-    skipped when outside the grid or covered by the window of an earlier slot (that slot owns it).
+    The node is skipped when the window is inactive, outside the grid, or covered by the window of an
+    earlier slot (that slot owns it).
     """
-    num = windows.size.shape[0]
-    k = int(0)
-    while k < num - 1 and tid >= windows.offset[k + 1]:
-        k += 1
     start = windows.start[world, k]
-    if start[2] == 0:
-        return wp.vec3i(-1, 0, 0)
-    local = tid - windows.offset[k]
     size = windows.size[k]
     i = start[0] + local / size
     j = start[1] + local % size
-    if i < 0 or i >= nx or j < 0 or j >= ny:
-        return wp.vec3i(-1, 0, 0)
+    if start[2] == 0 or i < 0 or i >= nx or j < 0 or j >= ny:
+        return wp.vec3i(0, 0, 0)
     for t in range(k):
         if window_covers(windows.start[world, t], windows.size[t], i, j):
-            return wp.vec3i(-1, 0, 0)
-    return wp.vec3i(k, i, j)
+            return wp.vec3i(0, 0, 0)
+    return wp.vec3i(1, i, j)
 
 
 @wp.func
@@ -337,13 +330,12 @@ def load_node(
     body_q: wp.array(dtype=wp.transform),
     body_qd: wp.array(dtype=wp.spatial_vector),
     body_com: wp.array(dtype=wp.vec3),
-    body_f: wp.array(dtype=wp.spatial_vector),
     world: int,
     i: int,
     j: int,
     dt: float,
 ):
-    """The SCM law at one loaded node, its force, and that force's share of the body wrench.
+    """The SCM law at one loaded node; returns the node's wrench on the body it touches.
 
     s = z0 - z_hit;  sigma_tr = K_e (s - s_p)
     loading past yield (sigma_tr > sigma_y): sigma = k s^n with k = k_c / b + k_phi (``bekker_k``);
@@ -351,7 +343,7 @@ def load_node(
     else (unloading / reloading):            sigma = sigma_tr
     damping: sigma <- max(sigma - R v_n, 0)  (suction is clamped to zero; Chrono does not clamp)
     shear:   j <- j + |v_t| dt;  tau = (c + sigma tan(phi)) (1 - exp(-j / K))
-    force:   F = A (sigma n + tau t), n = +z, t = -v_t / |v_t|;  torque (p - x_com) x F
+    force:   F = A (sigma n + tau t), n = +z, t = -v_t / |v_t|;  wrench (F, (p - x_com) x F)
     level:   z <- z0 - s
     """
     z_hit = grid.hit_z[world, i, j]
@@ -384,7 +376,35 @@ def load_node(
     if speed_t > 0.0:
         tangent = -v_t / speed_t
     force = grid.spacing * grid.spacing * (sigma * wp.vec3(0.0, 0.0, 1.0) + tau * tangent)
-    wp.atomic_add(body_f, body, wp.spatial_vector(force, wp.cross(p - x_com, force)))
+    return wp.spatial_vector(force, wp.cross(p - x_com, force))
+
+
+@wp.func
+def add_node_wrench(
+    geometry: ShapeGeometry,
+    grid: SoilGrid,
+    world: int,
+    i: int,
+    j: int,
+    own_body: int,
+    wrench: wp.spatial_vector,
+    block_sum: wp.spatial_vector,
+    body_f: wp.array(dtype=wp.spatial_vector),
+):
+    """Add a node's wrench to the block's running sum when it acts on the window's own body, else atomically."""
+    body = geometry.body[grid.hit_shape[world, i, j]]
+    if body == own_body:
+        return block_sum + wrench
+    wp.atomic_add(body_f, body, wrench)
+    return block_sum
+
+
+@wp.func
+def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, body_f: wp.array(dtype=wp.spatial_vector)):
+    """body_f[body] += sum of ``block_sum`` over the block's threads (one atomic per block)."""
+    total = wp.tile_sum(wp.tile(block_sum, preserve_type=True))
+    if lane == 0:
+        wp.atomic_add(body_f, body, total[0])
 
 
 @wp.kernel
@@ -401,13 +421,18 @@ def probe_and_load_nodes(
     body_f: wp.array(dtype=wp.spatial_vector),
 ):
     """Probe and load every owned node in one pass, for soils with k_c = 0 (b drops out: k = k_phi)."""
-    world, tid = wp.tid()
-    node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
-    if node[0] < 0:
-        return
-    if probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
-        soil = soils[world]
-        load_node(grid, soil, soil.k_phi, geometry, body_q, body_qd, body_com, body_f, world, node[1], node[2], dt)
+    world, k, lane = wp.tid()
+    nx, ny = grid.level.shape[1], grid.level.shape[2]
+    step = step_counter[0]
+    soil = soils[world]
+    own_body = geometry.body[windows.shape[world, k]]
+    block_sum = wp.spatial_vector()
+    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+        node = owned_node(windows, world, k, local, nx, ny)
+        if node[0] == 1 and probe_node(grid, windows, geometry, world, node[1], node[2], step):
+            wrench = load_node(grid, soil, soil.k_phi, geometry, body_q, body_qd, body_com, world, node[1], node[2], dt)
+            block_sum = add_node_wrench(geometry, grid, world, node[1], node[2], own_body, wrench, block_sum, body_f)
+    add_block_wrench(block_sum, lane, own_body, body_f)
 
 
 @wp.kernel
@@ -418,20 +443,20 @@ def probe_nodes(
     step_counter: wp.array(dtype=int),
 ):
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
-    world, tid = wp.tid()
-    node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
-    if node[0] < 0:
-        return
-    if probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
-        grid.label[world, node[1], node[2]] = node[1] * grid.level.shape[2] + node[2]
+    world, k, lane = wp.tid()
+    nx, ny = grid.level.shape[1], grid.level.shape[2]
+    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+        node = owned_node(windows, world, k, local, nx, ny)
+        if node[0] == 1 and probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
+            grid.label[world, node[1], node[2]] = node[1] * ny + node[2]
 
 
 @wp.func
-def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, tid: int, step: int):
-    """Owned node of thread ``tid`` if it is loaded in ``step``, else slot -1."""
-    node = owned_node(windows, world, tid, grid.level.shape[1], grid.level.shape[2])
-    if node[0] >= 0 and not in_contact(grid, world, node[1], node[2], step):
-        node = wp.vec3i(-1, 0, 0)
+def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, k: int, local: int, step: int):
+    """Owned node ``local`` of slot k's window if it is loaded in ``step``, as (1, i, j); else (0, 0, 0)."""
+    node = owned_node(windows, world, k, local, grid.level.shape[1], grid.level.shape[2])
+    if node[0] == 1 and not in_contact(grid, world, node[1], node[2], step):
+        node = wp.vec3i(0, 0, 0)
     return node
 
 
@@ -440,61 +465,63 @@ def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, tid: int, ste
 # ----------------------------------------------------------------------------------------------------------
 
 
+@wp.func
+def neighbour(i: int, j: int, side: int):
+    """The 4-neighbour ``side`` (0..3) of node (i, j): (i, j-1), (i-1, j), (i, j+1), (i+1, j)."""
+    return wp.vec2i(i + (side % 2) * (side - 2), j + ((side + 1) % 2) * (side - 1))
+
+
 @wp.kernel
 def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
     """label <- min(label, labels of loaded 4-neighbours, label of the node the label names).
 
     Repeated, this converges to the smallest flat index of each connected patch (its root).
     """
-    world, tid = wp.tid()
+    world, k, lane = wp.tid()
     step = step_counter[0]
-    node = loaded_node(grid, windows, world, tid, step)
-    if node[0] < 0:
-        return
-    i = node[1]
-    j = node[2]
     ny = grid.level.shape[2]
-    label = grid.label[world, i, j]
-    for k in range(4):
-        di = (k % 2) * (k - 2)  # 0, -1, 0, 1
-        dj = ((k + 1) % 2) * (k - 1)  # -1, 0, 1, 0
-        if in_contact(grid, world, i + di, j + dj, step):
-            label = wp.min(label, grid.label[world, i + di, j + dj])
-    label = wp.min(label, grid.label[world, label / ny, label % ny])
-    grid.label[world, i, j] = label
+    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+        node = loaded_node(grid, windows, world, k, local, step)
+        if node[0] == 1:
+            label = grid.label[world, node[1], node[2]]
+            for side in range(4):
+                n = neighbour(node[1], node[2], side)
+                if in_contact(grid, world, n[0], n[1], step):
+                    label = wp.min(label, grid.label[world, n[0], n[1]])
+            label = wp.min(label, grid.label[world, label / ny, label % ny])
+            grid.label[world, node[1], node[2]] = label
 
 
 @wp.kernel
 def clear_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
     """Zero the area and perimeter sums at each patch root."""
-    world, tid = wp.tid()
-    node = loaded_node(grid, windows, world, tid, step_counter[0])
-    if node[0] < 0:
-        return
-    if grid.label[world, node[1], node[2]] == node[1] * grid.level.shape[2] + node[2]:
-        grid.patch_area[world, node[1], node[2]] = 0.0
-        grid.patch_perimeter[world, node[1], node[2]] = 0.0
+    world, k, lane = wp.tid()
+    ny = grid.level.shape[2]
+    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+        node = loaded_node(grid, windows, world, k, local, step_counter[0])
+        if node[0] == 1 and grid.label[world, node[1], node[2]] == node[1] * ny + node[2]:
+            grid.patch_area[world, node[1], node[2]] = 0.0
+            grid.patch_perimeter[world, node[1], node[2]] = 0.0
 
 
 @wp.kernel
 def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
     """A_patch += spacing^2 per node;  L_patch += spacing per side facing an unloaded node."""
-    world, tid = wp.tid()
+    world, k, lane = wp.tid()
     step = step_counter[0]
-    node = loaded_node(grid, windows, world, tid, step)
-    if node[0] < 0:
-        return
-    i = node[1]
-    j = node[2]
     ny = grid.level.shape[2]
-    label = grid.label[world, i, j]
-    open_sides = int(0)
-    for k in range(4):
-        if not in_contact(grid, world, i + (k % 2) * (k - 2), j + ((k + 1) % 2) * (k - 1), step):
-            open_sides += 1
     h = grid.spacing
-    wp.atomic_add(grid.patch_area, world, label / ny, label % ny, h * h)
-    wp.atomic_add(grid.patch_perimeter, world, label / ny, label % ny, h * float(open_sides))
+    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+        node = loaded_node(grid, windows, world, k, local, step)
+        if node[0] == 1:
+            label = grid.label[world, node[1], node[2]]
+            open_sides = int(0)
+            for side in range(4):
+                n = neighbour(node[1], node[2], side)
+                if not in_contact(grid, world, n[0], n[1], step):
+                    open_sides += 1
+            wp.atomic_add(grid.patch_area, world, label / ny, label % ny, h * h)
+            wp.atomic_add(grid.patch_perimeter, world, label / ny, label % ny, h * float(open_sides))
 
 
 @wp.kernel
@@ -511,16 +538,22 @@ def load_patch_nodes(
     body_f: wp.array(dtype=wp.spatial_vector),
 ):
     """Load every loaded node with its patch's Bekker modulus k = k_c / b + k_phi, b = 2 A_patch / L_patch."""
-    world, tid = wp.tid()
-    node = loaded_node(grid, windows, world, tid, step_counter[0])
-    if node[0] < 0:
-        return
+    world, k, lane = wp.tid()
     ny = grid.level.shape[2]
-    label = grid.label[world, node[1], node[2]]
-    width = 2.0 * grid.patch_area[world, label / ny, label % ny] / grid.patch_perimeter[world, label / ny, label % ny]
+    step = step_counter[0]
     soil = soils[world]
-    bekker_k = soil.k_c / width + soil.k_phi
-    load_node(grid, soil, bekker_k, geometry, body_q, body_qd, body_com, body_f, world, node[1], node[2], dt)
+    own_body = geometry.body[windows.shape[world, k]]
+    block_sum = wp.spatial_vector()
+    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+        node = loaded_node(grid, windows, world, k, local, step)
+        if node[0] == 1:
+            label = grid.label[world, node[1], node[2]]
+            root_i, root_j = label / ny, label % ny
+            width = 2.0 * grid.patch_area[world, root_i, root_j] / grid.patch_perimeter[world, root_i, root_j]
+            bekker_k = soil.k_c / width + soil.k_phi
+            wrench = load_node(grid, soil, bekker_k, geometry, body_q, body_qd, body_com, world, node[1], node[2], dt)
+            block_sum = add_node_wrench(geometry, grid, world, node[1], node[2], own_body, wrench, block_sum, body_f)
+    add_block_wrench(block_sum, lane, own_body, body_f)
 
 
 @wp.kernel

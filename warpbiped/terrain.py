@@ -18,6 +18,9 @@ from newton import GeoType
 from warpbiped.kernels import scm
 from warpbiped.soil import SoilParams, any_cohesive, soil_array
 
+BLOCK_DIM = 128
+"""Threads per shape window on CUDA (a foot's window has 121 nodes at the default grid)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class TerrainConfig:
@@ -170,7 +173,6 @@ class Terrain:
         w.shape = wp.array(shapes.shape_ids, dtype=int, device=self.device)  # (world, shape)
         w.radius = wp.array(shapes.radius.astype(np.float32), dtype=float, device=self.device)  # (shape,)
         w.size = wp.array(size, dtype=int, device=self.device)  # (shape,)
-        w.offset = wp.array(np.concatenate([[0], np.cumsum(size * size)]).astype(np.int32), dtype=int, device=self.device)
         w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec3i, device=self.device)  # (world, shape)
         w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
         self.windows = w
@@ -188,20 +190,23 @@ class Terrain:
         centres of mass. ``body_f`` is accumulated into, not cleared.
         """
         d = self.device
-        dims = (self.num_worlds, self.nodes_per_world)
         g, w, geo = self.grid, self.windows, self.shapes.geometry
         wp.launch(scm.advance_step, dim=1, inputs=[self.step_counter], device=d)
         wp.launch(scm.place_windows, dim=w.start.shape, inputs=[w, geo, body_q, g, self.config.height], device=d)
+
+        def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
+            wp.launch_tiled(kernel, dim=w.start.shape, inputs=inputs, block_dim=BLOCK_DIM, device=d)
+
         load_inputs = [g, w, geo, self.soils, body_q, body_qd, body_com, self.step_counter, dt, body_f]
         if not self.cohesive:
-            wp.launch(scm.probe_and_load_nodes, dim=dims, inputs=load_inputs, device=d)
+            launch_windows(scm.probe_and_load_nodes, load_inputs)
             return
-        wp.launch(scm.probe_nodes, dim=dims, inputs=[g, w, geo, self.step_counter], device=d)
+        launch_windows(scm.probe_nodes, [g, w, geo, self.step_counter])
         for _ in range(self.label_sweeps):
-            wp.launch(scm.propagate_labels, dim=dims, inputs=[g, w, self.step_counter], device=d)
-        wp.launch(scm.clear_patches, dim=dims, inputs=[g, w, self.step_counter], device=d)
-        wp.launch(scm.sum_patches, dim=dims, inputs=[g, w, self.step_counter], device=d)
-        wp.launch(scm.load_patch_nodes, dim=dims, inputs=load_inputs, device=d)
+            launch_windows(scm.propagate_labels, [g, w, self.step_counter])
+        launch_windows(scm.clear_patches, [g, w, self.step_counter])
+        launch_windows(scm.sum_patches, [g, w, self.step_counter])
+        launch_windows(scm.load_patch_nodes, load_inputs)
 
     def reset(self, world_mask: wp.array | np.ndarray | None = None):
         """Restore the undeformed soil of the masked worlds (all when ``world_mask`` is None)."""
