@@ -9,7 +9,6 @@ import torch
 from warpbiped.gait import (
     GaitConfig,
     GaitReference,
-    ReferenceController,
     cycloid,
     leg_fk,
     leg_ik,
@@ -133,21 +132,6 @@ def test_reference_velocities_match_positions():
     assert torch.allclose(late.double(), expected, atol=tolerance)
 
 
-def test_pd_torques_follow_the_law_and_are_clamped():
-    controller = ReferenceController()
-    limit = torch.tensor(ROBOT.torque_limits())
-    t = torch.tensor([0.0, 0.3, 0.75])
-    q_ref, qd_ref = controller.reference.positions(t), controller.reference.velocities(t)
-    q, qd = q_ref - 0.01, qd_ref + 0.02
-    kp, kd = map(torch.tensor, GAIT.gains())
-    assert torch.allclose(controller.torques(q, qd, t), 0.01 * kp - 0.02 * kd)
-    far = torch.tensor([[10.0], [-10.0], [0.0]]).expand(3, 7)
-    torque = controller.torques(q_ref + far, qd_ref + far, t)
-    assert torch.equal(torque.abs()[:2], limit.expand(2, 7))
-    actions = controller.actions(q_ref + far, qd_ref + far, t)
-    assert torch.equal(actions[0], -torch.ones(7)) and torch.equal(actions[1], torch.ones(7))
-
-
 def test_standing_pose():
     assert torch.equal(standing_pose(), torch.zeros(7))
     pose = standing_pose(crouch=0.03)
@@ -156,9 +140,6 @@ def test_standing_pose():
     assert torch.allclose(x, torch.zeros(2), atol=1e-6)
     assert torch.allclose(-z, torch.full((2,), THIGH + SHANK - 0.03), atol=1e-6)
     assert torch.allclose(hip + knee + ankle, torch.zeros(2), atol=1e-6) and (knee > 0.0).all()
-    controller = ReferenceController()
-    q = pose.expand(4, 7)
-    assert torch.equal(controller.pd(q, torch.zeros(4, 7), q, torch.zeros(4, 7)), torch.zeros(4, 7))
 
 
 def test_unreachable_gait_warns_at_construction():
@@ -171,14 +152,14 @@ def test_unreachable_gait_warns_at_construction():
 
 @pytest.mark.cuda
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
-def test_controller_runs_on_cuda_without_host_sync():
-    controller = ReferenceController(device="cuda")
+def test_reference_runs_on_cuda_without_host_sync():
+    reference = GaitReference()
     t = torch.rand(64, device="cuda")
-    q = torch.zeros(64, 7, device="cuda")
     torch.cuda.set_sync_debug_mode("error")
     try:
-        actions = controller.actions(q, q, t)
+        q_ref, qd_ref = reference.positions(t), reference.velocities(t)
     finally:
         torch.cuda.set_sync_debug_mode("default")
-    assert actions.device.type == "cuda"
-    assert torch.allclose(actions.cpu(), ReferenceController().actions(q.cpu(), q.cpu(), t.cpu()), atol=1e-5)
+    assert q_ref.device.type == "cuda"
+    assert torch.allclose(q_ref.cpu(), reference.positions(t.cpu()), atol=1e-5)
+    assert torch.allclose(qd_ref.cpu(), reference.velocities(t.cpu()), atol=1e-3)

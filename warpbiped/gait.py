@@ -216,30 +216,3 @@ class GaitReference:
         """
         t = t.remainder(self.gait.period)
         return (self.positions(t + VELOCITY_STEP) - self.positions(t - VELOCITY_STEP)) / (2.0 * VELOCITY_STEP)
-
-
-class ReferenceController:
-    """PD tracking of the gait: ``τ = clamp(kp (q_ref − q) + kd (qd_ref − qd), −τ_max, τ_max)`` [N·m].
-
-    Tensors ``(world, 7)``; the gains and limits live on ``device``, the inputs must too.
-    """
-
-    def __init__(self, gait: GaitConfig | None = None, robot: RobotConfig | None = None, device=None):
-        self.reference = GaitReference(gait, robot)
-        kp, kd = self.reference.gait.gains()
-        self.kp = torch.tensor(kp, device=device)
-        self.kd = torch.tensor(kd, device=device)
-        self.torque_limit = torch.tensor(self.reference.robot.torque_limits(), device=device)
-
-    def pd(self, q, qd, q_ref, qd_ref) -> torch.Tensor:
-        """Clamped PD torques ``(world, 7)`` [N·m] towards any reference, e.g. :func:`standing_pose`, ``qd_ref = 0``."""
-        torque = self.kp * (q_ref - q) + self.kd * (qd_ref - qd)
-        return torch.clamp(torque, -self.torque_limit, self.torque_limit)
-
-    def torques(self, q, qd, t) -> torch.Tensor:
-        """PD torques ``(world, 7)`` [N·m] tracking the gait at each world's time ``t`` ``(world,)`` [s]."""
-        return self.pd(q, qd, self.reference.positions(t), self.reference.velocities(t))
-
-    def actions(self, q, qd, t) -> torch.Tensor:
-        """:meth:`torques` as the env's normalised actions ``τ / τ_max`` in [−1, 1]."""
-        return self.torques(q, qd, t) / self.torque_limit

@@ -1,0 +1,364 @@
+"""Batched biped environment: many Newton worlds, each a biped on its own SCM soil patch (or rigid ground).
+
+Conventions follow Gymnasium's vector environments:
+
+* ``reset(seed=None, mask=None) -> (obs, info)``, ``step(actions) -> (obs, reward, terminated, truncated, info)``,
+  every value a torch tensor on the env's device shaped ``(world, ...)``;
+* ``terminated``: the robot fell (pelvis too low, torso tilted too far) or its state turned non-finite;
+  ``truncated``: the episode's time limit;
+* **same-step autoreset**: a world whose episode ended in this step is reset inside the same step; the
+  returned ``obs`` row is already the first observation of its next episode, and ``info["final_obs"]``
+  holds the last observation of the ended one (equal to ``obs`` where nothing ended). Only that world's
+  robot and soil patch are reset; the others go on untouched.
+
+Observations, rewards and flags are zero-copy torch views of Warp arrays (``wp.to_torch``): the same
+tensors are returned every step and overwritten in place by the next one — copy what you keep.
+
+Actions are normalised torques in [-1, 1] per joint (times the torque limits of :class:`RobotConfig`),
+clamped because Newton does not clamp ``control.joint_f``. **Non-finite actions are zeroed** (on the
+device, without a host round trip) and flagged in ``info["bad_action"]``; a wrong shape raises.
+
+One control step applies the actions and runs ``control_dt / physics_dt`` physics steps of: clear body
+forces, SCM wrenches into ``state.body_f``, Newton solver step. On CUDA the whole control step, resets
+included, is captured once as a CUDA graph and replayed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+
+import gymnasium as gym
+import newton
+import numpy as np
+import torch
+import warp as wp
+
+from warpbiped.gait import GaitConfig, GaitReference, standing_pose
+from warpbiped.kernels import env as kernels
+from warpbiped.model import build_model
+from warpbiped.robot import JOINT_NAMES, RobotConfig
+from warpbiped.soil import RIGID, soil_preset
+from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+
+REWARD_TERMS = ("forward", "lateral", "vertical", "alive", "torque", "gait")
+SOLVERS = ("mujoco", "featherstone")
+GAIT_MODES = ("off", "track", "residual", "stand")
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    """Weight of each reward term (see :func:`warpbiped.kernels.env.finish_control_step` for the terms).
+
+    The defaults are the study's: forward progress rewarded, lateral and vertical translation penalised.
+    """
+
+    forward: float = 1.0
+    """Per m/s of centre-of-mass forward speed."""
+    lateral: float = 1.0
+    """Per m of lateral centre-of-mass displacement since the episode began."""
+    vertical: float = 1.0
+    """Per m of vertical centre-of-mass displacement since the episode began."""
+    alive: float = 0.0
+    """Per control step survived."""
+    torque: float = 0.0
+    """Per unit mean squared normalised torque."""
+    gait: float = 0.0
+    """Per rad² of mean squared deviation from the reference gait (needs ``gait != "off"``)."""
+
+    def values(self) -> list[float]:
+        return [getattr(self, name) for name in REWARD_TERMS]
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """The task: soil, solver, rates, observation, reward and episode rules (SI units)."""
+
+    soil: str = "soft"
+    """Soil preset (``soft``, ``mid``, ``lete_sand``) or ``rigid`` (Newton's rigid ground, no SCM)."""
+    root: str = "planar"
+    """``planar`` (x, z, pitch) or ``free`` (6 DOF)."""
+    solver: str = "mujoco"
+    """``mujoco`` (MuJoCo Warp) or ``featherstone`` (see the README for the measurement behind the default)."""
+    physics_dt: float = 1e-3
+    """Physics step [s]; the soil's elastic stiffness limits the explicit SCM coupling to about this."""
+    control_dt: float = 0.02
+    """Control step [s] (50 Hz): actions are held for ``control_dt / physics_dt`` physics steps."""
+    episode_seconds: float = 10.0
+    """Time limit of an episode [s] (truncation)."""
+    observation: str = "extended"
+    """``study``: the study's 26 values; ``extended``: plus torso pitch, pitch rate and foot forces (30)."""
+    fall_height: float = 0.25
+    """Pelvis height above the undeformed ground [m] under which the robot has fallen."""
+    fall_tilt_deg: float = 60.0
+    """Torso tilt from vertical [deg] past which the robot has fallen."""
+    reset_noise_rad: float = 0.0
+    """Uniform noise on the actuated joint angles at each reset [rad] (seeded, reproducible)."""
+    gait: str = "off"
+    """How the reference gait enters (off for the study's setup):
+
+    * ``off``: actions are the joint torques;
+    * ``track``: as ``off``, and the reward's gait term compares q with the reference gait;
+    * ``residual``: as ``track``, and a joint PD (``gait_config`` gains, at the physics rate) tracks the
+      reference; actions add residual torques to it (zero actions = the reference walking controller);
+    * ``stand``: as ``residual`` with the standing pose as the reference (the PD-held standing robot).
+    """
+    rewards: RewardWeights = RewardWeights()
+    gait_config: GaitConfig = GaitConfig()
+    terrain: TerrainConfig = TerrainConfig()
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.soil != RIGID:
+            soil_preset(self.soil)  # raises on an unknown name
+        for name, value, allowed in (
+            ("solver", self.solver, SOLVERS),
+            ("observation", self.observation, ("study", "extended")),
+            ("gait", self.gait, GAIT_MODES),
+            ("root", self.root, ("planar", "free")),
+        ):
+            if value not in allowed:
+                raise ValueError(f"env {name}={value!r}; choose one of {allowed}")
+        steps = self.control_dt / self.physics_dt
+        if not (self.physics_dt > 0 and steps >= 1 and abs(steps - round(steps)) < 1e-6):
+            raise ValueError(f"control_dt={self.control_dt} must be a whole multiple of physics_dt={self.physics_dt}")
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def obs_dim(self) -> int:
+        return 26 if self.observation == "study" else 30
+
+
+def observation_names(config: EnvConfig) -> list[str]:
+    """Name of each observation entry, in order."""
+    names = ["com_y_m", "com_z_m"] + [f"q_{j}" for j in JOINT_NAMES] + [f"qd_{j}" for j in JOINT_NAMES]
+    names += ["com_vx", "com_vy", "com_vz"] + [f"prev_action_{j}" for j in JOINT_NAMES]
+    if config.observation == "extended":
+        names += ["torso_pitch", "torso_pitch_rate", "left_foot_force", "right_foot_force"]
+    return names
+
+
+class BipedEnv:
+    """``num_worlds`` bipeds stepping in parallel on ``device`` (see the module docstring)."""
+
+    def __init__(self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig = RobotConfig()):
+        if num_worlds < 1:
+            raise ValueError(f"num_worlds={num_worlds} must be at least 1")
+        self.config, self.robot, self.num_worlds = config, robot, num_worlds
+        self.wp_device = wp.get_device(device)
+        self.device = wp.device_to_torch(self.wp_device)
+        self.control_dt = config.control_dt
+        self.obs_dim, self.action_dim = config.obs_dim, len(JOINT_NAMES)
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_worlds)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_worlds)
+
+        rigid = config.soil == RIGID
+        biped = build_model(num_worlds, self.wp_device, root=config.root, ground=rigid, robot=robot)
+        self.model, self.indices = biped.model, biped.indices
+        self.state_0, self.state_1 = self.model.state(), self.model.state()
+        self.control = self.model.control()
+        self.initial_q = wp.clone(self.model.joint_q)
+        self.solver, self.collision, self.contacts = self._make_solver(rigid)
+        self.terrain = None
+        if not rigid:
+            shapes = ContactShapes.from_model(self.model, self.indices.shapes)
+            self.terrain = Terrain(num_worlds, shapes, soil_preset(config.soil), config.terrain, self.wp_device)
+        self._make_buffers()
+        self.gait = GaitReference(config.gait_config, robot) if config.gait in ("track", "residual") else None
+        if config.gait in ("residual", "stand"):
+            kp, kd = config.gait_config.gains()
+            self.kp.assign(kp)
+            self.kd.assign(kd)
+        if config.gait == "stand":
+            wp.to_torch(self.q_ref).copy_(standing_pose(robot=robot).expand(num_worlds, -1))
+        self._graph = None
+
+    # ------------------------------------------------------------------ set-up
+
+    def _make_solver(self, rigid: bool):
+        if self.config.solver == "mujoco":
+            solver = newton.solvers.SolverMuJoCo(
+                self.model, use_mujoco_cpu=False, use_mujoco_contacts=True, disable_contacts=not rigid
+            )
+            return solver, None, None
+        solver = newton.solvers.SolverFeatherstone(self.model)
+        if not rigid:
+            return solver, None, None
+        collision = newton.CollisionPipeline(self.model)
+        return solver, collision, collision.contacts()
+
+    def _make_buffers(self):
+        n, d = self.num_worlds, self.wp_device
+        ix = self.indices
+
+        def table(values):
+            return wp.array(np.asarray(values, dtype=np.int32), dtype=int, device=d)
+
+        t = kernels.RobotTables()
+        t.bodies_per_world = self.model.body_count // n
+        t.pelvis, t.torso = table(ix.pelvis_body), table(ix.torso_body)  # (world,)
+        t.feet = table(ix.foot_bodies)  # (world, 2)
+        t.coords, t.dofs = table(ix.joint_coords), table(ix.joint_dofs)  # (world, 7)
+        t.coord_start = table(np.arange(n + 1) * (self.model.joint_coord_count // n))  # (world + 1,)
+        t.dof_start = table(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
+        t.torque_limit = wp.array(self.robot.torque_limits(), dtype=float, device=d)  # (7,)
+        t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
+        self.tables = t
+
+        c = self.config
+        r = kernels.EpisodeRules()
+        r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
+        r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
+        r.ground_height = c.terrain.height
+        r.study_observation = int(c.observation == "study")
+        r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (terms,)
+        self.rules = r
+
+        e = kernels.Episodes()
+        e.time, e.return_so_far, e.last_return, e.last_distance = (wp.zeros(n, dtype=float, device=d) for _ in range(4))
+        e.count, e.length, e.last_length = (wp.zeros(n, dtype=int, device=d) for _ in range(3))
+        e.com_start, e.com_prev = wp.zeros(n, dtype=wp.vec3, device=d), wp.zeros(n, dtype=wp.vec3, device=d)
+        self.episodes = e
+
+        def floats(*shape):
+            return wp.zeros(shape, dtype=float, device=d)
+
+        def flags():
+            return wp.zeros(n, dtype=wp.bool, device=d)
+
+        self.actions, self.applied = floats(n, 7), floats(n, 7)  # (world, joint), normalised torques
+        self.q_ref, self.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
+        self.kp, self.kd = floats(7), floats(7)  # (joint,) PD gains [N m/rad, N m s/rad]; zero: torques only
+        self.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
+        self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
+        self.terms = floats(n, len(REWARD_TERMS))  # (world, term)
+        self.reward = floats(n)
+        self.terminated, self.truncated, self.nonfinite, self.bad_action, self.ended = (flags() for _ in range(5))
+
+        view = wp.to_torch
+        self.actions_t, self.obs_t = view(self.actions), view(self.obs)
+        self.info = {
+            "final_obs": view(self.final_obs),
+            "reward_terms": {name: view(self.terms)[:, i] for i, name in enumerate(REWARD_TERMS)},
+            "episode_return": view(e.last_return),
+            "episode_length": view(e.last_length),
+            "episode_distance_m": view(e.last_distance),
+            "episode_time_s": view(e.time),
+            "foot_force_n": view(self.foot_force),
+            "nonfinite": view(self.nonfinite),
+            "bad_action": view(self.bad_action),
+            "nonfinite_resets": torch.zeros((), dtype=torch.int64, device=self.device),
+        }
+
+    # ------------------------------------------------------------------ the step
+
+    def _physics_step(self):
+        s0, s1 = self.state_0, self.state_1
+        wp.launch(
+            kernels.joint_torques, self.num_worlds,
+            inputs=[self.applied, self.tables, self.q_ref, self.qd_ref, self.kp, self.kd, s0.joint_q, s0.joint_qd, self.control.joint_f],
+            device=self.wp_device,
+        )
+        s0.clear_forces()
+        if self.terrain is not None:
+            self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
+            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.foot_force], device=self.wp_device)
+        if self.collision is not None:
+            self.collision.collide(s0, self.contacts)
+        self.solver.step(s0, s1, self.control, self.contacts, self.config.physics_dt)
+        self.state_0, self.state_1 = s1, s0
+
+    def _reset_ended(self):
+        """Reset the robot and soil of every world flagged in ``self.ended`` and write its first observation."""
+        d, n = self.wp_device, self.num_worlds
+        s = self.state_0
+        wp.launch(
+            kernels.reset_joints, n,
+            inputs=[self.ended, self.tables, self.episodes, self.initial_q, self.config.seed, self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.applied],
+            device=d,
+        )
+        newton.eval_fk(self.model, s.joint_q, s.joint_qd, s, mask=self.ended)
+        if self.terrain is not None:
+            self.terrain.reset(self.ended)
+        wp.launch(
+            kernels.begin_episodes, n,
+            inputs=[self.ended, self.tables, self.rules, self.episodes, s.body_q, s.body_qd, s.joint_q, s.joint_qd, self.applied, self.foot_force, self.obs],
+            device=d,
+        )
+
+    def _control_step(self):
+        """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
+        d, n = self.wp_device, self.num_worlds
+        wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.applied, self.bad_action], device=d)
+        self.foot_force.zero_()
+        for _ in range(self.config.substeps):
+            self._physics_step()
+        if self.config.substeps % 2 == 1:  # keep the state buffers where a replayed graph expects them
+            self.state_1.assign(self.state_0)
+            self.state_0, self.state_1 = self.state_1, self.state_0
+        s = self.state_0
+        force_scale = 1.0 / (self.robot.total_mass * 9.81)  # foot forces in body weights
+        wp.launch(
+            kernels.finish_control_step, n,
+            inputs=[self.tables, self.rules, self.episodes, s.body_q, s.body_qd, s.joint_q, s.joint_qd, self.applied,
+                    self.foot_force, force_scale, self.q_ref],
+            outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
+            device=d,
+        )
+        wp.copy(self.final_obs, self.obs)
+        wp.launch(kernels.episode_ends, n, inputs=[self.terminated, self.truncated, self.ended], device=d)
+        self._reset_ended()
+
+    def step(self, actions: torch.Tensor):
+        """Apply normalised torques ``actions (world, 7)`` for one control step; see the module docstring."""
+        if tuple(actions.shape) != (self.num_worlds, self.action_dim):
+            raise ValueError(f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}")
+        if self.gait is not None:  # the reference for this control step, from each world's episode clock
+            t = self.info["episode_time_s"]
+            wp.to_torch(self.q_ref).copy_(self.gait.positions(t))
+            wp.to_torch(self.qd_ref).copy_(self.gait.velocities(t))
+        self.actions_t.copy_(actions)
+        with self._ordered_streams():
+            if self._graph is not None:
+                wp.capture_launch(self._graph)
+            else:
+                self._control_step()
+                if self.wp_device.is_cuda and wp.is_mempool_enabled(self.wp_device):
+                    with wp.ScopedCapture(self.wp_device) as capture:  # records the next steps, runs nothing
+                        self._control_step()
+                    self._graph = capture.graph
+        self.info["nonfinite_resets"] += wp.to_torch(self.nonfinite).sum()
+        return self.obs_t, wp.to_torch(self.reward), wp.to_torch(self.terminated), wp.to_torch(self.truncated), self.info
+
+    def reset(self, seed: int | None = None, mask: torch.Tensor | None = None):
+        """Reset all worlds, or those where ``mask (world,)`` is True; returns ``(obs, info)``.
+
+        ``seed`` re-seeds the reset noise (episode counters restart, so the same seed gives the same run).
+        """
+        if seed is not None:
+            self.config = dataclasses.replace(self.config, seed=seed)
+            self.episodes.count.zero_()
+            self._graph = None  # the seed is baked into a captured graph
+        ended = wp.to_torch(self.ended)
+        ended.copy_(torch.ones_like(ended) if mask is None else mask.to(device=self.device, dtype=torch.bool))
+        with self._ordered_streams():
+            self._reset_ended()
+        return self.obs_t, self.info
+
+    @contextlib.contextmanager
+    def _ordered_streams(self):
+        """On CUDA, Warp's stream waits for torch's current stream on entry, and torch's for Warp's on exit."""
+        if not self.wp_device.is_cuda:
+            yield
+            return
+        torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+        warp_stream = wp.get_stream(self.wp_device)
+        warp_stream.wait_stream(torch_stream)
+        yield
+        torch_stream.wait_stream(warp_stream)
