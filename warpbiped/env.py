@@ -171,6 +171,11 @@ class BipedEnv:
             self.terrain = Terrain(num_worlds, shapes, soil_preset(config.soil), config.terrain, self.wp_device)
         self._make_buffers()
         self.gait = GaitReference(config.gait_config, robot) if config.gait in ("track", "residual") else None
+        if self.gait is not None:  # start in the gait's first pose, soles on the ground
+            q0 = self.initial_q.numpy()
+            q0[self.indices.joint_coords] = self.gait.positions(torch.zeros(1)).numpy()
+            q0[self.indices.root_coords[:, 1 if config.root == "planar" else 2]] = config.gait_config.hip_height
+            self.initial_q.assign(q0)
         if config.gait in ("residual", "stand"):
             kp, kd = config.gait_config.gains()
             self.kp.assign(kp)

@@ -1,0 +1,222 @@
+"""Evaluation of a walking controller: one episode per world, metrics, and the study's figures.
+
+``evaluate(...)`` runs N episodes (one per world) of at most S seconds and records every control step:
+the centre-of-mass distance, both feet's soil normal force and sole depth, the joint power, and side-view
+snapshots of world 0. It returns the metrics (also written to ``out/metrics.json``) and draws:
+
+* ``foot_forces.png``: normal force on the left and on the right foot over time (world 0),
+* ``sinkage.png``: depth of each sole below the undeformed ground over time (world 0),
+* ``snapshots.png``: the walker seen from the side over the deformed soil profile (world 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.robot import RobotConfig
+
+SNAPSHOTS = 8
+"""Side-view snapshots in ``snapshots.png``."""
+GRAVITY = 9.81
+
+
+@dataclasses.dataclass
+class Recording:
+    """Per control step, per world (arrays ``(step, world, ...)``), until each world's first episode ends."""
+
+    time_s: np.ndarray
+    distance_m: np.ndarray
+    foot_force_n: np.ndarray
+    sole_depth_m: np.ndarray
+    power_w: np.ndarray
+    alive: np.ndarray
+    """True while the world's first episode runs, ``(step, world)``."""
+    fell: np.ndarray
+    """Whether each world's episode ended in a fall, ``(world,)``."""
+    snapshots: list[dict]
+
+
+def reference_env_config(config: EnvConfig) -> EnvConfig:
+    """The env of the ``reference`` controller: the gait's joint PD with zero residual torques."""
+    return dataclasses.replace(config, gait="residual")
+
+
+def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], seconds: float) -> Recording:
+    """Run every world's first episode (at most ``seconds``) under ``policy``; see :class:`Recording`."""
+    n = env.num_worlds
+    steps = int(round(seconds / env.control_dt))
+    ix = env.indices
+    half_foot = env.robot.foot_size[2] / 2.0
+    obs, info = env.reset()
+    start_x = _com_x(env)
+    alive = np.ones(n, dtype=bool)
+    fell = np.zeros(n, dtype=bool)
+    rows = {key: [] for key in ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "power_w", "alive")}
+    snapshots = []
+    snapshot_steps = set(np.linspace(0, steps - 1, SNAPSHOTS).round().astype(int))
+    for step in range(steps):
+        obs, _, terminated, truncated, info = env.step(policy(obs))
+        ended = (terminated | truncated).cpu().numpy()
+        fell |= alive & terminated.cpu().numpy()
+        body_q = env.state_0.body_q.numpy()
+        torque = env.control.joint_f.numpy()[ix.joint_dofs]
+        joint_qd = env.state_0.joint_qd.numpy()[ix.joint_dofs]
+        distance = np.where(ended, info["episode_distance_m"].cpu().numpy(), _com_x(env) - start_x)
+        rows["time_s"].append((step + 1) * env.control_dt)
+        rows["distance_m"].append(distance)
+        rows["foot_force_n"].append(info["foot_force_n"].cpu().numpy().copy())
+        rows["sole_depth_m"].append(np.maximum(env.config.terrain.height - (body_q[ix.foot_bodies, 2] - half_foot), 0.0))
+        rows["power_w"].append(np.abs(torque * joint_qd).sum(axis=1))
+        rows["alive"].append(alive.copy())
+        if step in snapshot_steps and alive[0]:
+            snapshots.append(_snapshot(env, (step + 1) * env.control_dt))
+        alive &= ~ended
+        if not alive.any():
+            break
+    return Recording(**{k: np.array(v) for k, v in rows.items()}, fell=fell, snapshots=snapshots)
+
+
+def _com_x(env: BipedEnv) -> np.ndarray:
+    """Centre-of-mass x of each world [m]."""
+    body_q = env.state_0.body_q.numpy().reshape(env.num_worlds, -1, 7)
+    mass = env.model.body_mass.numpy().reshape(env.num_worlds, -1)
+    return (body_q[:, :, 0] * mass).sum(axis=1) / mass.sum(axis=1)
+
+
+def _snapshot(env: BipedEnv, time_s: float) -> dict:
+    """World 0 from the side: each body's box outline in (x, z) and the soil profile under the left foot."""
+    bodies = slice(0, env.model.body_count // env.num_worlds)
+    body_q = env.state_0.body_q.numpy()[bodies]
+    shapes = [s for s in env.indices.shapes[0]]
+    scale = env.model.shape_scale.numpy()
+    shape_body = env.model.shape_body.numpy()
+    outlines = []
+    for s in shapes:
+        p, q = body_q[shape_body[s], :3], body_q[shape_body[s], 3:]
+        hx, _, hz = scale[s]
+        corners = np.array([[-hx, 0, -hz], [hx, 0, -hz], [hx, 0, hz], [-hx, 0, hz], [-hx, 0, -hz]])
+        outlines.append((_rotate(q, corners) + p)[:, [0, 2]])
+    profile = None
+    if env.terrain is not None:
+        xs, ys = env.terrain.node_xy()
+        foot_y = body_q[env.indices.foot_bodies[0, 0], 1]
+        row = int(np.argmin(np.abs(ys - foot_y)))
+        profile = (xs, env.terrain.grid.level.numpy()[0, :, row].copy())
+    return {"time_s": time_s, "outlines": outlines, "profile": profile}
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate rows of ``v`` by the unit quaternion ``q = (x, y, z, w)``."""
+    u, w = q[:3], q[3]
+    return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
+
+
+def metrics(rec: Recording, robot: RobotConfig) -> dict:
+    """The evaluation's numbers, from a :class:`Recording` (the masks drop steps after a world's end)."""
+    alive = rec.alive
+    steps_alive = alive.sum(axis=0)
+    dt = rec.time_s[0]
+    duration = steps_alive * dt
+    distance = np.array([rec.distance_m[max(k - 1, 0), w] for w, k in enumerate(steps_alive)])
+    work = (rec.power_w * alive).sum(axis=0) * dt
+    moved = np.maximum(distance, 1e-6)
+    force = np.where(alive[..., None], rec.foot_force_n, 0.0)
+    depth = rec.sole_depth_m[alive]
+    return {
+        "episodes": int(alive.shape[1]),
+        "distance_m": {"mean": float(distance.mean()), "median": float(np.median(distance)), "min": float(distance.min())},
+        "fall_rate": float(rec.fell.mean()),
+        "mean_forward_speed_m_s": float((distance / duration).mean()),
+        "cost_of_transport": float((work / (robot.total_mass * GRAVITY * moved)).mean()),
+        "sinkage_m": {"mean": float(depth.mean()), "peak": float(depth.max())},
+        "peak_foot_force_n": {"left": float(force[..., 0].max()), "right": float(force[..., 1].max())},
+        "duration_s": {"mean": float(duration.mean())},
+    }
+
+
+def plot(rec: Recording, out: Path, title: str):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = rec.alive[:, 0]
+    t = rec.time_s[steps]
+    for name, values, label in (
+        ("foot_forces.png", rec.foot_force_n[steps, 0], "normal force [N]"),
+        ("sinkage.png", 100.0 * rec.sole_depth_m[steps, 0], "sole depth below the undeformed ground [cm]"),
+    ):
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for foot, colour in ((0, "tab:blue"), (1, "tab:red")):
+            ax.plot(t, values[:, foot], color=colour, label=("left", "right")[foot] + " foot")
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel(label)
+        ax.set_title(title)
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=120)
+        plt.close(fig)
+
+    shots = rec.snapshots
+    if not shots:
+        return
+    fig, axes = plt.subplots(1, len(shots), figsize=(2.2 * len(shots), 3.4), sharey=True)
+    for ax, shot in zip(np.atleast_1d(axes), shots):
+        centre = np.mean([o[:, 0].mean() for o in shot["outlines"]])
+        if shot["profile"] is not None:
+            xs, level = shot["profile"]
+            ax.fill_between(xs, level, level.min() - 0.05, color="peru", alpha=0.6, lw=0)
+        for outline in shot["outlines"]:
+            ax.plot(outline[:, 0], outline[:, 1], color="k", lw=1.2)
+        ax.set_xlim(centre - 0.35, centre + 0.35)
+        ax.set_ylim(-0.25, 0.85)
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {shot['time_s']:.1f} s", fontsize=9)
+        ax.set_xlabel("x [m]", fontsize=8)
+    np.atleast_1d(axes)[0].set_ylabel("z [m]")
+    fig.suptitle(f"{title}: side view over the deformed soil (world 0)")
+    fig.tight_layout()
+    fig.savefig(out / "snapshots.png", dpi=120)
+    plt.close(fig)
+
+
+def format_table(result: dict) -> str:
+    d = result["distance_m"]
+    rows = [
+        ("episodes", f"{result['episodes']}"),
+        ("distance mean / median / min [m]", f"{d['mean']:.2f} / {d['median']:.2f} / {d['min']:.2f}"),
+        ("fall rate", f"{result['fall_rate']:.2f}"),
+        ("mean forward speed [m/s]", f"{result['mean_forward_speed_m_s']:.3f}"),
+        ("cost of transport", f"{result['cost_of_transport']:.2f}"),
+        ("sinkage mean / peak [cm]", f"{100 * result['sinkage_m']['mean']:.1f} / {100 * result['sinkage_m']['peak']:.1f}"),
+        ("peak foot force left / right [N]", f"{result['peak_foot_force_n']['left']:.0f} / {result['peak_foot_force_n']['right']:.0f}"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+
+
+def evaluate(env: BipedEnv, policy, seconds: float, out_dir: str | Path, title: str) -> dict:
+    """Record, compute the metrics, write ``metrics.json`` and the plots into ``out_dir``; return the metrics."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rec = record(env, policy, seconds)
+    result = metrics(rec, env.robot)
+    result["soil"] = env.config.soil
+    result["seconds"] = seconds
+    (out / "metrics.json").write_text(json.dumps(result, indent=2))
+    plot(rec, out, title)
+    return result
+
+
+def zero_policy(env: BipedEnv):
+    """Zero residual torques (with ``gait="residual"`` this is the reference walking controller)."""
+    zeros = torch.zeros(env.num_worlds, env.action_dim, device=env.device)
+    return lambda obs: zeros
