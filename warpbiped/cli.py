@@ -1,4 +1,4 @@
-"""The ``warpbiped`` command line: ``warpbiped bevameter ...`` (and more subcommands as they land)."""
+"""The ``warpbiped`` command line: ``train``, ``eval`` and ``bevameter``."""
 
 from __future__ import annotations
 
@@ -66,10 +66,56 @@ def _run_bevameter(args):
     print(json.dumps(result.summary))
 
 
+def _add_eval(sub):
+    parser = sub.add_parser("eval", help="run a walking controller, write metrics.json and plots")
+    parser.add_argument("--controller", choices=["reference", "policy"], default="reference",
+                        help="reference: the gait's joint PD; policy: a trained checkpoint")
+    parser.add_argument("--checkpoint", help="checkpoint file of a trained policy (--controller policy)")
+    parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
+    parser.add_argument("--episodes", type=int, default=4, help="episodes, one per world (default 4)")
+    parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")
+    parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
+    parser.add_argument("--out", default="out/eval", help="folder for metrics.json and the plots")
+    parser.set_defaults(func=_run_eval)
+
+
+def _default_device(device):
+    import warp as wp
+
+    return device or ("cuda:0" if wp.is_cuda_available() else "cpu")
+
+
+def _run_eval(args):
+    import dataclasses
+
+    from warpbiped.env import BipedEnv, EnvConfig
+    from warpbiped.evaluate import evaluate, format_table, reference_env_config, zero_policy
+
+    if args.episodes < 1 or args.seconds <= 0:
+        raise ValueError(f"--episodes={args.episodes} and --seconds={args.seconds} must be positive")
+    device = _default_device(args.device)
+    if args.controller == "reference":
+        config = reference_env_config(EnvConfig(soil=args.soil, episode_seconds=args.seconds))
+        env = BipedEnv(args.episodes, device, config)
+        policy = zero_policy(env)
+    else:
+        from warpbiped.train.ddpg import load_policy, load_env_config
+
+        if not args.checkpoint:
+            raise ValueError("--controller policy needs --checkpoint FILE")
+        config = dataclasses.replace(load_env_config(args.checkpoint), soil=args.soil, episode_seconds=args.seconds)
+        env = BipedEnv(args.episodes, device, config)
+        policy = load_policy(args.checkpoint, env.device)
+    result = evaluate(env, policy, args.seconds, args.out, f"{args.controller}, {args.soil} soil")
+    print(format_table(result))
+    print(f"wrote {args.out}/metrics.json, foot_forces.png, sinkage.png, snapshots.png")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warpbiped", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_bevameter(sub)
+    _add_eval(sub)
     return parser
 
 

@@ -89,8 +89,9 @@ class EnvConfig:
     """Time limit of an episode [s] (truncation)."""
     observation: str = "extended"
     """``study``: the study's 26 values; ``extended``: plus torso pitch, pitch rate and foot forces (30)."""
-    fall_height: float = 0.25
-    """Pelvis height above the undeformed ground [m] under which the robot has fallen."""
+    fall_height: float = 0.15
+    """Pelvis height above the undeformed ground [m] under which the robot has fallen (standing straight it
+    is 0.48 m; on one foot in ``soft`` soil about 0.48 - 0.19 m)."""
     fall_tilt_deg: float = 60.0
     """Torso tilt from vertical [deg] past which the robot has fallen."""
     reset_noise_rad: float = 0.0

@@ -23,7 +23,7 @@ from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.robot import RobotConfig
 
 SNAPSHOTS = 8
-"""Side-view snapshots in ``snapshots.png``."""
+"""Side-view snapshots in ``snapshots.png``, evenly spread over world 0's first episode."""
 GRAVITY = 9.81
 
 
@@ -60,7 +60,6 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
     fell = np.zeros(n, dtype=bool)
     rows = {key: [] for key in ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "power_w", "alive")}
     snapshots = []
-    snapshot_steps = set(np.linspace(0, steps - 1, SNAPSHOTS).round().astype(int))
     for step in range(steps):
         obs, _, terminated, truncated, info = env.step(policy(obs))
         ended = (terminated | truncated).cpu().numpy()
@@ -75,12 +74,13 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
         rows["sole_depth_m"].append(np.maximum(env.config.terrain.height - (body_q[ix.foot_bodies, 2] - half_foot), 0.0))
         rows["power_w"].append(np.abs(torque * joint_qd).sum(axis=1))
         rows["alive"].append(alive.copy())
-        if step in snapshot_steps and alive[0]:
+        if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
             snapshots.append(_snapshot(env, (step + 1) * env.control_dt))
         alive &= ~ended
         if not alive.any():
             break
-    return Recording(**{k: np.array(v) for k, v in rows.items()}, fell=fell, snapshots=snapshots)
+    chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
+    return Recording(**{k: np.array(v) for k, v in rows.items()}, fell=fell, snapshots=[snapshots[i] for i in chosen])
 
 
 def _com_x(env: BipedEnv) -> np.ndarray:
@@ -108,7 +108,7 @@ def _snapshot(env: BipedEnv, time_s: float) -> dict:
         xs, ys = env.terrain.node_xy()
         foot_y = body_q[env.indices.foot_bodies[0, 0], 1]
         row = int(np.argmin(np.abs(ys - foot_y)))
-        profile = (xs, env.terrain.grid.level.numpy()[0, :, row].copy())
+        profile = (xs, env.terrain.grid.level[0].numpy()[:, row].copy())
     return {"time_s": time_s, "outlines": outlines, "profile": profile}
 
 
@@ -126,7 +126,7 @@ def metrics(rec: Recording, robot: RobotConfig) -> dict:
     duration = steps_alive * dt
     distance = np.array([rec.distance_m[max(k - 1, 0), w] for w, k in enumerate(steps_alive)])
     work = (rec.power_w * alive).sum(axis=0) * dt
-    moved = np.maximum(distance, 1e-6)
+    moved = np.maximum(distance, 0.0).sum()
     force = np.where(alive[..., None], rec.foot_force_n, 0.0)
     depth = rec.sole_depth_m[alive]
     return {
@@ -134,7 +134,8 @@ def metrics(rec: Recording, robot: RobotConfig) -> dict:
         "distance_m": {"mean": float(distance.mean()), "median": float(np.median(distance)), "min": float(distance.min())},
         "fall_rate": float(rec.fell.mean()),
         "mean_forward_speed_m_s": float((distance / duration).mean()),
-        "cost_of_transport": float((work / (robot.total_mass * GRAVITY * moved)).mean()),
+        # all episodes' absolute joint work (sum |tau qd| dt) over weight x forward distance; None if none went forward
+        "cost_of_transport": float(work.sum() / (robot.total_mass * GRAVITY * moved)) if moved > 0 else None,
         "sinkage_m": {"mean": float(depth.mean()), "peak": float(depth.max())},
         "peak_foot_force_n": {"left": float(force[..., 0].max()), "right": float(force[..., 1].max())},
         "duration_s": {"mean": float(duration.mean())},
@@ -173,7 +174,7 @@ def plot(rec: Recording, out: Path, title: str):
         centre = np.mean([o[:, 0].mean() for o in shot["outlines"]])
         if shot["profile"] is not None:
             xs, level = shot["profile"]
-            ax.fill_between(xs, level, level.min() - 0.05, color="peru", alpha=0.6, lw=0)
+            ax.fill_between(xs, level, -0.25, color="peru", alpha=0.6, lw=0)
         for outline in shot["outlines"]:
             ax.plot(outline[:, 0], outline[:, 1], color="k", lw=1.2)
         ax.set_xlim(centre - 0.35, centre + 0.35)
@@ -195,7 +196,7 @@ def format_table(result: dict) -> str:
         ("distance mean / median / min [m]", f"{d['mean']:.2f} / {d['median']:.2f} / {d['min']:.2f}"),
         ("fall rate", f"{result['fall_rate']:.2f}"),
         ("mean forward speed [m/s]", f"{result['mean_forward_speed_m_s']:.3f}"),
-        ("cost of transport", f"{result['cost_of_transport']:.2f}"),
+        ("cost of transport", "-" if result["cost_of_transport"] is None else f"{result['cost_of_transport']:.2f}"),
         ("sinkage mean / peak [cm]", f"{100 * result['sinkage_m']['mean']:.1f} / {100 * result['sinkage_m']['peak']:.1f}"),
         ("peak foot force left / right [N]", f"{result['peak_foot_force_n']['left']:.0f} / {result['peak_foot_force_n']['right']:.0f}"),
     ]
