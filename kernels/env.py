@@ -36,6 +36,16 @@ class RobotTables:
 
 
 @wp.struct
+class RobotState:
+    """Newton's state arrays of all worlds (``State.body_q`` ... ``State.joint_qd``)."""
+
+    body_q: wp.array(dtype=wp.transform)
+    body_qd: wp.array(dtype=wp.spatial_vector)
+    joint_q: wp.array(dtype=float)
+    joint_qd: wp.array(dtype=float)
+
+
+@wp.struct
 class Episodes:
     """Per-world episode bookkeeping, every array ``(world,)`` unless noted."""
 
@@ -98,8 +108,7 @@ def joint_torques(
     qd_ref: wp.array2d(dtype=float),
     kp: wp.array(dtype=float),
     kd: wp.array(dtype=float),
-    joint_q: wp.array(dtype=float),
-    joint_qd: wp.array(dtype=float),
+    state: RobotState,
     joint_f: wp.array(dtype=float),
 ):
     """Each physics step: tau_k = clamp(a_k tau_max,k + kp_k (q_ref,k - q_k) + kd_k (qd_ref,k - qd_k), +-tau_max,k).
@@ -111,7 +120,7 @@ def joint_torques(
         c = tables.coords[world, k]
         d = tables.dofs[world, k]
         limit = tables.torque_limit[k]
-        pd = kp[k] * (q_ref[world, k] - joint_q[c]) + kd[k] * (qd_ref[world, k] - joint_qd[d])
+        pd = kp[k] * (q_ref[world, k] - state.joint_q[c]) + kd[k] * (qd_ref[world, k] - state.joint_qd[d])
         joint_f[d] = wp.clamp(applied[world, k] * limit + pd, -limit, limit)
 
 
@@ -125,15 +134,15 @@ def accumulate_foot_forces(
 
 
 @wp.func
-def centre_of_mass(tables: RobotTables, body_q: wp.array(dtype=wp.transform), body_qd: wp.array(dtype=wp.spatial_vector), world: int):
+def centre_of_mass(tables: RobotTables, state: RobotState, world: int):
     """Robot centre of mass x_c = sum m_b x_b / M and its velocity v_c = sum m_b v_b / M, as (x_c, v_c)."""
     x = wp.vec3(0.0)
     v = wp.vec3(0.0)
     mass = float(0.0)
     for b in range(world * tables.bodies_per_world, (world + 1) * tables.bodies_per_world):
         m = tables.body_mass[b]
-        x += m * wp.transform_point(body_q[b], tables.body_com[b])
-        v += m * wp.spatial_top(body_qd[b])
+        x += m * wp.transform_point(state.body_q[b], tables.body_com[b])
+        v += m * wp.spatial_top(state.body_qd[b])
         mass += m
     return wp.spatial_vector(x / mass, v / mass)
 
@@ -149,10 +158,7 @@ def write_observation(
     tables: RobotTables,
     rules: EpisodeRules,
     episodes: Episodes,
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
-    joint_q: wp.array(dtype=float),
-    joint_qd: wp.array(dtype=float),
+    state: RobotState,
     applied: wp.array2d(dtype=float),
     foot_force: wp.array2d(dtype=float),
     force_scale: float,
@@ -171,17 +177,17 @@ def write_observation(
     obs[world, 0] = x[1] - start[1]
     obs[world, 1] = x[2] - start[2]
     for k in range(NUM_JOINTS):
-        obs[world, 2 + k] = joint_q[tables.coords[world, k]]
-        obs[world, 9 + k] = joint_qd[tables.dofs[world, k]]
+        obs[world, 2 + k] = state.joint_q[tables.coords[world, k]]
+        obs[world, 9 + k] = state.joint_qd[tables.dofs[world, k]]
         obs[world, 19 + k] = applied[world, k]
     obs[world, 16] = v[0]
     obs[world, 17] = v[1]
     obs[world, 18] = v[2]
     n = int(26)
     if rules.study_observation == 0:
-        up = torso_up(tables, body_q, world)
+        up = torso_up(tables, state.body_q, world)
         obs[world, 26] = wp.atan2(up[0], up[2])
-        obs[world, 27] = wp.spatial_bottom(body_qd[tables.torso[world]])[1]
+        obs[world, 27] = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
         obs[world, 28] = foot_force[world, 0] * force_scale
         obs[world, 29] = foot_force[world, 1] * force_scale
         n = 30
@@ -200,10 +206,7 @@ def finish_control_step(
     tables: RobotTables,
     rules: EpisodeRules,
     episodes: Episodes,
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
-    joint_q: wp.array(dtype=float),
-    joint_qd: wp.array(dtype=float),
+    state: RobotState,
     applied: wp.array2d(dtype=float),
     foot_force: wp.array2d(dtype=float),
     force_scale: float,
@@ -227,9 +230,9 @@ def finish_control_step(
     the limit, or a non-finite state (``nonfinite``). Truncated: the episode's time is up.
     """
     world = wp.tid()
-    com = centre_of_mass(tables, body_q, body_qd, world)
+    com = centre_of_mass(tables, state, world)
     finite = write_observation(
-        tables, rules, episodes, body_q, body_qd, joint_q, joint_qd, applied, foot_force, force_scale, world, com, obs
+        tables, rules, episodes, state, applied, foot_force, force_scale, world, com, obs
     )
     x = wp.spatial_top(com)
     start = episodes.com_start[world]
@@ -237,7 +240,7 @@ def finish_control_step(
     tracking = float(0.0)
     for k in range(NUM_JOINTS):
         torque += applied[world, k] * applied[world, k]
-        e = joint_q[tables.coords[world, k]] - q_ref[world, k]
+        e = state.joint_q[tables.coords[world, k]] - q_ref[world, k]
         tracking += e * e
     raw = wp.vector(
         (x[0] - episodes.com_prev[world][0]) / rules.control_dt,
@@ -259,8 +262,8 @@ def finish_control_step(
     reward[world] = total
 
     time = episodes.time[world] + rules.control_dt
-    pelvis_height = wp.transform_get_translation(body_q[tables.pelvis[world]])[2] - rules.ground_height
-    fallen = pelvis_height < rules.fall_height or torso_up(tables, body_q, world)[2] < rules.fall_cos_tilt
+    pelvis_height = wp.transform_get_translation(state.body_q[tables.pelvis[world]])[2] - rules.ground_height
+    fallen = pelvis_height < rules.fall_height or torso_up(tables, state.body_q, world)[2] < rules.fall_cos_tilt
     done = fallen or not finite
     terminated[world] = done
     truncated[world] = (not done) and time >= rules.episode_seconds - 0.5 * rules.control_dt
@@ -314,10 +317,7 @@ def begin_episodes(
     tables: RobotTables,
     rules: EpisodeRules,
     episodes: Episodes,
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
-    joint_q: wp.array(dtype=float),
-    joint_qd: wp.array(dtype=float),
+    state: RobotState,
     applied: wp.array2d(dtype=float),
     foot_force: wp.array2d(dtype=float),
     obs: wp.array2d(dtype=float),
@@ -326,7 +326,7 @@ def begin_episodes(
     world = wp.tid()
     if not ended[world]:
         return
-    com = centre_of_mass(tables, body_q, body_qd, world)
+    com = centre_of_mass(tables, state, world)
     episodes.com_start[world] = wp.spatial_top(com)
     episodes.com_prev[world] = wp.spatial_top(com)
     episodes.time[world] = 0.0
@@ -335,4 +335,4 @@ def begin_episodes(
     episodes.count[world] = episodes.count[world] + 1
     foot_force[world, 0] = 0.0
     foot_force[world, 1] = 0.0
-    write_observation(tables, rules, episodes, body_q, body_qd, joint_q, joint_qd, applied, foot_force, 0.0, world, com, obs)
+    write_observation(tables, rules, episodes, state, applied, foot_force, 0.0, world, com, obs)

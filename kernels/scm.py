@@ -102,6 +102,20 @@ class ShapeGeometry:
     source: wp.array(dtype=wp.uint64)
 
 
+@wp.struct
+class BodyState:
+    """The rigid bodies the soil pushes on, indexed by body (Newton's ``State``/``Model`` arrays)."""
+
+    q: wp.array(dtype=wp.transform)
+    """Body frame poses ``body_q``."""
+    qd: wp.array(dtype=wp.spatial_vector)
+    """Twists ``body_qd``: centre-of-mass velocity and angular velocity, world frame."""
+    com: wp.array(dtype=wp.vec3)
+    """Centres of mass in the body frames ``body_com``."""
+    f: wp.array(dtype=wp.spatial_vector)
+    """Wrenches ``body_f`` the soil adds to: force at the centre of mass and torque, world frame."""
+
+
 # ----------------------------------------------------------------------------------------------------------
 # Ray casts in a shape's local frame. Each returns the ray parameter t in [0, t_max] of the first
 # surface point along origin + t * direction, or -1 on a miss (0 when the origin is inside).
@@ -253,7 +267,7 @@ def advance_step(step: wp.array(dtype=int)):
 def place_windows(
     windows: ShapeWindows,
     geometry: ShapeGeometry,
-    body_q: wp.array(dtype=wp.transform),
+    bodies: BodyState,
     grid: SoilGrid,
     top: float,
 ):
@@ -264,7 +278,7 @@ def place_windows(
     """
     world, k = wp.tid()
     shape = windows.shape[world, k]
-    x_ws = wp.transform_multiply(body_q[geometry.body[shape]], geometry.transform[shape])
+    x_ws = wp.transform_multiply(bodies.q[geometry.body[shape]], geometry.transform[shape])
     p = wp.transform_get_translation(x_ws)
     r = windows.radius[k]
     i0 = int(wp.floor((p[0] - r - grid.origin[0]) / grid.spacing)) + 1
@@ -327,9 +341,7 @@ def load_node(
     soil: SoilModel,
     bekker_k: float,
     geometry: ShapeGeometry,
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
-    body_com: wp.array(dtype=wp.vec3),
+    bodies: BodyState,
     world: int,
     i: int,
     j: int,
@@ -357,8 +369,8 @@ def load_node(
 
     body = geometry.body[grid.hit_shape[world, i, j]]
     p = node_position(grid, i, j, z_hit)
-    x_com = wp.transform_point(body_q[body], body_com[body])
-    qd = body_qd[body]
+    x_com = wp.transform_point(bodies.q[body], bodies.com[body])
+    qd = bodies.qd[body]
     v = wp.spatial_top(qd) + wp.cross(wp.spatial_bottom(qd), p - x_com)
     v_n = v[2]
     v_t = wp.vec3(v[0], v[1], 0.0)
@@ -389,38 +401,50 @@ def add_node_wrench(
     own_body: int,
     wrench: wp.spatial_vector,
     block_sum: wp.spatial_vector,
-    body_f: wp.array(dtype=wp.spatial_vector),
+    bodies: BodyState,
 ):
     """Add a node's wrench to the block's running sum when it acts on the window's own body, else atomically."""
     body = geometry.body[grid.hit_shape[world, i, j]]
     if body == own_body:
         return block_sum + wrench
-    wp.atomic_add(body_f, body, wrench)
+    wp.atomic_add(bodies.f, body, wrench)
     return block_sum
 
 
 @wp.func
-def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, body_f: wp.array(dtype=wp.spatial_vector)):
+def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, bodies: BodyState):
     """body_f[body] += sum of ``block_sum`` over the block's threads (one atomic per block)."""
     total = wp.tile_sum(wp.tile(block_sum, preserve_type=True))
     if lane == 0:
-        wp.atomic_add(body_f, body, total[0])
+        wp.atomic_add(bodies.f, body, total[0])
+
+
+@wp.func
+def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, k: int, local: int, step: int):
+    """Owned node ``local`` of slot k's window if it is loaded in ``step``, as (1, i, j); else (0, 0, 0)."""
+    node = owned_node(windows, world, k, local, grid.level.shape[1], grid.level.shape[2])
+    if node[0] == 1 and not in_contact(grid, world, node[1], node[2], step):
+        node = wp.vec3i(0, 0, 0)
+    return node
 
 
 @wp.kernel
-def probe_and_load_nodes(
+def load_nodes(
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: ShapeGeometry,
     soils: wp.array(dtype=SoilModel),
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
-    body_com: wp.array(dtype=wp.vec3),
+    bodies: BodyState,
     step_counter: wp.array(dtype=int),
     dt: float,
-    body_f: wp.array(dtype=wp.spatial_vector),
+    use_patches: int,
 ):
-    """Probe and load every owned node in one pass, for soils with k_c = 0 (b drops out: k = k_phi)."""
+    """Apply the soil law to every loaded node of each window and add the wrenches to the bodies.
+
+    ``use_patches`` 0 (every soil has k_c = 0, b drops out): probe each node here, k = k_phi.
+    ``use_patches`` 1: the nodes were probed and their patches summed before; k = k_c / b + k_phi with
+    b = 2 A_patch / L_patch of the node's patch.
+    """
     world, k, lane = wp.tid()
     nx, ny = grid.level.shape[1], grid.level.shape[2]
     step = step_counter[0]
@@ -428,11 +452,22 @@ def probe_and_load_nodes(
     own_body = geometry.body[windows.shape[world, k]]
     block_sum = wp.spatial_vector()
     for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
-        node = owned_node(windows, world, k, local, nx, ny)
-        if node[0] == 1 and probe_node(grid, windows, geometry, world, node[1], node[2], step):
-            wrench = load_node(grid, soil, soil.k_phi, geometry, body_q, body_qd, body_com, world, node[1], node[2], dt)
-            block_sum = add_node_wrench(geometry, grid, world, node[1], node[2], own_body, wrench, block_sum, body_f)
-    add_block_wrench(block_sum, lane, own_body, body_f)
+        bekker_k = soil.k_phi
+        if use_patches == 0:
+            node = owned_node(windows, world, k, local, nx, ny)
+            if node[0] == 1 and not probe_node(grid, windows, geometry, world, node[1], node[2], step):
+                node = wp.vec3i(0, 0, 0)
+        else:
+            node = loaded_node(grid, windows, world, k, local, step)
+            if node[0] == 1:
+                label = grid.label[world, node[1], node[2]]
+                area = grid.patch_area[world, label / ny, label % ny]
+                width = 2.0 * area / grid.patch_perimeter[world, label / ny, label % ny]
+                bekker_k = soil.k_c / width + soil.k_phi
+        if node[0] == 1:
+            wrench = load_node(grid, soil, bekker_k, geometry, bodies, world, node[1], node[2], dt)
+            block_sum = add_node_wrench(geometry, grid, world, node[1], node[2], own_body, wrench, block_sum, bodies)
+    add_block_wrench(block_sum, lane, own_body, bodies)
 
 
 @wp.kernel
@@ -449,15 +484,6 @@ def probe_nodes(
         node = owned_node(windows, world, k, local, nx, ny)
         if node[0] == 1 and probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
             grid.label[world, node[1], node[2]] = node[1] * ny + node[2]
-
-
-@wp.func
-def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, k: int, local: int, step: int):
-    """Owned node ``local`` of slot k's window if it is loaded in ``step``, as (1, i, j); else (0, 0, 0)."""
-    node = owned_node(windows, world, k, local, grid.level.shape[1], grid.level.shape[2])
-    if node[0] == 1 and not in_contact(grid, world, node[1], node[2], step):
-        node = wp.vec3i(0, 0, 0)
-    return node
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -522,38 +548,6 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dt
                     open_sides += 1
             wp.atomic_add(grid.patch_area, world, label / ny, label % ny, h * h)
             wp.atomic_add(grid.patch_perimeter, world, label / ny, label % ny, h * float(open_sides))
-
-
-@wp.kernel
-def load_patch_nodes(
-    grid: SoilGrid,
-    windows: ShapeWindows,
-    geometry: ShapeGeometry,
-    soils: wp.array(dtype=SoilModel),
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
-    body_com: wp.array(dtype=wp.vec3),
-    step_counter: wp.array(dtype=int),
-    dt: float,
-    body_f: wp.array(dtype=wp.spatial_vector),
-):
-    """Load every loaded node with its patch's Bekker modulus k = k_c / b + k_phi, b = 2 A_patch / L_patch."""
-    world, k, lane = wp.tid()
-    ny = grid.level.shape[2]
-    step = step_counter[0]
-    soil = soils[world]
-    own_body = geometry.body[windows.shape[world, k]]
-    block_sum = wp.spatial_vector()
-    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
-        node = loaded_node(grid, windows, world, k, local, step)
-        if node[0] == 1:
-            label = grid.label[world, node[1], node[2]]
-            root_i, root_j = label / ny, label % ny
-            width = 2.0 * grid.patch_area[world, root_i, root_j] / grid.patch_perimeter[world, root_i, root_j]
-            bekker_k = soil.k_c / width + soil.k_phi
-            wrench = load_node(grid, soil, bekker_k, geometry, body_q, body_qd, body_com, world, node[1], node[2], dt)
-            block_sum = add_node_wrench(geometry, grid, world, node[1], node[2], own_body, wrench, block_sum, body_f)
-    add_block_wrench(block_sum, lane, own_body, body_f)
 
 
 @wp.kernel

@@ -143,6 +143,13 @@ def observation_names(config: EnvConfig) -> list[str]:
     return names
 
 
+def robot_state(state: newton.State) -> kernels.RobotState:
+    """The Warp struct of a Newton state's body and joint arrays."""
+    r = kernels.RobotState()
+    r.body_q, r.body_qd, r.joint_q, r.joint_qd = state.body_q, state.body_qd, state.joint_q, state.joint_qd
+    return r
+
+
 class BipedEnv:
     """``num_worlds`` bipeds stepping in parallel on ``device`` (see the module docstring)."""
 
@@ -268,7 +275,7 @@ class BipedEnv:
         s0, s1 = self.state_0, self.state_1
         wp.launch(
             kernels.joint_torques, self.num_worlds,
-            inputs=[self.applied, self.tables, self.q_ref, self.qd_ref, self.kp, self.kd, s0.joint_q, s0.joint_qd, self.control.joint_f],
+            inputs=[self.applied, self.tables, self.q_ref, self.qd_ref, self.kp, self.kd, robot_state(s0), self.control.joint_f],
             device=self.wp_device,
         )
         s0.clear_forces()
@@ -294,7 +301,7 @@ class BipedEnv:
             self.terrain.reset(self.ended)
         wp.launch(
             kernels.begin_episodes, n,
-            inputs=[self.ended, self.tables, self.rules, self.episodes, s.body_q, s.body_qd, s.joint_q, s.joint_qd, self.applied, self.foot_force, self.obs],
+            inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, self.obs],
             device=d,
         )
 
@@ -312,8 +319,7 @@ class BipedEnv:
         force_scale = 1.0 / (self.robot.total_mass * 9.81)  # foot forces in body weights
         wp.launch(
             kernels.finish_control_step, n,
-            inputs=[self.tables, self.rules, self.episodes, s.body_q, s.body_qd, s.joint_q, s.joint_qd, self.applied,
-                    self.foot_force, force_scale, self.q_ref],
+            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, force_scale, self.q_ref],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
         )

@@ -191,22 +191,21 @@ class Terrain:
         """
         d = self.device
         g, w, geo = self.grid, self.windows, self.shapes.geometry
+        bodies = scm.BodyState()
+        bodies.q, bodies.qd, bodies.com, bodies.f = body_q, body_qd, body_com, body_f
         wp.launch(scm.advance_step, dim=1, inputs=[self.step_counter], device=d)
-        wp.launch(scm.place_windows, dim=w.start.shape, inputs=[w, geo, body_q, g, self.config.height], device=d)
+        wp.launch(scm.place_windows, dim=w.start.shape, inputs=[w, geo, bodies, g, self.config.height], device=d)
 
         def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
             wp.launch_tiled(kernel, dim=w.start.shape, inputs=inputs, block_dim=BLOCK_DIM, device=d)
 
-        load_inputs = [g, w, geo, self.soils, body_q, body_qd, body_com, self.step_counter, dt, body_f]
-        if not self.cohesive:
-            launch_windows(scm.probe_and_load_nodes, load_inputs)
-            return
-        launch_windows(scm.probe_nodes, [g, w, geo, self.step_counter])
-        for _ in range(self.label_sweeps):
-            launch_windows(scm.propagate_labels, [g, w, self.step_counter])
-        launch_windows(scm.clear_patches, [g, w, self.step_counter])
-        launch_windows(scm.sum_patches, [g, w, self.step_counter])
-        launch_windows(scm.load_patch_nodes, load_inputs)
+        if self.cohesive:
+            launch_windows(scm.probe_nodes, [g, w, geo, self.step_counter])
+            for _ in range(self.label_sweeps):
+                launch_windows(scm.propagate_labels, [g, w, self.step_counter])
+            launch_windows(scm.clear_patches, [g, w, self.step_counter])
+            launch_windows(scm.sum_patches, [g, w, self.step_counter])
+        launch_windows(scm.load_nodes, [g, w, geo, self.soils, bodies, self.step_counter, dt, int(self.cohesive)])
 
     def reset(self, world_mask: wp.array | np.ndarray | None = None):
         """Restore the undeformed soil of the masked worlds (all when ``world_mask`` is None)."""
