@@ -5,7 +5,7 @@
 
 Each world has two 9 x 6 x 2 cm foot boxes pressed 5 cm into the soil and sliding forward at 0.5 m/s
 (so that every step loads fresh nodes at the leading edges). A *node visit* is one candidate node under a
-foot's window (what the kernels are launched over); a *loaded-node update* is one node that carried load
+foot's window (the nodes under its bounding box, what the kernels loop over); a *loaded-node update* is one node that carried load
 and went through the full soil law. On CUDA the step is captured once in a CUDA graph and replayed.
 """
 
@@ -39,7 +39,7 @@ def slide_feet(body_q: wp.array(dtype=wp.transform), body_qd: wp.array(dtype=wp.
     body_qd[b] = wp.spatial_vector(wp.vec3(speed, 0.0, 0.0), wp.vec3(0.0))
 
 
-def bench(num_worlds: int, soil_name: str, device, length: float, steps: int) -> dict:
+def bench(num_worlds: int, soil_name: str, device, length: float, steps: int, profile: bool = False) -> dict:
     n = 2 * num_worlds
     shapes = ContactShapes.from_arrays(
         body=np.arange(n), transform=np.tile([0, 0, 0, 0, 0, 0, 1.0], (n, 1)), shape_type=np.full(n, int(GeoType.BOX)),
@@ -63,6 +63,10 @@ def bench(num_worlds: int, soil_name: str, device, length: float, steps: int) ->
 
     for _ in range(10):  # warm up: compile, first ruts
         step()
+    if profile:  # per-kernel GPU times of one step, printed as a table
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        step()
+        wp.timing_print(wp.timing_end())
     graph = None
     if wp.get_device(device).is_cuda:
         with wp.ScopedCapture(device) as capture:
@@ -78,16 +82,17 @@ def bench(num_worlds: int, soil_name: str, device, length: float, steps: int) ->
     wp.synchronize_device(device)
     elapsed = time.perf_counter() - start
     loaded = int(terrain.loaded_mask().sum())  # nodes loaded in the last step, all worlds
+    visited = terrain.window_nodes()  # candidate nodes of the last step, all worlds
     return {
         "device": wp.get_device(device).name,
         "soil": soil_name,
         "worlds": num_worlds,
         "steps": steps,
         "step_ms": 1e3 * elapsed / steps,
-        "node_visits_per_s": num_worlds * terrain.nodes_per_world * steps / elapsed,
+        "node_visits_per_s": visited * steps / elapsed,
         "loaded_node_updates_per_s": loaded * steps / elapsed,
         "world_steps_per_s": num_worlds * steps / elapsed,
-        "nodes_per_world": terrain.nodes_per_world,
+        "nodes_per_world": visited / num_worlds,
         "loaded_nodes_per_world": loaded / num_worlds,
         "grid": [terrain.nx, terrain.ny],
     }
@@ -100,11 +105,12 @@ def main():
     parser.add_argument("--soils", nargs="+", default=["soft", "lete_sand"])
     parser.add_argument("--length", type=float, default=12.0, help="soil patch length [m] (memory grows with it)")
     parser.add_argument("--seconds", type=float, default=2.0, help="target timing per case [s]")
+    parser.add_argument("--profile", action="store_true", help="also print per-kernel times of one step (CUDA)")
     args = parser.parse_args()
     print(f"# {wp.get_device(args.device).name}: {wp.get_device(args.device).alias}")
     for soil in args.soils:
         for worlds in args.worlds:
-            probe = bench(worlds, soil, args.device, args.length, 20)
+            probe = bench(worlds, soil, args.device, args.length, 20, args.profile)
             steps = max(20, int(args.seconds / (probe["step_ms"] * 1e-3)))
             result = bench(worlds, soil, args.device, args.length, steps)
             print(json.dumps(result), flush=True)

@@ -4,7 +4,8 @@ Only kernels and functions live here; the launch code is :mod:`warpbiped.terrain
 
 Arrays are shaped by world. The node grid of each world is ``(world, nx, ny)``; node ``(i, j)`` sits at
 ``origin + (i, j) * spacing`` in the world frame. Each collision shape that takes part in SCM owns a square
-*window* of ``size x size`` nodes around its centre, re-placed every step. The node kernels are tiled
+*window*: the nodes under its world-frame bounding box, re-placed every step (at most ``size x size``
+nodes, ``size`` from the shape's bounding radius). The node kernels are tiled
 launches over ``(world, shape)`` with one block per window, whose threads stride over the window's nodes:
 only the nodes near shapes are visited, never the grid. A node covered by several windows is *owned* by
 the first of them and processed by that window's block alone. Each block sums the wrench of its nodes in
@@ -84,9 +85,10 @@ class ShapeWindows:
     radius: wp.array(dtype=float)
     """Bounding radius [m] of each SCM shape, ``(shape,)``."""
     size: wp.array(dtype=int)
-    """Window edge in nodes, ``(shape,)``."""
-    start: wp.array2d(dtype=wp.vec3i)
-    """Per step: first node (i, j) of the window and 1 if the shape may touch the soil, ``(world, shape)``."""
+    """Largest window edge in nodes (the bounding circle's), ``(shape,)``."""
+    start: wp.array2d(dtype=wp.vec4i)
+    """Per step: first node (i, j) of the window and its node counts (n_i, n_j), zero when the shape cannot
+    touch the soil, ``(world, shape)``."""
     world_to_shape: wp.array2d(dtype=wp.transform)
     """Per step: inverse of the shape's world transform, ``(world, shape)``."""
 
@@ -219,25 +221,29 @@ def ray_shape(geometry: ShapeGeometry, shape: int, world_to_shape: wp.transform,
 
 
 @wp.func
-def window_covers(start: wp.vec3i, size: int, i: int, j: int):
-    return start[2] != 0 and i >= start[0] and i < start[0] + size and j >= start[1] and j < start[1] + size
+def window_covers(window: wp.vec4i, i: int, j: int):
+    return i >= window[0] and i < window[0] + window[2] and j >= window[1] and j < window[1] + window[3]
+
+
+@wp.func
+def window_nodes(windows: ShapeWindows, world: int, k: int):
+    """Number of nodes in slot k's window this step."""
+    window = windows.start[world, k]
+    return window[2] * window[3]
 
 
 @wp.func
 def owned_node(windows: ShapeWindows, world: int, k: int, local: int, nx: int, ny: int):
-    """Node (i, j) number ``local`` of shape slot k's window, as (1, i, j); (0, 0, 0) when not this window's.
-
-    The node is skipped when the window is inactive, outside the grid, or covered by the window of an
-    earlier slot (that slot owns it).
+    """Node (i, j) number ``local`` (< :func:`window_nodes`) of slot k's window, as (1, i, j); (0, 0, 0)
+    when outside the grid or covered by the window of an earlier slot (that slot owns it).
     """
-    start = windows.start[world, k]
-    size = windows.size[k]
-    i = start[0] + local / size
-    j = start[1] + local % size
-    if start[2] == 0 or i < 0 or i >= nx or j < 0 or j >= ny:
+    window = windows.start[world, k]
+    i = window[0] + local / window[3]
+    j = window[1] + local % window[3]
+    if i < 0 or i >= nx or j < 0 or j >= ny:
         return wp.vec3i(0, 0, 0)
     for t in range(k):
-        if window_covers(windows.start[world, t], windows.size[t], i, j):
+        if window_covers(windows.start[world, t], i, j):
             return wp.vec3i(0, 0, 0)
     return wp.vec3i(1, i, j)
 
@@ -263,6 +269,37 @@ def advance_step(step: wp.array(dtype=int)):
     step[0] = step[0] + 1
 
 
+@wp.func
+def shape_half_extent(geometry: ShapeGeometry, shape: int, x_ws: wp.transform, radius: float):
+    """Half extents [m] of the shape's world-frame bounding box.
+
+    box: e_a = sum_b |R_ab| h_b;  capsule (axis R e_z): e = |R e_z| h + r;  sphere: r;  mesh: the bounding radius.
+    """
+    scale = geometry.scale[shape]
+    kind = geometry.type[shape]
+    rot = wp.quat_to_matrix(wp.transform_get_rotation(x_ws))
+    if kind == GEO_BOX:
+        return wp.vec3(
+            wp.abs(rot[0, 0]) * scale[0] + wp.abs(rot[0, 1]) * scale[1] + wp.abs(rot[0, 2]) * scale[2],
+            wp.abs(rot[1, 0]) * scale[0] + wp.abs(rot[1, 1]) * scale[1] + wp.abs(rot[1, 2]) * scale[2],
+            wp.abs(rot[2, 0]) * scale[0] + wp.abs(rot[2, 1]) * scale[1] + wp.abs(rot[2, 2]) * scale[2],
+        )
+    if kind == GEO_CAPSULE:
+        axis = wp.vec3(rot[0, 2], rot[1, 2], rot[2, 2])
+        return wp.vec3(wp.abs(axis[0]), wp.abs(axis[1]), wp.abs(axis[2])) * scale[1] + wp.vec3(scale[0])
+    if kind == GEO_SPHERE:
+        return wp.vec3(scale[0])
+    return wp.vec3(radius)
+
+
+@wp.func
+def window_span(centre: float, half: float, origin: float, spacing: float, size: int):
+    """First node index at or above centre - half and the count of nodes up to centre + half (<= size)."""
+    first = int(wp.floor((centre - half - origin) / spacing)) + 1
+    last = int(wp.floor((centre + half - origin) / spacing))
+    return wp.vec2i(first, wp.clamp(last - first + 1, 0, size))
+
+
 @wp.kernel
 def place_windows(
     windows: ShapeWindows,
@@ -271,22 +308,22 @@ def place_windows(
     grid: SoilGrid,
     top: float,
 ):
-    """Window of each SCM shape: the nodes under its bounding circle (centre p, radius r), and its pose.
+    """Window of each SCM shape: the nodes under its world bounding box (centre p, half extents e), and its pose.
 
-    start = floor((p_xy - r - origin) / spacing); active when p_z - r < top + RAY_ABOVE, i.e. when the
-    shape can reach a ray (``top`` is the highest undeformed level: levels only go down).
+    The window is empty unless p_z - e_z < top + RAY_ABOVE, i.e. unless the shape can reach a ray (``top``
+    is the highest undeformed level: levels only go down).
     """
     world, k = wp.tid()
     shape = windows.shape[world, k]
     x_ws = wp.transform_multiply(bodies.q[geometry.body[shape]], geometry.transform[shape])
     p = wp.transform_get_translation(x_ws)
-    r = windows.radius[k]
-    i0 = int(wp.floor((p[0] - r - grid.origin[0]) / grid.spacing)) + 1
-    j0 = int(wp.floor((p[1] - r - grid.origin[1]) / grid.spacing)) + 1
-    active = int(0)
-    if p[2] - r < top + RAY_ABOVE:
-        active = 1
-    windows.start[world, k] = wp.vec3i(i0, j0, active)
+    half = shape_half_extent(geometry, shape, x_ws, windows.radius[k])
+    size = windows.size[k]
+    span_i = window_span(p[0], half[0], grid.origin[0], grid.spacing, size)
+    span_j = window_span(p[1], half[1], grid.origin[1], grid.spacing, size)
+    if p[2] - half[2] >= top + RAY_ABOVE:
+        span_i = wp.vec2i(span_i[0], 0)
+    windows.start[world, k] = wp.vec4i(span_i[0], span_j[0], span_i[1], span_j[1])
     windows.world_to_shape[world, k] = wp.transform_inverse(x_ws)
 
 
@@ -315,7 +352,7 @@ def probe_node(
     best_t = RAY_BELOW + RAY_ABOVE
     best = int(-1)
     for k in range(windows.size.shape[0]):
-        if window_covers(windows.start[world, k], windows.size[k], i, j):
+        if window_covers(windows.start[world, k], i, j):
             shape = windows.shape[world, k]
             t = ray_shape(geometry, shape, windows.world_to_shape[world, k], origin, best_t)
             if t >= 0.0 and (best < 0 or t < best_t):
@@ -451,7 +488,7 @@ def load_nodes(
     soil = soils[world]
     own_body = geometry.body[windows.shape[world, k]]
     block_sum = wp.spatial_vector()
-    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         bekker_k = soil.k_phi
         if use_patches == 0:
             node = owned_node(windows, world, k, local, nx, ny)
@@ -480,7 +517,7 @@ def probe_nodes(
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
     world, k, lane = wp.tid()
     nx, ny = grid.level.shape[1], grid.level.shape[2]
-    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = owned_node(windows, world, k, local, nx, ny)
         if node[0] == 1 and probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
             grid.label[world, node[1], node[2]] = node[1] * ny + node[2]
@@ -506,7 +543,7 @@ def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.arr
     world, k, lane = wp.tid()
     step = step_counter[0]
     ny = grid.level.shape[2]
-    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = loaded_node(grid, windows, world, k, local, step)
         if node[0] == 1:
             label = grid.label[world, node[1], node[2]]
@@ -523,7 +560,7 @@ def clear_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(
     """Zero the area and perimeter sums at each patch root."""
     world, k, lane = wp.tid()
     ny = grid.level.shape[2]
-    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = loaded_node(grid, windows, world, k, local, step_counter[0])
         if node[0] == 1 and grid.label[world, node[1], node[2]] == node[1] * ny + node[2]:
             grid.patch_area[world, node[1], node[2]] = 0.0
@@ -537,7 +574,7 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dt
     step = step_counter[0]
     ny = grid.level.shape[2]
     h = grid.spacing
-    for local in range(lane, windows.size[k] * windows.size[k], wp.block_dim()):
+    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = loaded_node(grid, windows, world, k, local, step)
         if node[0] == 1:
             label = grid.label[world, node[1], node[2]]

@@ -64,7 +64,8 @@ def test_zero_torques_fall_and_terminate():
             break
     assert terminated[0] and not truncated[0]
     assert 5 < info["episode_length"][0] == step + 1
-    assert torch.equal(info["final_obs"][:, :2] != env.obs_t[:, :2], torch.tensor([[True, True]]))
+    # same-step autoreset: obs is the new episode's start (no vertical displacement yet), final_obs the fall
+    assert env.obs_t[0, 1] == 0.0 and info["final_obs"][0, 1] < -0.1
 
 
 def test_reset_mask_resets_only_those_worlds_and_their_soil():

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -66,6 +67,46 @@ def _run_bevameter(args):
     print(json.dumps(result.summary))
 
 
+CPU_TRAIN = {"num_worlds": 16, "total_steps": 16 * 400, "preset": "cpu"}
+"""Defaults of ``warpbiped train`` on a machine without CUDA: a run of a few minutes on 2 cores."""
+CUDA_TRAIN = {"num_worlds": 4096, "total_steps": 4096 * 15_000, "preset": "fast"}
+"""Defaults of ``warpbiped train`` on CUDA."""
+
+
+def _add_train(sub):
+    parser = sub.add_parser("train", help="train a walking policy with DDPG (short CPU run by default without CUDA)")
+    parser.add_argument("--device", default=None, help="cuda:0 when present, else cpu")
+    parser.add_argument("--num-worlds", type=int, help=f"parallel worlds (cpu {CPU_TRAIN['num_worlds']}, cuda {CUDA_TRAIN['num_worlds']})")
+    parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
+    parser.add_argument("--gait", default="off", choices=["off", "track", "residual"],
+                        help="reference gait: off (the study's setup), track (reward term), residual (PD base + policy)")
+    parser.add_argument("--total-steps", type=int,
+                        help=f"transitions to collect, env steps x worlds (cpu {CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})")
+    parser.add_argument("--preset", help="DDPG hyperparameters: paper, fast or cpu (cpu: cpu, cuda: fast)")
+    parser.add_argument("--out", default="runs/default", help="run folder: checkpoints, logs (default runs/default)")
+    parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.set_defaults(func=_run_train)
+
+
+def _run_train(args):
+    from warpbiped.env import BipedEnv, EnvConfig
+    from warpbiped.train.ddpg import PRESETS, train
+
+    device = _default_device(args.device)
+    defaults = CUDA_TRAIN if device.startswith("cuda") else CPU_TRAIN
+    preset = args.preset or defaults["preset"]
+    if preset not in PRESETS:
+        raise ValueError(f"--preset={preset!r}; choose one of {sorted(PRESETS)}")
+    env_config = EnvConfig(soil=args.soil, gait=args.gait, seed=args.seed)
+    env = BipedEnv(args.num_worlds or defaults["num_worlds"], device, env_config)
+    summary = train(
+        env, PRESETS[preset](), args.out, args.total_steps or defaults["total_steps"], resume=args.resume,
+        seed=args.seed, env_config=env_config,
+    )
+    print(json.dumps(summary))
+
+
 def _add_eval(sub):
     parser = sub.add_parser("eval", help="run a walking controller, write metrics.json and plots")
     parser.add_argument("--controller", choices=["reference", "policy"], default="reference",
@@ -76,7 +117,18 @@ def _add_eval(sub):
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")
     parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
     parser.add_argument("--out", default="out/eval", help="folder for metrics.json and the plots")
+    parser.add_argument("--usd", help="also write the run to this USD file (.usdc or .usd streamed, .usda)")
+    parser.add_argument("--worlds", type=_world_list, default=(0,), help="worlds to write to --usd, e.g. 0,3 (default 0)")
+    parser.add_argument("--fps", type=float, help="--usd frames per second, a whole fraction of the 50 Hz control rate (default 50)")
     parser.set_defaults(func=_run_eval)
+
+
+def _world_list(text: str) -> tuple[int, ...]:
+    """``"0,3"`` -> ``(0, 3)``."""
+    try:
+        return tuple(int(w) for w in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of world indices") from None
 
 
 def _default_device(device):
@@ -93,6 +145,12 @@ def _run_eval(args):
 
     if args.episodes < 1 or args.seconds <= 0:
         raise ValueError(f"--episodes={args.episodes} and --seconds={args.seconds} must be positive")
+    usd = None
+    if args.usd:  # checked before the env is built, so that a bad path fails before any simulation
+        from warpbiped.usd_export import UsdRecorder, check_usd_path, check_worlds
+
+        usd = check_usd_path(args.usd)
+        check_worlds(args.worlds, args.episodes)
     device = _default_device(args.device)
     if args.controller == "reference":
         config = reference_env_config(EnvConfig(soil=args.soil, episode_seconds=args.seconds))
@@ -106,16 +164,21 @@ def _run_eval(args):
         config = dataclasses.replace(load_env_config(args.checkpoint), soil=args.soil, episode_seconds=args.seconds)
         env = BipedEnv(args.episodes, device, config)
         policy = load_policy(args.checkpoint, env.device)
-    result = evaluate(env, policy, args.seconds, args.out, f"{args.controller}, {args.soil} soil")
+    title = f"{args.controller}, {args.soil} soil"
+    with UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder:
+        result = evaluate(env, policy, args.seconds, args.out, title, recorder.record_frame if recorder else None)
     print(format_table(result))
     print(f"wrote {args.out}/metrics.json, foot_forces.png, sinkage.png, snapshots.png")
+    if usd:
+        print(f"wrote {usd} ({recorder.frames} frames)")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warpbiped", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    _add_bevameter(sub)
+    _add_train(sub)
     _add_eval(sub)
+    _add_bevameter(sub)
     return parser
 
 

@@ -48,8 +48,14 @@ def reference_env_config(config: EnvConfig) -> EnvConfig:
     return dataclasses.replace(config, gait="residual")
 
 
-def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], seconds: float) -> Recording:
-    """Run every world's first episode (at most ``seconds``) under ``policy``; see :class:`Recording`."""
+def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], seconds: float,
+           on_frame: Callable[[np.ndarray], None] | None = None) -> Recording:
+    """Run every world's first episode (at most ``seconds``) under ``policy``; see :class:`Recording`.
+
+    ``on_frame(active)``, if given, is called after the reset and after every control step with the
+    worlds still in their first episode, ``(world,)`` bool (e.g. :meth:`UsdRecorder.record_frame
+    <warpbiped.usd_export.UsdRecorder.record_frame>`).
+    """
     n = env.num_worlds
     steps = int(round(seconds / env.control_dt))
     ix = env.indices
@@ -58,6 +64,8 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
     start_x = _com_x(env)
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
+    if on_frame is not None:
+        on_frame(alive.copy())
     rows = {key: [] for key in ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "power_w", "alive")}
     snapshots = []
     for step in range(steps):
@@ -76,6 +84,8 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
         rows["alive"].append(alive.copy())
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
             snapshots.append(_snapshot(env, (step + 1) * env.control_dt))
+        if on_frame is not None:
+            on_frame(alive & ~ended)
         alive &= ~ended
         if not alive.any():
             break
@@ -204,11 +214,14 @@ def format_table(result: dict) -> str:
     return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
 
 
-def evaluate(env: BipedEnv, policy, seconds: float, out_dir: str | Path, title: str) -> dict:
-    """Record, compute the metrics, write ``metrics.json`` and the plots into ``out_dir``; return the metrics."""
+def evaluate(env: BipedEnv, policy, seconds: float, out_dir: str | Path, title: str, on_frame=None) -> dict:
+    """Record, compute the metrics, write ``metrics.json`` and the plots into ``out_dir``; return the metrics.
+
+    ``on_frame`` is passed to :func:`record`.
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    rec = record(env, policy, seconds)
+    rec = record(env, policy, seconds, on_frame)
     result = metrics(rec, env.robot)
     result["soil"] = env.config.soil
     result["seconds"] = seconds

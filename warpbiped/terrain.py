@@ -173,11 +173,11 @@ class Terrain:
         w.shape = wp.array(shapes.shape_ids, dtype=int, device=self.device)  # (world, shape)
         w.radius = wp.array(shapes.radius.astype(np.float32), dtype=float, device=self.device)  # (shape,)
         w.size = wp.array(size, dtype=int, device=self.device)  # (shape,)
-        w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec3i, device=self.device)  # (world, shape)
+        w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec4i, device=self.device)  # (world, shape)
         w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
         self.windows = w
-        self.nodes_per_world = int(np.sum(size * size))
-        """Candidate nodes visited per world and step (sum of the window areas)."""
+        self.max_nodes_per_world = int(np.sum(size * size))
+        """Most candidate nodes a world's windows can hold (sum of the bounding circles' squares)."""
         # a patch spans at most the nodes of its windows; min-label propagation with pointer jumping
         # needs at most its diameter in sweeps
         self.label_sweeps = int(2 * size.max())
@@ -216,6 +216,11 @@ class Terrain:
         wp.launch(scm.reset_soil, dim=(self.num_worlds, self.nx, self.ny), inputs=[self.grid, world_mask], device=self.device)
 
     # ---- host-side views for tests, plots and export (these copy to the host) ----
+
+    def window_nodes(self) -> int:
+        """Candidate nodes the last step visited, all worlds (sum of the window areas)."""
+        start = self.windows.start.numpy()
+        return int((start[..., 2] * start[..., 3]).sum())
 
     def loaded_mask(self) -> np.ndarray:
         """Nodes loaded in the last step, ``(world, nx, ny)`` bool."""
