@@ -1,6 +1,6 @@
 """Draw an exported USD run headless from what the file holds: side views and an oblique 3D view.
 
-    python render.py FILE.usdc PREFIX TITLE  ->  PREFIX_side.png, PREFIX_3d.png
+    python tools/render_usd.py FILE.usdc PREFIX TITLE  ->  PREFIX_side.png, PREFIX_3d.png
 """
 import sys
 
