@@ -15,10 +15,10 @@ from warpbiped.train.ddpg import (
     PRESETS,
     DDPGConfig,
     NStepReturns,
-    Transition,
-    critic_target,
+    load_env_config,
     load_policy,
     soft_update,
+    td_target,
     train,
 )
 
@@ -31,6 +31,9 @@ class ReachEnv:
     An episode starts with x, target ~ U(-1, 1) m, is terminated (a "fall") when |x| > 2 m, which forfeits
     the rest of the reward, and truncated after 50 steps. Standing still scores 50 (1 - E|x - target| / 3)
     ≈ 38.9 on average; walking straight to the target and stopping ≈ 49.
+
+    Like BipedEnv, ``reset`` returns ``(obs, info)``, and ``obs``, ``reward``, the flags and ``info["final_obs"]``
+    are the same tensors every step, overwritten in place by the next step.
     """
 
     obs_dim, action_dim, control_dt, episode_steps, speed = 2, 1, 0.1, 50, 1.0
@@ -39,6 +42,9 @@ class ReachEnv:
         self.num_worlds, self.device = num_worlds, torch.device("cpu")
         self.nan_obs_after = nan_obs_after
         self.generator = torch.Generator()
+        self.obs, self.final_obs = torch.zeros(num_worlds, 2), torch.zeros(num_worlds, 2)
+        self.reward = torch.zeros(num_worlds)
+        self.terminated, self.truncated = torch.zeros(2, num_worlds, dtype=torch.bool)
 
     def _start(self, worlds: torch.Tensor) -> None:
         x, target = torch.rand(2, self.num_worlds, generator=self.generator) * 2 - 1
@@ -48,10 +54,9 @@ class ReachEnv:
         self.t = torch.where(worlds, 0, self.t)
         self.episode_return = torch.where(worlds, 0.0, self.episode_return)
 
-    def _obs(self) -> torch.Tensor:
-        obs = torch.stack([self.x, self.target], dim=1)
+    def _observe(self, into: torch.Tensor) -> torch.Tensor:
         poisoned = self.nan_obs_after is not None and self.steps > self.nan_obs_after
-        return obs * float("nan") if poisoned else obs
+        return into.copy_(torch.stack([self.x, self.target], dim=1) * (float("nan") if poisoned else 1.0))
 
     def reset(self, seed=None):
         if seed is not None:
@@ -60,27 +65,27 @@ class ReachEnv:
         self.t = torch.zeros(self.num_worlds, dtype=torch.long)
         self.steps = 0
         self._start(torch.ones(self.num_worlds, dtype=torch.bool))
-        return self._obs()
+        return self._observe(self.obs), {}
 
     def step(self, action):
         u = action[:, 0]
         self.x = self.x + self.speed * u * self.control_dt
         self.t = self.t + 1
         self.steps += 1
-        terminated = self.x.abs() > 2.0
-        truncated = (self.t >= self.episode_steps) & ~terminated
+        terminated = self.terminated.copy_(self.x.abs() > 2.0)
+        truncated = self.truncated.copy_((self.t >= self.episode_steps) & ~terminated)
         terms = {"reach": torch.where(terminated, 0.0, 1 - (self.x - self.target).abs() / 3), "effort": -0.01 * u**2}
-        reward = terms["reach"] + terms["effort"]
+        reward = self.reward.copy_(terms["reach"] + terms["effort"])
         self.episode_return = self.episode_return + reward
         info = {
-            "final_obs": self._obs(),
+            "final_obs": self._observe(self.final_obs),
             "reward_terms": terms,
             "episode_return": self.episode_return.clone(),
             "episode_length": self.t.clone(),
             "episode_distance_m": (self.x - self.x0).abs(),
         }
         self._start(terminated | truncated)
-        return self._obs(), reward, terminated, truncated, info
+        return self._observe(self.obs), reward, terminated, truncated, info
 
     def state_dict(self):
         names = ("x", "target", "x0", "t", "episode_return", "steps")
@@ -95,7 +100,7 @@ class ReachEnv:
 
 def evaluate(policy, episodes_env: ReachEnv, seed: int = 123) -> float:
     """Mean return of one episode in every world under a deterministic policy."""
-    obs = episodes_env.reset(seed=seed)
+    obs, _ = episodes_env.reset(seed=seed)
     total = torch.zeros(episodes_env.num_worlds)
     alive = torch.ones(episodes_env.num_worlds, dtype=torch.bool)
     for _ in range(episodes_env.episode_steps):
@@ -103,3 +108,318 @@ def evaluate(policy, episodes_env: ReachEnv, seed: int = 123) -> float:
         total += torch.where(alive, reward, 0.0)
         alive &= ~(terminated | truncated)
     return total.mean().item()
+
+
+def zero_policy(obs):
+    return torch.zeros(obs.shape[0], 1)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny networks: one thread is as fast, and suffers less from other processes on a shared machine."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def small_config(**changes) -> DDPGConfig:
+    """The `cpu` preset shrunk for quick tests."""
+    small = dict(hidden_sizes=(16, 16), batch_size=32, learning_starts=64)
+    return dataclasses.replace(PRESETS["cpu"](), **(small | changes))
+
+
+def assert_same(a, b, where="state"):
+    """Recursive bitwise equality of checkpoint contents."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), where
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for key in a:
+            assert_same(a[key], b[key], f"{where}.{key}")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_same(x, y, f"{where}[{i}]")
+    else:
+        assert a == b, where
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Learning
+# ---------------------------------------------------------------------------------------------------------------
+def test_ddpg_solves_reach_task(tmp_path):
+    """The `cpu` preset with 4 updates per env step of 16 worlds (replay ratio 64) and a 10-step horizon
+    (γ = 0.9, τ = 0.02) beats standing still (≈ 38.9) by far within 6000 transitions (375 env steps)."""
+    config = dataclasses.replace(PRESETS["cpu"](), updates_per_step=4, learning_starts=500, gamma=0.9, tau=0.02)
+    started = time.perf_counter()
+    summary = train(ReachEnv(16), config, tmp_path, total_transitions=6000, progress=False, log_every=25)
+    seconds = time.perf_counter() - started
+    policy = load_policy(summary["checkpoint"], "cpu")
+    learned, still = evaluate(policy, ReachEnv(256)), evaluate(zero_policy, ReachEnv(256))
+    print(f"reach: return {learned:.2f} (standing still {still:.2f}) after {seconds:.1f} s")
+    assert learned > 45.0 > still
+    assert summary["env_steps"] == 375 and summary["transitions"] == 6000 and summary["updates"] == 4 * (375 - 31)
+    assert summary["fall_rate"] == 0.0 and not summary["interrupted"]
+    json.dumps(summary)
+
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [row["env_step"] for row in rows] == list(range(25, 376, 25))
+    expected = {"episode_return", "episode_distance_m", "fall_rate", "reward/reach", "reward/effort",
+                "critic_loss", "actor_loss", "q_mean", "env_steps_per_s", "transitions_per_s"}
+    assert expected <= rows[-1].keys()
+    assert rows[0]["critic_loss"] is None and rows[-1]["critic_loss"] > 0
+    assert rows[-1]["reward/reach"] + rows[-1]["reward/effort"] > 0.9
+    assert list((tmp_path / "tensorboard").glob("events.out.tfevents.*"))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The update math
+# ---------------------------------------------------------------------------------------------------------------
+def test_soft_update_matches_hand_computation():
+    target, source = nn.Linear(2, 1), nn.Linear(2, 1)
+    with torch.no_grad():
+        target.weight[:] = torch.tensor([[1.0, 2.0]])
+        target.bias[:] = torch.tensor([3.0])
+        source.weight[:] = torch.tensor([[5.0, -2.0]])
+        source.bias[:] = torch.tensor([7.0])
+    soft_update(target, source, tau=0.25)  # 0.25 θ + 0.75 θ'
+    torch.testing.assert_close(target.weight, torch.tensor([[2.0, 1.0]]), rtol=0, atol=1e-7)
+    torch.testing.assert_close(target.bias, torch.tensor([4.0]), rtol=0, atol=1e-7)
+    torch.testing.assert_close(source.weight, torch.tensor([[5.0, -2.0]]), rtol=0, atol=0)  # untouched
+
+
+def test_critic_target_masks_terminated_and_bootstraps_truncated():
+    """World 0 terminated: y = r. World 1 truncated: y = r + γ Q'(final_obs). World 2 running: y = r + γ Q'(s')."""
+    one_step = NStepReturns(n=1, gamma=0.9, num_worlds=3, obs_dim=2, action_dim=1, device=torch.device("cpu"))
+    final_obs = torch.tensor([[10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])  # the reset obs of worlds 0, 1 would differ
+    batch = one_step.push(
+        obs=torch.zeros(3, 2),
+        action=torch.zeros(3, 1),
+        reward=torch.tensor([1.0, 2.0, 3.0]),
+        terminated=torch.tensor([True, False, False]),
+        truncated=torch.tensor([False, True, False]),
+        next_obs=final_obs,
+    )
+    torch.testing.assert_close(batch.discount, torch.tensor([0.0, 0.9, 0.9]))
+    torch.testing.assert_close(batch.next_obs, final_obs)
+
+    def actor_target(obs):
+        return torch.zeros(obs.shape[0], 1)
+
+    def one_critic(obs, action):  # Q'(s', a') = s'_0
+        return obs[:, 0][None]
+
+    def twin_critics(obs, action):  # Q'_1 = s'_0, Q'_2 = s'_0 - 5: the clipped double-Q target takes Q'_2
+        return torch.stack([obs[:, 0], obs[:, 0] - 5.0])
+
+    ddpg = td_target(batch, actor_target, one_critic, DDPGConfig(gamma=0.9))
+    torch.testing.assert_close(ddpg, torch.tensor([1.0, 2.0 + 0.9 * 20.0, 3.0 + 0.9 * 30.0]))
+    td3 = td_target(batch, actor_target, twin_critics, DDPGConfig(gamma=0.9, td3=True, td3_policy_noise=0.0))
+    torch.testing.assert_close(td3, torch.tensor([1.0, 2.0 + 0.9 * 15.0, 3.0 + 0.9 * 25.0]))
+
+
+def test_training_loop_stores_final_obs_and_terminal_discounts(tmp_path):
+    """In the replay buffer of a real run, s' of every transition has the target of s (same episode, even where
+    the env autoreset), and the discount is 0 exactly where x left [-2, 2] m (a fall)."""
+    env = ReachEnv(32)
+    env.speed = 4.0  # random actions at 4 m/s: falls and truncations both
+    config = small_config(learning_starts=10_000, gamma=0.9)  # random actions only
+    train(env, config, tmp_path, total_transitions=32 * 60, progress=False, checkpoint_buffer=True)
+    rows = torch.load(list_checkpoints(tmp_path / "checkpoints")[-1], weights_only=True)["buffer"]["rows"]
+    assert rows["obs"].shape == (32 * 60, 2)
+    torch.testing.assert_close(rows["next_obs"][:, 1], rows["obs"][:, 1], rtol=0, atol=0)
+    fell = rows["next_obs"][:, 0].abs() > 2.0
+    assert fell.any() and not fell.all()
+    assert torch.equal(rows["discount"] == 0.0, fell)
+    assert torch.all(rows["discount"][~fell] == torch.tensor(0.9))
+
+
+def test_n_step_returns_match_hand_computation():
+    """n = 3, γ = 0.5. World 0 is truncated at step 3 (final obs 103); world 1 terminated at step 1 (final obs 101)."""
+    steps = NStepReturns(n=3, gamma=0.5, num_worlds=2, obs_dim=1, action_dim=1, device=torch.device("cpu"))
+    obs = [[0, 0], [1, 1], [2, 60], [3, 61], [50, 62], [51, 63]]  # per step: (world 0, world 1)
+    next_obs = [[1, 1], [2, 101], [3, 61], [103, 62], [51, 63], [52, 64]]
+    reward = [[1, 10], [2, 20], [3, 30], [4, 40], [5, 50], [6, 60]]
+    terminated = [[False, False], [False, True]] + [[False, False]] * 4
+    truncated = [[False, False]] * 3 + [[True, False]] + [[False, False]] * 2
+    emitted = []
+    for t in range(6):
+        out = steps.push(
+            obs=torch.tensor(obs[t], dtype=torch.float32)[:, None],
+            action=torch.tensor(obs[t], dtype=torch.float32)[:, None],  # a = s, to check the alignment
+            reward=torch.tensor(reward[t], dtype=torch.float32),
+            terminated=torch.tensor(terminated[t]),
+            truncated=torch.tensor(truncated[t]),
+            next_obs=torch.tensor(next_obs[t], dtype=torch.float32)[:, None],
+        )
+        assert (out is None) == (t < 2)
+        if out is not None:
+            emitted.append(out)
+    expected = [  # (s, R, γ^m (1 - terminated), s') per world, for the windows starting at steps 0, 1, 2, 3
+        ([0, 0], [1 + 0.5 * 2 + 0.25 * 3, 10 + 0.5 * 20], [0.125, 0.0], [3, 101]),
+        ([1, 1], [2 + 0.5 * 3 + 0.25 * 4, 20], [0.125, 0.0], [103, 101]),
+        ([2, 60], [3 + 0.5 * 4, 30 + 0.5 * 40 + 0.25 * 50], [0.25, 0.125], [103, 63]),
+        ([3, 61], [4, 40 + 0.5 * 50 + 0.25 * 60], [0.5, 0.125], [103, 64]),
+    ]
+    for out, (s, ret, discount, s_next) in zip(emitted, expected, strict=True):
+        torch.testing.assert_close(out.obs[:, 0], torch.tensor(s, dtype=torch.float32))
+        torch.testing.assert_close(out.action, out.obs)
+        torch.testing.assert_close(out.reward, torch.tensor(ret, dtype=torch.float32))
+        torch.testing.assert_close(out.discount, torch.tensor(discount, dtype=torch.float32))
+        torch.testing.assert_close(out.next_obs[:, 0], torch.tensor(s_next, dtype=torch.float32))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Checkpoints and resume
+# ---------------------------------------------------------------------------------------------------------------
+def test_resumed_run_reproduces_uninterrupted_run_exactly(tmp_path):
+    """Every option on; 8 worlds, 40 env steps straight vs 20 + resume + 20: bitwise equal final checkpoints."""
+    config = small_config(n_step=3, td3=True, obs_norm=True, noise_spread=True, updates_per_step=2)
+    common = dict(progress=False, log_every=10, checkpoint_every=20, checkpoint_buffer=True)
+    straight = train(ReachEnv(8), config, tmp_path / "straight", total_transitions=8 * 40, **common)
+    first = train(ReachEnv(8), config, tmp_path / "resumed", total_transitions=8 * 20, **common)
+    resumed = train(ReachEnv(8), config, tmp_path / "resumed", total_transitions=8 * 40, resume=True, **common)
+    assert resumed["resumed_from"] == first["checkpoint"] and resumed["env_steps"] == 40
+    assert resumed["updates"] == straight["updates"] > first["updates"] > 0
+
+    a, b = (torch.load(run["checkpoint"], weights_only=True) for run in (straight, resumed))
+    assert_same(a, b)
+    halfway = torch.load(first["checkpoint"], weights_only=True)
+    assert not torch.equal(halfway["agent"]["actor"]["net.0.weight"], a["agent"]["actor"]["net.0.weight"])
+
+    def rows(run):
+        lines = (tmp_path / run / "metrics.jsonl").read_text().splitlines()
+        timing = ("wall_s", "env_steps_per_s", "transitions_per_s")
+        return [{k: v for k, v in json.loads(line).items() if k not in timing} for line in lines]
+
+    assert rows("resumed") == rows("straight")
+
+
+def test_resume_without_buffer_restarts_episodes(tmp_path):
+    """Default checkpoints hold no buffer: the resumed run refills it and then learns again."""
+    config = small_config()
+    first = train(ReachEnv(8), config, tmp_path, total_transitions=8 * 20, progress=False)
+    state = torch.load(first["checkpoint"], weights_only=True)
+    assert state["buffer"] is None and state["env"] is None
+    resumed = train(ReachEnv(8), config, tmp_path, total_transitions=8 * 30, progress=False, resume=True)
+    assert resumed["env_steps"] == 30
+    assert resumed["updates"] == first["updates"] + 10 - 3  # 4 env steps refill 32 transitions
+
+
+def test_checkpoint_rotation_keeps_the_last_few(tmp_path):
+    train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False,
+          checkpoint_every=1, keep_checkpoints=2)
+    folder, newest_two = tmp_path / "checkpoints", ["checkpoint_000000000005.pt", "checkpoint_000000000006.pt"]
+    assert [path.name for path in list_checkpoints(folder)] == newest_two
+    assert sorted(path.name for path in folder.iterdir()) == newest_two  # no temporary files left
+    with pytest.raises(FileExistsError, match="resume=True"):
+        train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False)
+
+
+def snapshot(folder):
+    return {path: (path.stat().st_size, path.stat().st_mtime_ns) for path in sorted(folder.rglob("*"))}
+
+
+def test_corrupt_checkpoint_raises_and_deletes_nothing(tmp_path):
+    train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 15, progress=False, checkpoint_every=5)
+    checkpoints = list_checkpoints(tmp_path / "checkpoints")
+    assert len(checkpoints) == 3
+    newest = checkpoints[-1]
+    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])  # a truncated write
+    before = snapshot(tmp_path)
+    with pytest.raises(CheckpointError, match=newest.name):
+        train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, progress=False, resume=True)
+    assert snapshot(tmp_path) == before
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_policy(newest, "cpu")
+    load_policy(checkpoints[-2], "cpu")  # the older ones are intact
+
+
+@pytest.mark.parametrize(
+    ("env", "config", "mismatch"),
+    [
+        (ReachEnv(4), small_config(gamma=0.95), "config.gamma"),
+        (ReachEnv(8), small_config(), "num_worlds"),
+    ],
+)
+def test_incompatible_checkpoint_raises_and_deletes_nothing(tmp_path, env, config, mismatch):
+    train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 5, progress=False)
+    before = snapshot(tmp_path)
+    with pytest.raises(CheckpointError, match=f"checkpoint_000000000005.pt is incompatible.*{mismatch}"):
+        train(env, config, tmp_path, total_transitions=4 * 10, progress=False, resume=True)
+    assert snapshot(tmp_path) == before
+
+
+class InterruptedEnv(ReachEnv):
+    """Raises KeyboardInterrupt (Ctrl-C) in its `at`-th step."""
+
+    def __init__(self, num_worlds, at):
+        super().__init__(num_worlds)
+        self.at = at
+
+    def step(self, action):
+        if self.steps + 1 == self.at:
+            raise KeyboardInterrupt
+        return super().step(action)
+
+
+def test_keyboard_interrupt_writes_a_checkpoint_and_returns(tmp_path):
+    summary = train(InterruptedEnv(4, at=13), small_config(), tmp_path, total_transitions=4 * 50, progress=False)
+    assert summary["interrupted"] and summary["env_steps"] == 12
+    assert summary["checkpoint"].endswith("checkpoint_000000000012.pt")
+    assert json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])["env_step"] == 12
+    resumed = train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, progress=False, resume=True)
+    assert resumed["env_steps"] == 20 and not resumed["interrupted"]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Bad input
+# ---------------------------------------------------------------------------------------------------------------
+def test_nan_actions_raise_a_clear_error(tmp_path):
+    env = ReachEnv(4, nan_obs_after=3)
+    with pytest.raises(FloatingPointError, match="non-finite .* actions"):
+        train(env, small_config(learning_starts=0), tmp_path, total_transitions=4 * 50, progress=False, log_every=5)
+    assert list_checkpoints(tmp_path / "checkpoints") == []  # nothing NaN-poisoned was saved
+
+
+class WrongRewardShapeEnv(ReachEnv):
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, reward[:, None], terminated, truncated, info
+
+
+def test_bad_input_raises(tmp_path):
+    with pytest.raises(ValueError, match=r"reward of shape \(4, 1\), expected \(4,\)"):
+        train(WrongRewardShapeEnv(4), small_config(), tmp_path / "shape", total_transitions=40, progress=False)
+    with pytest.raises(ValueError, match="DDPGConfig.gamma"):
+        DDPGConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="DDPGConfig.noise="):
+        DDPGConfig(noise="pink")
+    with pytest.raises(ValueError, match="total_transitions"):
+        train(ReachEnv(4), small_config(), tmp_path / "steps", total_transitions=0, progress=False)
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        train(ReachEnv(4), small_config(), tmp_path / "empty", total_transitions=40, progress=False, resume=True)
+    policy = load_policy(train(ReachEnv(4), small_config(), tmp_path / "ok", 40, progress=False)["checkpoint"], "cpu")
+    assert policy(torch.zeros(7, 2)).shape == (7, 1)
+    with pytest.raises(ValueError, match=r"\(\.\.\., 2\)"):
+        policy(torch.zeros(7, 3))
+
+
+def test_presets():
+    paper, fast = PRESETS["paper"](), PRESETS["fast"]()
+    assert paper == DDPGConfig()
+    assert (paper.actor_lr, paper.critic_lr, paper.gamma, paper.tau, paper.batch_size) == (1e-4, 1e-3, 0.99, 1e-3, 64)
+    assert (paper.buffer_size, paper.hidden_sizes, paper.critic_weight_decay) == (10**6, (400, 300), 1e-2)
+    assert (paper.noise, paper.ou_theta, paper.noise_sigma) == ("ou", 0.15, 0.2)
+    assert not (paper.td3 or paper.obs_norm or paper.noise_spread) and paper.n_step == 1
+    assert fast.td3 and fast.obs_norm and fast.noise_spread and fast.n_step == 3 and fast.batch_size == 4096
+    assert PRESETS["cpu"]().hidden_sizes == (64, 64)
+
+
+def test_env_config_round_trip(tmp_path):
+    """train(env_config=...) stores the env's config; load_env_config rebuilds it, nested dataclasses included."""
+    env_module = pytest.importorskip("warpbiped.env")
+    config = env_module.EnvConfig(soil="mid", gait="track", rewards=env_module.RewardWeights(alive=0.5))
+    summary = train(ReachEnv(4), small_config(), tmp_path, total_transitions=40, progress=False, env_config=config)
+    assert load_env_config(summary["checkpoint"]) == config

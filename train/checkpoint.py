@@ -1,0 +1,116 @@
+"""Checkpoint files of a training run: atomic writes, rotation, and validated loading.
+
+A run's checkpoints live in one folder as ``checkpoint_<env step, 12 digits>.pt``, each a ``torch.save``d dict
+(what it holds is up to the trainer, see :func:`warpbiped.train.ddpg.train`). Writing one is atomic: the dict
+goes to a hidden temporary file in the same folder, is fsynced, then renamed over the final name with
+``os.replace``, so a crash mid-write leaves the older checkpoints intact and at worst a stale
+``.checkpoint_*.pt.tmp`` file, which is never read. After each write only the newest ``keep`` are kept.
+
+Loading never deletes, renames or rewrites anything: a checkpoint that cannot be read (e.g. a truncated file)
+or that does not fit the run (:func:`check_compatible`) raises :class:`CheckpointError` naming the file.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import torch
+
+FORMAT = 1
+"""Version of the checkpoint layout, stored under the key ``"format"`` of every checkpoint."""
+
+_NAME = re.compile(r"checkpoint_(\d{12})\.pt")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is corrupt, unreadable, or incompatible with the run that wants to resume from it."""
+
+
+def checkpoint_path(folder: str | os.PathLike, env_step: int) -> Path:
+    """The file of the checkpoint taken after ``env_step`` env steps."""
+    return Path(folder) / f"checkpoint_{env_step:012d}.pt"
+
+
+def list_checkpoints(folder: str | os.PathLike) -> list[Path]:
+    """The checkpoint files in ``folder``, oldest (fewest env steps) first; [] if the folder does not exist."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    found = [(int(match[1]), path) for path in folder.iterdir() if (match := _NAME.fullmatch(path.name))]
+    return [path for _, path in sorted(found)]
+
+
+def save_checkpoint(folder: str | os.PathLike, env_step: int, state: dict, keep: int = 3) -> Path:
+    """Write ``state`` atomically as the checkpoint of ``env_step``, then delete all but the newest ``keep``."""
+    if keep < 1:
+        raise ValueError(f"keep={keep!r}: at least the newest checkpoint must be kept")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = checkpoint_path(folder, env_step)
+    temporary = folder / f".{path.name}.tmp"
+    try:
+        with open(temporary, "wb") as file:
+            torch.save({"format": FORMAT, **state}, file)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+    _fsync_folder(folder)
+    for old in list_checkpoints(folder)[:-keep]:
+        old.unlink()
+    return path
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Make the rename durable: fsync the folder entry (POSIX)."""
+    descriptor = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    """Read a checkpoint onto the CPU (``weights_only``: tensors and plain Python data only).
+
+    Raises :class:`CheckpointError` naming ``path`` if it cannot be read or is not a checkpoint of this format.
+    """
+    path = Path(path)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # a truncated or garbled file fails in zipfile, pickle or torch
+        reason = f"{type(error).__name__}: {error}"
+        raise CheckpointError(f"checkpoint {path} is corrupt or unreadable ({reason})") from error
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise CheckpointError(f"checkpoint {path} is not a format-{FORMAT} checkpoint (found format {found!r})")
+    return state
+
+
+def check_compatible(path: str | os.PathLike, state: dict, expected: dict) -> None:
+    """Raise :class:`CheckpointError` naming ``path`` unless ``state`` matches every entry of ``expected``.
+
+    ``expected`` maps checkpoint keys to the values the resuming run needs, e.g. ``obs_dim`` and ``config``
+    (a dict: its keys must be the same and so must every value, listed one by one when they differ).
+    """
+    problems = []
+    for key, wanted in expected.items():
+        found = state.get(key)
+        if isinstance(wanted, dict) and isinstance(found, dict):
+            missing, unknown = sorted(wanted.keys() - found.keys()), sorted(found.keys() - wanted.keys())
+            if missing:
+                problems.append(f"{key} lacks the keys {missing}")
+            if unknown:
+                problems.append(f"{key} has unknown keys {unknown}")
+            problems += [
+                f"{key}.{name} is {found[name]!r} in the checkpoint but {wanted[name]!r} in this run"
+                for name in sorted(wanted.keys() & found.keys())
+                if found[name] != wanted[name]
+            ]
+        elif found != wanted:
+            problems.append(f"{key} is {found!r} in the checkpoint but {wanted!r} in this run")
+    if problems:
+        raise CheckpointError(f"checkpoint {path} is incompatible with this run: " + "; ".join(problems))
