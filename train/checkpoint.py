@@ -24,7 +24,7 @@ FORMAT = 1
 _NAME = re.compile(r"checkpoint_(\d{12})\.pt")
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(ValueError):
     """A checkpoint file is corrupt, unreadable, or incompatible with the run that wants to resume from it."""
 
 

@@ -186,7 +186,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
-    except ValueError as error:
+    except (ValueError, OSError) as error:  # bad input, missing or existing files, corrupt checkpoints
         print(f"warpbiped: error: {error}", file=sys.stderr)
         return 2
     return 0
