@@ -45,6 +45,8 @@ from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 REWARD_TERMS = ("forward", "lateral", "vertical", "alive", "torque", "gait")
 SOLVERS = ("mujoco", "featherstone")
 GAIT_MODES = ("off", "track", "residual", "stand")
+RIGID_CONTACTS_PER_WORLD = 128
+"""MuJoCo contact capacity per world on rigid ground (its estimate, 48, overflows once the robot lies down)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,8 +198,9 @@ class BipedEnv:
 
     def _make_solver(self, rigid: bool):
         if self.config.solver == "mujoco":
+            capacity = {"nconmax": RIGID_CONTACTS_PER_WORLD, "njmax": 4 * RIGID_CONTACTS_PER_WORLD} if rigid else {}
             solver = newton.solvers.SolverMuJoCo(
-                self.model, use_mujoco_cpu=False, use_mujoco_contacts=True, disable_contacts=not rigid
+                self.model, use_mujoco_cpu=False, use_mujoco_contacts=True, disable_contacts=not rigid, **capacity
             )
             return solver, None, None
         solver = newton.solvers.SolverFeatherstone(self.model)
