@@ -78,8 +78,9 @@ def _add_train(sub):
     parser.add_argument("--device", default=None, help="cuda:0 when present, else cpu")
     parser.add_argument("--num-worlds", type=int, help=f"parallel worlds (cpu {CPU_TRAIN['num_worlds']}, cuda {CUDA_TRAIN['num_worlds']})")
     parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
-    parser.add_argument("--gait", default="off", choices=["off", "track", "residual"],
-                        help="reference gait: off (the study's setup), track (reward term), residual (PD base + policy)")
+    parser.add_argument("--gait", default="residual", choices=["off", "track", "residual"],
+                        help="reference gait: residual (default: its joint PD is the base, the policy adds torques), "
+                        "track (reward term only) or off (the study's setup: use with --preset paper)")
     parser.add_argument("--total-steps", type=int,
                         help=f"transitions to collect, env steps x worlds (cpu {CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})")
     parser.add_argument("--preset", help="DDPG hyperparameters: paper, fast or cpu (cpu: cpu, cuda: fast)")

@@ -1,4 +1,7 @@
-"""Reference walking gait: a cycloidal ankle path turned into joint angles by inverse kinematics, and PD tracking.
+"""Reference walking gait: a cycloidal ankle path turned into joint angles by inverse kinematics.
+
+The env tracks it with a joint PD at the physics rate (``EnvConfig.gait = "residual"``, gains from
+:class:`GaitConfig`; the kernel is :func:`warpbiped.kernels.env.joint_torques`).
 
 Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JOINT_NAMES` order):
 
