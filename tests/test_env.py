@@ -175,3 +175,11 @@ def test_bad_config_values_raise():
         EnvConfig(solver="bullet")
     with pytest.raises(ValueError, match="control_dt"):
         EnvConfig(control_dt=0.0155)
+
+
+def test_free_root_stands():
+    env = make_env(num_worlds=1, root="free", gait="stand")
+    env.reset()
+    heights = hold_standing(env, 0.5)
+    assert np.isfinite(heights).all() and heights[-1] > 0.3
+    assert env.model.joint_dof_count == 7 + 6
