@@ -488,8 +488,7 @@ def load_nodes(
     soil = soils[world]
     own_body = geometry.body[windows.shape[world, k]]
     block_sum = wp.spatial_vector()
-    count = window_nodes(windows, world, k)
-    for local in range(lane, count, wp.block_dim()):
+    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         bekker_k = soil.k_phi
         if use_patches == 0:
             node = owned_node(windows, world, k, local, nx, ny)
@@ -505,8 +504,7 @@ def load_nodes(
         if node[0] == 1:
             wrench = load_node(grid, soil, bekker_k, geometry, bodies, world, node[1], node[2], dt)
             block_sum = add_node_wrench(geometry, grid, world, node[1], node[2], own_body, wrench, block_sum, bodies)
-    if count > 0:  # the same for the whole block: empty windows (shapes off the ground) skip the reduction
-        add_block_wrench(block_sum, lane, own_body, bodies)
+    add_block_wrench(block_sum, lane, own_body, bodies)
 
 
 @wp.kernel
