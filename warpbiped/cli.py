@@ -78,9 +78,9 @@ def _add_train(sub):
     parser.add_argument("--device", default=None, help="cuda:0 when present, else cpu")
     parser.add_argument("--num-worlds", type=int, help=f"parallel worlds (cpu {CPU_TRAIN['num_worlds']}, cuda {CUDA_TRAIN['num_worlds']})")
     parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
-    parser.add_argument("--gait", default="residual", choices=["off", "track", "residual"],
-                        help="reference gait: residual (default: its joint PD is the base, the policy adds torques), "
-                        "track (reward term only) or off (the study's setup: use with --preset paper)")
+    parser.add_argument("--gait", choices=["off", "track", "residual"],
+                        help="reference gait: residual (its joint PD is the base, the policy adds torques; the "
+                        "default), track (reward term only) or off (the study's setup; the default with --preset paper)")
     parser.add_argument("--total-steps", type=int,
                         help=f"transitions to collect, env steps x worlds (cpu {CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})")
     parser.add_argument("--preset", help="DDPG hyperparameters: paper, fast or cpu (cpu: cpu, cuda: fast)")
@@ -99,7 +99,8 @@ def _run_train(args):
     preset = args.preset or defaults["preset"]
     if preset not in PRESETS:
         raise ValueError(f"--preset={preset!r}; choose one of {sorted(PRESETS)}")
-    env_config = EnvConfig(soil=args.soil, gait=args.gait, seed=args.seed)
+    gait = args.gait or ("off" if preset == "paper" else "residual")  # paper: the study's setup
+    env_config = EnvConfig(soil=args.soil, gait=gait, seed=args.seed)
     env = BipedEnv(args.num_worlds or defaults["num_worlds"], device, env_config)
     summary = train(
         env, PRESETS[preset](), args.out, args.total_steps or defaults["total_steps"], resume=args.resume,
