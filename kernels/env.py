@@ -82,6 +82,8 @@ class EpisodeRules:
     """Undeformed ground level [m]."""
     study_observation: int
     """1: the study's observation only; 0: add torso pitch, pitch rate and foot forces."""
+    inverse_weight: float
+    """1 / (M g) [1/N]: foot forces are observed in body weights."""
     weights: wp.array(dtype=float)
     """Reward weights, ``(NUM_TERMS,)``."""
 
@@ -161,7 +163,6 @@ def write_observation(
     state: RobotState,
     applied: wp.array2d(dtype=float),
     foot_force: wp.array2d(dtype=float),
-    force_scale: float,
     world: int,
     com: wp.spatial_vector,
     obs: wp.array2d(dtype=float),
@@ -188,8 +189,8 @@ def write_observation(
         up = torso_up(tables, state.body_q, world)
         obs[world, 26] = wp.atan2(up[0], up[2])
         obs[world, 27] = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
-        obs[world, 28] = foot_force[world, 0] * force_scale
-        obs[world, 29] = foot_force[world, 1] * force_scale
+        obs[world, 28] = foot_force[world, 0] * rules.inverse_weight
+        obs[world, 29] = foot_force[world, 1] * rules.inverse_weight
         n = 30
     finite = bool(True)
     for k in range(n):
@@ -209,7 +210,6 @@ def finish_control_step(
     state: RobotState,
     applied: wp.array2d(dtype=float),
     foot_force: wp.array2d(dtype=float),
-    force_scale: float,
     q_ref: wp.array2d(dtype=float),
     obs: wp.array2d(dtype=float),
     terms: wp.array2d(dtype=float),
@@ -232,7 +232,7 @@ def finish_control_step(
     world = wp.tid()
     com = centre_of_mass(tables, state, world)
     finite = write_observation(
-        tables, rules, episodes, state, applied, foot_force, force_scale, world, com, obs
+        tables, rules, episodes, state, applied, foot_force, world, com, obs
     )
     x = wp.spatial_top(com)
     start = episodes.com_start[world]
@@ -335,4 +335,4 @@ def begin_episodes(
     episodes.count[world] = episodes.count[world] + 1
     foot_force[world, 0] = 0.0
     foot_force[world, 1] = 0.0
-    write_observation(tables, rules, episodes, state, applied, foot_force, 0.0, world, com, obs)
+    write_observation(tables, rules, episodes, state, applied, foot_force, world, com, obs)

@@ -22,13 +22,12 @@ import warp as wp
 from newton import GeoType
 
 from warpbiped.kernels import bevameter as kernels
+from warpbiped.robot import GRAVITY
 from warpbiped.soil import SoilParams
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
 PLATE_THICKNESS = 0.02
 """Plate thickness [m]."""
-GRAVITY = 9.81
-"""Standard gravity [m/s^2]."""
 
 
 def plate_width(lx: float, ly: float) -> float:

@@ -233,6 +233,7 @@ class BipedEnv:
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
         r.ground_height = c.terrain.height
         r.study_observation = int(c.observation == "study")
+        r.inverse_weight = 1.0 / self.robot.weight
         r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (terms,)
         self.rules = r
 
@@ -319,10 +320,9 @@ class BipedEnv:
             self.state_1.assign(self.state_0)
             self.state_0, self.state_1 = self.state_1, self.state_0
         s = self.state_0
-        force_scale = 1.0 / (self.robot.total_mass * 9.81)  # foot forces in body weights
         wp.launch(
             kernels.finish_control_step, n,
-            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, force_scale, self.q_ref],
+            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, self.q_ref],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
         )

@@ -24,7 +24,6 @@ from warpbiped.robot import RobotConfig
 
 SNAPSHOTS = 8
 """Side-view snapshots in ``snapshots.png``, evenly spread over world 0's first episode."""
-GRAVITY = 9.81
 
 
 @dataclasses.dataclass
@@ -61,7 +60,6 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
     ix = env.indices
     half_foot = env.robot.foot_size[2] / 2.0
     obs, info = env.reset()
-    start_x = _com_x(env)
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
     if on_frame is not None:
@@ -75,7 +73,9 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
         body_q = env.state_0.body_q.numpy()
         torque = env.control.joint_f.numpy()[ix.joint_dofs]
         joint_qd = env.state_0.joint_qd.numpy()[ix.joint_dofs]
-        distance = np.where(ended, info["episode_distance_m"].cpu().numpy(), _com_x(env) - start_x)
+        # an ended world's distance is in info; a running one's from the env's centre-of-mass bookkeeping
+        com = env.episodes.com_prev.numpy()[:, 0] - env.episodes.com_start.numpy()[:, 0]
+        distance = np.where(ended, info["episode_distance_m"].cpu().numpy(), com)
         rows["time_s"].append((step + 1) * env.control_dt)
         rows["distance_m"].append(distance)
         rows["foot_force_n"].append(info["foot_force_n"].cpu().numpy().copy())
@@ -91,13 +91,6 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
             break
     chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
     return Recording(**{k: np.array(v) for k, v in rows.items()}, fell=fell, snapshots=[snapshots[i] for i in chosen])
-
-
-def _com_x(env: BipedEnv) -> np.ndarray:
-    """Centre-of-mass x of each world [m]."""
-    body_q = env.state_0.body_q.numpy().reshape(env.num_worlds, -1, 7)
-    mass = env.model.body_mass.numpy().reshape(env.num_worlds, -1)
-    return (body_q[:, :, 0] * mass).sum(axis=1) / mass.sum(axis=1)
 
 
 def _snapshot(env: BipedEnv, time_s: float) -> dict:
@@ -145,7 +138,7 @@ def metrics(rec: Recording, robot: RobotConfig) -> dict:
         "fall_rate": float(rec.fell.mean()),
         "mean_forward_speed_m_s": float((distance / duration).mean()),
         # all episodes' absolute joint work (sum |tau qd| dt) over weight x forward distance; None if none went forward
-        "cost_of_transport": float(work.sum() / (robot.total_mass * GRAVITY * moved)) if moved > 0 else None,
+        "cost_of_transport": float(work.sum() / (robot.weight * moved)) if moved > 0 else None,
         "sinkage_m": {"mean": float(depth.mean()), "peak": float(depth.max())},
         "peak_foot_force_n": {"left": float(force[..., 0].max()), "right": float(force[..., 1].max())},
         "duration_s": {"mean": float(duration.mean())},

@@ -24,14 +24,14 @@ import numpy as np
 import warp as wp
 from pxr import Sdf, Usd, UsdPhysics
 
-from .robot import JOINT_NAMES, RobotConfig
+from .robot import GRAVITY, JOINT_NAMES, RobotConfig
 
 ASSET_NAME = "biped7.usda"
 PELVIS = "pelvis"
 TORSO = "torso"
 FEET = ("left_foot", "right_foot")
 ROOTS = ("planar", "free")
-GRAVITY = (0.0, 0.0, -9.81)
+GRAVITY_VECTOR = (0.0, 0.0, -GRAVITY)
 """[m/s²]"""
 
 
@@ -239,9 +239,9 @@ def build_model(
         ground: Add a rigid ground plane at z = 0 shared by all worlds (the "rigid" soil).
         robot: Joint armature and damping.
     """
-    world = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY)
+    world = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY_VECTOR)
     indices = add_biped(world, root=root, robot=robot)
-    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY)
+    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY_VECTOR)
     builder.replicate(world, num_worlds)
     if ground:
         builder.add_ground_plane()

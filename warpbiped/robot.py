@@ -24,6 +24,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
+GRAVITY = 9.81
+"""Standard gravity [m/s^2] (the model's, the bevameter's weights, body weights in observations)."""
+
 JOINT_NAMES = ("torso", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle")
 """The 7 actuated joints, in the order of actions and observations."""
 
@@ -67,6 +70,11 @@ class RobotConfig:
     @property
     def total_mass(self) -> float:
         return self.pelvis_mass + self.torso_mass + 2.0 * (self.thigh_mass + self.shank_mass + self.foot_mass)
+
+    @property
+    def weight(self) -> float:
+        """M g [N]."""
+        return self.total_mass * GRAVITY
 
     @property
     def standing_hip_height(self) -> float:

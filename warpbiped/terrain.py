@@ -176,8 +176,6 @@ class Terrain:
         w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec4i, device=self.device)  # (world, shape)
         w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
         self.windows = w
-        self.max_nodes_per_world = int(np.sum(size * size))
-        """Most candidate nodes a world's windows can hold (sum of the bounding circles' squares)."""
         # a patch spans at most the nodes of its windows; min-label propagation with pointer jumping
         # needs at most its diameter in sweeps
         self.label_sweeps = int(2 * size.max())
