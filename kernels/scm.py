@@ -58,10 +58,6 @@ class SoilGrid:
     """Yield pressure σ_y [Pa]: the highest Bekker pressure reached so far."""
     shear_disp: wp.array3d(dtype=float)
     """Accumulated shear displacement j [m] of the current contact."""
-    hit_z: wp.array3d(dtype=float)
-    """Lowest ray hit this step [m] (valid where ``contact_step`` is the current step)."""
-    hit_shape: wp.array3d(dtype=int)
-    """Shape of that hit (valid likewise)."""
     pressure: wp.array3d(dtype=float)
     """Normal pressure σ [Pa] of the step named in ``contact_step``."""
     shear_stress: wp.array3d(dtype=float)
@@ -333,20 +329,9 @@ def place_windows(
 
 
 @wp.func
-def probe_node(
-    grid: SoilGrid,
-    windows: ShapeWindows,
-    geometry: ShapeGeometry,
-    world: int,
-    i: int,
-    j: int,
-    step: int,
-):
-    """Cast the node's ray on every shape whose window covers it; mark the node loaded if it is.
-
-    z_hit = lowest hit; sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure
-    K_e (s - s_p) is positive, i.e. s > s_p (and s > 0). A contact that did not continue from the previous
-    step starts with shear displacement j = 0. Returns True when the node is loaded.
+def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: ShapeGeometry, world: int, i: int, j: int):
+    """Lowest hit of the node's vertical ray (from RAY_BELOW under its level to RAY_ABOVE over it) on the
+    shapes whose windows cover the node: (z_hit, shape), shape -1 on a miss.
     """
     origin = node_position(grid, i, j, grid.level[world, i, j] - RAY_BELOW)
     best_t = RAY_BELOW + RAY_ABOVE
@@ -358,18 +343,35 @@ def probe_node(
             if t >= 0.0 and (best < 0 or t < best_t):
                 best_t = t
                 best = shape
-    if best < 0:
-        return False
-    z_hit = origin[2] + best_t
+    return origin[2] + best_t, best
+
+
+@wp.func
+def probe_node(
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: ShapeGeometry,
+    world: int,
+    i: int,
+    j: int,
+    step: int,
+):
+    """Cast the node's ray; mark the node loaded in ``step`` if it is.
+
+    sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure K_e (s - s_p) is positive,
+    i.e. s > s_p (and s > 0). A contact that did not continue from the previous step starts with shear
+    displacement j = 0. Returns (z_hit, shape hit), shape -1 when the node is not loaded.
+    """
+    z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j)
+    if shape < 0:
+        return z_hit, shape
     sinkage = grid.z0[world, i, j] - z_hit
     if sinkage <= 0.0 or sinkage <= grid.plastic[world, i, j]:
-        return False
+        return z_hit, -1
     if grid.contact_step[world, i, j] != step - 1:
         grid.shear_disp[world, i, j] = 0.0
     grid.contact_step[world, i, j] = step
-    grid.hit_z[world, i, j] = z_hit
-    grid.hit_shape[world, i, j] = best
-    return True
+    return z_hit, shape
 
 
 @wp.func
@@ -377,14 +379,15 @@ def load_node(
     grid: SoilGrid,
     soil: SoilModel,
     bekker_k: float,
-    geometry: ShapeGeometry,
     bodies: BodyState,
     world: int,
     i: int,
     j: int,
+    z_hit: float,
+    body: int,
     dt: float,
 ):
-    """The SCM law at one loaded node; returns the node's wrench on the body it touches.
+    """The SCM law at one node loaded at level ``z_hit`` by ``body``; returns the node's wrench on the body.
 
     s = z0 - z_hit;  sigma_tr = K_e (s - s_p)
     loading past yield (sigma_tr > sigma_y): sigma = k s^n with k = k_c / b + k_phi (``bekker_k``);
@@ -395,7 +398,6 @@ def load_node(
     force:   F = A (sigma n + tau t), n = +z, t = -v_t / |v_t|;  wrench (F, (p - x_com) x F)
     level:   z <- z0 - s
     """
-    z_hit = grid.hit_z[world, i, j]
     sinkage = grid.z0[world, i, j] - z_hit
     plastic = grid.plastic[world, i, j]
     sigma = soil.elastic * (sinkage - plastic)
@@ -404,7 +406,6 @@ def load_node(
         grid.yield_pressure[world, i, j] = sigma
         grid.plastic[world, i, j] = sinkage - sigma / soil.elastic
 
-    body = geometry.body[grid.hit_shape[world, i, j]]
     p = node_position(grid, i, j, z_hit)
     x_com = wp.transform_point(bodies.q[body], bodies.com[body])
     qd = bodies.qd[body]
@@ -429,26 +430,6 @@ def load_node(
 
 
 @wp.func
-def add_node_wrench(
-    geometry: ShapeGeometry,
-    grid: SoilGrid,
-    world: int,
-    i: int,
-    j: int,
-    own_body: int,
-    wrench: wp.spatial_vector,
-    block_sum: wp.spatial_vector,
-    bodies: BodyState,
-):
-    """Add a node's wrench to the block's running sum when it acts on the window's own body, else atomically."""
-    body = geometry.body[grid.hit_shape[world, i, j]]
-    if body == own_body:
-        return block_sum + wrench
-    wp.atomic_add(bodies.f, body, wrench)
-    return block_sum
-
-
-@wp.func
 def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, bodies: BodyState):
     """body_f[body] += sum of ``block_sum`` over the block's threads (one atomic per block)."""
     total = wp.tile_sum(wp.tile(block_sum, preserve_type=True))
@@ -465,6 +446,14 @@ def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, k: int, local
     return node
 
 
+@wp.func
+def patch_width(grid: SoilGrid, world: int, i: int, j: int):
+    """b = 2 A_patch / L_patch of the patch of node (i, j) (sums stored at the patch's root node)."""
+    ny = grid.level.shape[2]
+    label = grid.label[world, i, j]
+    return 2.0 * grid.patch_area[world, label / ny, label % ny] / grid.patch_perimeter[world, label / ny, label % ny]
+
+
 @wp.kernel
 def load_nodes(
     grid: SoilGrid,
@@ -479,8 +468,9 @@ def load_nodes(
     """Apply the soil law to every loaded node of each window and add the wrenches to the bodies.
 
     ``use_patches`` 0 (every soil has k_c = 0, b drops out): probe each node here, k = k_phi.
-    ``use_patches`` 1: the nodes were probed and their patches summed before; k = k_c / b + k_phi with
-    b = 2 A_patch / L_patch of the node's patch.
+    ``use_patches`` 1: the nodes were probed and their patches summed before (the ray is cast again for
+    its hit); k = k_c / b + k_phi with b of the node's patch.
+    A node's wrench goes into the block's sum when it acts on the window's own body, else atomically.
     """
     world, k, lane = wp.tid()
     nx, ny = grid.level.shape[1], grid.level.shape[2]
@@ -489,21 +479,24 @@ def load_nodes(
     own_body = geometry.body[windows.shape[world, k]]
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
+        node = owned_node(windows, world, k, local, nx, ny)
+        i, j = node[1], node[2]
+        z_hit = float(0.0)
+        shape = int(-1)
         bekker_k = soil.k_phi
-        if use_patches == 0:
-            node = owned_node(windows, world, k, local, nx, ny)
-            if node[0] == 1 and not probe_node(grid, windows, geometry, world, node[1], node[2], step):
-                node = wp.vec3i(0, 0, 0)
-        else:
-            node = loaded_node(grid, windows, world, k, local, step)
-            if node[0] == 1:
-                label = grid.label[world, node[1], node[2]]
-                area = grid.patch_area[world, label / ny, label % ny]
-                width = 2.0 * area / grid.patch_perimeter[world, label / ny, label % ny]
-                bekker_k = soil.k_c / width + soil.k_phi
         if node[0] == 1:
-            wrench = load_node(grid, soil, bekker_k, geometry, bodies, world, node[1], node[2], dt)
-            block_sum = add_node_wrench(geometry, grid, world, node[1], node[2], own_body, wrench, block_sum, bodies)
+            if use_patches == 0:
+                z_hit, shape = probe_node(grid, windows, geometry, world, i, j, step)
+            elif in_contact(grid, world, i, j, step):
+                z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j)
+                bekker_k = soil.k_c / patch_width(grid, world, i, j) + soil.k_phi
+        if shape >= 0:
+            body = geometry.body[shape]
+            wrench = load_node(grid, soil, bekker_k, bodies, world, i, j, z_hit, body, dt)
+            if body == own_body:
+                block_sum = block_sum + wrench
+            else:
+                wp.atomic_add(bodies.f, body, wrench)
     add_block_wrench(block_sum, lane, own_body, bodies)
 
 
@@ -519,8 +512,10 @@ def probe_nodes(
     nx, ny = grid.level.shape[1], grid.level.shape[2]
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = owned_node(windows, world, k, local, nx, ny)
-        if node[0] == 1 and probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0]):
-            grid.label[world, node[1], node[2]] = node[1] * ny + node[2]
+        if node[0] == 1:
+            z_hit, shape = probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0])
+            if shape >= 0:
+                grid.label[world, node[1], node[2]] = node[1] * ny + node[2]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -535,10 +530,12 @@ def neighbour(i: int, j: int, side: int):
 
 
 @wp.kernel
-def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
-    """label <- min(label, labels of loaded 4-neighbours, label of the node the label names).
+def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int), changed: wp.array(dtype=int)):
+    """label <- min(label, labels of loaded 4-neighbours, label of the node the label names); changed <- 1
+    where a label went down.
 
-    Repeated, this converges to the smallest flat index of each connected patch (its root).
+    Repeated until no label changes, this converges to the smallest flat index of each connected patch
+    (its root).
     """
     world, k, lane = wp.tid()
     step = step_counter[0]
@@ -546,13 +543,16 @@ def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.arr
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = loaded_node(grid, windows, world, k, local, step)
         if node[0] == 1:
-            label = grid.label[world, node[1], node[2]]
+            old = grid.label[world, node[1], node[2]]
+            label = old
             for side in range(4):
                 n = neighbour(node[1], node[2], side)
                 if in_contact(grid, world, n[0], n[1], step):
                     label = wp.min(label, grid.label[world, n[0], n[1]])
             label = wp.min(label, grid.label[world, label / ny, label % ny])
-            grid.label[world, node[1], node[2]] = label
+            if label < old:
+                grid.label[world, node[1], node[2]] = label
+                changed[0] = 1
 
 
 @wp.kernel

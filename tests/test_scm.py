@@ -142,7 +142,7 @@ def test_wrench_is_sum_of_node_forces_off_centre():
     assert 10 < loaded.sum() < 54
     xs, ys = t.node_xy()
     X, Y = np.meshgrid(xs, ys, indexing="ij")
-    p = np.stack([X, Y, t.grid.hit_z.numpy()[0]], axis=-1)[loaded]
+    p = np.stack([X, Y, t.grid.level.numpy()[0]], axis=-1)[loaded]
     rot = _rotation(q)
     x_com = np.array([x, y, z]) + rot @ np.array(com[0])
     v = rig.qd[0, :3] + np.cross(rig.qd[0, 3:], p - x_com)
@@ -223,7 +223,7 @@ def test_capsule_sphere_and_mesh_rays():
     rig.q[1] = (0.45, 0.15, 0.03 - 0.004, 0, 0, 0, 1)
     rig.step()
     t = rig.terrain
-    sink = (t.grid.z0.numpy() - t.grid.hit_z.numpy())[0] * t.loaded_mask()[0]
+    sink = t.sinkage()[0] * t.loaded_mask()[0]
     assert sink[20, 15] == pytest.approx(0.005, abs=1e-6)  # under the capsule's axis
     assert sink[45, 15] == pytest.approx(0.004, abs=1e-6)  # under the sphere's centre
     assert np.count_nonzero(sink[:32]) > np.count_nonzero(sink[32:])  # the capsule is longer

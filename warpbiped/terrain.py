@@ -155,8 +155,6 @@ class Terrain:
         g.plastic = floats()
         g.yield_pressure = floats()
         g.shear_disp = floats()
-        g.hit_z = floats()
-        g.hit_shape = ints()
         g.pressure = floats()
         g.shear_stress = floats()
         g.contact_step = ints(scm.NO_CONTACT_STEP)
@@ -176,9 +174,8 @@ class Terrain:
         w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec4i, device=self.device)  # (world, shape)
         w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
         self.windows = w
-        # a patch spans at most the nodes of its windows; min-label propagation with pointer jumping
-        # needs at most its diameter in sweeps
-        self.label_sweeps = int(2 * size.max())
+        # set by a label sweep that lowered some label: the sweeps repeat while it is (a device-side loop)
+        self.labels_changed = wp.zeros(1, dtype=int, device=self.device)
         self.step_counter = wp.zeros(1, dtype=int, device=self.device)
 
     def step(self, body_q: wp.array, body_qd: wp.array, body_com: wp.array, body_f: wp.array, dt: float):
@@ -197,10 +194,14 @@ class Terrain:
         def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
             wp.launch_tiled(kernel, dim=w.start.shape, inputs=inputs, block_dim=BLOCK_DIM, device=d)
 
+        def label_sweep():
+            self.labels_changed.zero_()
+            launch_windows(scm.propagate_labels, [g, w, self.step_counter, self.labels_changed])
+
         if self.cohesive:
             launch_windows(scm.probe_nodes, [g, w, geo, self.step_counter])
-            for _ in range(self.label_sweeps):
-                launch_windows(scm.propagate_labels, [g, w, self.step_counter])
+            self.labels_changed.fill_(1)
+            wp.capture_while(self.labels_changed, label_sweep)
             launch_windows(scm.clear_patches, [g, w, self.step_counter])
             launch_windows(scm.sum_patches, [g, w, self.step_counter])
         launch_windows(scm.load_nodes, [g, w, geo, self.soils, bodies, self.step_counter, dt, int(self.cohesive)])
