@@ -12,6 +12,8 @@ the first of them and processed by that window's block alone. Each block sums th
 registers and adds it to the body with one atomic (block-wide ``tile_sum``).
 """
 
+from typing import Any
+
 import warp as wp
 from newton import GeoType
 
@@ -91,12 +93,25 @@ class ShapeWindows:
 
 @wp.struct
 class ShapeGeometry:
-    """Collision geometry, indexed by global shape (Newton's ``Model.shape_*`` arrays)."""
+    """Collision geometry of box, sphere and capsule shapes, indexed by global shape (Newton's ``Model.shape_*``
+    arrays)."""
 
     body: wp.array(dtype=int)
     transform: wp.array(dtype=wp.transform)
     type: wp.array(dtype=int)
     scale: wp.array(dtype=wp.vec3)
+
+
+@wp.struct
+class MeshGeometry:
+    """Collision geometry when some SCM shape is a triangle mesh: the shapes plus each one's ``wp.Mesh`` id.
+
+    A separate type, so that the kernels for primitives compile without the mesh ray query, whose BVH
+    traversal stack costs every node thread registers and local memory. Kernel arguments typed ``Any`` take
+    either geometry.
+    """
+
+    shapes: ShapeGeometry
     source: wp.array(dtype=wp.uint64)
 
 
@@ -206,9 +221,28 @@ def ray_shape(geometry: ShapeGeometry, shape: int, world_to_shape: wp.transform,
         return ray_sphere(o, d, scale[0], t_max)
     if kind == GEO_CAPSULE:
         return ray_capsule(o, d, scale[0], scale[1], t_max)
-    if kind == GEO_MESH:
-        return ray_mesh(geometry.source[shape], o, d, scale, t_max)
     return -1.0
+
+
+@wp.func
+def ray_shape(geometry: MeshGeometry, shape: int, world_to_shape: wp.transform, origin: wp.vec3, t_max: float):
+    """As for primitives, and meshes through ``wp.Mesh`` ray queries."""
+    if geometry.shapes.type[shape] == GEO_MESH:
+        o = wp.transform_point(world_to_shape, origin)
+        d = wp.transform_vector(world_to_shape, wp.vec3(0.0, 0.0, 1.0))
+        return ray_mesh(geometry.source[shape], o, d, geometry.shapes.scale[shape], t_max)
+    return ray_shape(geometry.shapes, shape, world_to_shape, origin, t_max)
+
+
+@wp.func
+def primitives(geometry: ShapeGeometry):
+    """The body, transform, type and scale arrays of either geometry."""
+    return geometry
+
+
+@wp.func
+def primitives(geometry: MeshGeometry):
+    return geometry.shapes
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -329,7 +363,7 @@ def place_windows(
 
 
 @wp.func
-def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: ShapeGeometry, world: int, i: int, j: int):
+def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, world: int, i: int, j: int):
     """Lowest hit of the node's vertical ray (from RAY_BELOW under its level to RAY_ABOVE over it) on the
     shapes whose windows cover the node: (z_hit, shape), shape -1 on a miss.
     """
@@ -350,7 +384,7 @@ def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: ShapeGeometry
 def probe_node(
     grid: SoilGrid,
     windows: ShapeWindows,
-    geometry: ShapeGeometry,
+    geometry: Any,
     world: int,
     i: int,
     j: int,
@@ -458,7 +492,7 @@ def patch_width(grid: SoilGrid, world: int, i: int, j: int):
 def load_nodes(
     grid: SoilGrid,
     windows: ShapeWindows,
-    geometry: ShapeGeometry,
+    geometry: Any,
     soils: wp.array(dtype=SoilModel),
     bodies: BodyState,
     step_counter: wp.array(dtype=int),
@@ -476,7 +510,7 @@ def load_nodes(
     nx, ny = grid.level.shape[1], grid.level.shape[2]
     step = step_counter[0]
     soil = soils[world]
-    own_body = geometry.body[windows.shape[world, k]]
+    own_body = primitives(geometry).body[windows.shape[world, k]]
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = owned_node(windows, world, k, local, nx, ny)
@@ -491,7 +525,7 @@ def load_nodes(
                 z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j)
                 bekker_k = soil.k_c / patch_width(grid, world, i, j) + soil.k_phi
         if shape >= 0:
-            body = geometry.body[shape]
+            body = primitives(geometry).body[shape]
             wrench = load_node(grid, soil, bekker_k, bodies, world, i, j, z_hit, body, dt)
             if body == own_body:
                 block_sum = block_sum + wrench
@@ -504,7 +538,7 @@ def load_nodes(
 def probe_nodes(
     grid: SoilGrid,
     windows: ShapeWindows,
-    geometry: ShapeGeometry,
+    geometry: Any,
     step_counter: wp.array(dtype=int),
 ):
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""

@@ -68,7 +68,11 @@ def bounding_radius(shape_type: int, scale: np.ndarray, vertices: np.ndarray | N
 class ContactShapes:
     """The collision shapes that press on the soil, as Warp arrays indexed by global shape id."""
 
-    geometry: scm.ShapeGeometry
+    primitives: scm.ShapeGeometry
+    """Body, transform, type and scale of every shape."""
+    geometry: scm.ShapeGeometry | scm.MeshGeometry
+    """What the ray-casting kernels take: ``primitives``, or a :class:`~warpbiped.kernels.scm.MeshGeometry`
+    holding them when some shape is a triangle mesh."""
     shape_ids: np.ndarray
     """Global shape index of each SCM shape, ``(world, shape)``."""
     radius: np.ndarray
@@ -88,14 +92,20 @@ class ContactShapes:
         radius = np.array(
             [[bounding_radius(int(shape_type[s]), scale[s], vertices.get(int(s))) for s in row] for row in shape_ids]
         ).max(axis=0)
-        geometry = scm.ShapeGeometry()
-        geometry.body = wp.array(np.asarray(body, dtype=np.int32), dtype=int, device=device)
-        geometry.transform = wp.array(np.asarray(transform, dtype=np.float32).reshape(-1, 7), dtype=wp.transform, device=device)
-        geometry.type = wp.array(shape_type, dtype=int, device=device)
-        geometry.scale = wp.array(scale, dtype=wp.vec3, device=device)
-        source = np.zeros(len(shape_type), dtype=np.uint64) if source is None else np.asarray(source, dtype=np.uint64)
-        geometry.source = wp.array(source, dtype=wp.uint64, device=device)
-        return cls(geometry=geometry, shape_ids=shape_ids, radius=radius)
+        primitives = scm.ShapeGeometry()
+        primitives.body = wp.array(np.asarray(body, dtype=np.int32), dtype=int, device=device)
+        primitives.transform = wp.array(np.asarray(transform, dtype=np.float32).reshape(-1, 7), dtype=wp.transform, device=device)
+        primitives.type = wp.array(shape_type, dtype=int, device=device)
+        primitives.scale = wp.array(scale, dtype=wp.vec3, device=device)
+        geometry = primitives
+        if np.any(shape_type[np.unique(shape_ids)] == GeoType.MESH):
+            if source is None:
+                raise ValueError("mesh shapes take part in SCM but no wp.Mesh ids (source) were given")
+            meshes = scm.MeshGeometry()
+            meshes.shapes = primitives
+            meshes.source = wp.array(np.asarray(source, dtype=np.uint64), dtype=wp.uint64, device=device)
+            geometry = meshes
+        return cls(primitives=primitives, geometry=geometry, shape_ids=shape_ids, radius=radius)
 
     @classmethod
     def from_model(cls, model, shape_ids: np.ndarray):
@@ -189,7 +199,7 @@ class Terrain:
         bodies = scm.BodyState()
         bodies.q, bodies.qd, bodies.com, bodies.f = body_q, body_qd, body_com, body_f
         wp.launch(scm.advance_step, dim=1, inputs=[self.step_counter], device=d)
-        wp.launch(scm.place_windows, dim=w.start.shape, inputs=[w, geo, bodies, g, self.config.height], device=d)
+        wp.launch(scm.place_windows, dim=w.start.shape, inputs=[w, self.shapes.primitives, bodies, g, self.config.height], device=d)
 
         def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
             wp.launch_tiled(kernel, dim=w.start.shape, inputs=inputs, block_dim=BLOCK_DIM, device=d)
