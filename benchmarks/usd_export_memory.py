@@ -6,7 +6,7 @@
 Stepping 10 000 control steps of physics takes about 15 minutes on a 2-core CPU, so the frames are
 faked: one world of the default 12 m x 0.6 m soil patch at 1 cm (``EnvConfig()``), every body moved
 forward at 0.4 m/s with a small bob, the soil under alternating feet sunk by up to 5 cm over 25-frame
-stances (written into ``terrain.grid.level``), the foot forces set to the weight on the stance foot, and
+stances (written into the terrain's node levels), the foot forces set to the weight on the stance foot, and
 the robot and soil reset every 500 frames (10 s episodes), each episode starting 1.3 cm further on (so
 that no frame repeats an earlier one: USD's crate format stores a repeated array only once).
 Prints the peak RSS (``resource.getrusage``) before recording and every ``--report`` frames, then one
@@ -46,7 +46,8 @@ class FakeWalk:
         env.reset()
         self.env = env
         self.body_q = env.state_0.body_q.numpy().copy()
-        self.z0 = env.terrain.grid.z0.numpy().copy()
+        self.nodes = env.terrain.nodes()
+        self.z0 = self.nodes["z0"].copy()
         self.level = self.z0.copy()
         self.xs, self.ys = env.terrain.node_xy()
         foot = env.robot.foot_size
@@ -65,7 +66,8 @@ class FakeWalk:
         step, phase = divmod(local, STANCE_FRAMES)
         foot = self.feet[step % 2]
         self._press(q[foot, 0], q[foot, 1], SINK * (phase + 1) / STANCE_FRAMES)
-        env.terrain.grid.level.assign(self.level)
+        self.nodes["level"] = self.level
+        env.terrain.grid.node.assign(self.nodes)
         force = np.zeros((1, 2), dtype=np.float32)
         force[0, step % 2] = 9.81 * env.robot.total_mass
         env.info["foot_force_n"].copy_(env.info["foot_force_n"].new_tensor(force))

@@ -45,27 +45,35 @@ class SoilModel:
 
 
 @wp.struct
+class SoilNode:
+    """State of one soil node; the node kernels read and write it whole (32 bytes, one memory sector)."""
+
+    z0: float
+    """Undeformed level [m]."""
+    level: float
+    """Current surface level [m] (keeps the ruts)."""
+    plastic: float
+    """Plastic sinkage s_p [m]."""
+    yield_pressure: float
+    """Yield pressure σ_y [Pa]: the highest Bekker pressure reached so far."""
+    shear_disp: float
+    """Accumulated shear displacement j [m] of the current contact."""
+    pressure: float
+    """Normal pressure σ [Pa] of the step named in ``contact_step``."""
+    shear_stress: float
+    """Shear stress τ [Pa] of the step named in ``contact_step``."""
+    contact_step: int
+    """Last step in which the node carried load."""
+
+
+@wp.struct
 class SoilGrid:
-    """Node state of all worlds; every array is ``(world, nx, ny)``."""
+    """Soil of all worlds; every array is ``(world, nx, ny)``."""
 
     origin: wp.vec2
     spacing: float
-    z0: wp.array3d(dtype=float)
-    """Undeformed level [m]."""
-    level: wp.array3d(dtype=float)
-    """Current surface level [m] (keeps the ruts)."""
-    plastic: wp.array3d(dtype=float)
-    """Plastic sinkage s_p [m]."""
-    yield_pressure: wp.array3d(dtype=float)
-    """Yield pressure σ_y [Pa]: the highest Bekker pressure reached so far."""
-    shear_disp: wp.array3d(dtype=float)
-    """Accumulated shear displacement j [m] of the current contact."""
-    pressure: wp.array3d(dtype=float)
-    """Normal pressure σ [Pa] of the step named in ``contact_step``."""
-    shear_stress: wp.array3d(dtype=float)
-    """Shear stress τ [Pa] of the step named in ``contact_step``."""
-    contact_step: wp.array3d(dtype=int)
-    """Last step in which the node carried load."""
+    node: wp.array3d(dtype=SoilNode)
+    """Node state."""
     label: wp.array3d(dtype=int)
     """Contact patch label: flat index ``i * ny + j`` of the patch's root node."""
     patch_area: wp.array3d(dtype=float)
@@ -286,17 +294,11 @@ def node_position(grid: SoilGrid, i: int, j: int, z: float):
 @wp.func
 def in_contact(grid: SoilGrid, world: int, i: int, j: int, step: int):
     """True when node (i, j) is inside the grid and loaded in ``step``."""
-    nx = grid.level.shape[1]
-    ny = grid.level.shape[2]
+    nx = grid.node.shape[1]
+    ny = grid.node.shape[2]
     if i < 0 or i >= nx or j < 0 or j >= ny:
         return False
-    return grid.contact_step[world, i, j] == step
-
-
-@wp.kernel
-def advance_step(step: wp.array(dtype=int)):
-    """step <- step + 1 (a device-side counter, so that no host value enters a captured step)."""
-    step[0] = step[0] + 1
+    return grid.node[world, i, j].contact_step == step
 
 
 @wp.func
@@ -337,13 +339,17 @@ def place_windows(
     bodies: BodyState,
     grid: SoilGrid,
     top: float,
+    step_counter: wp.array(dtype=int),
 ):
     """Window of each SCM shape: the nodes under its world bounding box (centre p, half extents e), and its pose.
 
     The window is empty unless p_z - e_z < top + RAY_ABOVE, i.e. unless the shape can reach a ray (``top``
-    is the highest undeformed level: levels only go down).
+    is the highest undeformed level: levels only go down). Also starts the step: step <- step + 1 (a
+    device-side counter, so that no host value enters a captured step).
     """
     world, k = wp.tid()
+    if world == 0 and k == 0:
+        step_counter[0] = step_counter[0] + 1
     shape = windows.shape[world, k]
     x_ws = wp.transform_multiply(bodies.q[geometry.body[shape]], geometry.transform[shape])
     p = wp.transform_get_translation(x_ws)
@@ -363,11 +369,11 @@ def place_windows(
 
 
 @wp.func
-def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, world: int, i: int, j: int):
-    """Lowest hit of the node's vertical ray (from RAY_BELOW under its level to RAY_ABOVE over it) on the
-    shapes whose windows cover the node: (z_hit, shape), shape -1 on a miss.
+def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, world: int, i: int, j: int, level: float):
+    """Lowest hit of the vertical ray of node (i, j) at ``level`` (from RAY_BELOW under it to RAY_ABOVE over
+    it) on the shapes whose windows cover the node: (z_hit, shape), shape -1 on a miss.
     """
-    origin = node_position(grid, i, j, grid.level[world, i, j] - RAY_BELOW)
+    origin = node_position(grid, i, j, level - RAY_BELOW)
     best_t = RAY_BELOW + RAY_ABOVE
     best = int(-1)
     for k in range(windows.size.shape[0]):
@@ -394,18 +400,17 @@ def probe_node(
 
     sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure K_e (s - s_p) is positive,
     i.e. s > s_p (and s > 0). A contact that did not continue from the previous step starts with shear
-    displacement j = 0. Returns (z_hit, shape hit), shape -1 when the node is not loaded.
+    displacement j = 0. Returns (node, z_hit, shape hit), shape -1 when the node is not loaded.
     """
-    z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j)
-    if shape < 0:
-        return z_hit, shape
-    sinkage = grid.z0[world, i, j] - z_hit
-    if sinkage <= 0.0 or sinkage <= grid.plastic[world, i, j]:
-        return z_hit, -1
-    if grid.contact_step[world, i, j] != step - 1:
-        grid.shear_disp[world, i, j] = 0.0
-    grid.contact_step[world, i, j] = step
-    return z_hit, shape
+    z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j, grid.node[world, i, j].level)
+    node = grid.node[world, i, j]
+    sinkage = node.z0 - z_hit
+    if shape < 0 or sinkage <= 0.0 or sinkage <= node.plastic:
+        return node, z_hit, -1
+    if node.contact_step != step - 1:
+        node.shear_disp = 0.0
+    node.contact_step = step
+    return node, z_hit, shape
 
 
 @wp.func
@@ -414,14 +419,14 @@ def load_node(
     soil: SoilModel,
     bekker_k: float,
     bodies: BodyState,
-    world: int,
     i: int,
     j: int,
+    node: SoilNode,
     z_hit: float,
     body: int,
     dt: float,
 ):
-    """The SCM law at one node loaded at level ``z_hit`` by ``body``; returns the node's wrench on the body.
+    """The SCM law at a node loaded at level ``z_hit`` by ``body``; returns (new node state, wrench on the body).
 
     s = z0 - z_hit;  sigma_tr = K_e (s - s_p)
     loading past yield (sigma_tr > sigma_y): sigma = k s^n with k = k_c / b + k_phi (``bekker_k``);
@@ -432,13 +437,12 @@ def load_node(
     force:   F = A (sigma n + tau t), n = +z, t = -v_t / |v_t|;  wrench (F, (p - x_com) x F)
     level:   z <- z0 - s
     """
-    sinkage = grid.z0[world, i, j] - z_hit
-    plastic = grid.plastic[world, i, j]
-    sigma = soil.elastic * (sinkage - plastic)
-    if sigma > grid.yield_pressure[world, i, j]:
+    sinkage = node.z0 - z_hit
+    sigma = soil.elastic * (sinkage - node.plastic)
+    if sigma > node.yield_pressure:
         sigma = bekker_k * wp.pow(sinkage, soil.n)
-        grid.yield_pressure[world, i, j] = sigma
-        grid.plastic[world, i, j] = sinkage - sigma / soil.elastic
+        node.yield_pressure = sigma
+        node.plastic = sinkage - sigma / soil.elastic
 
     p = node_position(grid, i, j, z_hit)
     x_com = wp.transform_point(bodies.q[body], bodies.com[body])
@@ -449,18 +453,17 @@ def load_node(
     speed_t = wp.length(v_t)
 
     sigma = wp.max(sigma - soil.damping * v_n, 0.0)
-    shear = grid.shear_disp[world, i, j] + speed_t * dt
-    tau = (soil.cohesion + sigma * soil.tan_phi) * (1.0 - wp.exp(-shear / soil.janosi))
-    grid.shear_disp[world, i, j] = shear
-    grid.pressure[world, i, j] = sigma
-    grid.shear_stress[world, i, j] = tau
-    grid.level[world, i, j] = z_hit
+    node.shear_disp = node.shear_disp + speed_t * dt
+    tau = (soil.cohesion + sigma * soil.tan_phi) * (1.0 - wp.exp(-node.shear_disp / soil.janosi))
+    node.pressure = sigma
+    node.shear_stress = tau
+    node.level = z_hit
 
     tangent = wp.vec3(0.0)
     if speed_t > 0.0:
         tangent = -v_t / speed_t
     force = grid.spacing * grid.spacing * (sigma * wp.vec3(0.0, 0.0, 1.0) + tau * tangent)
-    return wp.spatial_vector(force, wp.cross(p - x_com, force))
+    return node, wp.spatial_vector(force, wp.cross(p - x_com, force))
 
 
 @wp.func
@@ -474,7 +477,7 @@ def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, bodies:
 @wp.func
 def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, k: int, local: int, step: int):
     """Owned node ``local`` of slot k's window if it is loaded in ``step``, as (1, i, j); else (0, 0, 0)."""
-    node = owned_node(windows, world, k, local, grid.level.shape[1], grid.level.shape[2])
+    node = owned_node(windows, world, k, local, grid.node.shape[1], grid.node.shape[2])
     if node[0] == 1 and not in_contact(grid, world, node[1], node[2], step):
         node = wp.vec3i(0, 0, 0)
     return node
@@ -483,7 +486,7 @@ def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, k: int, local
 @wp.func
 def patch_width(grid: SoilGrid, world: int, i: int, j: int):
     """b = 2 A_patch / L_patch of the patch of node (i, j) (sums stored at the patch's root node)."""
-    ny = grid.level.shape[2]
+    ny = grid.node.shape[2]
     label = grid.label[world, i, j]
     return 2.0 * grid.patch_area[world, label / ny, label % ny] / grid.patch_perimeter[world, label / ny, label % ny]
 
@@ -507,30 +510,33 @@ def load_nodes(
     A node's wrench goes into the block's sum when it acts on the window's own body, else atomically.
     """
     world, k, lane = wp.tid()
-    nx, ny = grid.level.shape[1], grid.level.shape[2]
+    nx, ny = grid.node.shape[1], grid.node.shape[2]
     step = step_counter[0]
     soil = soils[world]
     own_body = primitives(geometry).body[windows.shape[world, k]]
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
-        node = owned_node(windows, world, k, local, nx, ny)
-        i, j = node[1], node[2]
-        z_hit = float(0.0)
-        shape = int(-1)
-        bekker_k = soil.k_phi
-        if node[0] == 1:
+        owned = owned_node(windows, world, k, local, nx, ny)
+        i, j = owned[1], owned[2]
+        if owned[0] == 1:
+            node = SoilNode()
+            z_hit = float(0.0)
+            shape = int(-1)
+            bekker_k = soil.k_phi
             if use_patches == 0:
-                z_hit, shape = probe_node(grid, windows, geometry, world, i, j, step)
+                node, z_hit, shape = probe_node(grid, windows, geometry, world, i, j, step)
             elif in_contact(grid, world, i, j, step):
-                z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j)
+                node = grid.node[world, i, j]
+                z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j, node.level)
                 bekker_k = soil.k_c / patch_width(grid, world, i, j) + soil.k_phi
-        if shape >= 0:
-            body = primitives(geometry).body[shape]
-            wrench = load_node(grid, soil, bekker_k, bodies, world, i, j, z_hit, body, dt)
-            if body == own_body:
-                block_sum = block_sum + wrench
-            else:
-                wp.atomic_add(bodies.f, body, wrench)
+            if shape >= 0:
+                body = primitives(geometry).body[shape]
+                node, wrench = load_node(grid, soil, bekker_k, bodies, i, j, node, z_hit, body, dt)
+                grid.node[world, i, j] = node
+                if body == own_body:
+                    block_sum = block_sum + wrench
+                else:
+                    wp.atomic_add(bodies.f, body, wrench)
     add_block_wrench(block_sum, lane, own_body, bodies)
 
 
@@ -543,13 +549,15 @@ def probe_nodes(
 ):
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
     world, k, lane = wp.tid()
-    nx, ny = grid.level.shape[1], grid.level.shape[2]
+    nx, ny = grid.node.shape[1], grid.node.shape[2]
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
-        node = owned_node(windows, world, k, local, nx, ny)
-        if node[0] == 1:
-            z_hit, shape = probe_node(grid, windows, geometry, world, node[1], node[2], step_counter[0])
+        owned = owned_node(windows, world, k, local, nx, ny)
+        i, j = owned[1], owned[2]
+        if owned[0] == 1:
+            node, z_hit, shape = probe_node(grid, windows, geometry, world, i, j, step_counter[0])
             if shape >= 0:
-                grid.label[world, node[1], node[2]] = node[1] * ny + node[2]
+                grid.node[world, i, j] = node
+                grid.label[world, i, j] = i * ny + j
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -573,7 +581,7 @@ def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.arr
     """
     world, k, lane = wp.tid()
     step = step_counter[0]
-    ny = grid.level.shape[2]
+    ny = grid.node.shape[2]
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = loaded_node(grid, windows, world, k, local, step)
         if node[0] == 1:
@@ -593,7 +601,7 @@ def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.arr
 def clear_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
     """Zero the area and perimeter sums at each patch root."""
     world, k, lane = wp.tid()
-    ny = grid.level.shape[2]
+    ny = grid.node.shape[2]
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = loaded_node(grid, windows, world, k, local, step_counter[0])
         if node[0] == 1 and grid.label[world, node[1], node[2]] == node[1] * ny + node[2]:
@@ -606,7 +614,7 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dt
     """A_patch += spacing^2 per node;  L_patch += spacing per side facing an unloaded node."""
     world, k, lane = wp.tid()
     step = step_counter[0]
-    ny = grid.level.shape[2]
+    ny = grid.node.shape[2]
     h = grid.spacing
     for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
         node = loaded_node(grid, windows, world, k, local, step)
@@ -623,14 +631,12 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dt
 
 @wp.kernel
 def reset_soil(grid: SoilGrid, world_mask: wp.array(dtype=wp.bool)):
-    """Restore the undeformed, unloaded soil of every world whose mask is set."""
+    """Restore the undeformed, unloaded soil (level = z0) of every world whose mask is set."""
     world, i, j = wp.tid()
     if not world_mask[world]:
         return
-    grid.level[world, i, j] = grid.z0[world, i, j]
-    grid.plastic[world, i, j] = 0.0
-    grid.yield_pressure[world, i, j] = 0.0
-    grid.shear_disp[world, i, j] = 0.0
-    grid.pressure[world, i, j] = 0.0
-    grid.shear_stress[world, i, j] = 0.0
-    grid.contact_step[world, i, j] = NO_CONTACT_STEP
+    node = SoilNode()
+    node.z0 = grid.node[world, i, j].z0
+    node.level = node.z0
+    node.contact_step = NO_CONTACT_STEP
+    grid.node[world, i, j] = node

@@ -142,7 +142,7 @@ def test_wrench_is_sum_of_node_forces_off_centre():
     assert 10 < loaded.sum() < 54
     xs, ys = t.node_xy()
     X, Y = np.meshgrid(xs, ys, indexing="ij")
-    p = np.stack([X, Y, t.grid.level.numpy()[0]], axis=-1)[loaded]
+    p = np.stack([X, Y, t.nodes(0)["level"]], axis=-1)[loaded]
     rot = _rotation(q)
     x_com = np.array([x, y, z]) + rot @ np.array(com[0])
     v = rig.qd[0, :3] + np.cross(rig.qd[0, 3:], p - x_com)

@@ -111,7 +111,7 @@ def _snapshot(env: BipedEnv, time_s: float) -> dict:
         xs, ys = env.terrain.node_xy()
         foot_y = body_q[env.indices.foot_bodies[0, 0], 1]
         row = int(np.argmin(np.abs(ys - foot_y)))
-        profile = (xs, env.terrain.grid.level[0].numpy()[:, row].copy())
+        profile = (xs, env.terrain.nodes(0)["level"][:, row].copy())
     return {"time_s": time_s, "outlines": outlines, "profile": profile}
 
 

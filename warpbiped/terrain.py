@@ -18,8 +18,9 @@ from newton import GeoType
 from warpbiped.kernels import scm
 from warpbiped.soil import SoilParams, any_cohesive, soil_array
 
-BLOCK_DIM = 128
-"""Threads per shape window on CUDA (a foot's window has 121 nodes at the default grid)."""
+BLOCK_DIM = 32
+"""Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid).
+Measured on an H100 at 4096 worlds, 32 beat 64 and 128, which leave more threads idle per window."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,23 +152,13 @@ class Terrain:
         self.nx, self.ny = config.shape
         grid_shape = (num_worlds, self.nx, self.ny)  # (world, nx, ny)
 
-        def floats(value=0.0):
-            return wp.full(grid_shape, value, dtype=float, device=self.device)
-
-        def ints(value=0):
-            return wp.full(grid_shape, value, dtype=int, device=self.device)
-
+        undeformed = scm.SoilNode()
+        undeformed.z0 = undeformed.level = config.height
+        undeformed.contact_step = scm.NO_CONTACT_STEP
         g = scm.SoilGrid()
         g.origin = wp.vec2(*config.origin)
         g.spacing = config.spacing
-        g.z0 = floats(config.height)
-        g.level = floats(config.height)
-        g.plastic = floats()
-        g.yield_pressure = floats()
-        g.shear_disp = floats()
-        g.pressure = floats()
-        g.shear_stress = floats()
-        g.contact_step = ints(scm.NO_CONTACT_STEP)
+        g.node = wp.full(grid_shape, undeformed, dtype=scm.SoilNode, device=self.device)
         self.cohesive = any_cohesive(soil)
         # label and patch sums are only read when some soil has k_c > 0
         patch_shape = grid_shape if self.cohesive else (num_worlds, 1, 1)
@@ -198,8 +189,9 @@ class Terrain:
         g, w, geo = self.grid, self.windows, self.shapes.geometry
         bodies = scm.BodyState()
         bodies.q, bodies.qd, bodies.com, bodies.f = body_q, body_qd, body_com, body_f
-        wp.launch(scm.advance_step, dim=1, inputs=[self.step_counter], device=d)
-        wp.launch(scm.place_windows, dim=w.start.shape, inputs=[w, self.shapes.primitives, bodies, g, self.config.height], device=d)
+        wp.launch(
+            scm.place_windows, dim=w.start.shape, inputs=[w, self.shapes.primitives, bodies, g, self.config.height, self.step_counter], device=d
+        )
 
         def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
             wp.launch_tiled(kernel, dim=w.start.shape, inputs=inputs, block_dim=BLOCK_DIM, device=d)
@@ -231,21 +223,27 @@ class Terrain:
         start = self.windows.start.numpy()
         return int((start[..., 2] * start[..., 3]).sum())
 
+    def nodes(self, world: int | None = None) -> np.ndarray:
+        """Node state, a numpy structured array with the fields of :class:`~warpbiped.kernels.scm.SoilNode`
+        (``z0``, ``level``, ``plastic``, ...), ``(world, nx, ny)``, or ``(nx, ny)`` of one ``world``."""
+        return (self.grid.node if world is None else self.grid.node[world]).numpy()
+
     def loaded_mask(self) -> np.ndarray:
         """Nodes loaded in the last step, ``(world, nx, ny)`` bool."""
-        return self.grid.contact_step.numpy() == int(self.step_counter.numpy()[0])
+        return self.nodes()["contact_step"] == int(self.step_counter.numpy()[0])
 
     def pressure(self) -> np.ndarray:
         """Normal pressure σ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
-        return np.where(self.loaded_mask(), self.grid.pressure.numpy(), 0.0)
+        return np.where(self.loaded_mask(), self.nodes()["pressure"], 0.0)
 
     def shear_stress(self) -> np.ndarray:
         """Shear stress τ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
-        return np.where(self.loaded_mask(), self.grid.shear_stress.numpy(), 0.0)
+        return np.where(self.loaded_mask(), self.nodes()["shear_stress"], 0.0)
 
     def sinkage(self) -> np.ndarray:
         """Depth of the surface below the undeformed level [m], ``(world, nx, ny)``."""
-        return self.grid.z0.numpy() - self.grid.level.numpy()
+        nodes = self.nodes()
+        return nodes["z0"] - nodes["level"]
 
     def node_xy(self) -> tuple[np.ndarray, np.ndarray]:
         """World-frame x (nx,) and y (ny,) of the node lines [m]."""

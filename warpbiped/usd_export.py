@@ -46,7 +46,7 @@ A ``.usda`` text file cannot be appended to: its samples stay in memory until :m
 memory than the text they become).
 
 Measured by ``python benchmarks/usd_export_memory.py`` (1 world of the default patch, 10 000 frames faked
-by writing ``body_q``, ``grid.level`` and the foot forces by hand: a 0.4 m/s walk, 25-frame stances each
+by writing ``body_q``, the soil levels and the foot forces by hand: a 0.4 m/s walk, 25-frame stances each
 sinking one sole 5 cm, a reset every 500 frames; CPU, usd-core 26.11): peak RSS 670 MB before recording
 (the env), 702 MB after 2 000 frames, 716 MB after 4 000 and 726 MB after 10 000, for an 88.5 MB file
 (84.0 MB when written in one save). With ``flush_bytes=inf`` (everything in memory until the end) the
@@ -227,7 +227,7 @@ class _WorldExport:
         split across y at the feet's mid-line."""
         xs, ys = terrain.node_xy()
         ys = ys[self.rows]
-        z0 = terrain.grid.z0[self.world].numpy()[:, self.rows]
+        z0 = terrain.nodes(self.world)["z0"][:, self.rows]
         step = max(1, int(round(tile_length / terrain.config.spacing)))
         middle = int(np.argmin(np.abs(ys - feet_y.mean())))
         row_groups = [slice(0, middle + 1), slice(middle, len(ys))] if 0 < middle < len(ys) - 1 else [slice(None)]
@@ -375,7 +375,7 @@ class UsdRecorder:
             for export in self._exports:
                 if active is not None and not active[export.world]:
                     continue
-                level = None if env.terrain is None else env.terrain.grid.level[export.world].numpy()
+                level = None if env.terrain is None else env.terrain.nodes(export.world)["level"]
                 self._unsaved += export.write(frame, body_q, foot_force, level)
         self.stage.SetEndTimeCode(frame)
         self.frames += 1
