@@ -2,14 +2,15 @@
 
 Only kernels and functions live here; the launch code is :mod:`warpbiped.terrain`.
 
-Arrays are shaped by world. The node grid of each world is ``(world, nx, ny)``; node ``(i, j)`` sits at
-``origin + (i, j) * spacing`` in the world frame. Each collision shape that takes part in SCM owns a square
-*window*: the nodes under its world-frame bounding box, re-placed every step (at most ``size x size``
-nodes, ``size`` from the shape's bounding radius). The node kernels are tiled
-launches over ``(world, shape)`` with one block per window, whose threads stride over the window's nodes:
-only the nodes near shapes are visited, never the grid. A node covered by several windows is *owned* by
-the first of them and processed by that window's block alone. Each block sums the wrench of its nodes in
-registers and adds it to the body with one atomic (block-wide ``tile_sum``).
+Arrays are shaped by world. The node grid of each world is ``(world, nx, ny)`` of :class:`SoilNode`
+structs (a node's whole state in one 32-byte sector); node ``(i, j)`` sits at ``origin + (i, j) * spacing``
+in the world frame. Each collision shape that takes part in SCM owns a *window*: the nodes under its
+world-frame bounding box, re-placed every step (at most ``size x size`` nodes, ``size`` from the shape's
+bounding radius). The node kernels are tiled launches over ``(world, shape)`` with one block per window,
+whose threads stride over the window's nodes: only the nodes near shapes are visited, never the grid. A
+node covered by several windows is *owned* by the first of them and processed by that window's block
+alone. Each block sums the wrench of its nodes in registers and adds it to the body with one atomic
+(block-wide ``tile_sum``).
 """
 
 from typing import Any
