@@ -259,31 +259,68 @@ def primitives(geometry: MeshGeometry):
 # ----------------------------------------------------------------------------------------------------------
 
 
+@wp.struct
+class Window:
+    """One slot's window as the block that owns it sees it, read once before the block's node loop."""
+
+    world: int
+    slot: int
+    start: wp.vec4i
+    """First node (i, j) and node counts (n_i, n_j), as in :attr:`ShapeWindows.start`."""
+    shape: int
+    """Global index of the slot's shape."""
+    alone: bool
+    """No other window of the world overlaps this one: every node is the slot's own and only its shape can
+    hit the nodes' rays (the usual case; the ownership test and the ray loop over the slots are skipped)."""
+
+
 @wp.func
 def window_covers(window: wp.vec4i, i: int, j: int):
     return i >= window[0] and i < window[0] + window[2] and j >= window[1] and j < window[1] + window[3]
 
 
 @wp.func
-def window_nodes(windows: ShapeWindows, world: int, k: int):
-    """Number of nodes in slot k's window this step."""
-    window = windows.start[world, k]
-    return window[2] * window[3]
+def windows_overlap(a: wp.vec4i, b: wp.vec4i):
+    """True when the two node rectangles, both non-empty, share a node."""
+    if a[2] * a[3] == 0 or b[2] * b[3] == 0:
+        return False
+    return a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3]
 
 
 @wp.func
-def owned_node(windows: ShapeWindows, world: int, k: int, local: int, nx: int, ny: int):
-    """Node (i, j) number ``local`` (< :func:`window_nodes`) of slot k's window, as (1, i, j); (0, 0, 0)
+def block_window(windows: ShapeWindows, world: int, k: int):
+    """Window of slot k in ``world`` this step, with whether it overlaps any other slot's window."""
+    win = Window()
+    win.world = world
+    win.slot = k
+    win.start = windows.start[world, k]
+    win.shape = windows.shape[world, k]
+    win.alone = True
+    for t in range(windows.size.shape[0]):
+        if t != k and windows_overlap(win.start, windows.start[world, t]):
+            win.alone = False
+    return win
+
+
+@wp.func
+def window_nodes(win: Window):
+    """Number of nodes in the window."""
+    return win.start[2] * win.start[3]
+
+
+@wp.func
+def owned_node(windows: ShapeWindows, win: Window, local: int, nx: int, ny: int):
+    """Node (i, j) number ``local`` (< :func:`window_nodes`) of the window, as (1, i, j); (0, 0, 0)
     when outside the grid or covered by the window of an earlier slot (that slot owns it).
     """
-    window = windows.start[world, k]
-    i = window[0] + local / window[3]
-    j = window[1] + local % window[3]
+    i = win.start[0] + local / win.start[3]
+    j = win.start[1] + local % win.start[3]
     if i < 0 or i >= nx or j < 0 or j >= ny:
         return wp.vec3i(0, 0, 0)
-    for t in range(k):
-        if window_covers(windows.start[world, t], i, j):
-            return wp.vec3i(0, 0, 0)
+    if not win.alone:
+        for t in range(win.slot):
+            if window_covers(windows.start[win.world, t], i, j):
+                return wp.vec3i(0, 0, 0)
     return wp.vec3i(1, i, j)
 
 
@@ -370,48 +407,48 @@ def place_windows(
 
 
 @wp.func
-def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, world: int, i: int, j: int, level: float):
+def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, level: float):
     """Lowest hit of the vertical ray of node (i, j) at ``level`` (from RAY_BELOW under it to RAY_ABOVE over
-    it) on the shapes whose windows cover the node: (z_hit, shape), shape -1 on a miss.
+    it) on the shapes whose windows cover the node (only the window's own when it is alone): (z_hit, slot),
+    slot -1 on a miss.
     """
     origin = node_position(grid, i, j, level - RAY_BELOW)
     best_t = RAY_BELOW + RAY_ABOVE
     best = int(-1)
-    for k in range(windows.size.shape[0]):
-        if window_covers(windows.start[world, k], i, j):
-            shape = windows.shape[world, k]
-            t = ray_shape(geometry, shape, windows.world_to_shape[world, k], origin, best_t)
+    first = win.slot
+    last = win.slot + 1
+    if not win.alone:
+        first = 0
+        last = windows.size.shape[0]
+    for k in range(first, last):
+        shape = win.shape
+        if k != win.slot:
+            shape = windows.shape[win.world, k]
+        if k == win.slot or window_covers(windows.start[win.world, k], i, j):
+            t = ray_shape(geometry, shape, windows.world_to_shape[win.world, k], origin, best_t)
             if t >= 0.0 and (best < 0 or t < best_t):
                 best_t = t
-                best = shape
+                best = k
     return origin[2] + best_t, best
 
 
 @wp.func
-def probe_node(
-    grid: SoilGrid,
-    windows: ShapeWindows,
-    geometry: Any,
-    world: int,
-    i: int,
-    j: int,
-    step: int,
-):
+def probe_node(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int):
     """Cast the node's ray; mark the node loaded in ``step`` if it is.
 
     sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure K_e (s - s_p) is positive,
     i.e. s > s_p (and s > 0). A contact that did not continue from the previous step starts with shear
-    displacement j = 0. Returns (node, z_hit, shape hit), shape -1 when the node is not loaded.
+    displacement j = 0. Returns (node, z_hit, slot hit), slot -1 when the node is not loaded.
     """
-    z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j, grid.node[world, i, j].level)
-    node = grid.node[world, i, j]
+    node = grid.node[win.world, i, j]
+    z_hit, slot = cast_node_ray(grid, windows, geometry, win, i, j, node.level)
     sinkage = node.z0 - z_hit
-    if shape < 0 or sinkage <= 0.0 or sinkage <= node.plastic:
+    if slot < 0 or sinkage <= 0.0 or sinkage <= node.plastic:
         return node, z_hit, -1
     if node.contact_step != step - 1:
         node.shear_disp = 0.0
     node.contact_step = step
-    return node, z_hit, shape
+    return node, z_hit, slot
 
 
 @wp.func
@@ -476,10 +513,10 @@ def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, bodies:
 
 
 @wp.func
-def loaded_node(grid: SoilGrid, windows: ShapeWindows, world: int, k: int, local: int, step: int):
-    """Owned node ``local`` of slot k's window if it is loaded in ``step``, as (1, i, j); else (0, 0, 0)."""
-    node = owned_node(windows, world, k, local, grid.node.shape[1], grid.node.shape[2])
-    if node[0] == 1 and not in_contact(grid, world, node[1], node[2], step):
+def loaded_node(grid: SoilGrid, windows: ShapeWindows, win: Window, local: int, step: int):
+    """Owned node ``local`` of the window if it is loaded in ``step``, as (1, i, j); else (0, 0, 0)."""
+    node = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
+    if node[0] == 1 and not in_contact(grid, win.world, node[1], node[2], step):
         node = wp.vec3i(0, 0, 0)
     return node
 
@@ -514,24 +551,28 @@ def load_nodes(
     nx, ny = grid.node.shape[1], grid.node.shape[2]
     step = step_counter[0]
     soil = soils[world]
-    own_body = primitives(geometry).body[windows.shape[world, k]]
+    win = block_window(windows, world, k)
+    own_body = primitives(geometry).body[win.shape]
     block_sum = wp.spatial_vector()
-    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
-        owned = owned_node(windows, world, k, local, nx, ny)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        owned = owned_node(windows, win, local, nx, ny)
         i, j = owned[1], owned[2]
         if owned[0] == 1:
             node = SoilNode()
             z_hit = float(0.0)
-            shape = int(-1)
+            slot = int(-1)
             bekker_k = soil.k_phi
             if use_patches == 0:
-                node, z_hit, shape = probe_node(grid, windows, geometry, world, i, j, step)
-            elif in_contact(grid, world, i, j, step):
+                node, z_hit, slot = probe_node(grid, windows, geometry, win, i, j, step)
+            else:
                 node = grid.node[world, i, j]
-                z_hit, shape = cast_node_ray(grid, windows, geometry, world, i, j, node.level)
-                bekker_k = soil.k_c / patch_width(grid, world, i, j) + soil.k_phi
-            if shape >= 0:
-                body = primitives(geometry).body[shape]
+                if node.contact_step == step:
+                    z_hit, slot = cast_node_ray(grid, windows, geometry, win, i, j, node.level)
+                    bekker_k = soil.k_c / patch_width(grid, world, i, j) + soil.k_phi
+            if slot >= 0:
+                body = own_body
+                if slot != k:
+                    body = primitives(geometry).body[windows.shape[world, slot]]
                 node, wrench = load_node(grid, soil, bekker_k, bodies, i, j, node, z_hit, body, dt)
                 grid.node[world, i, j] = node
                 if body == own_body:
@@ -551,12 +592,13 @@ def probe_nodes(
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
     world, k, lane = wp.tid()
     nx, ny = grid.node.shape[1], grid.node.shape[2]
-    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
-        owned = owned_node(windows, world, k, local, nx, ny)
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        owned = owned_node(windows, win, local, nx, ny)
         i, j = owned[1], owned[2]
         if owned[0] == 1:
-            node, z_hit, shape = probe_node(grid, windows, geometry, world, i, j, step_counter[0])
-            if shape >= 0:
+            node, z_hit, slot = probe_node(grid, windows, geometry, win, i, j, step_counter[0])
+            if slot >= 0:
                 grid.node[world, i, j] = node
                 grid.label[world, i, j] = i * ny + j
 
@@ -583,8 +625,9 @@ def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.arr
     world, k, lane = wp.tid()
     step = step_counter[0]
     ny = grid.node.shape[2]
-    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
-        node = loaded_node(grid, windows, world, k, local, step)
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        node = loaded_node(grid, windows, win, local, step)
         if node[0] == 1:
             old = grid.label[world, node[1], node[2]]
             label = old
@@ -603,8 +646,9 @@ def clear_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(
     """Zero the area and perimeter sums at each patch root."""
     world, k, lane = wp.tid()
     ny = grid.node.shape[2]
-    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
-        node = loaded_node(grid, windows, world, k, local, step_counter[0])
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        node = loaded_node(grid, windows, win, local, step_counter[0])
         if node[0] == 1 and grid.label[world, node[1], node[2]] == node[1] * ny + node[2]:
             grid.patch_area[world, node[1], node[2]] = 0.0
             grid.patch_perimeter[world, node[1], node[2]] = 0.0
@@ -617,8 +661,9 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dt
     step = step_counter[0]
     ny = grid.node.shape[2]
     h = grid.spacing
-    for local in range(lane, window_nodes(windows, world, k), wp.block_dim()):
-        node = loaded_node(grid, windows, world, k, local, step)
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        node = loaded_node(grid, windows, win, local, step)
         if node[0] == 1:
             label = grid.label[world, node[1], node[2]]
             open_sides = int(0)

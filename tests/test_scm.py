@@ -184,6 +184,25 @@ def test_two_separate_feet_make_two_patches_with_their_own_width():
         assert f[body, 2] / (lx * ly) == pytest.approx((COHESIVE.k_c / b + COHESIVE.k_phi) * 0.03**1.1, rel=0.02)
 
 
+@pytest.mark.parametrize("lower_first", [True, False])
+def test_overlapping_windows_load_each_node_once_for_the_lowest_shape(lower_first):
+    """Two plates of two bodies overlap by 6 x 6 nodes: the lower one takes the shared nodes, whichever
+    slot owns them (slot order swapped by ``lower_first``), and no node is counted twice."""
+    soil = SOIL_PRESETS["soft"]
+    half = (0.045, 0.03, 0.01)
+    rig = Bodies([half, half], [0, 0], soil)
+    depth = {0: 0.02, 1: 0.01} if lower_first else {0: 0.01, 1: 0.02}
+    lower = 0 if lower_first else 1
+    centres = {lower: plate_centre(9, 6, first=(5, 5)), 1 - lower: plate_centre(9, 6, first=(8, 5))}
+    for body in (0, 1):
+        rig.q[body, :3] = (*centres[body], -depth[body] + 0.01)
+    f = rig.step()
+    area = SPACING**2
+    assert f[lower, 2] == pytest.approx(54 * area * soil.k_phi * 0.02**soil.n, rel=1e-4)
+    assert f[1 - lower, 2] == pytest.approx(18 * area * soil.k_phi * 0.01**soil.n, rel=1e-4)
+    assert rig.terrain.loaded_mask()[0].sum() == 54 + 18
+
+
 def test_ruts_persist_after_lift_off():
     soil = SOIL_PRESETS["soft"]
     rig = Bodies([(0.045, 0.03, 0.01)], [0], soil)
