@@ -28,9 +28,17 @@ DT = 1e-3
 
 
 @wp.kernel
-def slide_feet(body_q: wp.array(dtype=wp.transform), body_qd: wp.array(dtype=wp.spatial_vector), speed: float, dt: float):
-    """Feet slide forward: x <- x + v dt (back to x = 0.1 m at 0.9 m, so they stay on the patch)."""
+def slide_feet(
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    body_f: wp.array(dtype=wp.spatial_vector),
+    speed: float,
+    dt: float,
+):
+    """The stand-in for the physics solver: the soil wrenches are used up (body_f <- 0) and the feet slide
+    forward, x <- x + v dt (back to x = 0.1 m at 0.9 m, so they stay on the patch)."""
     b = wp.tid()
+    body_f[b] = wp.spatial_vector()
     p = wp.transform_get_translation(body_q[b])
     x = p[0] + speed * dt
     if x > 0.9:
@@ -57,9 +65,8 @@ def bench(num_worlds: int, soil_name: str, device, length: float, steps: int, pr
     body_f = wp.zeros(n, dtype=wp.spatial_vector, device=device)
 
     def step():
-        body_f.zero_()
         terrain.step(body_q, body_qd, body_com, body_f, DT)
-        wp.launch(slide_feet, n, inputs=[body_q, body_qd, 0.5, DT], device=device)
+        wp.launch(slide_feet, n, inputs=[body_q, body_qd, body_f, 0.5, DT], device=device)
 
     for _ in range(10):  # warm up: compile, first ruts
         step()
