@@ -75,12 +75,25 @@ class SoilGrid:
     spacing: float
     node: wp.array3d(dtype=SoilNode)
     """Node state."""
+
+
+@wp.struct
+class ContactPatches:
+    """Connected contact patches of all worlds (kept only when some soil has k_c > 0); arrays ``(world, nx, ny)``."""
+
     label: wp.array3d(dtype=int)
-    """Contact patch label: flat index ``i * ny + j`` of the patch's root node."""
-    patch_area: wp.array3d(dtype=float)
+    """Patch label of each loaded node: flat index ``i * ny + j`` of the patch's root node."""
+    area: wp.array3d(dtype=float)
     """Patch area [m^2], stored at the patch's root node."""
-    patch_perimeter: wp.array3d(dtype=float)
+    perimeter: wp.array3d(dtype=float)
     """Patch perimeter [m], stored at the patch's root node."""
+
+
+@wp.struct
+class NoPatches:
+    """What :func:`load_nodes` takes in place of :class:`ContactPatches` when every soil has k_c = 0: b drops
+    out of the law, and the kernel probes the nodes itself (a separate type, so that this kernel compiles
+    without the patch code)."""
 
 
 @wp.struct
@@ -522,11 +535,90 @@ def loaded_node(grid: SoilGrid, windows: ShapeWindows, win: Window, local: int, 
 
 
 @wp.func
-def patch_width(grid: SoilGrid, world: int, i: int, j: int):
-    """b = 2 A_patch / L_patch of the patch of node (i, j) (sums stored at the patch's root node)."""
-    ny = grid.node.shape[2]
-    label = grid.label[world, i, j]
-    return 2.0 * grid.patch_area[world, label / ny, label % ny] / grid.patch_perimeter[world, label / ny, label % ny]
+def bekker_modulus(patches: NoPatches, soil: SoilModel, world: int, i: int, j: int):
+    """k = k_phi (k_c = 0)."""
+    return soil.k_phi
+
+
+@wp.func
+def bekker_modulus(patches: ContactPatches, soil: SoilModel, world: int, i: int, j: int):
+    """k = k_c / b + k_phi with b = 2 A_patch / L_patch of the patch of node (i, j) (sums stored at the
+    patch's root node)."""
+    ny = patches.label.shape[2]
+    label = patches.label[world, i, j]
+    b = 2.0 * patches.area[world, label / ny, label % ny] / patches.perimeter[world, label / ny, label % ny]
+    return soil.k_c / b + soil.k_phi
+
+
+@wp.func
+def probe_owned_node(patches: NoPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int):
+    """Probe the owned node (i, j) here (see :func:`probe_node`): (node, z_hit, slot hit)."""
+    return probe_node(grid, windows, geometry, win, i, j, step)
+
+
+@wp.func
+def probe_owned_node(patches: ContactPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int):
+    """The owned node (i, j) was probed before (:func:`probe_nodes`): if it is loaded, cast its ray again
+    for the hit. Returns (node, z_hit, slot hit)."""
+    node = grid.node[win.world, i, j]
+    z_hit = float(0.0)
+    slot = int(-1)
+    if node.contact_step == step:
+        z_hit, slot = cast_node_ray(grid, windows, geometry, win, i, j, node.level)
+    return node, z_hit, slot
+
+
+@wp.func
+def probe_window_node(
+    patches: Any, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, local: int, step: int
+):
+    """Node ``local`` of the window, ready for the soil law: (i, j, node, z_hit, slot hit); slot -1 when the
+    node is past the window's end, outside the grid, owned by an earlier slot or not loaded."""
+    i, j = int(0), int(0)
+    node = SoilNode()
+    z_hit = float(0.0)
+    slot = int(-1)
+    if local < window_nodes(win):
+        owned = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
+        i, j = owned[1], owned[2]
+        if owned[0] == 1:
+            node, z_hit, slot = probe_owned_node(patches, grid, windows, geometry, win, i, j, step)
+    return i, j, node, z_hit, slot
+
+
+@wp.func
+def settle_node(
+    patches: Any,
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: Any,
+    soil: SoilModel,
+    bodies: BodyState,
+    win: Window,
+    own_body: int,
+    i: int,
+    j: int,
+    node: SoilNode,
+    z_hit: float,
+    slot: int,
+    dt: float,
+):
+    """The soil law at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
+    the node. Returns the node's wrench when it acts on the window's own body (``own_body``); a wrench on another body is added
+    to it atomically here and zero is returned.
+    """
+    if slot < 0:
+        return wp.spatial_vector()
+    bekker_k = bekker_modulus(patches, soil, win.world, i, j)
+    body = own_body
+    if slot != win.slot:
+        body = primitives(geometry).body[windows.shape[win.world, slot]]
+    node, wrench = load_node(grid, soil, bekker_k, bodies, i, j, node, z_hit, body, dt)
+    grid.node[win.world, i, j] = node
+    if body == own_body:
+        return wrench
+    wp.atomic_add(bodies.f, body, wrench)
+    return wp.spatial_vector()
 
 
 @wp.kernel
@@ -534,51 +626,31 @@ def load_nodes(
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: Any,
+    patches: Any,
     soils: wp.array(dtype=SoilModel),
     bodies: BodyState,
     step_counter: wp.array(dtype=int),
     dt: float,
-    use_patches: int,
 ):
-    """Apply the soil law to every loaded node of each window and add the wrenches to the bodies.
+    """Apply the soil law to every loaded node of each window; add the wrenches to the bodies, those on
+    the window's own body summed over the block first.
 
-    ``use_patches`` 0 (every soil has k_c = 0, b drops out): probe each node here, k = k_phi.
-    ``use_patches`` 1: the nodes were probed and their patches summed before (the ray is cast again for
-    its hit); k = k_c / b + k_phi with b of the node's patch.
-    A node's wrench goes into the block's sum when it acts on the window's own body, else atomically.
+    ``patches`` is :class:`NoPatches` (every soil has k_c = 0: the nodes are probed here) or the
+    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law). Each thread takes two nodes per pass, both probed before either is
+    settled, so that the memory reads of the two overlap.
     """
     world, k, lane = wp.tid()
-    nx, ny = grid.node.shape[1], grid.node.shape[2]
     step = step_counter[0]
     soil = soils[world]
     win = block_window(windows, world, k)
     own_body = primitives(geometry).body[win.shape]
+    stride = wp.block_dim()
     block_sum = wp.spatial_vector()
-    for local in range(lane, window_nodes(win), wp.block_dim()):
-        owned = owned_node(windows, win, local, nx, ny)
-        i, j = owned[1], owned[2]
-        if owned[0] == 1:
-            node = SoilNode()
-            z_hit = float(0.0)
-            slot = int(-1)
-            bekker_k = soil.k_phi
-            if use_patches == 0:
-                node, z_hit, slot = probe_node(grid, windows, geometry, win, i, j, step)
-            else:
-                node = grid.node[world, i, j]
-                if node.contact_step == step:
-                    z_hit, slot = cast_node_ray(grid, windows, geometry, win, i, j, node.level)
-                    bekker_k = soil.k_c / patch_width(grid, world, i, j) + soil.k_phi
-            if slot >= 0:
-                body = own_body
-                if slot != k:
-                    body = primitives(geometry).body[windows.shape[world, slot]]
-                node, wrench = load_node(grid, soil, bekker_k, bodies, i, j, node, z_hit, body, dt)
-                grid.node[world, i, j] = node
-                if body == own_body:
-                    block_sum = block_sum + wrench
-                else:
-                    wp.atomic_add(bodies.f, body, wrench)
+    for local in range(lane, window_nodes(win), 2 * stride):
+        ia, ja, node_a, z_a, slot_a = probe_window_node(patches, grid, windows, geometry, win, local, step)
+        ib, jb, node_b, z_b, slot_b = probe_window_node(patches, grid, windows, geometry, win, local + stride, step)
+        block_sum += settle_node(patches, grid, windows, geometry, soil, bodies, win, own_body, ia, ja, node_a, z_a, slot_a, dt)
+        block_sum += settle_node(patches, grid, windows, geometry, soil, bodies, win, own_body, ib, jb, node_b, z_b, slot_b, dt)
     add_block_wrench(block_sum, lane, own_body, bodies)
 
 
@@ -587,6 +659,7 @@ def probe_nodes(
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: Any,
+    patches: ContactPatches,
     step_counter: wp.array(dtype=int),
 ):
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
@@ -600,7 +673,7 @@ def probe_nodes(
             node, z_hit, slot = probe_node(grid, windows, geometry, win, i, j, step_counter[0])
             if slot >= 0:
                 grid.node[world, i, j] = node
-                grid.label[world, i, j] = i * ny + j
+                patches.label[world, i, j] = i * ny + j
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -615,7 +688,9 @@ def neighbour(i: int, j: int, side: int):
 
 
 @wp.kernel
-def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int), changed: wp.array(dtype=int)):
+def propagate_labels(
+    grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int), changed: wp.array(dtype=int)
+):
     """label <- min(label, labels of loaded 4-neighbours, label of the node the label names); changed <- 1
     where a label went down.
 
@@ -629,33 +704,33 @@ def propagate_labels(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.arr
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step)
         if node[0] == 1:
-            old = grid.label[world, node[1], node[2]]
+            old = patches.label[world, node[1], node[2]]
             label = old
             for side in range(4):
                 n = neighbour(node[1], node[2], side)
                 if in_contact(grid, world, n[0], n[1], step):
-                    label = wp.min(label, grid.label[world, n[0], n[1]])
-            label = wp.min(label, grid.label[world, label / ny, label % ny])
+                    label = wp.min(label, patches.label[world, n[0], n[1]])
+            label = wp.min(label, patches.label[world, label / ny, label % ny])
             if label < old:
-                grid.label[world, node[1], node[2]] = label
+                patches.label[world, node[1], node[2]] = label
                 changed[0] = 1
 
 
 @wp.kernel
-def clear_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
+def clear_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
     """Zero the area and perimeter sums at each patch root."""
     world, k, lane = wp.tid()
     ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step_counter[0])
-        if node[0] == 1 and grid.label[world, node[1], node[2]] == node[1] * ny + node[2]:
-            grid.patch_area[world, node[1], node[2]] = 0.0
-            grid.patch_perimeter[world, node[1], node[2]] = 0.0
+        if node[0] == 1 and patches.label[world, node[1], node[2]] == node[1] * ny + node[2]:
+            patches.area[world, node[1], node[2]] = 0.0
+            patches.perimeter[world, node[1], node[2]] = 0.0
 
 
 @wp.kernel
-def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dtype=int)):
+def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
     """A_patch += spacing^2 per node;  L_patch += spacing per side facing an unloaded node."""
     world, k, lane = wp.tid()
     step = step_counter[0]
@@ -665,14 +740,14 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, step_counter: wp.array(dt
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step)
         if node[0] == 1:
-            label = grid.label[world, node[1], node[2]]
+            label = patches.label[world, node[1], node[2]]
             open_sides = int(0)
             for side in range(4):
                 n = neighbour(node[1], node[2], side)
                 if not in_contact(grid, world, n[0], n[1], step):
                     open_sides += 1
-            wp.atomic_add(grid.patch_area, world, label / ny, label % ny, h * h)
-            wp.atomic_add(grid.patch_perimeter, world, label / ny, label % ny, h * float(open_sides))
+            wp.atomic_add(patches.area, world, label / ny, label % ny, h * h)
+            wp.atomic_add(patches.perimeter, world, label / ny, label % ny, h * float(open_sides))
 
 
 @wp.kernel

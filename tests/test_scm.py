@@ -176,7 +176,7 @@ def test_two_separate_feet_make_two_patches_with_their_own_width():
         for body in range(2):
             rig.q[body, :3] = (*centres[body], bottom + 0.01)
         f = rig.step()
-    labels = rig.terrain.grid.label.numpy()[0][rig.terrain.loaded_mask()[0]]
+    labels = rig.terrain.patches.label.numpy()[0][rig.terrain.loaded_mask()[0]]
     assert len(np.unique(labels)) == 2
     for body, (nx, ny) in enumerate(plates):
         lx, ly = nx * SPACING, ny * SPACING

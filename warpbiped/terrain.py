@@ -159,13 +159,15 @@ class Terrain:
         g.origin = wp.vec2(*config.origin)
         g.spacing = config.spacing
         g.node = wp.full(grid_shape, undeformed, dtype=scm.SoilNode, device=self.device)
-        self.cohesive = any_cohesive(soil)
-        # label and patch sums are only read when some soil has k_c > 0
-        patch_shape = grid_shape if self.cohesive else (num_worlds, 1, 1)
-        g.label = wp.zeros(patch_shape, dtype=int, device=self.device)
-        g.patch_area = wp.zeros(patch_shape, dtype=float, device=self.device)
-        g.patch_perimeter = wp.zeros(patch_shape, dtype=float, device=self.device)
         self.grid = g
+        # contact patches (b = 2 A / L) only when some soil has k_c > 0
+        self.cohesive = any_cohesive(soil)
+        self.patches = scm.NoPatches()
+        if self.cohesive:
+            self.patches = scm.ContactPatches()
+            self.patches.label = wp.zeros(grid_shape, dtype=int, device=self.device)  # (world, nx, ny)
+            self.patches.area = wp.zeros(grid_shape, dtype=float, device=self.device)  # (world, nx, ny)
+            self.patches.perimeter = wp.zeros(grid_shape, dtype=float, device=self.device)  # (world, nx, ny)
 
         size = np.floor(2.0 * shapes.radius / config.spacing).astype(np.int32) + 1
         w = scm.ShapeWindows()
@@ -186,7 +188,7 @@ class Terrain:
         centres of mass. ``body_f`` is accumulated into, not cleared.
         """
         d = self.device
-        g, w, geo = self.grid, self.windows, self.shapes.geometry
+        g, w, geo, patches = self.grid, self.windows, self.shapes.geometry, self.patches
         bodies = scm.BodyState()
         bodies.q, bodies.qd, bodies.com, bodies.f = body_q, body_qd, body_com, body_f
         wp.launch(
@@ -198,15 +200,15 @@ class Terrain:
 
         def label_sweep():
             self.labels_changed.zero_()
-            launch_windows(scm.propagate_labels, [g, w, self.step_counter, self.labels_changed])
+            launch_windows(scm.propagate_labels, [g, w, patches, self.step_counter, self.labels_changed])
 
         if self.cohesive:
-            launch_windows(scm.probe_nodes, [g, w, geo, self.step_counter])
+            launch_windows(scm.probe_nodes, [g, w, geo, patches, self.step_counter])
             self.labels_changed.fill_(1)
             wp.capture_while(self.labels_changed, label_sweep)
-            launch_windows(scm.clear_patches, [g, w, self.step_counter])
-            launch_windows(scm.sum_patches, [g, w, self.step_counter])
-        launch_windows(scm.load_nodes, [g, w, geo, self.soils, bodies, self.step_counter, dt, int(self.cohesive)])
+            launch_windows(scm.clear_patches, [g, w, patches, self.step_counter])
+            launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
+        launch_windows(scm.load_nodes, [g, w, geo, patches, self.soils, bodies, self.step_counter, dt])
 
     def reset(self, world_mask: wp.array | np.ndarray | None = None):
         """Restore the undeformed soil of the masked worlds (all when ``world_mask`` is None)."""
