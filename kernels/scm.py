@@ -18,6 +18,11 @@ from typing import Any
 import warp as wp
 from newton import GeoType
 
+# CUDA only: approximate division, square root and pow/exp (a few ulp; the CPU build is unaffected). The
+# per-node law is a long chain of dependent arithmetic, and the accurate powf and divisions are long
+# instruction sequences (soil-law kernel on sm_90: 2542 -> 2261 PTX instructions, powf -> lg2 + ex2).
+wp.set_module_options({"fast_math": True})
+
 RAY_BELOW = wp.constant(0.4)
 """A node's ray starts this far [m] below the node's current level ..."""
 RAY_ABOVE = wp.constant(0.1)

@@ -76,7 +76,9 @@ def main():
         cu, cubin = os.path.join(folder, "scm.cu"), os.path.join(folder, "scm.cubin")
         with open(cu, "w") as f:
             f.write(source)
-        build.build_cuda(cu, args.arch, cubin, pch_dir=None, config="release", use_precompiled_headers=False)
+        build.build_cuda(
+            cu, args.arch, cubin, pch_dir=None, config="release", use_precompiled_headers=False, fast_math=options["fast_math"]
+        )
         with open(cubin, "rb") as f:
             attributes = kernel_attributes(f.read())
     named = {kernel.get_mangled_name(): label for label, kernel in overloads.items()}
