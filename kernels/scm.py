@@ -98,7 +98,7 @@ class ContactPatches:
 class NoPatches:
     """What :func:`load_nodes` takes in place of :class:`ContactPatches` when every soil has k_c = 0: b drops
     out of the law, and the kernel probes the nodes itself (a separate type, so that this kernel compiles
-    without the patch code)."""
+    without the patch code). :func:`probe_nodes` passes one too, to probe."""
 
 
 @wp.struct
@@ -556,13 +556,17 @@ def bekker_modulus(patches: ContactPatches, soil: SoilModel, world: int, i: int,
 
 
 @wp.func
-def probe_owned_node(patches: NoPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int):
+def probe_owned_node(
+    patches: NoPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int
+):
     """Probe the owned node (i, j) here (see :func:`probe_node`): (node, z_hit, slot hit)."""
     return probe_node(grid, windows, geometry, win, i, j, step)
 
 
 @wp.func
-def probe_owned_node(patches: ContactPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int):
+def probe_owned_node(
+    patches: ContactPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int
+):
     """The owned node (i, j) was probed before (:func:`probe_nodes`): if it is loaded, cast its ray again
     for the hit. Returns (node, z_hit, slot hit)."""
     node = grid.node[win.world, i, j]
@@ -609,8 +613,8 @@ def settle_node(
     dt: float,
 ):
     """The soil law at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
-    the node. Returns the node's wrench when it acts on the window's own body (``own_body``); a wrench on another body is added
-    to it atomically here and zero is returned.
+    the node. Returns the node's wrench when it acts on the window's own body (``own_body``); a wrench on
+    another body is added to it atomically here and zero is returned.
     """
     if slot < 0:
         return wp.spatial_vector()
@@ -641,8 +645,8 @@ def load_nodes(
     the window's own body summed over the block first.
 
     ``patches`` is :class:`NoPatches` (every soil has k_c = 0: the nodes are probed here) or the
-    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law). Each thread takes two nodes per pass, both probed before either is
-    settled, so that the memory reads of the two overlap.
+    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law). Each thread takes
+    two nodes per pass, both probed before either is settled, so that the memory reads of the two overlap.
     """
     world, k, lane = wp.tid()
     step = step_counter[0]
@@ -654,8 +658,12 @@ def load_nodes(
     for local in range(lane, window_nodes(win), 2 * stride):
         ia, ja, node_a, z_a, slot_a = probe_window_node(patches, grid, windows, geometry, win, local, step)
         ib, jb, node_b, z_b, slot_b = probe_window_node(patches, grid, windows, geometry, win, local + stride, step)
-        block_sum += settle_node(patches, grid, windows, geometry, soil, bodies, win, own_body, ia, ja, node_a, z_a, slot_a, dt)
-        block_sum += settle_node(patches, grid, windows, geometry, soil, bodies, win, own_body, ib, jb, node_b, z_b, slot_b, dt)
+        block_sum += settle_node(
+            patches, grid, windows, geometry, soil, bodies, win, own_body, ia, ja, node_a, z_a, slot_a, dt
+        )
+        block_sum += settle_node(
+            patches, grid, windows, geometry, soil, bodies, win, own_body, ib, jb, node_b, z_b, slot_b, dt
+        )
     add_block_wrench(block_sum, lane, own_body, bodies)
 
 
@@ -669,16 +677,13 @@ def probe_nodes(
 ):
     """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
     world, k, lane = wp.tid()
-    nx, ny = grid.node.shape[1], grid.node.shape[2]
+    ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
-        owned = owned_node(windows, win, local, nx, ny)
-        i, j = owned[1], owned[2]
-        if owned[0] == 1:
-            node, z_hit, slot = probe_node(grid, windows, geometry, win, i, j, step_counter[0])
-            if slot >= 0:
-                grid.node[world, i, j] = node
-                patches.label[world, i, j] = i * ny + j
+        i, j, node, z_hit, slot = probe_window_node(NoPatches(), grid, windows, geometry, win, local, step_counter[0])
+        if slot >= 0:
+            grid.node[world, i, j] = node
+            patches.label[world, i, j] = i * ny + j
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -694,7 +699,11 @@ def neighbour(i: int, j: int, side: int):
 
 @wp.kernel
 def propagate_labels(
-    grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int), changed: wp.array(dtype=int)
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    patches: ContactPatches,
+    step_counter: wp.array(dtype=int),
+    changed: wp.array(dtype=int),
 ):
     """label <- min(label, labels of loaded 4-neighbours, label of the node the label names); changed <- 1
     where a label went down.
