@@ -102,6 +102,19 @@ class NoPatches:
 
 
 @wp.struct
+class BodyMotion:
+    """A body's rigid motion in one step, world frame: a point p moves at v(p) = v_com + omega x (p - x_com)."""
+
+    body: int
+    x_com: wp.vec3
+    """Centre of mass [m]."""
+    v_com: wp.vec3
+    """Velocity of the centre of mass [m/s]."""
+    omega: wp.vec3
+    """Angular velocity [rad/s]."""
+
+
+@wp.struct
 class ShapeWindows:
     """Which shapes take part in SCM and where their node windows are."""
 
@@ -116,6 +129,8 @@ class ShapeWindows:
     touch the soil, ``(world, shape)``."""
     world_to_shape: wp.array2d(dtype=wp.transform)
     """Per step: inverse of the shape's world transform, ``(world, shape)``."""
+    motion: wp.array2d(dtype=BodyMotion)
+    """Per step: motion of the shape's body, ``(world, shape)``."""
 
 
 @wp.struct
@@ -144,7 +159,8 @@ class MeshGeometry:
 
 @wp.struct
 class BodyState:
-    """The rigid bodies the soil pushes on, indexed by body (Newton's ``State``/``Model`` arrays)."""
+    """The rigid bodies the soil pushes on, indexed by body (Newton's ``State``/``Model`` arrays); the
+    soil's wrenches go to ``body_f``: force at the centre of mass and torque, world frame."""
 
     q: wp.array(dtype=wp.transform)
     """Body frame poses ``body_q``."""
@@ -152,8 +168,6 @@ class BodyState:
     """Twists ``body_qd``: centre-of-mass velocity and angular velocity, world frame."""
     com: wp.array(dtype=wp.vec3)
     """Centres of mass in the body frames ``body_com``."""
-    f: wp.array(dtype=wp.spatial_vector)
-    """Wrenches ``body_f`` the soil adds to: force at the centre of mass and torque, world frame."""
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -261,17 +275,6 @@ def ray_shape(geometry: MeshGeometry, shape: int, world_to_shape: wp.transform, 
     return ray_shape(geometry.shapes, shape, world_to_shape, origin, t_max)
 
 
-@wp.func
-def primitives(geometry: ShapeGeometry):
-    """The body, transform, type and scale arrays of either geometry."""
-    return geometry
-
-
-@wp.func
-def primitives(geometry: MeshGeometry):
-    return geometry.shapes
-
-
 # ----------------------------------------------------------------------------------------------------------
 # Windows and node ownership
 # ----------------------------------------------------------------------------------------------------------
@@ -287,6 +290,10 @@ class Window:
     """First node (i, j) and node counts (n_i, n_j), as in :attr:`ShapeWindows.start`."""
     shape: int
     """Global index of the slot's shape."""
+    world_to_shape: wp.transform
+    """Inverse of the shape's world transform, as in :attr:`ShapeWindows.world_to_shape`."""
+    motion: BodyMotion
+    """Motion of the shape's body, as in :attr:`ShapeWindows.motion`."""
     alone: bool
     """No other window of the world overlaps this one: every node is the slot's own and only its shape can
     hit the nodes' rays (the usual case; the ownership test and the ray loop over the slots are skipped)."""
@@ -313,6 +320,8 @@ def block_window(windows: ShapeWindows, world: int, k: int):
     win.slot = k
     win.start = windows.start[world, k]
     win.shape = windows.shape[world, k]
+    win.world_to_shape = windows.world_to_shape[world, k]
+    win.motion = windows.motion[world, k]
     win.alone = True
     for t in range(windows.size.shape[0]):
         if t != k and windows_overlap(win.start, windows.start[world, t]):
@@ -397,7 +406,8 @@ def place_windows(
     top: float,
     step_counter: wp.array(dtype=int),
 ):
-    """Window of each SCM shape: the nodes under its world bounding box (centre p, half extents e), and its pose.
+    """Window of each SCM shape: the nodes under its world bounding box (centre p, half extents e), its pose
+    and its body's motion.
 
     The window is empty unless p_z - e_z < top + RAY_ABOVE, i.e. unless the shape can reach a ray (``top``
     is the highest undeformed level: levels only go down). Also starts the step: step <- step + 1 (a
@@ -407,7 +417,9 @@ def place_windows(
     if world == 0 and k == 0:
         step_counter[0] = step_counter[0] + 1
     shape = windows.shape[world, k]
-    x_ws = wp.transform_multiply(bodies.q[geometry.body[shape]], geometry.transform[shape])
+    body = geometry.body[shape]
+    x_wb = bodies.q[body]
+    x_ws = wp.transform_multiply(x_wb, geometry.transform[shape])
     p = wp.transform_get_translation(x_ws)
     half = shape_half_extent(geometry, shape, x_ws, windows.radius[k])
     size = windows.size[k]
@@ -417,6 +429,12 @@ def place_windows(
         span_i = wp.vec2i(span_i[0], 0)
     windows.start[world, k] = wp.vec4i(span_i[0], span_j[0], span_i[1], span_j[1])
     windows.world_to_shape[world, k] = wp.transform_inverse(x_ws)
+    motion = BodyMotion()
+    motion.body = body
+    motion.x_com = wp.transform_point(x_wb, bodies.com[body])
+    motion.v_com = wp.spatial_top(bodies.qd[body])
+    motion.omega = wp.spatial_bottom(bodies.qd[body])
+    windows.motion[world, k] = motion
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -440,10 +458,12 @@ def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Win
         last = windows.size.shape[0]
     for k in range(first, last):
         shape = win.shape
+        world_to_shape = win.world_to_shape
         if k != win.slot:
             shape = windows.shape[win.world, k]
+            world_to_shape = windows.world_to_shape[win.world, k]
         if k == win.slot or window_covers(windows.start[win.world, k], i, j):
-            t = ray_shape(geometry, shape, windows.world_to_shape[win.world, k], origin, best_t)
+            t = ray_shape(geometry, shape, world_to_shape, origin, best_t)
             if t >= 0.0 and (best < 0 or t < best_t):
                 best_t = t
                 best = k
@@ -474,15 +494,15 @@ def load_node(
     grid: SoilGrid,
     soil: SoilModel,
     bekker_k: float,
-    bodies: BodyState,
+    motion: BodyMotion,
     i: int,
     j: int,
     node: SoilNode,
     z_hit: float,
-    body: int,
     dt: float,
 ):
-    """The SCM law at a node loaded at level ``z_hit`` by ``body``; returns (new node state, wrench on the body).
+    """The SCM law at a node loaded at level ``z_hit`` by the body moving with ``motion``; returns (new node
+    state, wrench on the body).
 
     s = z0 - z_hit;  sigma_tr = K_e (s - s_p)
     loading past yield (sigma_tr > sigma_y): sigma = k s^n with k = k_c / b + k_phi (``bekker_k``);
@@ -501,9 +521,7 @@ def load_node(
         node.plastic = sinkage - sigma / soil.elastic
 
     p = node_position(grid, i, j, z_hit)
-    x_com = wp.transform_point(bodies.q[body], bodies.com[body])
-    qd = bodies.qd[body]
-    v = wp.spatial_top(qd) + wp.cross(wp.spatial_bottom(qd), p - x_com)
+    v = motion.v_com + wp.cross(motion.omega, p - motion.x_com)
     v_n = v[2]
     v_t = wp.vec3(v[0], v[1], 0.0)
     speed_t = wp.length(v_t)
@@ -519,15 +537,15 @@ def load_node(
     if speed_t > 0.0:
         tangent = -v_t / speed_t
     force = grid.spacing * grid.spacing * (sigma * wp.vec3(0.0, 0.0, 1.0) + tau * tangent)
-    return node, wp.spatial_vector(force, wp.cross(p - x_com, force))
+    return node, wp.spatial_vector(force, wp.cross(p - motion.x_com, force))
 
 
 @wp.func
-def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, bodies: BodyState):
+def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, body_f: wp.array(dtype=wp.spatial_vector)):
     """body_f[body] += sum of ``block_sum`` over the block's threads (one atomic per block)."""
     total = wp.tile_sum(wp.tile(block_sum, preserve_type=True))
     if lane == 0:
-        wp.atomic_add(bodies.f, body, total[0])
+        wp.atomic_add(body_f, body, total[0])
 
 
 @wp.func
@@ -581,18 +599,15 @@ def probe_owned_node(
 def probe_window_node(
     patches: Any, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, local: int, step: int
 ):
-    """Node ``local`` of the window, ready for the soil law: (i, j, node, z_hit, slot hit); slot -1 when the
-    node is past the window's end, outside the grid, owned by an earlier slot or not loaded."""
-    i, j = int(0), int(0)
+    """Node ``local`` (< :func:`window_nodes`) of the window, ready for the soil law: (i, j, node, z_hit, slot
+    hit); slot -1 when the node is outside the grid, owned by an earlier slot or not loaded."""
     node = SoilNode()
     z_hit = float(0.0)
     slot = int(-1)
-    if local < window_nodes(win):
-        owned = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
-        i, j = owned[1], owned[2]
-        if owned[0] == 1:
-            node, z_hit, slot = probe_owned_node(patches, grid, windows, geometry, win, i, j, step)
-    return i, j, node, z_hit, slot
+    owned = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
+    if owned[0] == 1:
+        node, z_hit, slot = probe_owned_node(patches, grid, windows, geometry, win, owned[1], owned[2], step)
+    return owned[1], owned[2], node, z_hit, slot
 
 
 @wp.func
@@ -600,11 +615,9 @@ def settle_node(
     patches: Any,
     grid: SoilGrid,
     windows: ShapeWindows,
-    geometry: Any,
     soil: SoilModel,
-    bodies: BodyState,
+    body_f: wp.array(dtype=wp.spatial_vector),
     win: Window,
-    own_body: int,
     i: int,
     j: int,
     node: SoilNode,
@@ -613,20 +626,20 @@ def settle_node(
     dt: float,
 ):
     """The soil law at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
-    the node. Returns the node's wrench when it acts on the window's own body (``own_body``); a wrench on
-    another body is added to it atomically here and zero is returned.
+    the node. Returns the node's wrench when it acts on the window's own body; a wrench on another body is
+    added to ``body_f`` atomically here and zero is returned.
     """
     if slot < 0:
         return wp.spatial_vector()
     bekker_k = bekker_modulus(patches, soil, win.world, i, j)
-    body = own_body
+    motion = win.motion
     if slot != win.slot:
-        body = primitives(geometry).body[windows.shape[win.world, slot]]
-    node, wrench = load_node(grid, soil, bekker_k, bodies, i, j, node, z_hit, body, dt)
+        motion = windows.motion[win.world, slot]
+    node, wrench = load_node(grid, soil, bekker_k, motion, i, j, node, z_hit, dt)
     grid.node[win.world, i, j] = node
-    if body == own_body:
+    if motion.body == win.motion.body:
         return wrench
-    wp.atomic_add(bodies.f, body, wrench)
+    wp.atomic_add(body_f, motion.body, wrench)
     return wp.spatial_vector()
 
 
@@ -637,34 +650,25 @@ def load_nodes(
     geometry: Any,
     patches: Any,
     soils: wp.array(dtype=SoilModel),
-    bodies: BodyState,
+    body_f: wp.array(dtype=wp.spatial_vector),
     step_counter: wp.array(dtype=int),
     dt: float,
 ):
-    """Apply the soil law to every loaded node of each window; add the wrenches to the bodies, those on
+    """Apply the soil law to every loaded node of each window; add the wrenches to ``body_f``, those on
     the window's own body summed over the block first.
 
     ``patches`` is :class:`NoPatches` (every soil has k_c = 0: the nodes are probed here) or the
-    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law). Each thread takes
-    two nodes per pass, both probed before either is settled, so that the memory reads of the two overlap.
+    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law).
     """
     world, k, lane = wp.tid()
     step = step_counter[0]
     soil = soils[world]
     win = block_window(windows, world, k)
-    own_body = primitives(geometry).body[win.shape]
-    stride = wp.block_dim()
     block_sum = wp.spatial_vector()
-    for local in range(lane, window_nodes(win), 2 * stride):
-        ia, ja, node_a, z_a, slot_a = probe_window_node(patches, grid, windows, geometry, win, local, step)
-        ib, jb, node_b, z_b, slot_b = probe_window_node(patches, grid, windows, geometry, win, local + stride, step)
-        block_sum += settle_node(
-            patches, grid, windows, geometry, soil, bodies, win, own_body, ia, ja, node_a, z_a, slot_a, dt
-        )
-        block_sum += settle_node(
-            patches, grid, windows, geometry, soil, bodies, win, own_body, ib, jb, node_b, z_b, slot_b, dt
-        )
-    add_block_wrench(block_sum, lane, own_body, bodies)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        i, j, node, z_hit, slot = probe_window_node(patches, grid, windows, geometry, win, local, step)
+        block_sum += settle_node(patches, grid, windows, soil, body_f, win, i, j, node, z_hit, slot, dt)
+    add_block_wrench(block_sum, lane, win.motion.body, body_f)
 
 
 @wp.kernel

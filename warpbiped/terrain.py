@@ -176,6 +176,7 @@ class Terrain:
         w.size = wp.array(size, dtype=int, device=self.device)  # (shape,)
         w.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec4i, device=self.device)  # (world, shape)
         w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
+        w.motion = wp.zeros(shapes.shape_ids.shape, dtype=scm.BodyMotion, device=self.device)  # (world, shape)
         self.windows = w
         # set by a label sweep that lowered some label: the sweeps repeat while it is (a device-side loop)
         self.labels_changed = wp.zeros(1, dtype=int, device=self.device)
@@ -190,7 +191,7 @@ class Terrain:
         d = self.device
         g, w, geo, patches = self.grid, self.windows, self.shapes.geometry, self.patches
         bodies = scm.BodyState()
-        bodies.q, bodies.qd, bodies.com, bodies.f = body_q, body_qd, body_com, body_f
+        bodies.q, bodies.qd, bodies.com = body_q, body_qd, body_com
         wp.launch(
             scm.place_windows, dim=w.start.shape, inputs=[w, self.shapes.primitives, bodies, g, self.config.height, self.step_counter], device=d
         )
@@ -208,7 +209,7 @@ class Terrain:
             wp.capture_while(self.labels_changed, label_sweep)
             launch_windows(scm.clear_patches, [g, w, patches, self.step_counter])
             launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
-        launch_windows(scm.load_nodes, [g, w, geo, patches, self.soils, bodies, self.step_counter, dt])
+        launch_windows(scm.load_nodes, [g, w, geo, patches, self.soils, body_f, self.step_counter, dt])
 
     def reset(self, world_mask: wp.array | np.ndarray | None = None):
         """Restore the undeformed soil of the masked worlds (all when ``world_mask`` is None)."""
