@@ -432,8 +432,9 @@ def place_windows(
     motion = BodyMotion()
     motion.body = body
     motion.x_com = wp.transform_point(x_wb, bodies.com[body])
-    motion.v_com = wp.spatial_top(bodies.qd[body])
-    motion.omega = wp.spatial_bottom(bodies.qd[body])
+    qd = bodies.qd[body]
+    motion.v_com = wp.spatial_top(qd)
+    motion.omega = wp.spatial_bottom(qd)
     windows.motion[world, k] = motion
 
 
@@ -457,12 +458,12 @@ def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Win
         first = 0
         last = windows.size.shape[0]
     for k in range(first, last):
-        shape = win.shape
-        world_to_shape = win.world_to_shape
-        if k != win.slot:
-            shape = windows.shape[win.world, k]
-            world_to_shape = windows.world_to_shape[win.world, k]
         if k == win.slot or window_covers(windows.start[win.world, k], i, j):
+            shape = win.shape
+            world_to_shape = win.world_to_shape
+            if k != win.slot:
+                shape = windows.shape[win.world, k]
+                world_to_shape = windows.world_to_shape[win.world, k]
             t = ray_shape(geometry, shape, world_to_shape, origin, best_t)
             if t >= 0.0 and (best < 0 or t < best_t):
                 best_t = t
