@@ -5,6 +5,8 @@ Launch code: :mod:`warpbiped.env`. Every kernel runs one thread per world; array
 
 import warp as wp
 
+from warpbiped.kernels.ground import GroundShapes, ground_level
+
 NUM_JOINTS = wp.constant(7)
 NUM_TERMS = wp.constant(6)
 """Reward terms, in order: forward, lateral, vertical, alive, torque, gait."""
@@ -75,11 +77,11 @@ class EpisodeRules:
     """[s]"""
     episode_seconds: float
     fall_height: float
-    """Pelvis height above the undeformed ground under which the robot has fallen [m]."""
+    """Pelvis height above the undeformed ground under it under which the robot has fallen [m]."""
     fall_cos_tilt: float
     """cos of the torso tilt past which the robot has fallen."""
-    ground_height: float
-    """Undeformed ground level [m]."""
+    ground: GroundShapes
+    """The undeformed ground of every world."""
     study_observation: int
     """1: the study's observation only; 0: add torso pitch, pitch rate and foot forces."""
     inverse_weight: float
@@ -262,7 +264,8 @@ def finish_control_step(
     reward[world] = total
 
     time = episodes.time[world] + rules.control_dt
-    pelvis_height = wp.transform_get_translation(state.body_q[tables.pelvis[world]])[2] - rules.ground_height
+    pelvis = wp.transform_get_translation(state.body_q[tables.pelvis[world]])
+    pelvis_height = pelvis[2] - ground_level(rules.ground, world, pelvis[0], pelvis[1])
     fallen = pelvis_height < rules.fall_height or torso_up(tables, state.body_q, world)[2] < rules.fall_cos_tilt
     done = fallen or not finite
     terminated[world] = done
@@ -336,3 +339,23 @@ def begin_episodes(
     foot_force[world, 0] = 0.0
     foot_force[world, 1] = 0.0
     write_observation(tables, rules, episodes, state, applied, foot_force, world, com, obs)
+
+
+@wp.kernel
+def stand_on_ground(
+    ended: wp.array(dtype=wp.bool),
+    ground: GroundShapes,
+    root_x: wp.array(dtype=int),
+    root_y: wp.array(dtype=int),
+    root_z: wp.array(dtype=int),
+    joint_q: wp.array(dtype=float),
+):
+    """Ended (just reset) worlds: z_root += z0(x_root, y_root), so the robot starts on the local ground (the
+    initial pose stands on z = 0). ``root_y`` is -1 for a planar root (y = 0)."""
+    world = wp.tid()
+    if not ended[world]:
+        return
+    y = float(0.0)
+    if root_y[world] >= 0:
+        y = joint_q[root_y[world]]
+    joint_q[root_z[world]] += ground_level(ground, world, joint_q[root_x[world]], y)

@@ -2,9 +2,12 @@
 
 Only kernels and functions live here; the launch code is :mod:`warpbiped.terrain`.
 
-Arrays are shaped by world. The node grid of each world is ``(world, nx, ny)`` of :class:`SoilNode`
-structs (a node's whole state in one 32-byte sector); node ``(i, j)`` sits at ``origin + (i, j) * spacing``
-in the world frame. Each collision shape that takes part in SCM owns a *window*: the nodes under its
+Arrays are shaped by world. Each world's soil is a *window* of ``(nx, ny)`` nodes over an unbounded lattice:
+lattice node ``(i, j)`` sits at ``origin + (i, j) * spacing`` in the world frame, and the window holds the
+nodes ``start <= (i, j) < start + (nx, ny)`` of its world (``SoilGrid.start``). The window is a ring buffer:
+node ``(i, j)`` is stored in slot ``(i mod nx, j mod ny)`` of the ``(world, nx, ny)`` array of
+:class:`SoilNode` structs (a node's whole state in one 32-byte sector), so moving the window rewrites only the
+rows and columns that enter it (:func:`recycle_soil`), never copies the others. Each collision shape that takes part in SCM owns a *window*: the nodes under its
 world-frame bounding box, re-placed every step (at most ``size x size`` nodes, ``size`` from the shape's
 bounding radius). The node kernels are tiled launches over ``(world, shape)`` with one block per window,
 whose threads stride over the window's nodes: only the nodes near shapes are visited, never the grid. A
@@ -17,6 +20,8 @@ from typing import Any
 
 import warp as wp
 from newton import GeoType
+
+from warpbiped.kernels.ground import GroundShapes, ground_ceiling, ground_level
 
 # CUDA only: approximate division, square root and pow/exp (a few ulp; the CPU build is unaffected). The
 # per-node law is a long chain of dependent arithmetic, and the accurate powf and divisions are long
@@ -74,12 +79,16 @@ class SoilNode:
 
 @wp.struct
 class SoilGrid:
-    """Soil of all worlds; every array is ``(world, nx, ny)``."""
+    """Soil of all worlds: each world's window of nodes on the lattice (see the module docstring)."""
 
     origin: wp.vec2
+    """World-frame (x, y) of lattice node (0, 0) [m]."""
     spacing: float
+    """Node spacing [m]."""
     node: wp.array3d(dtype=SoilNode)
-    """Node state."""
+    """Node state by storage slot (i mod nx, j mod ny), ``(world, nx, ny)``."""
+    start: wp.array(dtype=wp.vec2i)
+    """Lattice index of each world's first window node, ``(world,)``."""
 
 
 @wp.struct
@@ -87,7 +96,7 @@ class ContactPatches:
     """Connected contact patches of all worlds (kept only when some soil has k_c > 0); arrays ``(world, nx, ny)``."""
 
     label: wp.array3d(dtype=int)
-    """Patch label of each loaded node: flat index ``i * ny + j`` of the patch's root node."""
+    """Patch label of each loaded node: flat slot index ``slot_i * ny + slot_j`` of the patch's root node."""
     area: wp.array3d(dtype=float)
     """Patch area [m^2], stored at the patch's root node."""
     perimeter: wp.array3d(dtype=float)
@@ -336,34 +345,59 @@ def window_nodes(win: Window):
 
 
 @wp.func
-def owned_node(windows: ShapeWindows, win: Window, local: int, nx: int, ny: int):
-    """Node (i, j) number ``local`` (< :func:`window_nodes`) of the window, as (1, i, j); (0, 0, 0)
-    when outside the grid or covered by the window of an earlier slot (that slot owns it).
+def wrap(i: int, n: int):
+    """i mod n in [0, n), also for negative i."""
+    r = i % n
+    if r < 0:
+        r += n
+    return r
+
+
+@wp.func
+def grid_contains(grid: SoilGrid, world: int, i: int, j: int):
+    """True when lattice node (i, j) lies in ``world``'s window."""
+    di = i - grid.start[world][0]
+    dj = j - grid.start[world][1]
+    return di >= 0 and di < grid.node.shape[1] and dj >= 0 and dj < grid.node.shape[2]
+
+
+@wp.func
+def node_slot(grid: SoilGrid, i: int, j: int):
+    """Storage slot (i mod nx, j mod ny) of lattice node (i, j)."""
+    return wp.vec2i(wrap(i, grid.node.shape[1]), wrap(j, grid.node.shape[2]))
+
+
+@wp.func
+def owned_node(grid: SoilGrid, windows: ShapeWindows, win: Window, local: int):
+    """Node number ``local`` (< :func:`window_nodes`) of the window, as (i, j, slot_i, slot_j): its lattice
+    index and storage slot; slot_i = -1 when the node is outside the world's soil window or covered by the
+    window of an earlier slot (that slot owns it).
     """
     i = win.start[0] + local / win.start[3]
     j = win.start[1] + local % win.start[3]
-    if i < 0 or i >= nx or j < 0 or j >= ny:
-        return wp.vec3i(0, 0, 0)
+    if not grid_contains(grid, win.world, i, j):
+        return wp.vec4i(i, j, -1, -1)
     if not win.alone:
         for t in range(win.slot):
             if window_covers(windows.start[win.world, t], i, j):
-                return wp.vec3i(0, 0, 0)
-    return wp.vec3i(1, i, j)
+                return wp.vec4i(i, j, -1, -1)
+    slot = node_slot(grid, i, j)
+    return wp.vec4i(i, j, slot[0], slot[1])
 
 
 @wp.func
 def node_position(grid: SoilGrid, i: int, j: int, z: float):
+    """World-frame position of lattice node (i, j) at height ``z``."""
     return wp.vec3(grid.origin[0] + float(i) * grid.spacing, grid.origin[1] + float(j) * grid.spacing, z)
 
 
 @wp.func
 def in_contact(grid: SoilGrid, world: int, i: int, j: int, step: int):
-    """True when node (i, j) is inside the grid and loaded in ``step``."""
-    nx = grid.node.shape[1]
-    ny = grid.node.shape[2]
-    if i < 0 or i >= nx or j < 0 or j >= ny:
+    """True when lattice node (i, j) is inside the world's window and loaded in ``step``."""
+    if not grid_contains(grid, world, i, j):
         return False
-    return grid.node[world, i, j].contact_step == step
+    slot = node_slot(grid, i, j)
+    return grid.node[world, slot[0], slot[1]].contact_step == step
 
 
 @wp.func
@@ -403,15 +437,16 @@ def place_windows(
     geometry: ShapeGeometry,
     bodies: BodyState,
     grid: SoilGrid,
-    top: float,
+    ground: GroundShapes,
     step_counter: wp.array(dtype=int),
 ):
     """Window of each SCM shape: the nodes under its world bounding box (centre p, half extents e), its pose
     and its body's motion.
 
-    The window is empty unless p_z - e_z < top + RAY_ABOVE, i.e. unless the shape can reach a ray (``top``
-    is the highest undeformed level: levels only go down). Also starts the step: step <- step + 1 (a
-    device-side counter, so that no host value enters a captured step).
+    The window is empty unless p_z - e_z < top + RAY_ABOVE, i.e. unless the shape can reach a ray (``top``:
+    the highest undeformed level under the box, :func:`~warpbiped.kernels.ground.ground_ceiling`; levels only
+    go down). Also starts the step: step <- step + 1 (a device-side counter, so that no host value enters a
+    captured step).
     """
     world, k = wp.tid()
     if world == 0 and k == 0:
@@ -425,7 +460,7 @@ def place_windows(
     size = windows.size[k]
     span_i = window_span(p[0], half[0], grid.origin[0], grid.spacing, size)
     span_j = window_span(p[1], half[1], grid.origin[1], grid.spacing, size)
-    if p[2] - half[2] >= top + RAY_ABOVE:
+    if p[2] - half[2] >= ground_ceiling(ground, world, p[0], half[0]) + RAY_ABOVE:
         span_i = wp.vec2i(span_i[0], 0)
     windows.start[world, k] = wp.vec4i(span_i[0], span_j[0], span_i[1], span_j[1])
     windows.world_to_shape[world, k] = wp.transform_inverse(x_ws)
@@ -472,15 +507,15 @@ def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Win
 
 
 @wp.func
-def probe_node(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int):
-    """Cast the node's ray; mark the node loaded in ``step`` if it is.
+def probe_node(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, node_index: wp.vec4i, step: int):
+    """Cast the ray of the node ``node_index`` (i, j, slot_i, slot_j); mark the node loaded in ``step`` if it is.
 
     sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure K_e (s - s_p) is positive,
     i.e. s > s_p (and s > 0). A contact that did not continue from the previous step starts with shear
     displacement j = 0. Returns (node, z_hit, slot hit), slot -1 when the node is not loaded.
     """
-    node = grid.node[win.world, i, j]
-    z_hit, slot = cast_node_ray(grid, windows, geometry, win, i, j, node.level)
+    node = grid.node[win.world, node_index[2], node_index[3]]
+    z_hit, slot = cast_node_ray(grid, windows, geometry, win, node_index[0], node_index[1], node.level)
     sinkage = node.z0 - z_hit
     if slot < 0 or sinkage <= 0.0 or sinkage <= node.plastic:
         return node, z_hit, -1
@@ -551,48 +586,57 @@ def add_block_wrench(block_sum: wp.spatial_vector, lane: int, body: int, body_f:
 
 @wp.func
 def loaded_node(grid: SoilGrid, windows: ShapeWindows, win: Window, local: int, step: int):
-    """Owned node ``local`` of the window if it is loaded in ``step``, as (1, i, j); else (0, 0, 0)."""
-    node = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
-    if node[0] == 1 and not in_contact(grid, win.world, node[1], node[2], step):
-        node = wp.vec3i(0, 0, 0)
+    """Owned node ``local`` of the window as (i, j, slot_i, slot_j) (see :func:`owned_node`); slot_i = -1
+    unless it is owned and loaded in ``step``."""
+    node = owned_node(grid, windows, win, local)
+    if node[2] >= 0 and grid.node[win.world, node[2], node[3]].contact_step != step:
+        node = wp.vec4i(node[0], node[1], -1, -1)
     return node
 
 
 @wp.func
-def bekker_modulus(patches: NoPatches, soil: SoilModel, world: int, i: int, j: int):
+def label_slot(patches: ContactPatches, label: int):
+    """Storage slot (slot_i, slot_j) named by a patch label."""
+    ny = patches.label.shape[2]
+    return wp.vec2i(label / ny, label % ny)
+
+
+@wp.func
+def bekker_modulus(patches: NoPatches, soil: SoilModel, world: int, node_index: wp.vec4i):
     """k = k_phi (k_c = 0)."""
     return soil.k_phi
 
 
 @wp.func
-def bekker_modulus(patches: ContactPatches, soil: SoilModel, world: int, i: int, j: int):
-    """k = k_c / b + k_phi with b = 2 A_patch / L_patch of the patch of node (i, j) (sums stored at the
-    patch's root node)."""
-    ny = patches.label.shape[2]
-    label = patches.label[world, i, j]
-    b = 2.0 * patches.area[world, label / ny, label % ny] / patches.perimeter[world, label / ny, label % ny]
+def bekker_modulus(patches: ContactPatches, soil: SoilModel, world: int, node_index: wp.vec4i):
+    """k = k_c / b + k_phi with b = 2 A_patch / L_patch of the patch of the node (sums stored at the patch's
+    root node)."""
+    root = label_slot(patches, patches.label[world, node_index[2], node_index[3]])
+    b = 2.0 * patches.area[world, root[0], root[1]] / patches.perimeter[world, root[0], root[1]]
     return soil.k_c / b + soil.k_phi
 
 
 @wp.func
 def probe_owned_node(
-    patches: NoPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int
+    patches: NoPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, node_index: wp.vec4i,
+    step: int,
 ):
-    """Probe the owned node (i, j) here (see :func:`probe_node`): (node, z_hit, slot hit)."""
-    return probe_node(grid, windows, geometry, win, i, j, step)
+    """Probe the owned node here (see :func:`probe_node`): (node, z_hit, slot hit)."""
+    return probe_node(grid, windows, geometry, win, node_index, step)
 
 
 @wp.func
 def probe_owned_node(
-    patches: ContactPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, i: int, j: int, step: int
+    patches: ContactPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window,
+    node_index: wp.vec4i, step: int,
 ):
-    """The owned node (i, j) was probed before (:func:`probe_nodes`): if it is loaded, cast its ray again
-    for the hit. Returns (node, z_hit, slot hit)."""
-    node = grid.node[win.world, i, j]
+    """The owned node was probed before (:func:`probe_nodes`): if it is loaded, cast its ray again for the
+    hit. Returns (node, z_hit, slot hit)."""
+    node = grid.node[win.world, node_index[2], node_index[3]]
     z_hit = float(0.0)
     slot = int(-1)
     if node.contact_step == step:
-        z_hit, slot = cast_node_ray(grid, windows, geometry, win, i, j, node.level)
+        z_hit, slot = cast_node_ray(grid, windows, geometry, win, node_index[0], node_index[1], node.level)
     return node, z_hit, slot
 
 
@@ -600,15 +644,16 @@ def probe_owned_node(
 def probe_window_node(
     patches: Any, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, local: int, step: int
 ):
-    """Node ``local`` (< :func:`window_nodes`) of the window, ready for the soil law: (i, j, node, z_hit, slot
-    hit); slot -1 when the node is outside the grid, owned by an earlier slot or not loaded."""
+    """Node ``local`` (< :func:`window_nodes`) of the window, ready for the soil law: (node index (i, j,
+    slot_i, slot_j), node, z_hit, slot hit); slot hit -1 when the node is outside the soil window, owned by
+    an earlier slot or not loaded."""
     node = SoilNode()
     z_hit = float(0.0)
     slot = int(-1)
-    owned = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
-    if owned[0] == 1:
-        node, z_hit, slot = probe_owned_node(patches, grid, windows, geometry, win, owned[1], owned[2], step)
-    return owned[1], owned[2], node, z_hit, slot
+    owned = owned_node(grid, windows, win, local)
+    if owned[2] >= 0:
+        node, z_hit, slot = probe_owned_node(patches, grid, windows, geometry, win, owned, step)
+    return owned, node, z_hit, slot
 
 
 @wp.func
@@ -619,8 +664,7 @@ def settle_node(
     soil: SoilModel,
     body_f: wp.array(dtype=wp.spatial_vector),
     win: Window,
-    i: int,
-    j: int,
+    node_index: wp.vec4i,
     node: SoilNode,
     z_hit: float,
     slot: int,
@@ -632,12 +676,12 @@ def settle_node(
     """
     if slot < 0:
         return wp.spatial_vector()
-    bekker_k = bekker_modulus(patches, soil, win.world, i, j)
+    bekker_k = bekker_modulus(patches, soil, win.world, node_index)
     motion = win.motion
     if slot != win.slot:
         motion = windows.motion[win.world, slot]
-    node, wrench = load_node(grid, soil, bekker_k, motion, i, j, node, z_hit, dt)
-    grid.node[win.world, i, j] = node
+    node, wrench = load_node(grid, soil, bekker_k, motion, node_index[0], node_index[1], node, z_hit, dt)
+    grid.node[win.world, node_index[2], node_index[3]] = node
     if motion.body == win.motion.body:
         return wrench
     wp.atomic_add(body_f, motion.body, wrench)
@@ -667,8 +711,8 @@ def load_nodes(
     win = block_window(windows, world, k)
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(win), wp.block_dim()):
-        i, j, node, z_hit, slot = probe_window_node(patches, grid, windows, geometry, win, local, step)
-        block_sum += settle_node(patches, grid, windows, soil, body_f, win, i, j, node, z_hit, slot, dt)
+        node_index, node, z_hit, slot = probe_window_node(patches, grid, windows, geometry, win, local, step)
+        block_sum += settle_node(patches, grid, windows, soil, body_f, win, node_index, node, z_hit, slot, dt)
     add_block_wrench(block_sum, lane, win.motion.body, body_f)
 
 
@@ -680,15 +724,18 @@ def probe_nodes(
     patches: ContactPatches,
     step_counter: wp.array(dtype=int),
 ):
-    """Probe every owned node (first pass when contact patches are needed); seed its patch label."""
+    """Probe every owned node (first pass when contact patches are needed); seed its patch label with its
+    own flat slot index."""
     world, k, lane = wp.tid()
     ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
-        i, j, node, z_hit, slot = probe_window_node(NoPatches(), grid, windows, geometry, win, local, step_counter[0])
+        node_index, node, z_hit, slot = probe_window_node(
+            NoPatches(), grid, windows, geometry, win, local, step_counter[0]
+        )
         if slot >= 0:
-            grid.node[world, i, j] = node
-            patches.label[world, i, j] = i * ny + j
+            grid.node[world, node_index[2], node_index[3]] = node
+            patches.label[world, node_index[2], node_index[3]] = node_index[2] * ny + node_index[3]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -713,25 +760,26 @@ def propagate_labels(
     """label <- min(label, labels of loaded 4-neighbours, label of the node the label names); changed <- 1
     where a label went down.
 
-    Repeated until no label changes, this converges to the smallest flat index of each connected patch
+    Repeated until no label changes, this converges to the smallest flat slot index of each connected patch
     (its root).
     """
     world, k, lane = wp.tid()
     step = step_counter[0]
-    ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step)
-        if node[0] == 1:
-            old = patches.label[world, node[1], node[2]]
+        if node[2] >= 0:
+            old = patches.label[world, node[2], node[3]]
             label = old
             for side in range(4):
-                n = neighbour(node[1], node[2], side)
+                n = neighbour(node[0], node[1], side)
                 if in_contact(grid, world, n[0], n[1], step):
-                    label = wp.min(label, patches.label[world, n[0], n[1]])
-            label = wp.min(label, patches.label[world, label / ny, label % ny])
+                    slot = node_slot(grid, n[0], n[1])
+                    label = wp.min(label, patches.label[world, slot[0], slot[1]])
+            named = label_slot(patches, label)
+            label = wp.min(label, patches.label[world, named[0], named[1]])
             if label < old:
-                patches.label[world, node[1], node[2]] = label
+                patches.label[world, node[2], node[3]] = label
                 changed[0] = 1
 
 
@@ -743,9 +791,9 @@ def clear_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step_counter[0])
-        if node[0] == 1 and patches.label[world, node[1], node[2]] == node[1] * ny + node[2]:
-            patches.area[world, node[1], node[2]] = 0.0
-            patches.perimeter[world, node[1], node[2]] = 0.0
+        if node[2] >= 0 and patches.label[world, node[2], node[3]] == node[2] * ny + node[3]:
+            patches.area[world, node[2], node[3]] = 0.0
+            patches.perimeter[world, node[2], node[3]] = 0.0
 
 
 @wp.kernel
@@ -753,30 +801,120 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, 
     """A_patch += spacing^2 per node;  L_patch += spacing per side facing an unloaded node."""
     world, k, lane = wp.tid()
     step = step_counter[0]
-    ny = grid.node.shape[2]
     h = grid.spacing
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step)
-        if node[0] == 1:
-            label = patches.label[world, node[1], node[2]]
+        if node[2] >= 0:
+            root = label_slot(patches, patches.label[world, node[2], node[3]])
             open_sides = int(0)
             for side in range(4):
-                n = neighbour(node[1], node[2], side)
+                n = neighbour(node[0], node[1], side)
                 if not in_contact(grid, world, n[0], n[1], step):
                     open_sides += 1
-            wp.atomic_add(patches.area, world, label / ny, label % ny, h * h)
-            wp.atomic_add(patches.perimeter, world, label / ny, label % ny, h * float(open_sides))
+            wp.atomic_add(patches.area, world, root[0], root[1], h * h)
+            wp.atomic_add(patches.perimeter, world, root[0], root[1], h * float(open_sides))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The moving window: resets and recycled rows
+# ----------------------------------------------------------------------------------------------------------
+
+
+@wp.func
+def fresh_node(grid: SoilGrid, ground: GroundShapes, world: int, i: int, j: int):
+    """Undeformed, unloaded soil at lattice node (i, j): level = z0 = the ground's level there."""
+    p = node_position(grid, i, j, 0.0)
+    node = SoilNode()
+    node.z0 = ground_level(ground, world, p[0], p[1])
+    node.level = node.z0
+    node.contact_step = NO_CONTACT_STEP
+    return node
+
+
+@wp.func
+def window_start_for(grid: SoilGrid, anchor: wp.vec3, behind: wp.vec2):
+    """Lattice index of the first node of a window that keeps ``behind`` [m] (x, y) of soil behind and to
+    the right of the point ``anchor``: floor((anchor_xy - behind - origin) / spacing)."""
+    return wp.vec2i(
+        int(wp.floor((anchor[0] - behind[0] - grid.origin[0]) / grid.spacing)),
+        int(wp.floor((anchor[1] - behind[1] - grid.origin[1]) / grid.spacing)),
+    )
 
 
 @wp.kernel
-def reset_soil(grid: SoilGrid, world_mask: wp.array(dtype=wp.bool)):
-    """Restore the undeformed, unloaded soil (level = z0) of every world whose mask is set."""
-    world, i, j = wp.tid()
+def reset_soil(
+    grid: SoilGrid,
+    ground: GroundShapes,
+    world_mask: wp.array(dtype=wp.bool),
+    body_q: wp.array(dtype=wp.transform),
+    anchor_body: wp.array(dtype=int),
+    behind: wp.vec2,
+    next_start: wp.array(dtype=wp.vec2i),
+):
+    """Worlds whose mask is set: place the window around the anchor body (when ``anchor_body`` is given, else
+    keep it) and restore undeformed, unloaded soil on all its nodes. One block per world: the other worlds'
+    blocks return at once. The window starts go to ``next_start`` (copied to ``grid.start`` after the
+    launch, so that no lane reads a start another lane has moved)."""
+    world, lane = wp.tid()
+    start = grid.start[world]
+    if world_mask[world] and anchor_body.shape[0] > 0:
+        start = window_start_for(grid, wp.transform_get_translation(body_q[anchor_body[world]]), behind)
+    if lane == 0:
+        next_start[world] = start
     if not world_mask[world]:
         return
-    node = SoilNode()
-    node.z0 = grid.node[world, i, j].z0
-    node.level = node.z0
-    node.contact_step = NO_CONTACT_STEP
-    grid.node[world, i, j] = node
+    nx = grid.node.shape[1]
+    ny = grid.node.shape[2]
+    for local in range(lane, nx * ny, wp.block_dim()):
+        i = start[0] + local / ny
+        j = start[1] + local % ny
+        slot = node_slot(grid, i, j)
+        grid.node[world, slot[0], slot[1]] = fresh_node(grid, ground, world, i, j)
+
+
+@wp.kernel
+def recycle_soil(
+    grid: SoilGrid,
+    ground: GroundShapes,
+    body_q: wp.array(dtype=wp.transform),
+    anchor_body: wp.array(dtype=int),
+    behind: wp.vec2,
+    max_shift: int,
+    next_start: wp.array(dtype=wp.vec2i),
+):
+    """Move each world's window towards its anchor body, at most ``max_shift`` nodes along each axis; the
+    rows and columns that enter the window (those that left it, reused as ring-buffer slots) get fresh soil.
+    One block per world; a world whose window stays put does nothing. The new starts go to ``next_start``
+    (see :func:`reset_soil`)."""
+    world, lane = wp.tid()
+    old = grid.start[world]
+    target = window_start_for(grid, wp.transform_get_translation(body_q[anchor_body[world]]), behind)
+    new = wp.vec2i(
+        wp.clamp(target[0], old[0] - max_shift, old[0] + max_shift),
+        wp.clamp(target[1], old[1] - max_shift, old[1] + max_shift),
+    )
+    if lane == 0:
+        next_start[world] = new
+    if new[0] == old[0] and new[1] == old[1]:
+        return
+    nx = grid.node.shape[1]
+    ny = grid.node.shape[2]
+    shift_i = wp.min(wp.abs(new[0] - old[0]), nx)
+    shift_j = wp.min(wp.abs(new[1] - old[1]), ny)
+    # entering rows: new[0] .. new[0] + shift_i - 1 (moving back) or the last shift_i rows (moving on)
+    first_i = new[0]
+    if new[0] > old[0]:
+        first_i = new[0] + nx - shift_i
+    first_j = new[1]
+    if new[1] > old[1]:
+        first_j = new[1] + ny - shift_j
+    rows = shift_i * ny
+    for local in range(lane, rows + nx * shift_j, wp.block_dim()):
+        i = first_i + local / ny
+        j = new[1] + local % ny
+        if local >= rows:  # entering columns, over the new rows
+            i = new[0] + (local - rows) / shift_j
+            j = first_j + (local - rows) % shift_j
+        slot = node_slot(grid, i, j)
+        grid.node[world, slot[0], slot[1]] = fresh_node(grid, ground, world, i, j)

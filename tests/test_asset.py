@@ -13,6 +13,7 @@ import pytest
 import warp as wp
 from pxr import Sdf, Usd, UsdGeom, UsdPhysics
 
+from warpbiped.ground import Ground
 from warpbiped.model import add_biped, asset_path, build_model
 from warpbiped.robot import JOINT_NAMES, RobotConfig
 
@@ -242,7 +243,7 @@ def test_planar_root_both_solvers():
 
 def test_mujoco_stands_on_ground():
     """Two worlds on the rigid ground with zero torque stay finite and upright for 0.3 s."""
-    biped = build_model(2, device="cpu", root="planar", ground=True)
+    biped = build_model(2, device="cpu", root="planar", ground=Ground(2, device="cpu", shared=True))
     solver = newton.solvers.SolverMuJoCo(biped.model, use_mujoco_cpu=False)
     state = step(biped.model, solver, 300)
     body_q = state.body_q.numpy()

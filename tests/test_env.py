@@ -11,7 +11,7 @@ from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.robot import RobotConfig
 from warpbiped.terrain import TerrainConfig
 
-SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
+SMALL = TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)
 
 
 def make_env(num_worlds=1, **changes):

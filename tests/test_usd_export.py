@@ -14,7 +14,7 @@ from warpbiped.evaluate import reference_env_config
 from warpbiped.terrain import TerrainConfig
 from warpbiped.usd_export import FOOT_FORCE_ATTRS, UsdRecorder
 
-SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
+SMALL = TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)
 STEPS = 12
 """Control steps recorded (after the reset); the reference gait is in single support by then."""
 
@@ -34,6 +34,8 @@ class Run:
     """``env.state_0.body_q`` after the reset and after each step."""
     sinkage: list
     """``env.terrain.sinkage()`` at the same calls, ``(world, nx, ny)``."""
+    window_start: list
+    """``env.terrain.window_start()`` at the same calls, ``(world, 2)``."""
     foot_force: list
     usdc_bytes: list
     """Size of the ``.usdc`` file after each call (saved at every frame: ``flush_bytes=1``)."""
@@ -45,7 +47,7 @@ def run(tmp_path_factory):
     env = make_env()
     env.reset()
     zeros = torch.zeros(env.num_worlds, env.action_dim)
-    body_q, sinkage, foot_force, sizes = [], [], [], []
+    body_q, sinkage, starts, foot_force, sizes = [], [], [], [], []
     usdc, usda = str(folder / "run.usdc"), str(folder / "sub" / "run.usda")
     with UsdRecorder(usdc, env, worlds=(0, 1), flush_bytes=1) as every, UsdRecorder(usda, env, worlds=(1,), fps=25) as half:
         for call in range(STEPS + 1):
@@ -53,12 +55,13 @@ def run(tmp_path_factory):
                 env.step(zeros)
             body_q.append(env.state_0.body_q.numpy().copy())
             sinkage.append(env.terrain.sinkage())
+            starts.append(env.terrain.window_start())
             foot_force.append(env.info["foot_force_n"].numpy().copy())
             last = call == STEPS  # world 1 sits out the last frame of the .usdc file
             every.record_frame(np.array([True, not last]))
             half.record_frame()
             sizes.append(os.path.getsize(usdc))
-    return Run(env, usdc, usda, body_q, sinkage, foot_force, sizes)
+    return Run(env, usdc, usda, body_q, sinkage, starts, foot_force, sizes)
 
 
 def bodies(stage, world):
@@ -132,10 +135,13 @@ def test_soil_points_are_lowered_by_the_simulated_sinkage(run):
     for world in (0, 1):
         for frame in (4, STEPS - 1):
             points = soil_points(stage, world, frame)
-            i = np.rint((points[:, 0] - config.origin[0]) / config.spacing).astype(int)
-            j = np.rint((points[:, 1] - config.origin[1]) / config.spacing).astype(int)
+            i0, j0 = run.window_start[frame][world]
+            i = np.rint((points[:, 0] - config.origin[0]) / config.spacing).astype(int) - i0
+            j = np.rint((points[:, 1] - config.origin[1]) / config.spacing).astype(int) - j0
+            inside = (i >= 0) & (i < run.env.terrain.nx) & (j >= 0) & (j < run.env.terrain.ny)
+            points, i, j = points[inside], i[inside], j[inside]
             sinkage = run.sinkage[frame][world]
-            np.testing.assert_allclose(config.height - points[:, 2], sinkage[i, j], atol=1e-6)
+            np.testing.assert_allclose(0.0 - points[:, 2], sinkage[i, j], atol=1e-6)  # flat ground at z = 0
             loaded = sinkage > 0.01
             assert loaded.any(), "the feet should have sunk by now"
             exported = np.zeros_like(loaded)

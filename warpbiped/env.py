@@ -36,6 +36,7 @@ import torch
 import warp as wp
 
 from warpbiped.gait import GaitConfig, GaitReference, standing_pose
+from warpbiped.ground import Ground, GroundConfig
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
 from warpbiped.robot import JOINT_NAMES, RobotConfig
@@ -110,11 +111,19 @@ class EnvConfig:
     rewards: RewardWeights = RewardWeights()
     gait_config: GaitConfig = GaitConfig()
     terrain: TerrainConfig = TerrainConfig()
+    """Each world's soil window (it follows the robot)."""
+    ground: GroundConfig | tuple[GroundConfig, ...] = GroundConfig()
+    """The undeformed ground: one shape for every world, or a tuple cycled over the worlds (a mixed batch;
+    SCM soil only: ``rigid`` takes one shape)."""
     seed: int = 0
 
     def __post_init__(self):
         if self.soil != RIGID:
             soil_preset(self.soil)  # raises on an unknown name
+        if isinstance(self.ground, list):
+            object.__setattr__(self, "ground", tuple(self.ground))
+        if self.soil == RIGID and not isinstance(self.ground, GroundConfig):
+            raise ValueError(f"rigid ground takes one ground shape for every world, got {len(self.ground)}")
         for name, value, allowed in (
             ("solver", self.solver, SOLVERS),
             ("observation", self.observation, ("study", "extended")),
@@ -145,6 +154,22 @@ def observation_names(config: EnvConfig) -> list[str]:
     return names
 
 
+def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
+    """Raise ValueError unless the soil window holds the robot's footprint reach around its pelvis: the
+    reach along x (:attr:`RobotConfig.footprint_reach`) behind and ahead, across y half the width."""
+    reach, side = robot.footprint_reach, robot.footprint_side_reach
+    for name, value, needed in (
+        ("length behind the robot (length * behind_fraction)", terrain.behind, reach),
+        ("length ahead of the robot (length * (1 - behind_fraction))", terrain.ahead, reach),
+        ("half width", 0.5 * terrain.width, side),
+    ):
+        if value < needed:
+            raise ValueError(
+                f"terrain window {name} = {value:.3g} m is smaller than the robot's footprint reach {needed:.3g} m "
+                f"(terrain length={terrain.length}, width={terrain.width}, behind_fraction={terrain.behind_fraction})"
+            )
+
+
 def robot_state(state: newton.State) -> kernels.RobotState:
     """The Warp struct of a Newton state's body and joint arrays."""
     r = kernels.RobotState()
@@ -169,7 +194,9 @@ class BipedEnv:
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, num_worlds)
 
         rigid = config.soil == RIGID
-        biped = build_model(num_worlds, self.wp_device, root=config.root, ground=rigid, robot=robot)
+        # rigid: one shape for every world (Newton's static ground shape)
+        self.ground = Ground(num_worlds, config.ground, self.wp_device, shared=rigid)
+        biped = build_model(num_worlds, self.wp_device, root=config.root, ground=self.ground if rigid else None, robot=robot)
         self.model, self.indices = biped.model, biped.indices
         self.state_0, self.state_1 = self.model.state(), self.model.state()
         self.control = self.model.control()
@@ -177,8 +204,12 @@ class BipedEnv:
         self.solver, self.collision, self.contacts = self._make_solver(rigid)
         self.terrain = None
         if not rigid:
+            check_window(config.terrain, robot)
             shapes = ContactShapes.from_model(self.model, self.indices.shapes)
-            self.terrain = Terrain(num_worlds, shapes, soil_preset(config.soil), config.terrain, self.wp_device)
+            self.terrain = Terrain(
+                num_worlds, shapes, soil_preset(config.soil), config.terrain, self.wp_device, ground=self.ground,
+                anchor_bodies=self.indices.pelvis_body,
+            )
         self._make_buffers()
         self.gait = GaitReference(config.gait_config, robot) if config.gait in ("track", "residual") else None
         if self.gait is not None:  # start in the gait's first pose, soles on the ground
@@ -226,12 +257,17 @@ class BipedEnv:
         t.torque_limit = wp.array(self.robot.torque_limits(), dtype=float, device=d)  # (7,)
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
         self.tables = t
+        root = ix.root_coords  # (world, 3) planar (x, z, pitch) or (world, 7) free (x, y, z, quaternion)
+        free = self.config.root == "free"
+        self._root_x = table(root[:, 0])  # (world,)
+        self._root_y = table(root[:, 1] if free else np.full(n, -1))  # (world,)
+        self._root_z = table(root[:, 2 if free else 1])  # (world,)
 
         c = self.config
         r = kernels.EpisodeRules()
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
-        r.ground_height = c.terrain.height
+        r.ground = self.ground.shapes
         r.study_observation = int(c.observation == "study")
         r.inverse_weight = 1.0 / self.robot.weight
         r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (terms,)
@@ -300,9 +336,13 @@ class BipedEnv:
             inputs=[self.ended, self.tables, self.episodes, self.initial_q, self.config.seed, self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.applied],
             device=d,
         )
+        wp.launch(
+            kernels.stand_on_ground, n,
+            inputs=[self.ended, self.ground.shapes, self._root_x, self._root_y, self._root_z, s.joint_q], device=d,
+        )
         newton.eval_fk(self.model, s.joint_q, s.joint_qd, s, mask=self.ended)
         if self.terrain is not None:
-            self.terrain.reset(self.ended)
+            self.terrain.reset(self.ended, s.body_q)
         wp.launch(
             kernels.begin_episodes, n,
             inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, self.obs],
@@ -313,6 +353,8 @@ class BipedEnv:
         """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
         d, n = self.wp_device, self.num_worlds
         wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.applied, self.bad_action], device=d)
+        if self.terrain is not None:
+            self.terrain.follow(self.state_0.body_q)
         self.foot_force.zero_()
         for _ in range(self.config.substeps):
             self._physics_step()

@@ -79,7 +79,9 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
         rows["time_s"].append((step + 1) * env.control_dt)
         rows["distance_m"].append(distance)
         rows["foot_force_n"].append(info["foot_force_n"].cpu().numpy().copy())
-        rows["sole_depth_m"].append(np.maximum(env.config.terrain.height - (body_q[ix.foot_bodies, 2] - half_foot), 0.0))
+        feet = body_q[ix.foot_bodies]  # (world, foot, 7)
+        ground = env.ground.level(np.arange(n)[:, None], feet[..., 0], feet[..., 1])  # under each sole centre
+        rows["sole_depth_m"].append(np.maximum(ground - (feet[..., 2] - half_foot), 0.0))
         rows["power_w"].append(np.abs(torque * joint_qd).sum(axis=1))
         rows["alive"].append(alive.copy())
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)

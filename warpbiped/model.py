@@ -24,6 +24,7 @@ import numpy as np
 import warp as wp
 from pxr import Sdf, Usd, UsdPhysics
 
+from .ground import Ground, add_rigid_ground
 from .robot import GRAVITY, JOINT_NAMES, RobotConfig
 
 ASSET_NAME = "biped7.usda"
@@ -225,7 +226,7 @@ def build_model(
     num_worlds: int,
     device: wp.DeviceLike = None,
     root: str = "planar",
-    ground: bool = False,
+    ground: Ground | None = None,
     robot: RobotConfig = RobotConfig(),
 ) -> BipedModel:
     """Build ``num_worlds`` independent bipeds in one finalized model.
@@ -236,13 +237,14 @@ def build_model(
         num_worlds: Number of worlds, one biped each.
         device: Device of the model (default: Warp's default device).
         root: ``"planar"`` or ``"free"``, see :func:`add_biped`.
-        ground: Add a rigid ground plane at z = 0 shared by all worlds (the "rigid" soil).
+        ground: A shared :class:`~warpbiped.ground.Ground` to add as rigid ground for all worlds (the
+            "rigid" soil: a plane or a height field), or None for no ground shape (SCM soil).
         robot: Joint armature and damping.
     """
     world = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY_VECTOR)
     indices = add_biped(world, root=root, robot=robot)
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY_VECTOR)
     builder.replicate(world, num_worlds)
-    if ground:
-        builder.add_ground_plane()
+    if ground is not None:
+        add_rigid_ground(builder, ground)
     return BipedModel(builder.finalize(device=device), root, indices.replicated(num_worlds, world))

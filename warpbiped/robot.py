@@ -77,6 +77,17 @@ class RobotConfig:
         return self.total_mass * GRAVITY
 
     @property
+    def footprint_reach(self) -> float:
+        """Farthest a sole's edge can be from the pelvis along x [m]: the stretched leg and half a sole."""
+        return self.thigh_length + self.shank_length + 0.5 * self.foot_size[0]
+
+    @property
+    def footprint_side_reach(self) -> float:
+        """Farthest a sole's edge can be from the pelvis across y [m]: half the hip spacing and half a sole's
+        diagonal (a sole yawed any way)."""
+        return 0.5 * self.hip_spacing + 0.5 * math.hypot(self.foot_size[0], self.foot_size[1])
+
+    @property
     def standing_hip_height(self) -> float:
         """Height [m] of the hip joints above the soles when standing straight."""
         return self.thigh_length + self.shank_length + self.foot_size[2]

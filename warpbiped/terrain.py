@@ -1,8 +1,14 @@
-"""SCM terrain: per-world node grids and the launch code of one soil step.
+"""SCM terrain: per-world soil windows and the launch code of one soil step.
 
 The kernels are in :mod:`warpbiped.kernels.scm`. One :meth:`Terrain.step` adds each shape's soil wrench
 (force, torque about the body's centre of mass, world frame) into ``body_f`` — Newton's ``state.body_f``
 convention — using only device-side data, so it can be captured in a CUDA graph.
+
+Each world's soil is a fixed-size window of nodes on an unbounded lattice, stored as a ring buffer (see
+:mod:`warpbiped.kernels.scm`). :meth:`Terrain.follow` moves every window towards its anchor body (the env's
+pelvis), recycling the rows that fall behind as fresh soil ahead; :meth:`Terrain.reset` restores the masked
+worlds' soil around their anchors. Memory per world is constant, however far the robot walks. A node's
+undeformed level comes from the world's :class:`~warpbiped.ground.Ground` at the node's position.
 """
 
 from __future__ import annotations
@@ -15,28 +21,39 @@ import numpy as np
 import warp as wp
 from newton import GeoType
 
+from warpbiped.ground import Ground, GroundConfig
 from warpbiped.kernels import scm
 from warpbiped.soil import SoilParams, any_cohesive, soil_array
 
 BLOCK_DIM = 32
-"""Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid).
-Measured on an H100 at 4096 worlds, 32 beat 64 and 128, which leave more threads idle per window."""
+"""Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid);
+32 beat 64 and 128 in the SCM throughput benchmark, which leave more threads idle per window."""
+WORLD_BLOCK_DIM = 256
+"""Threads per world of the reset and recycle kernels (one block per world)."""
+MAX_WINDOW_SHIFT = 16
+"""Most nodes a window moves along each axis per :meth:`Terrain.follow` (16 cm per control step at the
+default spacing, i.e. 8 m/s at 50 Hz); a farther target is reached over several calls."""
+SOIL_NODE_BYTES = 32
+"""Size of one :class:`~warpbiped.kernels.scm.SoilNode` [bytes]."""
+PATCH_NODE_BYTES = 12
+"""Contact-patch label, area and perimeter per node [bytes] (only when some soil has k_c > 0)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class TerrainConfig:
-    """Geometry of each world's soil patch (the same for every world)."""
+    """Geometry of each world's soil window (the same for every world)."""
 
     spacing: float = 0.01
     """Node spacing δ [m]; each node carries the area δ²."""
-    length: float = 12.0
-    """Patch length along x, the walking direction [m]."""
+    length: float = 2.5
+    """Window length along x, the walking direction [m]."""
     width: float = 0.6
-    """Patch width along y [m]."""
+    """Window width along y [m]."""
+    behind_fraction: float = 0.4
+    """Share of the length kept behind the anchor (the robot's pelvis) when the window follows it; the rest
+    lies ahead. Across y the window is centred on the anchor."""
     origin: tuple[float, float] = (-1.0, -0.3)
-    """World-frame (x, y) of node (0, 0) [m]."""
-    height: float = 0.0
-    """Undeformed level z0 [m]."""
+    """World-frame (x, y) of lattice node (0, 0) [m], where each window starts until it is moved."""
 
     def __post_init__(self):
         for name in ("spacing", "length", "width"):
@@ -44,12 +61,29 @@ class TerrainConfig:
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"terrain {name}={value!r} must be a positive number of metres")
         if self.spacing > min(self.length, self.width):
-            raise ValueError(f"terrain spacing={self.spacing!r} is larger than the patch {self.length} x {self.width} m")
+            raise ValueError(f"terrain spacing={self.spacing!r} is larger than the window {self.length} x {self.width} m")
+        if not 0.0 < self.behind_fraction < 1.0:
+            raise ValueError(f"terrain behind_fraction={self.behind_fraction!r} must be in (0, 1)")
 
     @property
     def shape(self) -> tuple[int, int]:
-        """Nodes (nx, ny) of one world's grid."""
+        """Nodes (nx, ny) of one world's window."""
         return (int(round(self.length / self.spacing)) + 1, int(round(self.width / self.spacing)) + 1)
+
+    @property
+    def behind(self) -> float:
+        """Soil behind the anchor along x [m]."""
+        return self.behind_fraction * self.length
+
+    @property
+    def ahead(self) -> float:
+        """Soil ahead of the anchor along x [m]."""
+        return self.length - self.behind
+
+    def bytes_per_world(self, cohesive: bool = False) -> int:
+        """Soil memory of one world [bytes]: the node states, and the patch arrays when ``cohesive``."""
+        nx, ny = self.shape
+        return nx * ny * (SOIL_NODE_BYTES + (PATCH_NODE_BYTES if cohesive else 0))
 
 
 def bounding_radius(shape_type: int, scale: np.ndarray, vertices: np.ndarray | None = None) -> float:
@@ -128,9 +162,12 @@ class ContactShapes:
 
 
 class Terrain:
-    """Deformable SCM soil of ``num_worlds`` worlds, each an ``(nx, ny)`` node grid.
+    """Deformable SCM soil of ``num_worlds`` worlds, each a window of ``(nx, ny)`` nodes.
 
-    ``soil`` is one :class:`SoilParams` for all worlds or one per world.
+    ``soil`` is one :class:`SoilParams` for all worlds or one per world; ``ground`` the undeformed ground (a
+    :class:`~warpbiped.ground.Ground`, or what it takes: one :class:`~warpbiped.ground.GroundConfig` or a
+    sequence). ``anchor_bodies (world,)`` are the bodies the windows follow (:meth:`follow`, :meth:`reset`
+    with ``body_q``); without them every window stays where it starts, at ``config.origin``.
     """
 
     def __init__(
@@ -140,6 +177,8 @@ class Terrain:
         soil: SoilParams | Sequence[SoilParams] = SoilParams(),
         config: TerrainConfig = TerrainConfig(),
         device=None,
+        ground: Ground | GroundConfig | Sequence[GroundConfig] = GroundConfig(),
+        anchor_bodies: Sequence[int] | np.ndarray | None = None,
     ):
         if shapes.shape_ids.shape[0] != num_worlds:
             raise ValueError(f"shape_ids has {shapes.shape_ids.shape[0]} rows for {num_worlds} worlds")
@@ -149,17 +188,24 @@ class Terrain:
         self.soil = soil
         self.soils = soil_array(soil, num_worlds, self.device)
         self.shapes = shapes
+        self.ground = ground if isinstance(ground, Ground) else Ground(num_worlds, ground, self.device)
+        if self.ground.num_worlds != num_worlds:
+            raise ValueError(f"the ground has {self.ground.num_worlds} worlds, the terrain {num_worlds}")
+        anchors = np.zeros(0, dtype=np.int32) if anchor_bodies is None else np.asarray(anchor_bodies, dtype=np.int32)
+        if anchor_bodies is not None and anchors.shape != (num_worlds,):
+            raise ValueError(f"anchor_bodies has shape {anchors.shape}; give one body per world ({num_worlds},)")
+        self.anchor_bodies = wp.array(anchors, dtype=int, device=self.device)  # (world,) or empty
         self.nx, self.ny = config.shape
         grid_shape = (num_worlds, self.nx, self.ny)  # (world, nx, ny)
 
-        undeformed = scm.SoilNode()
-        undeformed.z0 = undeformed.level = config.height
-        undeformed.contact_step = scm.NO_CONTACT_STEP
         g = scm.SoilGrid()
         g.origin = wp.vec2(*config.origin)
         g.spacing = config.spacing
-        g.node = wp.full(grid_shape, undeformed, dtype=scm.SoilNode, device=self.device)
+        g.node = wp.empty(grid_shape, dtype=scm.SoilNode, device=self.device)  # (world, nx, ny) by slot
+        g.start = wp.zeros(num_worlds, dtype=wp.vec2i, device=self.device)  # (world,) lattice index
         self.grid = g
+        self._next_start = wp.zeros(num_worlds, dtype=wp.vec2i, device=self.device)  # (world,)
+        self._behind = wp.vec2(config.behind, 0.5 * config.width)
         # contact patches (b = 2 A / L) only when some soil has k_c > 0
         self.cohesive = any_cohesive(soil)
         self.patches = scm.NoPatches()
@@ -181,6 +227,12 @@ class Terrain:
         # set by a label sweep that lowered some label: the sweeps repeat while it is (a device-side loop)
         self.labels_changed = wp.zeros(1, dtype=int, device=self.device)
         self.step_counter = wp.zeros(1, dtype=int, device=self.device)
+        self.reset()
+
+    @property
+    def bytes_per_world(self) -> int:
+        """Soil memory of one world [bytes] (node states, and patch arrays when some soil has k_c > 0)."""
+        return self.config.bytes_per_world(self.cohesive)
 
     def step(self, body_q: wp.array, body_qd: wp.array, body_com: wp.array, body_f: wp.array, dt: float):
         """Advance the soil by one physics step of ``dt`` [s]; add the soil wrenches into ``body_f``.
@@ -193,7 +245,10 @@ class Terrain:
         bodies = scm.BodyState()
         bodies.q, bodies.qd, bodies.com = body_q, body_qd, body_com
         wp.launch(
-            scm.place_windows, dim=w.start.shape, inputs=[w, self.shapes.primitives, bodies, g, self.config.height, self.step_counter], device=d
+            scm.place_windows,
+            dim=w.start.shape,
+            inputs=[w, self.shapes.primitives, bodies, g, self.ground.shapes, self.step_counter],
+            device=d,
         )
 
         def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
@@ -211,28 +266,84 @@ class Terrain:
             launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
         launch_windows(scm.load_nodes, [g, w, geo, patches, self.soils, body_f, self.step_counter, dt])
 
-    def reset(self, world_mask: wp.array | np.ndarray | None = None):
-        """Restore the undeformed soil of the masked worlds (all when ``world_mask`` is None)."""
+    def follow(self, body_q: wp.array):
+        """Move each world's window towards its anchor body (at most ``MAX_WINDOW_SHIFT`` nodes per axis),
+        keeping ``config.behind`` [m] of soil behind it and centring it across; the rows and columns that enter
+        get fresh soil, the others keep their state. Capturable; a window that stays put costs nothing."""
+        if self.anchor_bodies.shape[0] == 0:
+            raise ValueError("Terrain.follow needs anchor_bodies (one body per world) at construction")
+        wp.launch_tiled(
+            scm.recycle_soil,
+            dim=self.num_worlds,
+            inputs=[self.grid, self.ground.shapes, body_q, self.anchor_bodies, self._behind, MAX_WINDOW_SHIFT,
+                    self._next_start],
+            block_dim=WORLD_BLOCK_DIM,
+            device=self.device,
+        )
+        wp.copy(self.grid.start, self._next_start)
+
+    def reset(self, world_mask: wp.array | np.ndarray | None = None, body_q: wp.array | None = None):
+        """Restore undeformed, unloaded soil in the masked worlds (all when ``world_mask`` is None), their
+        windows placed around their anchor bodies in ``body_q`` if given (else where they are). Only the
+        masked worlds' nodes are touched."""
         if world_mask is None:
             world_mask = np.ones(self.num_worlds, dtype=bool)
         if not isinstance(world_mask, wp.array):
             world_mask = wp.array(np.asarray(world_mask, dtype=bool), dtype=wp.bool, device=self.device)
-        wp.launch(scm.reset_soil, dim=(self.num_worlds, self.nx, self.ny), inputs=[self.grid, world_mask], device=self.device)
+        anchors = self.anchor_bodies
+        if body_q is None:
+            body_q = wp.empty(0, dtype=wp.transform, device=self.device)
+            anchors = wp.empty(0, dtype=int, device=self.device)
+        elif anchors.shape[0] == 0:
+            raise ValueError("Terrain.reset(body_q=...) needs anchor_bodies (one body per world) at construction")
+        wp.launch_tiled(
+            scm.reset_soil,
+            dim=self.num_worlds,
+            inputs=[self.grid, self.ground.shapes, world_mask, body_q, anchors, self._behind, self._next_start],
+            block_dim=WORLD_BLOCK_DIM,
+            device=self.device,
+        )
+        wp.copy(self.grid.start, self._next_start)
 
     # ---- host-side views for tests, plots and export (these copy to the host) ----
 
+    def window_start(self) -> np.ndarray:
+        """Lattice index (i, j) of each world's first window node, ``(world, 2)`` (a copy)."""
+        return self.grid.start.numpy().copy()
+
     def window_nodes(self) -> int:
-        """Candidate nodes the last step visited, all worlds (sum of the window areas)."""
+        """Candidate nodes the last step visited, all worlds (sum of the shape window areas)."""
         start = self.windows.start.numpy()
         return int((start[..., 2] * start[..., 3]).sum())
 
+    def unrolled(self, by_slot: np.ndarray, world: int | None = None) -> np.ndarray:
+        """A per-slot array ``(world, nx, ny, ...)`` (or ``(nx, ny, ...)`` of one ``world``) in lattice order:
+        entry [w, a, b] is the node at lattice index ``window_start()[w] + (a, b)``, the window from its
+        back-right corner."""
+        start = self.window_start() if world is None else self.window_start()[world : world + 1]
+        rows = (start[:, 0, None] + np.arange(self.nx)) % self.nx  # (world, nx)
+        columns = (start[:, 1, None] + np.arange(self.ny)) % self.ny  # (world, ny)
+        if world is not None:
+            return by_slot[rows[0][:, None], columns[0][None, :]]
+        worlds = np.arange(self.num_worlds)[:, None, None]
+        return by_slot[worlds, rows[:, :, None], columns[:, None, :]]
+
     def nodes(self, world: int | None = None) -> np.ndarray:
-        """Node state, a numpy structured array with the fields of :class:`~warpbiped.kernels.scm.SoilNode`
-        (``z0``, ``level``, ``plastic``, ...), ``(world, nx, ny)``, or ``(nx, ny)`` of one ``world``."""
-        return (self.grid.node if world is None else self.grid.node[world]).numpy()
+        """Node state in lattice order (see :meth:`unrolled`), a numpy structured array with the fields of
+        :class:`~warpbiped.kernels.scm.SoilNode` (``z0``, ``level``, ``plastic``, ...), ``(world, nx, ny)``, or
+        ``(nx, ny)`` of one ``world`` (which copies only that world)."""
+        if world is None:
+            return self.unrolled(self.grid.node.numpy())
+        return self.unrolled(self.grid.node[world].numpy(), world)
+
+    def node_xy(self, world: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame x (nx,) and y (ny,) of the node lines of ``world``'s window in lattice order [m]."""
+        h = self.config.spacing
+        i, j = self.window_start()[world]
+        return self.config.origin[0] + h * (i + np.arange(self.nx)), self.config.origin[1] + h * (j + np.arange(self.ny))
 
     def loaded_mask(self) -> np.ndarray:
-        """Nodes loaded in the last step, ``(world, nx, ny)`` bool."""
+        """Nodes loaded in the last step, ``(world, nx, ny)`` bool (lattice order)."""
         return self.nodes()["contact_step"] == int(self.step_counter.numpy()[0])
 
     def pressure(self) -> np.ndarray:
@@ -247,8 +358,3 @@ class Terrain:
         """Depth of the surface below the undeformed level [m], ``(world, nx, ny)``."""
         nodes = self.nodes()
         return nodes["z0"] - nodes["level"]
-
-    def node_xy(self) -> tuple[np.ndarray, np.ndarray]:
-        """World-frame x (nx,) and y (ny,) of the node lines [m]."""
-        h = self.config.spacing
-        return self.config.origin[0] + h * np.arange(self.nx), self.config.origin[1] + h * np.arange(self.ny)

@@ -23,19 +23,21 @@ Layout, per exported world ``w``::
 The soil export (see :class:`SoilExport`) keeps files small in three ways:
 
 * **rows**: full resolution (every node row) within ``strip_half_width`` (0.08 m) of either foot's y at
-  the recorder's creation, every ``row_stride``-th (5th) row elsewhere, plus the patch's edge rows. Only
+  the recorder's creation, every ``row_stride``-th (5th) row elsewhere, plus the window's edge rows. Only
   shapes load the soil and a planar biped's shapes stay within |y| < 0.095 m, so the full-resolution
-  strip (|y| <= 0.145 m) holds every node that can change; the coarse rows show the rest of the patch.
+  strip (|y| <= 0.145 m) holds every node that can change; the coarse rows show the rest of the window.
   A free-root robot that drifts out of the strip is shown over the coarse rows only. All node columns
   are kept (the feet land anywhere along the walk).
-* **tiles**: the exported grid is cut along x every ``tile_length`` (0.25 m) and across y at the feet's
-  mid-line (tile ``I`` along x, ``J`` = 0 below the mid-line in y, 1 above); neighbours share their edge
-  nodes.
+* **tiles**: the exported lattice is cut along x every ``tile_length`` (0.25 m) and across y at the feet's
+  mid-line (tile ``I`` along x counted from lattice column 0, negative behind it; ``J`` = 0 below the
+  mid-line in y, 1 above); neighbours share their edge nodes. The soil window follows the robot, so a tile
+  is defined when the window first reaches it and keeps the surface it had when the window left it: the
+  file shows the ground of the whole walk, ruts included.
 * **sparse samples**: a tile gets a time sample only at frames where one of its nodes moved (and a
   copy of its previous sample one frame earlier, so that interpolation holds the old surface until the
-  change); untouched tiles keep their single sample of frame 0. The default 12 m x 0.6 m patch at 1 cm
-  (73 k nodes) exports 1201 columns x 37 rows (44 k nodes) in 96 tiles of 26 x 19 points, of which a
-  walker changes one to three per frame.
+  change); untouched tiles keep their first sample. The default 2.5 m x 0.6 m window at 1 cm exports
+  251 columns x 37 rows at a time, about 11 tiles of 26 x 19 points, of which a walker changes one to
+  three per frame.
 
 Streaming: a ``.usdc`` file (and ``.usd``, crate by default) is saved whenever the samples written since
 the last save pass ``flush_bytes`` (32 MiB); USD's crate format appends the new samples to the file
@@ -45,12 +47,8 @@ What stays in memory is each attribute's table of sample times and file offsets,
 A ``.usda`` text file cannot be appended to: its samples stay in memory until :meth:`close` (less
 memory than the text they become).
 
-Measured by ``python benchmarks/usd_export_memory.py`` (1 world of the default patch, 10 000 frames faked
-by writing ``body_q``, the soil levels and the foot forces by hand: a 0.4 m/s walk, 25-frame stances each
-sinking one sole 5 cm, a reset every 500 frames; CPU, usd-core 26.11): peak RSS 670 MB before recording
-(the env), 702 MB after 2 000 frames, 716 MB after 4 000 and 726 MB after 10 000, for an 88.5 MB file
-(84.0 MB when written in one save). With ``flush_bytes=inf`` (everything in memory until the end) the
-peak is 828 MB and grows with every frame.
+``python benchmarks/usd_export_memory.py`` measures the recorder's memory over a long faked walk (the
+README's USD section has the numbers).
 
 Newton's :class:`newton.viewer.ViewerUSD` is not used for the bodies: it writes one prim per *shape*
 under ``/root`` (shape world poses, not body transforms), lays all worlds out in one scene with its
@@ -173,14 +171,16 @@ class _Tile:
     """One soil Mesh: the nodes it covers and its last written sample."""
 
     mesh: UsdGeom.Mesh
-    columns: slice
-    """Its node columns (x)."""
-    rows: slice
-    """Its rows among the exported rows (y)."""
+    columns: np.ndarray
+    """Lattice index i of its node columns (x)."""
+    rows: np.ndarray
+    """Lattice index j of its node rows (y)."""
     xy: np.ndarray
     """(points, 2) node x, y [m], float32."""
     z0: np.ndarray
     """(columns, rows) undeformed level [m]."""
+    surface: np.ndarray
+    """(columns, rows) the level the soil window last showed at each node [m] (z0 before it got there)."""
     z: np.ndarray | None = None
     """(columns, rows) level of the last sample [m]."""
     frame: int = -1
@@ -198,11 +198,18 @@ class _WorldExport:
         self.bodies = np.arange(world * bodies_per_world, (world + 1) * bodies_per_world)
         self.body_ops = self._define_bodies(stage, env.model)
         self.sinkage_scale = soil.sinkage_scale
-        self.rows, self.tiles = None, []
-        if env.terrain is not None:
+        self.terrain, self.tiles = env.terrain, {}
+        if self.terrain is not None:
             feet_y = env.state_0.body_q.numpy()[env.indices.foot_bodies[world], 1]
-            self.rows = _soil_rows(env.terrain.node_xy()[1], feet_y, soil)
-            self.tiles = self._define_soil(stage, env.terrain, feet_y, soil.tile_length)
+            xs, ys = self.terrain.node_xy(world)
+            start = self.terrain.window_start()[world]
+            rows = start[1] + _soil_rows(ys, feet_y, soil)  # lattice j of the exported rows
+            middle = start[1] + int(np.argmin(np.abs(ys - feet_y.mean())))
+            below, above = rows[rows <= middle], rows[rows >= middle]
+            self.row_groups = [below, above] if len(below) > 1 and len(above) > 1 else [rows]
+            self.tile_columns = max(1, int(round(soil.tile_length / self.terrain.config.spacing)))
+            self.scope = UsdGeom.Scope.Define(stage, self.prim.GetPath().AppendChild("soil"))
+            self.stage = stage
 
     def _force_attr(self, name: str, side: str) -> Usd.Attribute:
         attr = self.prim.GetPrim().CreateAttribute(name, Sdf.ValueTypeNames.Float, custom=True)
@@ -222,42 +229,56 @@ class _WorldExport:
                 _define_shape(stage, xform.GetPath().AppendChild(_identifier(model.shape_label[shape], shape_names)), model, shape)
         return ops
 
-    def _define_soil(self, stage: Usd.Stage, terrain, feet_y: np.ndarray, tile_length: float) -> list[_Tile]:
-        """This world's soil tiles over the exported rows ``self.rows``: ``tile_length`` [m] along x,
-        split across y at the feet's mid-line."""
-        xs, ys = terrain.node_xy()
-        ys = ys[self.rows]
-        z0 = terrain.nodes(self.world)["z0"][:, self.rows]
-        step = max(1, int(round(tile_length / terrain.config.spacing)))
-        middle = int(np.argmin(np.abs(ys - feet_y.mean())))
-        row_groups = [slice(0, middle + 1), slice(middle, len(ys))] if 0 < middle < len(ys) - 1 else [slice(None)]
-        scope = UsdGeom.Scope.Define(stage, self.prim.GetPath().AppendChild("soil"))
-        tiles = []
-        for i, start in enumerate(range(0, terrain.nx - 1, step)):
-            columns = slice(start, min(start + step, terrain.nx - 1) + 1)
-            for j, rows in enumerate(row_groups):
-                gx, gy = np.meshgrid(xs[columns], ys[rows], indexing="ij")
-                mesh = _define_grid_mesh(stage, scope.GetPath().AppendChild(f"tile_{i:03d}_{j}"), *gx.shape)
-                xy = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(np.float32)
-                tiles.append(_Tile(mesh=mesh, columns=columns, rows=rows, xy=xy, z0=z0[columns, rows]))
-        return tiles
+    def _window_tiles(self) -> range:
+        """Indices of the tiles that the soil window covers now (tile I holds lattice columns
+        [I n, (I + 1) n], ``n`` = ``tile_columns``)."""
+        i0, n = int(self.terrain.window_start()[self.world][0]), self.tile_columns
+        return range(i0 // n, (i0 + self.terrain.nx - 1) // n + 1)
 
-    def write(self, frame: int, body_q: np.ndarray, foot_force: np.ndarray, level: np.ndarray | None) -> int:
-        """Sample this world at ``frame``: all bodies' poses, the foot forces (world, 2) and the changed
-        soil tiles (``level`` the world's (nx, ny) grid). Returns the bytes written."""
+    def define_tiles(self) -> None:
+        """Define the tiles the soil window has reached (undeformed ground as their surface); outside any
+        ``Sdf.ChangeBlock``, where prims cannot be defined."""
+        if self.terrain is None:
+            return
+        for tile in self._window_tiles():
+            if tile in self.tiles:
+                continue
+            terrain, n = self.terrain, self.tile_columns
+            columns = np.arange(tile * n, (tile + 1) * n + 1)
+            origin, h = terrain.config.origin, terrain.config.spacing
+            self.tiles[tile] = []
+            for j, rows in enumerate(self.row_groups):
+                gx, gy = np.meshgrid(origin[0] + h * columns, origin[1] + h * rows, indexing="ij")
+                name = f"tile_{tile:03d}_{j}" if tile >= 0 else f"tile_m{-tile:03d}_{j}"  # m: behind column 0
+                mesh = _define_grid_mesh(self.stage, self.scope.GetPath().AppendChild(name), *gx.shape)
+                z0 = terrain.ground.level(self.world, gx, gy)
+                xy = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(np.float32)
+                self.tiles[tile].append(_Tile(mesh, columns, rows, xy, z0, z0.copy()))
+
+    def write(self, frame: int, body_q: np.ndarray, foot_force: np.ndarray) -> int:
+        """Sample this world at ``frame``: all bodies' poses, the foot forces (world, 2) and the soil tiles
+        that changed under its soil window. Returns the bytes written."""
         for (translate, orient), (px, py, pz, qx, qy, qz, qw) in zip(self.body_ops, body_q[self.bodies]):
             translate.Set(Gf.Vec3f(float(px), float(py), float(pz)), frame)
             orient.Set(Gf.Quatf(float(qw), float(qx), float(qy), float(qz)), frame)
         for attr, force in zip(self.forces, foot_force[self.world]):
             attr.Set(float(force), frame)
         written = SCALAR_SAMPLE_BYTES * (2 * len(self.body_ops) + len(self.forces))
-        if level is not None:
-            exported = level[:, self.rows]
-            written += sum(self._write_tile(tile, exported[tile.columns, tile.rows], frame) for tile in self.tiles)
+        if self.terrain is not None:
+            level = self.terrain.nodes(self.world)["level"]  # (nx, ny) from the window's first node
+            i0, j0 = self.terrain.window_start()[self.world]
+            nx, ny = level.shape
+            for tile in self._window_tiles():
+                for part in self.tiles[tile]:
+                    a, b = part.columns - i0, part.rows - j0
+                    ca, cb = (a >= 0) & (a < nx), (b >= 0) & (b < ny)  # nodes inside the window
+                    part.surface[np.ix_(ca, cb)] = level[np.ix_(a[ca], b[cb])]
+                    written += self._write_tile(part, frame)
         return written
 
-    def _write_tile(self, tile: _Tile, z: np.ndarray, frame: int) -> int:
-        """Sample ``tile`` at ``frame`` if its levels ``z`` changed; returns the bytes written."""
+    def _write_tile(self, tile: _Tile, frame: int) -> int:
+        """Sample ``tile`` at ``frame`` if its surface changed; returns the bytes written."""
+        z = tile.surface
         if tile.z is not None and np.array_equal(z, tile.z):
             return 0
         written = 0
@@ -371,12 +392,13 @@ class UsdRecorder:
         env, frame = self.env, self.frames
         body_q = env.state_0.body_q.numpy()
         foot_force = env.info["foot_force_n"].cpu().numpy()
+        for export in self._exports:
+            export.define_tiles()
         with Sdf.ChangeBlock():
             for export in self._exports:
                 if active is not None and not active[export.world]:
                     continue
-                level = None if env.terrain is None else env.terrain.nodes(export.world)["level"]
-                self._unsaved += export.write(frame, body_q, foot_force, level)
+                self._unsaved += export.write(frame, body_q, foot_force)
         self.stage.SetEndTimeCode(frame)
         self.frames += 1
         if self._streams and self._unsaved >= self.flush_bytes:
