@@ -1,7 +1,7 @@
 """SCM throughput: node visits and loaded-node updates per second, two feet per world.
 
     python benchmarks/scm_throughput.py --device cuda:0 --worlds 1 64 4096
-    python benchmarks/scm_throughput.py --device cpu --worlds 1 64 4096 --length 2
+    python benchmarks/scm_throughput.py --device cpu --worlds 1 64 4096
 
 Each world has two 9 x 6 x 2 cm foot boxes pressed 5 cm into the soil and sliding forward at 0.5 m/s
 (so that every step loads fresh nodes at the leading edges). A *node visit* is one candidate node under a
@@ -102,6 +102,7 @@ def bench(num_worlds: int, soil_name: str, device, length: float, steps: int, pr
         "nodes_per_world": visited / num_worlds,
         "loaded_nodes_per_world": loaded / num_worlds,
         "grid": [terrain.nx, terrain.ny],
+        "soil_bytes_per_world": terrain.bytes_per_world,
     }
 
 
@@ -110,7 +111,7 @@ def main():
     parser.add_argument("--device", default=None)
     parser.add_argument("--worlds", type=int, nargs="+", default=[1, 64, 4096])
     parser.add_argument("--soils", nargs="+", default=["soft", "lete_sand"])
-    parser.add_argument("--length", type=float, default=12.0, help="soil patch length [m] (memory grows with it)")
+    parser.add_argument("--length", type=float, default=TerrainConfig().length, help="soil window length [m]")
     parser.add_argument("--seconds", type=float, default=2.0, help="target timing per case [s]")
     parser.add_argument("--profile", action="store_true", help="also print per-kernel times of one step (CUDA)")
     args = parser.parse_args()
