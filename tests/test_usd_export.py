@@ -198,3 +198,32 @@ def test_cli_eval_writes_the_usd_file(tmp_path, capsys):
     translate = bodies(stage, 0)[0].GetOrderedXformOps()[0]
     assert translate.GetNumTimeSamples() == 3  # the reset and control steps 2 and 4 (step 5 ends the episode)
     assert f"wrote {path}" in capsys.readouterr().out
+
+
+def test_the_exported_soil_keeps_the_ruts_the_window_has_left(tmp_path):
+    """The soil window follows the robot; the file keeps every tile's last surface, so it shows the whole walk."""
+    import newton
+
+    env = BipedEnv(1, "cpu", EnvConfig(soil="soft", gait="stand", terrain=SMALL))
+    env.reset()
+    zeros = torch.zeros(1, env.action_dim)
+    path = tmp_path / "walk.usdc"
+    with UsdRecorder(path, env) as recorder:
+        for _ in range(25):  # stand: both soles sink about 10 cm at x = 0
+            env.step(zeros)
+            recorder.record_frame()
+        rut = env.terrain.sinkage()[0].max()
+        q = env.state_0.joint_q.numpy()
+        q[env.indices.root_coords[0, 0]] += 1.5  # carry the robot 1.5 m forward
+        env.state_0.joint_q.assign(q)
+        newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)
+        for _ in range(12):  # the window follows it (16 nodes per step), leaving x = 0 behind
+            env.step(zeros)
+            recorder.record_frame()
+        frames = recorder.frames
+    xs, _ = env.terrain.node_xy(0)
+    assert xs.min() > 0.3 and rut > 0.05
+    points = soil_points(Usd.Stage.Open(str(path)), 0, frames - 1)
+    near_start = np.abs(points[:, 0]) < 0.05
+    assert -points[near_start, 2].min() == pytest.approx(rut, abs=1e-3)  # still in the file at the last frame
+    assert points[:, 0].max() > 1.5  # and the ground it walked on since

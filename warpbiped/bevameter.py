@@ -118,6 +118,8 @@ class PlateRig:
             device=self.device,
         )
         self.terrain = Terrain(1, shapes, soil, config, self.device)
+        self.surface = self.terrain.ground.configs[0].height
+        """Undeformed soil level [m] (flat ground)."""
         self.body_q = wp.zeros(1, dtype=wp.transform, device=self.device)
         self.body_qd = wp.zeros(1, dtype=wp.spatial_vector, device=self.device)
         self.body_com = wp.zeros(1, dtype=wp.vec3, device=self.device)
@@ -136,7 +138,7 @@ class PlateRig:
 
     def sinkage_of(self, history: np.ndarray) -> np.ndarray:
         """Sinkage [m] of the sole below the undeformed level, from recorded centre heights."""
-        return self.terrain.config.height - (history[:, 0] - 0.5 * PLATE_THICKNESS)
+        return self.surface - (history[:, 0] - 0.5 * PLATE_THICKNESS)
 
 
 def _rel_error(measured: float, analytic: float) -> float:
@@ -156,7 +158,7 @@ def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, dev
     steps = int(math.ceil((depth + gap) / (speed * dt)))
     history = wp.zeros((steps, 4), dtype=float, device=rig.device)
     for k in range(steps):
-        bottom = rig.terrain.config.height + gap - speed * dt * (k + 1)
+        bottom = rig.surface + gap - speed * dt * (k + 1)
         rig.drive(rig.start_x, bottom, (0.0, 0.0, -speed))
         rig.soil_step(dt)
         rig.record(k, history)
@@ -185,7 +187,7 @@ def load_test(soil, lx, ly, mass, ramp=2.0, settle=1.0, spacing=0.01, dt=1e-3, d
     if mass <= 0.0:
         raise ValueError(f"plate mass={mass!r} kg must be positive")
     rig = PlateRig(soil, lx, ly, spacing, 0.0, device)
-    rig.drive(rig.start_x, rig.terrain.config.height, (0.0, 0.0, 0.0))
+    rig.drive(rig.start_x, rig.surface, (0.0, 0.0, 0.0))
     steps = int(math.ceil((ramp + settle) / dt))
     weights = mass * GRAVITY * np.minimum(dt * np.arange(1, steps + 1) / ramp, 1.0)
     history = wp.zeros((steps, 4), dtype=float, device=rig.device)
@@ -221,7 +223,7 @@ def shear_test(
     push_speed = 0.01
     push_steps = int(math.ceil(depth / (push_speed * dt)))
     drag_steps = int(math.ceil(distance / (speed * dt)))
-    top = rig.terrain.config.height
+    top = rig.surface
     history = wp.zeros((drag_steps, 4), dtype=float, device=rig.device)
     scratch = wp.zeros((1, 4), dtype=float, device=rig.device)
     for k in range(push_steps):

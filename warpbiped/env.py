@@ -36,7 +36,7 @@ import torch
 import warp as wp
 
 from warpbiped.gait import GaitConfig, GaitReference, standing_pose
-from warpbiped.ground import Ground, GroundConfig
+from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
 from warpbiped.robot import JOINT_NAMES, RobotConfig
@@ -120,8 +120,7 @@ class EnvConfig:
     def __post_init__(self):
         if self.soil != RIGID:
             soil_preset(self.soil)  # raises on an unknown name
-        if isinstance(self.ground, list):
-            object.__setattr__(self, "ground", tuple(self.ground))
+        object.__setattr__(self, "ground", ground_config(self.ground))
         if self.soil == RIGID and not isinstance(self.ground, GroundConfig):
             raise ValueError(f"rigid ground takes one ground shape for every world, got {len(self.ground)}")
         for name, value, allowed in (

@@ -96,7 +96,8 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
 
 
 def _snapshot(env: BipedEnv, time_s: float) -> dict:
-    """World 0 from the side: each body's box outline in (x, z) and the soil profile under the left foot."""
+    """World 0 from the side: each body's box outline in (x, z) and the ground profile under the left foot
+    (the soil window's levels, or the rigid ground's shape)."""
     bodies = slice(0, env.model.body_count // env.num_worlds)
     body_q = env.state_0.body_q.numpy()[bodies]
     shapes = [s for s in env.indices.shapes[0]]
@@ -108,13 +109,15 @@ def _snapshot(env: BipedEnv, time_s: float) -> dict:
         hx, _, hz = scale[s]
         corners = np.array([[-hx, 0, -hz], [hx, 0, -hz], [hx, 0, hz], [-hx, 0, hz], [-hx, 0, -hz]])
         outlines.append((_rotate(q, corners) + p)[:, [0, 2]])
-    profile = None
+    foot = body_q[env.indices.foot_bodies[0, 0]]
     if env.terrain is not None:
-        xs, ys = env.terrain.node_xy()
-        foot_y = body_q[env.indices.foot_bodies[0, 0], 1]
-        row = int(np.argmin(np.abs(ys - foot_y)))
+        xs, ys = env.terrain.node_xy(0)
+        row = int(np.argmin(np.abs(ys - foot[1])))
         profile = (xs, env.terrain.nodes(0)["level"][:, row].copy())
-    return {"time_s": time_s, "outlines": outlines, "profile": profile}
+    else:
+        xs = foot[0] + np.linspace(-1.0, 1.0, 201)
+        profile = (xs, env.ground.level(0, xs, foot[1]))
+    return {"time_s": time_s, "outlines": outlines, "profile": profile, "ground_z": float(env.ground.level(0, foot[0], foot[1]))}
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -174,16 +177,16 @@ def plot(rec: Recording, out: Path, title: str):
     shots = rec.snapshots
     if not shots:
         return
-    fig, axes = plt.subplots(1, len(shots), figsize=(2.2 * len(shots), 3.4), sharey=True)
+    fig, axes = plt.subplots(1, len(shots), figsize=(2.2 * len(shots), 3.4))
     for ax, shot in zip(np.atleast_1d(axes), shots):
         centre = np.mean([o[:, 0].mean() for o in shot["outlines"]])
-        if shot["profile"] is not None:
-            xs, level = shot["profile"]
-            ax.fill_between(xs, level, -0.25, color="peru", alpha=0.6, lw=0)
+        bottom = shot["ground_z"] - 0.25
+        xs, level = shot["profile"]
+        ax.fill_between(xs, level, bottom, color="peru", alpha=0.6, lw=0)
         for outline in shot["outlines"]:
             ax.plot(outline[:, 0], outline[:, 1], color="k", lw=1.2)
         ax.set_xlim(centre - 0.35, centre + 0.35)
-        ax.set_ylim(-0.25, 0.85)
+        ax.set_ylim(bottom, bottom + 1.1)
         ax.set_aspect("equal")
         ax.set_title(f"t = {shot['time_s']:.1f} s", fontsize=9)
         ax.set_xlabel("x [m]", fontsize=8)

@@ -85,6 +85,18 @@ class GroundConfig:
         return waves
 
 
+def ground_config(value) -> GroundConfig | tuple[GroundConfig, ...]:
+    """A ground as configs take it: a GroundConfig or a tuple of them, also from their ``dataclasses.asdict``
+    form (a dict, or a list of dicts, as a saved config holds them)."""
+    if isinstance(value, dict):
+        return GroundConfig(**value)
+    if isinstance(value, (list, tuple)):
+        return tuple(ground_config(v) for v in value)
+    if not isinstance(value, GroundConfig):
+        raise ValueError(f"ground={value!r} must be a GroundConfig or a sequence of them")
+    return value
+
+
 def per_world(grounds: GroundConfig | Sequence[GroundConfig], num_worlds: int) -> list[GroundConfig]:
     """One ground per world: a single config for all, or a sequence cycled over the worlds (world w gets
     ``grounds[w % len(grounds)]``, so that a batch mixes them evenly)."""
