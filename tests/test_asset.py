@@ -249,3 +249,19 @@ def test_mujoco_stands_on_ground():
     body_q = state.body_q.numpy()
     assert np.isfinite(body_q).all() and np.isfinite(state.body_qd.numpy()).all()
     np.testing.assert_allclose(body_q[biped.indices.pelvis_body, 2], ROBOT.standing_hip_height, atol=0.01)
+
+
+def test_a_custom_robot_config_builds_the_robot_it_describes():
+    """No mismatch between the simulated asset and the config the env takes torques, weight and IK from."""
+    robot = RobotConfig(foot_mass=2.0, thigh_length=0.25, knee_torque=60.0)
+    biped = build_model(1, device="cpu", root="planar", robot=robot)
+    model, ix = biped.model, biped.indices
+    masses = model.body_mass.numpy()
+    assert masses[ix.foot_bodies[0]] == pytest.approx([2.0, 2.0])
+    assert masses.sum() == pytest.approx(robot.total_mass)
+    knee = ix.joint_dofs[0, JOINT_NAMES.index("left_knee")]
+    assert model.joint_effort_limit.numpy()[knee] == pytest.approx(60.0)
+    state = model.state()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, state)
+    pelvis_z = state.body_q.numpy()[ix.pelvis_body[0], 2]
+    assert pelvis_z == pytest.approx(robot.standing_hip_height, abs=1e-6)

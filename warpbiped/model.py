@@ -24,6 +24,7 @@ import numpy as np
 import warp as wp
 from pxr import Sdf, Usd, UsdPhysics
 
+from .asset import make_stage
 from .ground import Ground, add_rigid_ground
 from .robot import GRAVITY, JOINT_NAMES, RobotConfig
 
@@ -158,6 +159,10 @@ def add_biped(
 ) -> BipedIndices:
     """Add one biped from a USD asset to ``builder`` with a planar or free root joint.
 
+    Without ``path`` the biped is ``robot``: the packaged asset when ``robot`` is the default
+    :class:`RobotConfig`, else a stage built from ``robot`` in memory (:func:`warpbiped.asset.make_stage`),
+    so that masses, sizes, limits and torques always match the config the env reads.
+
     The actuated joints get ``robot``'s armature [kg·m²] and damping [N·m·s/rad]; the root joint has
     neither. Shapes of bodies connected by a joint never collide with each other (the asset's joints
     leave ``physics:collisionEnabled`` false, so Newton filters each parent/child pair); other pairs of
@@ -165,7 +170,7 @@ def add_biped(
 
     Args:
         builder: The builder to add to.
-        path: The USD asset; defaults to :func:`asset_path`.
+        path: A USD asset file; then ``robot`` must describe it (only its armature and damping are applied).
         root: ``"planar"`` (x, z, pitch; 3 DOF) or ``"free"`` (6 DOF).
         robot: Joint armature and damping.
 
@@ -180,10 +185,13 @@ def add_biped(
         raise ValueError(f"root must be one of {ROOTS}, got {root!r}")
     if builder.up_axis != newton.Axis.Z:
         raise ValueError(f"the biped needs a Z-up builder, got up axis {builder.up_axis}")
-    path = Path(path) if path is not None else asset_path()
-    if not path.is_file():
-        raise FileNotFoundError(f"biped asset not found: {path}")
-    stage = Usd.Stage.Open(str(path))
+    if path is None and robot != RobotConfig():
+        stage, path = make_stage(robot), Path(f"<stage built from {robot}>")
+    else:
+        path = Path(path) if path is not None else asset_path()
+        if not path.is_file():
+            raise FileNotFoundError(f"biped asset not found: {path}")
+        stage = Usd.Stage.Open(str(path))
     _validate_stage(stage, path)
     base = {"base_joint": _planar_root()} if root == "planar" else {"floating": True}
     result = builder.add_usd(stage, **base)
