@@ -22,3 +22,36 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     out = tmp_path / "eval"
     assert main(["eval", "--controller", "policy", "--checkpoint", str(checkpoints[-1]), "--episodes", "2", "--seconds", "0.5", "--device", "cpu", "--out", str(out)]) == 0
     assert json.loads((out / "metrics.json").read_text())["episodes"] == 2
+
+
+def test_set_overrides_nested_hyperparameters_and_lands_in_config_json(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--out", str(run), "--algo", "td3",
+            "--set", "algo.batch_size=16", "--set", "env.rewards.alive=0.5", "--set", "train.checkpoint_every=5"]
+    assert main(args) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["algorithm"] == "td3" and config["algo"]["td3"] and config["algo"]["batch_size"] == 16
+    assert config["env"]["rewards"]["alive"] == 0.5 and config["train"]["checkpoint_every"] == 5
+    assert config["num_worlds"] == 2 and config["world_size"] == 1
+    assert set(config["versions"]) == {"python", "torch", "warp", "newton", "numpy"}
+    assert "git_commit" in config
+    before = (run / "config.json").read_text()
+    capsys.readouterr()
+    resume = args[:-6] + ["--set", "algo.batch_size=32", "--set", "env.rewards.alive=0.5", "--resume"]
+    assert main(resume) == 2  # a different hyperparameter: refused, naming it, nothing written
+    err = capsys.readouterr().err
+    assert "algo.batch_size" in err or "config.batch_size" in err
+    assert (run / "config.json").read_text() == before
+    for bad, named in [("algo.no_such_field=1", "no_such_field"), ("env.rewards.alive=abc", "env.rewards.alive"),
+                       ("algo.gamma=2", "gamma"), ("env.rewards=1", "env.rewards"), ("nope.x=1", "nope")]:
+        assert main(args[:-6] + ["--out", str(tmp_path / "bad"), "--set", bad]) == 2
+        assert named in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_bad_numeric_train_flags_exit_2_and_write_nothing(tmp_path, capsys):
+    for flag, value in [("--num-worlds", "0"), ("--total-steps", "-5"), ("--seed", "-1"), ("--eval-worlds", "0"),
+                        ("--eval-seconds", "0"), ("--eval-every-s", "-1")]:
+        assert main(["train", "--device", "cpu", "--out", str(tmp_path / "run"), flag, value]) == 2
+        assert flag in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

@@ -10,108 +10,23 @@ import pytest
 import torch
 from torch import nn
 
+from toy_env import ReachEnv, evaluate, zero_policy
+from warpbiped.train.algorithms import load_env_config, load_policy
 from warpbiped.train.checkpoint import CheckpointError, list_checkpoints
+from warpbiped.train.config import LoopConfig
 from warpbiped.train.ddpg import (
     PRESETS,
     DDPGConfig,
     NStepReturns,
-    load_env_config,
-    load_policy,
+    ReplayBuffer,
+    ReplayCollector,
     soft_update,
     td_target,
     train,
 )
-
-
-class ReachEnv:
-    """N 1-D "reach the target" worlds: the env interface of warpbiped.env.BipedEnv in miniature.
-
-    obs = (x, target) [m]; action u in [-1, 1] moves x at 1 m/s × u for control_dt = 0.1 s.
-    reward terms: reach = 1 - |x - target| / 3 (in [0, 1] while |x| <= 2 m) and effort = -0.01 u^2.
-    An episode starts with x, target ~ U(-1, 1) m, is terminated (a "fall") when |x| > 2 m, which forfeits
-    the rest of the reward, and truncated after 50 steps. Standing still scores 50 (1 - E|x - target| / 3)
-    ≈ 38.9 on average; walking straight to the target and stopping ≈ 49.
-
-    Like BipedEnv, ``reset`` returns ``(obs, info)``, and ``obs``, ``reward``, the flags and ``info["final_obs"]``
-    are the same tensors every step, overwritten in place by the next step.
-    """
-
-    obs_dim, action_dim, control_dt, episode_steps, speed = 2, 1, 0.1, 50, 1.0
-
-    def __init__(self, num_worlds: int = 32, nan_obs_after: int | None = None):
-        self.num_worlds, self.device = num_worlds, torch.device("cpu")
-        self.nan_obs_after = nan_obs_after
-        self.generator = torch.Generator()
-        self.obs, self.final_obs = torch.zeros(num_worlds, 2), torch.zeros(num_worlds, 2)
-        self.reward = torch.zeros(num_worlds)
-        self.terminated, self.truncated = torch.zeros(2, num_worlds, dtype=torch.bool)
-
-    def _start(self, worlds: torch.Tensor) -> None:
-        x, target = torch.rand(2, self.num_worlds, generator=self.generator) * 2 - 1
-        self.x = torch.where(worlds, x, self.x)
-        self.target = torch.where(worlds, target, self.target)
-        self.x0 = torch.where(worlds, x, self.x0)
-        self.t = torch.where(worlds, 0, self.t)
-        self.episode_return = torch.where(worlds, 0.0, self.episode_return)
-
-    def _observe(self, into: torch.Tensor) -> torch.Tensor:
-        poisoned = self.nan_obs_after is not None and self.steps > self.nan_obs_after
-        return into.copy_(torch.stack([self.x, self.target], dim=1) * (float("nan") if poisoned else 1.0))
-
-    def reset(self, seed=None):
-        if seed is not None:
-            self.generator.manual_seed(seed)
-        self.x, self.target, self.x0, self.episode_return = torch.zeros(4, self.num_worlds)
-        self.t = torch.zeros(self.num_worlds, dtype=torch.long)
-        self.steps = 0
-        self._start(torch.ones(self.num_worlds, dtype=torch.bool))
-        return self._observe(self.obs), {}
-
-    def step(self, action):
-        u = action[:, 0]
-        self.x = self.x + self.speed * u * self.control_dt
-        self.t = self.t + 1
-        self.steps += 1
-        terminated = self.terminated.copy_(self.x.abs() > 2.0)
-        truncated = self.truncated.copy_((self.t >= self.episode_steps) & ~terminated)
-        terms = {"reach": torch.where(terminated, 0.0, 1 - (self.x - self.target).abs() / 3), "effort": -0.01 * u**2}
-        reward = self.reward.copy_(terms["reach"] + terms["effort"])
-        self.episode_return = self.episode_return + reward
-        info = {
-            "final_obs": self._observe(self.final_obs),
-            "reward_terms": terms,
-            "episode_return": self.episode_return.clone(),
-            "episode_length": self.t.clone(),
-            "episode_distance_m": (self.x - self.x0).abs(),
-        }
-        self._start(terminated | truncated)
-        return self._observe(self.obs), reward, terminated, truncated, info
-
-    def state_dict(self):
-        names = ("x", "target", "x0", "t", "episode_return", "steps")
-        return {"generator": self.generator.get_state(), **{name: getattr(self, name) for name in names}}
-
-    def load_state_dict(self, state):
-        self.generator.set_state(state["generator"])
-        for name, value in state.items():
-            if name != "generator":
-                setattr(self, name, value)
-
-
-def evaluate(policy, episodes_env: ReachEnv, seed: int = 123) -> float:
-    """Mean return of one episode in every world under a deterministic policy."""
-    obs, _ = episodes_env.reset(seed=seed)
-    total = torch.zeros(episodes_env.num_worlds)
-    alive = torch.ones(episodes_env.num_worlds, dtype=torch.bool)
-    for _ in range(episodes_env.episode_steps):
-        obs, reward, terminated, truncated, _ = episodes_env.step(policy(obs))
-        total += torch.where(alive, reward, 0.0)
-        alive &= ~(terminated | truncated)
-    return total.mean().item()
-
-
-def zero_policy(obs):
-    return torch.zeros(obs.shape[0], 1)
+from warpbiped.train.loop import EnvRunner
+from warpbiped.train.metrics import MetricsLog
+from warpbiped.train.networks import ObsNormalizer
 
 
 @pytest.fixture(autouse=True)
@@ -121,6 +36,12 @@ def one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
+
+
+def fit(env, config, out_dir, total_transitions, *, resume=False, env_config=None, progress=False, **loop):
+    """``train`` with the loop settings as keywords."""
+    loop = LoopConfig(total_transitions=total_transitions, **loop)
+    return train(env, config, out_dir, loop, resume=resume, env_config=env_config, progress=progress)
 
 
 def small_config(**changes) -> DDPGConfig:
@@ -153,7 +74,7 @@ def test_ddpg_solves_reach_task(tmp_path):
     (γ = 0.9, τ = 0.02) beats standing still (≈ 38.9) by far within 6000 transitions (375 env steps)."""
     config = dataclasses.replace(PRESETS["cpu"](), updates_per_step=4, learning_starts=500, gamma=0.9, tau=0.02)
     started = time.perf_counter()
-    summary = train(ReachEnv(16), config, tmp_path, total_transitions=6000, progress=False, log_every=25)
+    summary = fit(ReachEnv(16), config, tmp_path, total_transitions=6000, progress=False, log_every=25, seed=23)
     seconds = time.perf_counter() - started
     policy = load_policy(summary["checkpoint"], "cpu")
     learned, still = evaluate(policy, ReachEnv(256)), evaluate(zero_policy, ReachEnv(256))
@@ -220,13 +141,18 @@ def test_critic_target_masks_terminated_and_bootstraps_truncated():
 
 
 def test_training_loop_stores_final_obs_and_terminal_discounts(tmp_path):
-    """In the replay buffer of a real run, s' of every transition has the target of s (same episode, even where
+    """In the replay buffer of the collector, s' of every transition has the target of s (same episode, even where
     the env autoreset), and the discount is 0 exactly where x left [-2, 2] m (a fall)."""
     env = ReachEnv(32)
     env.speed = 4.0  # random actions at 4 m/s: falls and truncations both
-    config = small_config(learning_starts=10_000, gamma=0.9)  # random actions only
-    train(env, config, tmp_path, total_transitions=32 * 60, progress=False, checkpoint_buffer=True)
-    rows = torch.load(list_checkpoints(tmp_path / "checkpoints")[-1], weights_only=True)["buffer"]["rows"]
+    config = small_config(gamma=0.9)
+    buffer = ReplayBuffer(config.buffer_size, env.obs_dim, env.action_dim, env.device)
+    log = MetricsLog(tmp_path, env.num_worlds, env_step=0, transitions=0, wall_s=0.0)
+    collector = ReplayCollector(EnvRunner(env, log, seed=0), config, buffer, ObsNormalizer(2, env.device, False))
+    for _ in range(60):
+        collector.step(None)  # random actions
+    log.close()
+    rows = {name: stored[: buffer.size] for name, stored in zip(buffer.data._fields, buffer.data)}
     assert rows["obs"].shape == (32 * 60, 2)
     torch.testing.assert_close(rows["next_obs"][:, 1], rows["obs"][:, 1], rtol=0, atol=0)
     fell = rows["next_obs"][:, 0].abs() > 2.0
@@ -273,48 +199,43 @@ def test_n_step_returns_match_hand_computation():
 # ---------------------------------------------------------------------------------------------------------------
 # Checkpoints and resume
 # ---------------------------------------------------------------------------------------------------------------
-def test_resumed_run_reproduces_uninterrupted_run_exactly(tmp_path):
-    """Every option on; 8 worlds, 40 env steps straight vs 20 + resume + 20: bitwise equal final checkpoints."""
+def test_resumed_run_continues_counters_networks_and_metrics(tmp_path):
+    """Every option on; 8 worlds, 20 env steps, then resumed to 40: the resumed run starts from the checkpoint's
+    networks and counters and its metrics rows continue those of the first session, without gaps or repeats."""
     config = small_config(n_step=3, td3=True, obs_norm=True, noise_spread=True, updates_per_step=2)
-    common = dict(progress=False, log_every=10, checkpoint_every=20, checkpoint_buffer=True)
-    straight = train(ReachEnv(8), config, tmp_path / "straight", total_transitions=8 * 40, **common)
-    first = train(ReachEnv(8), config, tmp_path / "resumed", total_transitions=8 * 20, **common)
-    resumed = train(ReachEnv(8), config, tmp_path / "resumed", total_transitions=8 * 40, resume=True, **common)
+    common = dict(progress=False, log_every=10, checkpoint_every=20)
+    first = fit(ReachEnv(8), config, tmp_path, total_transitions=8 * 20, **common)
+    resumed = fit(ReachEnv(8), config, tmp_path, total_transitions=8 * 40, resume=True, **common)
     assert resumed["resumed_from"] == first["checkpoint"] and resumed["env_steps"] == 40
-    assert resumed["updates"] == straight["updates"] > first["updates"] > 0
-
-    a, b = (torch.load(run["checkpoint"], weights_only=True) for run in (straight, resumed))
-    assert_same(a, b)
-    halfway = torch.load(first["checkpoint"], weights_only=True)
-    assert not torch.equal(halfway["agent"]["actor"]["net.0.weight"], a["agent"]["actor"]["net.0.weight"])
-
-    def rows(run):
-        lines = (tmp_path / run / "metrics.jsonl").read_text().splitlines()
-        timing = ("wall_s", "env_steps_per_s", "transitions_per_s")
-        return [{k: v for k, v in json.loads(line).items() if k not in timing} for line in lines]
-
-    assert rows("resumed") == rows("straight")
+    assert resumed["updates"] > first["updates"] > 0
+    halfway, final = (torch.load(run["checkpoint"], weights_only=True) for run in (first, resumed))
+    assert final["algo"] == "td3" and final["env_step"] == 40 and final["transitions"] == 8 * 40
+    assert final["obs_normalizer"]["count"] == 8 * 40  # the normaliser's statistics went on from the checkpoint
+    assert not torch.equal(halfway["agent"]["actor"]["net.0.weight"], final["agent"]["actor"]["net.0.weight"])
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [row["env_step"] for row in rows] == [10, 20, 30, 40]
+    assert rows[2]["wall_s"] > rows[1]["wall_s"]  # the run's training time goes on across sessions
 
 
 def test_resume_without_buffer_restarts_episodes(tmp_path):
     """Default checkpoints hold no buffer: the resumed run refills it and then learns again."""
     config = small_config()
-    first = train(ReachEnv(8), config, tmp_path, total_transitions=8 * 20, progress=False)
+    first = fit(ReachEnv(8), config, tmp_path, total_transitions=8 * 20, progress=False)
     state = torch.load(first["checkpoint"], weights_only=True)
-    assert state["buffer"] is None and state["env"] is None
-    resumed = train(ReachEnv(8), config, tmp_path, total_transitions=8 * 30, progress=False, resume=True)
+    assert "buffer" not in state and "env" not in state
+    resumed = fit(ReachEnv(8), config, tmp_path, total_transitions=8 * 30, progress=False, resume=True)
     assert resumed["env_steps"] == 30
     assert resumed["updates"] == first["updates"] + 10 - 3  # 4 env steps refill 32 transitions
 
 
 def test_checkpoint_rotation_keeps_the_last_few(tmp_path):
-    train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False,
+    fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False,
           checkpoint_every=1, keep_checkpoints=2)
     folder, newest_two = tmp_path / "checkpoints", ["checkpoint_000000000005.pt", "checkpoint_000000000006.pt"]
     assert [path.name for path in list_checkpoints(folder)] == newest_two
     assert sorted(path.name for path in folder.iterdir()) == newest_two  # no temporary files left
     with pytest.raises(FileExistsError, match="resume=True"):
-        train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False)
+        fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False)
 
 
 def snapshot(folder):
@@ -322,14 +243,14 @@ def snapshot(folder):
 
 
 def test_corrupt_checkpoint_raises_and_deletes_nothing(tmp_path):
-    train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 15, progress=False, checkpoint_every=5)
+    fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 15, progress=False, checkpoint_every=5)
     checkpoints = list_checkpoints(tmp_path / "checkpoints")
     assert len(checkpoints) == 3
     newest = checkpoints[-1]
     newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])  # a truncated write
     before = snapshot(tmp_path)
     with pytest.raises(CheckpointError, match=newest.name):
-        train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, progress=False, resume=True)
+        fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, progress=False, resume=True)
     assert snapshot(tmp_path) == before
     with pytest.raises(CheckpointError, match="corrupt"):
         load_policy(newest, "cpu")
@@ -344,10 +265,10 @@ def test_corrupt_checkpoint_raises_and_deletes_nothing(tmp_path):
     ],
 )
 def test_incompatible_checkpoint_raises_and_deletes_nothing(tmp_path, env, config, mismatch):
-    train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 5, progress=False)
+    fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 5, progress=False)
     before = snapshot(tmp_path)
     with pytest.raises(CheckpointError, match=f"checkpoint_000000000005.pt is incompatible.*{mismatch}"):
-        train(env, config, tmp_path, total_transitions=4 * 10, progress=False, resume=True)
+        fit(env, config, tmp_path, total_transitions=4 * 10, progress=False, resume=True)
     assert snapshot(tmp_path) == before
 
 
@@ -365,11 +286,11 @@ class InterruptedEnv(ReachEnv):
 
 
 def test_keyboard_interrupt_writes_a_checkpoint_and_returns(tmp_path):
-    summary = train(InterruptedEnv(4, at=13), small_config(), tmp_path, total_transitions=4 * 50, progress=False)
+    summary = fit(InterruptedEnv(4, at=13), small_config(), tmp_path, total_transitions=4 * 50, progress=False)
     assert summary["interrupted"] and summary["env_steps"] == 12
     assert summary["checkpoint"].endswith("checkpoint_000000000012.pt")
     assert json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])["env_step"] == 12
-    resumed = train(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, progress=False, resume=True)
+    resumed = fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, progress=False, resume=True)
     assert resumed["env_steps"] == 20 and not resumed["interrupted"]
 
 
@@ -379,7 +300,7 @@ def test_keyboard_interrupt_writes_a_checkpoint_and_returns(tmp_path):
 def test_nan_actions_raise_a_clear_error(tmp_path):
     env = ReachEnv(4, nan_obs_after=3)
     with pytest.raises(FloatingPointError, match="non-finite .* actions"):
-        train(env, small_config(learning_starts=0), tmp_path, total_transitions=4 * 50, progress=False, log_every=5)
+        fit(env, small_config(learning_starts=0), tmp_path, total_transitions=4 * 50, progress=False, log_every=5)
     assert list_checkpoints(tmp_path / "checkpoints") == []  # nothing NaN-poisoned was saved
 
 
@@ -391,16 +312,16 @@ class WrongRewardShapeEnv(ReachEnv):
 
 def test_bad_input_raises(tmp_path):
     with pytest.raises(ValueError, match=r"reward of shape \(4, 1\), expected \(4,\)"):
-        train(WrongRewardShapeEnv(4), small_config(), tmp_path / "shape", total_transitions=40, progress=False)
+        fit(WrongRewardShapeEnv(4), small_config(), tmp_path / "shape", total_transitions=40, progress=False)
     with pytest.raises(ValueError, match="DDPGConfig.gamma"):
         DDPGConfig(gamma=1.5)
     with pytest.raises(ValueError, match="DDPGConfig.noise="):
         DDPGConfig(noise="pink")
     with pytest.raises(ValueError, match="total_transitions"):
-        train(ReachEnv(4), small_config(), tmp_path / "steps", total_transitions=0, progress=False)
+        fit(ReachEnv(4), small_config(), tmp_path / "steps", total_transitions=0, progress=False)
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
-        train(ReachEnv(4), small_config(), tmp_path / "empty", total_transitions=40, progress=False, resume=True)
-    policy = load_policy(train(ReachEnv(4), small_config(), tmp_path / "ok", 40, progress=False)["checkpoint"], "cpu")
+        fit(ReachEnv(4), small_config(), tmp_path / "empty", total_transitions=40, progress=False, resume=True)
+    policy = load_policy(fit(ReachEnv(4), small_config(), tmp_path / "ok", 40, progress=False)["checkpoint"], "cpu")
     assert policy(torch.zeros(7, 2)).shape == (7, 1)
     with pytest.raises(ValueError, match=r"\(\.\.\., 2\)"):
         policy(torch.zeros(7, 3))
@@ -418,8 +339,8 @@ def test_presets():
 
 
 def test_env_config_round_trip(tmp_path):
-    """train(env_config=...) stores the env's config; load_env_config rebuilds it, nested dataclasses included."""
+    """fit(env_config=...) stores the env's config; load_env_config rebuilds it, nested dataclasses included."""
     env_module = pytest.importorskip("warpbiped.env")
     config = env_module.EnvConfig(soil="mid", gait="track", rewards=env_module.RewardWeights(alive=0.5))
-    summary = train(ReachEnv(4), small_config(), tmp_path, total_transitions=40, progress=False, env_config=config)
+    summary = fit(ReachEnv(4), small_config(), tmp_path, total_transitions=40, progress=False, env_config=config)
     assert load_env_config(summary["checkpoint"]) == config

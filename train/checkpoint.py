@@ -1,10 +1,11 @@
 """Checkpoint files of a training run: atomic writes, rotation, and validated loading.
 
 A run's checkpoints live in one folder as ``checkpoint_<env step, 12 digits>.pt``, each a ``torch.save``d dict
-(what it holds is up to the trainer, see :func:`warpbiped.train.ddpg.train`). Writing one is atomic: the dict
-goes to a hidden temporary file in the same folder, is fsynced, then renamed over the final name with
-``os.replace``, so a crash mid-write leaves the older checkpoints intact and at worst a stale
-``.checkpoint_*.pt.tmp`` file, which is never read. After each write only the newest ``keep`` are kept.
+(what it holds is up to the trainer, see :class:`warpbiped.train.loop.Run`; every one names its ``"algo"``).
+Writing one is atomic: the dict goes to a hidden temporary file in the same folder, is fsynced, then renamed
+over the final name with ``os.replace``, so a crash mid-write leaves the older checkpoints intact and at worst a
+stale ``.checkpoint_*.pt.tmp`` file, which is never read. After each write only the newest ``keep`` are kept.
+``best.pt`` (:func:`save_best`) is written the same way and never rotated.
 
 Loading never deletes, renames or rewrites anything: a checkpoint that cannot be read (e.g. a truncated file)
 or that does not fit the run (:func:`check_compatible`) raises :class:`CheckpointError` naming the file.
@@ -14,12 +15,20 @@ from __future__ import annotations
 
 import os
 import re
+import time
 from pathlib import Path
 
 import torch
 
-FORMAT = 1
+FORMAT = 2
 """Version of the checkpoint layout, stored under the key ``"format"`` of every checkpoint."""
+
+BEST = "best.pt"
+"""File name of the best checkpoint (by evaluation during training) beside the newest ones."""
+
+SLOW_WRITE_VARIABLE = "WARPBIPED_CHECKPOINT_WRITE_DELAY_S"
+"""If set, every checkpoint write sleeps this many seconds between writing its temporary file and renaming it
+(so that a test can kill the process in the middle of a write)."""
 
 _NAME = re.compile(r"checkpoint_(\d{12})\.pt")
 
@@ -46,22 +55,35 @@ def save_checkpoint(folder: str | os.PathLike, env_step: int, state: dict, keep:
     """Write ``state`` atomically as the checkpoint of ``env_step``, then delete all but the newest ``keep``."""
     if keep < 1:
         raise ValueError(f"keep={keep!r}: at least the newest checkpoint must be kept")
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     path = checkpoint_path(folder, env_step)
-    temporary = folder / f".{path.name}.tmp"
+    write_atomic(path, state)
+    for old in list_checkpoints(folder)[:-keep]:
+        old.unlink()
+    return path
+
+
+def save_best(folder: str | os.PathLike, state: dict) -> Path:
+    """Write ``state`` atomically as ``folder/best.pt``."""
+    path = Path(folder) / BEST
+    write_atomic(path, state)
+    return path
+
+
+def write_atomic(path: Path, state: dict) -> None:
+    """``torch.save`` ``state`` (with the format) to a temporary file, fsync it, rename it to ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.parent / f".{path.name}.tmp"
     try:
         with open(temporary, "wb") as file:
             torch.save({"format": FORMAT, **state}, file)
             file.flush()
             os.fsync(file.fileno())
+        if os.environ.get(SLOW_WRITE_VARIABLE):
+            time.sleep(float(os.environ[SLOW_WRITE_VARIABLE]))
         os.replace(temporary, path)
     finally:
         temporary.unlink(missing_ok=True)
-    _fsync_folder(folder)
-    for old in list_checkpoints(folder)[:-keep]:
-        old.unlink()
-    return path
+    _fsync_folder(path.parent)
 
 
 def _fsync_folder(folder: Path) -> None:

@@ -1,24 +1,14 @@
-"""DDPG (Lillicrap et al. 2015, "Continuous control with deep reinforcement learning") for N worlds stepping
-together on one device, with the optional extras that make it fast on a GPU.
+"""DDPG (Lillicrap et al. 2015, "Continuous control with deep reinforcement learning") and TD3 (Fujimoto et al.
+2018) for N worlds stepping together on one device, with the optional extras that make it fast on a GPU.
 
 Read top to bottom, like a CleanRL single-file algorithm: hyperparameters and presets, networks, replay buffer,
-n-step returns, exploration noise, observation normaliser, the gradient update, the training loop, and loading a
-trained policy for evaluation.
-
-Words used throughout:
-
-* an *env step* is one call of ``env.step``: all N worlds advance one control step (``env.control_dt`` s);
-* a *transition* is one world's (s, a, R, s') from one env step, so each env step makes N of them.
-
-The env follows the interface of :class:`warpbiped.env.BipedEnv`: ``num_worlds``, ``obs_dim``, ``action_dim``,
-``device``, ``control_dt``; ``reset(seed) -> obs`` (or ``(obs, info)``) and
-``step(action) -> obs, reward, terminated, truncated, info`` with actions in [-1, 1], same-step autoreset
-(``info["final_obs"]`` holds the true last observation of an episode that just ended), the weighted reward terms
-and episode statistics in ``info`` (other keys are ignored). The returned tensors may be overwritten in place by
-the next step: the trainer copies what it keeps.
+n-step returns, exploration noise, the gradient update (the learner), the collector (env steps into the replay
+buffer), the training loop, and the deterministic policy of a checkpoint. What every algorithm shares (the run
+folder, metrics, checkpoints, the env runner, the observation normaliser) lives in
+:mod:`warpbiped.train.loop`, :mod:`warpbiped.train.metrics` and :mod:`warpbiped.train.networks`.
 
 Nothing in the step/update loop leaves the env's device: replay buffer, n-step windows, noise, normaliser and the
-logged sums are all torch tensors there, and the host waits for the device only every ``log_every`` env steps.
+logged sums are all torch tensors there, and the host waits for the device only at log rows.
 """
 
 from __future__ import annotations
@@ -26,27 +16,19 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import json
 import math
 import os
-import time
 from collections.abc import Callable
-from pathlib import Path
-from typing import NamedTuple, get_type_hints
+from typing import NamedTuple
 
 import torch
 from torch import Tensor, nn
-from torch.utils.tensorboard import SummaryWriter
-from tqdm import tqdm
 
-from warpbiped.train.checkpoint import (
-    CheckpointError,
-    check_compatible,
-    list_checkpoints,
-    load_checkpoint,
-    save_checkpoint,
-)
-
+from warpbiped.train import distributed
+from warpbiped.train.config import LoopConfig, dataclass_from_dict
+from warpbiped.train.loop import EnvRunner, Run
+from warpbiped.train.metrics import LearnerStats
+from warpbiped.train.networks import NormalizedPolicy, ObsNormalizer, mlp
 
 # ---------------------------------------------------------------------------------------------------------------
 # Hyperparameters and presets
@@ -80,8 +62,8 @@ class DDPGConfig:
     """Transitions of uniformly random actions before the policy acts and learning starts. The paper describes
     no warm-up, so its preset learns as soon as one minibatch is stored."""
     updates_per_step: int = 1
-    """Gradient updates per env step (paper: 1 per step of its single world; with N worlds raise it to keep the
-    replay ratio updates_per_step × batch_size / N)."""
+    """Gradient updates per env step: the update-to-data ratio. The replay ratio (samples drawn per transition
+    collected) is updates_per_step × batch_size / N for N worlds (paper: 1 × 64 / 1 world = 64)."""
     noise: str = "ou"
     """Exploration noise added to μ(s): "ou" (Ornstein–Uhlenbeck, paper) or "gaussian" (TD3)."""
     noise_sigma: float = 0.2
@@ -89,8 +71,9 @@ class DDPGConfig:
     ou_theta: float = 0.15
     """OU mean reversion θ per env step (paper: 0.15)."""
     noise_spread: bool = False
-    """Option: give each world its own σ, log-uniform in [noise_sigma_min, noise_sigma_max], fixed for the run
-    (the per-environment noise scales of Parallel Q-Learning, Li et al. 2023, and FastTD3, Seo et al. 2025)."""
+    """Option: give each world its own σ, log-uniform in [noise_sigma_min, noise_sigma_max], drawn anew for the
+    world at the start of each of its episodes (the per-environment noise scales of Parallel Q-Learning, Li et
+    al. 2023, and FastTD3, Seo et al. 2025)."""
     noise_sigma_min: float = 0.01
     """Smallest per-world σ with ``noise_spread``."""
     noise_sigma_max: float = 0.4
@@ -108,6 +91,15 @@ class DDPGConfig:
     """TD3: critic updates per actor and target update (TD3 paper: 2)."""
     obs_norm: bool = False
     """Option: normalise observations by their running mean and variance (saved in checkpoints)."""
+    cuda_graph: bool = False
+    """Option (CUDA): capture each kind of update (critic only, critic and actor) as a CUDA graph after one eager
+    update, and replay it; ignored on the CPU and not combined with several ranks."""
+    compile: bool = False
+    """Option: ``torch.compile`` the networks (``nn.Module.compile``, default mode); needs a C++ compiler on the
+    CPU and Triton on CUDA."""
+    amp_bf16: bool = False
+    """Option: run the networks' forward and backward passes under bf16 autocast (losses, targets and the
+    optimiser state stay float32)."""
 
     def __post_init__(self):
         object.__setattr__(self, "hidden_sizes", tuple(self.hidden_sizes))
@@ -115,15 +107,18 @@ class DDPGConfig:
         def positive_int(value):
             return isinstance(value, int) and not isinstance(value, bool) and value > 0
 
+        buffer_rule = "an int >= batch_size"
+
         rules = {
-            "hidden_sizes": (len(self.hidden_sizes) > 0 and all(map(positive_int, self.hidden_sizes)), "positive ints"),
+            "hidden_sizes": (len(self.hidden_sizes) > 0 and all(map(positive_int, self.hidden_sizes)),
+                             "positive ints"),
             "actor_lr": (self.actor_lr > 0, "> 0"),
             "critic_lr": (self.critic_lr > 0, "> 0"),
             "critic_weight_decay": (self.critic_weight_decay >= 0, ">= 0"),
             "gamma": (0 < self.gamma <= 1, "in (0, 1]"),
             "tau": (0 < self.tau <= 1, "in (0, 1]"),
             "batch_size": (positive_int(self.batch_size), "a positive int"),
-            "buffer_size": (positive_int(self.buffer_size) and self.buffer_size >= self.batch_size, "an int >= batch"),
+            "buffer_size": (positive_int(self.buffer_size) and self.buffer_size >= self.batch_size, buffer_rule),
             "learning_starts": (isinstance(self.learning_starts, int) and self.learning_starts >= 0, "an int >= 0"),
             "updates_per_step": (positive_int(self.updates_per_step), "a positive int"),
             "noise": (self.noise in ("ou", "gaussian"), '"ou" or "gaussian"'),
@@ -141,7 +136,7 @@ class DDPGConfig:
 
 
 PRESETS: dict[str, Callable[[], DDPGConfig]] = {
-    # Lillicrap et al. 2015 as published: every default above.
+    # Lillicrap et al. 2015 as published, for one world: every default above (configure() scales it to N worlds).
     "paper": DDPGConfig,
     # Large-batch GPU preset for thousands of worlds: TD3 with its paper's Adam rates 1e-3, τ = 0.005, Gaussian
     # noise and no weight decay; 3-step returns; observation normalisation; per-world noise scales 0.01..0.4;
@@ -181,20 +176,35 @@ PRESETS: dict[str, Callable[[], DDPGConfig]] = {
 """Named hyperparameter sets: name -> factory returning a fresh :class:`DDPGConfig`."""
 
 
+def configure(algorithm: str | None, preset: str, num_worlds: int) -> DDPGConfig:
+    """The config of ``preset`` for ``algorithm`` ("ddpg": one critic, "td3": TD3; None: the preset's own) at
+    ``num_worlds`` worlds per rank. The ``paper`` preset is the paper's for one world; at N worlds it keeps the
+    paper's replay ratio (64 samples per transition: ``updates_per_step`` = ⌈N / 64⌉ updates of ⌈64 N /
+    ⌈N / 64⌉⌉ samples) and a buffer of 1e6 transitions or 1024 env steps, whichever is larger."""
+    if preset not in PRESETS:
+        raise ValueError(f"preset={preset!r} is not a DDPG/TD3 preset; choose one of {sorted(PRESETS)}")
+    config = PRESETS[preset]()
+    if algorithm is not None:
+        config = dataclasses.replace(config, td3=algorithm == "td3")
+    if preset == "paper" and num_worlds > 1:
+        updates = math.ceil(num_worlds / 64)
+        batch = math.ceil(config.batch_size * num_worlds / updates)
+        config = dataclasses.replace(config, updates_per_step=updates, batch_size=batch,
+                                     buffer_size=max(config.buffer_size, 1024 * num_worlds))
+    return config
+
+
+def algorithm_name(config: DDPGConfig) -> str:
+    """The name checkpoints and config.json give this config's algorithm."""
+    return "td3" if config.td3 else "ddpg"
+
+
 # ---------------------------------------------------------------------------------------------------------------
 # Networks
 # ---------------------------------------------------------------------------------------------------------------
-def mlp(sizes: list[int]) -> nn.Sequential:
-    """Linear layers of the given widths with ReLU between them (none after the last). PyTorch's default
-    initialisation U(±1/√fan_in) is the paper's for every layer but the last."""
-    layers = []
-    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
-        layers += [nn.Linear(fan_in, fan_out), nn.ReLU()]
-    return nn.Sequential(*layers[:-1])
-
-
 def init_output_layer(layer: nn.Linear) -> None:
-    """The paper's final-layer initialisation U(±3e-3), so that initial actions and values are near zero."""
+    """The paper's final-layer initialisation U(±3e-3), so that initial actions and values are near zero (PyTorch's
+    default U(±1/√fan_in) is the paper's for every other layer)."""
     nn.init.uniform_(layer.weight, -3e-3, 3e-3)
     nn.init.uniform_(layer.bias, -3e-3, 3e-3)
 
@@ -255,7 +265,11 @@ class Transition(NamedTuple):
 
 
 class ReplayBuffer:
-    """Circular buffer of transitions in preallocated tensors on the device; overwrites the oldest when full."""
+    """Circular buffer of transitions in preallocated tensors on the device; overwrites the oldest when full.
+
+    ``sample`` reads the fill level from a device tensor, so that a captured CUDA graph samples from every row
+    stored so far, not only from those stored at capture time.
+    """
 
     def __init__(self, capacity: int, obs_dim: int, action_dim: int, device: torch.device):
         self.capacity, self.device = capacity, device
@@ -270,6 +284,8 @@ class ReplayBuffer:
         """Row the next transition goes to."""
         self.size = 0
         """Rows holding a transition."""
+        self.filled = torch.zeros((), dtype=torch.float64, device=device)
+        """``size`` on the device."""
 
     def add(self, batch: Transition) -> None:
         count = batch.reward.shape[0]
@@ -278,20 +294,12 @@ class ReplayBuffer:
             stored[rows] = new
         self.position = (self.position + count) % self.capacity
         self.size = min(self.size + count, self.capacity)
+        self.filled.fill_(self.size)
 
     def sample(self, batch_size: int) -> Transition:
         """Uniformly random rows, with replacement."""
-        rows = torch.randint(self.size, (batch_size,), device=self.device)
+        rows = (torch.rand(batch_size, dtype=torch.float64, device=self.device) * self.filled).long()
         return Transition(*(stored[rows] for stored in self.data))
-
-    def state_dict(self) -> dict:
-        rows = {name: stored[: self.size].to("cpu", copy=True) for name, stored in zip(Transition._fields, self.data)}
-        return {"position": self.position, "size": self.size, "rows": rows}
-
-    def load_state_dict(self, state: dict) -> None:
-        for name, stored in zip(Transition._fields, self.data):
-            stored[: state["size"]] = state["rows"][name]
-        self.position, self.size = state["position"], state["size"]
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -339,17 +347,6 @@ class NStepReturns:
             running = running & ~self.done[j]
         return Transition(self.obs[start].clone(), self.action[start].clone(), discounted, discount, last_obs)
 
-    def state_dict(self) -> dict:
-        names = ("obs", "action", "reward", "terminated", "done", "next_obs")
-        return {"steps": self.steps, **{name: getattr(self, name).to("cpu", copy=True) for name in names}}
-
-    def load_state_dict(self, state: dict) -> None:
-        for name, value in state.items():
-            if name == "steps":
-                self.steps = value
-            else:
-                getattr(self, name).copy_(value)
-
 
 # ---------------------------------------------------------------------------------------------------------------
 # Exploration noise
@@ -359,16 +356,21 @@ class ExplorationNoise:
 
     Gaussian: σ_i ε. Ornstein–Uhlenbeck (paper): x ← x − θ x + σ_i ε per env step (the time unit is one env
     step, as in rllab's OUStrategy, Duan et al. 2016), restarted at x = 0 with every episode. ε ~ N(0, 1).
+    With ``noise_spread`` σ_i is log-uniform in [noise_sigma_min, noise_sigma_max], drawn again for a world
+    whenever its episode ends.
     """
 
     def __init__(self, config: DDPGConfig, num_worlds: int, action_dim: int, device: torch.device):
-        self.kind, self.theta = config.noise, config.ou_theta
-        if config.noise_spread:
-            low, high = math.log(config.noise_sigma_min), math.log(config.noise_sigma_max)
-            self.sigma = torch.exp(low + (high - low) * torch.rand(num_worlds, 1, device=device))
-        else:
-            self.sigma = torch.full((num_worlds, 1), config.noise_sigma, device=device)
+        self.kind, self.theta, self.spread = config.noise, config.ou_theta, config.noise_spread
+        self.log_range = math.log(config.noise_sigma_min), math.log(config.noise_sigma_max)
+        self.sigma = torch.full((num_worlds, 1), config.noise_sigma, device=device)
+        if self.spread:
+            self.sigma = self._draw_sigma()
         self.state = torch.zeros(num_worlds, action_dim, device=device)
+
+    def _draw_sigma(self) -> Tensor:
+        low, high = self.log_range
+        return torch.exp(low + (high - low) * torch.rand_like(self.sigma))
 
     def sample(self) -> Tensor:
         epsilon = torch.randn_like(self.state)
@@ -378,63 +380,14 @@ class ExplorationNoise:
         return self.state
 
     def reset(self, done: Tensor) -> None:
-        """Restart the OU process of the worlds whose episode just ended."""
+        """Restart the OU process of the worlds whose episode just ended (and, spread, draw their σ anew)."""
         self.state = torch.where(done[:, None], 0.0, self.state)
-
-    def state_dict(self) -> dict:
-        return {"sigma": self.sigma.cpu(), "state": self.state.cpu()}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.sigma.copy_(state["sigma"])
-        self.state.copy_(state["state"])
+        if self.spread:
+            self.sigma = torch.where(done[:, None], self._draw_sigma(), self.sigma)
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Observation normaliser
-# ---------------------------------------------------------------------------------------------------------------
-OBS_CLIP = 5.0
-"""Normalised observations are clipped to ±this (the OpenAI baselines DDPG's observation range)."""
-
-
-class ObsNormalizer:
-    """(obs − mean) / √(var + 1e-8), clipped to ±OBS_CLIP, with the running mean and variance of every observation
-    the agent has acted on (Chan et al.'s parallel update, float64 on the device). The identity when disabled.
-    The replay buffer stores raw observations; they are normalised with the current statistics when sampled.
-    """
-
-    def __init__(self, obs_dim: int, device: torch.device, enabled: bool):
-        self.enabled = enabled
-        self.mean = torch.zeros(obs_dim, dtype=torch.float64, device=device)
-        self.var = torch.ones(obs_dim, dtype=torch.float64, device=device)
-        self.count = 0
-
-    def update(self, obs: Tensor) -> None:
-        if not self.enabled:
-            return
-        batch = obs.double()
-        batch_count, total = batch.shape[0], self.count + batch.shape[0]
-        delta = batch.mean(dim=0) - self.mean
-        self.mean = self.mean + delta * (batch_count / total)
-        squares = self.var * self.count + batch.var(dim=0, correction=0) * batch_count
-        self.var = (squares + delta**2 * (self.count * batch_count / total)) / total
-        self.count = total
-
-    def __call__(self, obs: Tensor) -> Tensor:
-        if not self.enabled:
-            return obs
-        return ((obs - self.mean) / torch.sqrt(self.var + 1e-8)).clamp(-OBS_CLIP, OBS_CLIP).to(obs.dtype)
-
-    def state_dict(self) -> dict:
-        return {"mean": self.mean.cpu(), "var": self.var.cpu(), "count": self.count}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.mean.copy_(state["mean"])
-        self.var.copy_(state["var"])
-        self.count = state["count"]
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# The gradient update
+# The gradient update (the learner)
 # ---------------------------------------------------------------------------------------------------------------
 @torch.no_grad()
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
@@ -455,50 +408,94 @@ def td_target(batch: Transition, actor_target, critic_target, config: DDPGConfig
         smoothing = (torch.randn_like(next_action) * config.td3_policy_noise).clamp(-clip, clip)
         next_action = (next_action + smoothing).clamp(-1.0, 1.0)
     next_q = critic_target(batch.next_obs, next_action).min(dim=0).values
-    return batch.reward + batch.discount * next_q
+    return batch.reward + batch.discount * next_q.float()
 
 
 class DDPG:
-    """Actor μ, critic Q (two with TD3), their target copies μ', Q' and Adam optimisers."""
+    """Actor μ, critic Q (two with TD3), their target copies μ', Q', Adam optimisers, and the update step.
+
+    On CUDA the optimisers are fused (one kernel per step); with ``cuda_graph`` they are also capturable and
+    each kind of update (critic only; critic, actor and targets) is captured once as a CUDA graph: the replay
+    buffer's tensors, the normaliser's statistics, the parameters and the optimiser states are the graph's
+    static inputs, updated in place, and the batch is sampled inside the graph.
+    """
 
     def __init__(self, obs_dim: int, action_dim: int, config: DDPGConfig, device: torch.device):
-        self.config = config
-        self.actor = Actor(obs_dim, action_dim, config.hidden_sizes).to(device)
-        self.critic = Critics(2 if config.td3 else 1, obs_dim, action_dim, config.hidden_sizes).to(device)
+        self.config, self.device = config, torch.device(device)
+        cuda = self.device.type == "cuda"
+        self.use_graphs = config.cuda_graph and cuda
+        if self.use_graphs and distributed.world_size() > 1:
+            raise ValueError("DDPGConfig.cuda_graph=True is not supported with several ranks (torch.distributed)")
+        self.actor = Actor(obs_dim, action_dim, config.hidden_sizes).to(self.device)
+        self.critic = Critics(2 if config.td3 else 1, obs_dim, action_dim, config.hidden_sizes).to(self.device)
+        distributed.broadcast_modules(self.actor, self.critic)  # every rank starts from rank 0's networks
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
-        fused = torch.device(device).type == "cuda"  # one kernel per optimiser step
-        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=fused)
+        adam = dict(fused=cuda, capturable=self.use_graphs)
+        self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, **adam)
         self.critic_optimizer = torch.optim.Adam(
-            self.critic.parameters(), lr=config.critic_lr, weight_decay=config.critic_weight_decay, fused=fused
+            self.critic.parameters(), lr=config.critic_lr, weight_decay=config.critic_weight_decay, **adam
         )
+        if config.compile:
+            for network in (self.actor, self.critic, self.actor_target, self.critic_target):
+                network.compile()
+        self.autocast = functools.partial(torch.autocast, self.device.type, dtype=torch.bfloat16,
+                                          enabled=config.amp_bf16, cache_enabled=False)
         self.policy_delay = config.td3_policy_delay if config.td3 else 1
+        self.stats = LearnerStats(("critic_loss", "q_mean", "actor_loss"), self.device)
+        self.graphs: dict[bool, torch.cuda.CUDAGraph] = {}
         self.updates = 0
         """Critic updates so far."""
 
-    def update(self, batch: Transition) -> tuple[Tensor, Tensor, Tensor | None]:
-        """One critic update, and every ``policy_delay``-th also one actor and one target update.
+    def update(self, buffer: ReplayBuffer, normalizer: ObsNormalizer) -> None:
+        """One critic update on a batch sampled from ``buffer`` (observations normalised), and every
+        ``policy_delay``-th also one actor and one target update; the losses go to ``stats``."""
+        with_actor = self.updates % self.policy_delay == 0
+        if not self.use_graphs:
+            self._update(buffer, normalizer, with_actor)
+        elif with_actor in self.graphs:
+            self.graphs[with_actor].replay()
+        else:
+            self.graphs[with_actor] = self._capture(buffer, normalizer, with_actor)
+        self.updates += 1
 
-        ``batch`` holds normalised observations. Returns (critic loss, mean Q, actor loss or None), on the device.
-        """
-        target = td_target(batch, self.actor_target, self.critic_target, self.config)
-        q = self.critic(batch.obs, batch.action)
+    def _update(self, buffer: ReplayBuffer, normalizer: ObsNormalizer, with_actor: bool) -> None:
+        batch = buffer.sample(self.config.batch_size)
+        batch = batch._replace(obs=normalizer(batch.obs), next_obs=normalizer(batch.next_obs))
+        with self.autocast():
+            target = td_target(batch, self.actor_target, self.critic_target, self.config)
+            q = self.critic(batch.obs, batch.action).float()
         critic_loss = ((q - target) ** 2).mean(dim=1).sum()  # sum of each critic's mean squared TD error
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
+        distributed.average_gradients(self.critic.parameters())
         self.critic_optimizer.step()
+        values = {"critic_loss": critic_loss.detach(), "q_mean": q[0].mean().detach()}
 
-        actor_loss = None
-        if self.updates % self.policy_delay == 0:
-            actor_loss = -self.critic.members[0](batch.obs, self.actor(batch.obs)).mean()
+        if with_actor:
+            with self.autocast():
+                actor_loss = -self.critic.members[0](batch.obs, self.actor(batch.obs)).float().mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
+            actor_loss.backward(inputs=list(self.actor.parameters()))
+            distributed.average_gradients(self.actor.parameters())
             self.actor_optimizer.step()
             soft_update(self.actor_target, self.actor, self.config.tau)
             soft_update(self.critic_target, self.critic, self.config.tau)
-            actor_loss = actor_loss.detach()
-        self.updates += 1
-        return critic_loss.detach(), q[0].mean().detach(), actor_loss
+            values["actor_loss"] = actor_loss.detach()
+        self.stats.record(values)
+
+    def _capture(self, buffer: ReplayBuffer, normalizer: ObsNormalizer, with_actor: bool) -> torch.cuda.CUDAGraph:
+        """Run this update eagerly on a side stream (it creates the optimiser states and workspaces), then
+        record the same update as a CUDA graph (recording runs nothing)."""
+        side = torch.cuda.Stream(self.device)
+        side.wait_stream(torch.cuda.current_stream(self.device))
+        with torch.cuda.stream(side):
+            self._update(buffer, normalizer, with_actor)
+        torch.cuda.current_stream(self.device).wait_stream(side)
+        graph = torch.cuda.CUDAGraph()
+        with torch.cuda.graph(graph):
+            self._update(buffer, normalizer, with_actor)
+        return graph
 
     def state_dict(self) -> dict:
         names = ("actor", "critic", "actor_target", "critic_target", "actor_optimizer", "critic_optimizer")
@@ -513,399 +510,88 @@ class DDPG:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Logging
+# The collector
 # ---------------------------------------------------------------------------------------------------------------
-class MetricsLog:
-    """Sums the logged quantities on the device between log points; ``write`` syncs once and writes one row to
-    TensorBoard (``out_dir/tensorboard``, step = transitions) and to ``out_dir/metrics.jsonl``.
+class ReplayCollector:
+    """Acts in the env (uniformly random actions, or μ(s) plus exploration noise) and writes the n-step
+    transitions of every env step to the replay buffer."""
 
-    Rows: env_step, transitions, wall_s; over the env steps since the last row: episodes (that ended),
-    episode_return, episode_length (env steps), episode_distance_m, fall_rate (share of the ended episodes that
-    were terminated rather than truncated), reward/<term> (mean per transition), critic_loss, actor_loss, q_mean
-    (means over the updates), env_steps_per_s and transitions_per_s. Means over nothing are null (not logged to
-    TensorBoard).
-    """
+    def __init__(self, runner: EnvRunner, config: DDPGConfig, buffer: ReplayBuffer, normalizer: ObsNormalizer):
+        env = runner.env
+        self.runner, self.buffer, self.normalizer = runner, buffer, normalizer
+        self.noise = ExplorationNoise(config, env.num_worlds, env.action_dim, buffer.device)
+        self.nstep = NStepReturns(config.n_step, config.gamma, env.num_worlds, env.obs_dim, env.action_dim,
+                                  buffer.device)
 
-    def __init__(self, out_dir: Path, num_worlds: int, env_step: int):
-        self.num_worlds = num_worlds
-        out_dir.mkdir(parents=True, exist_ok=True)
-        self.path = out_dir / "metrics.jsonl"
-        if env_step > 0:
-            self._drop_rows_after(env_step)
-        # A resumed run: TensorBoard hides the previous session's events after the checkpoint's row.
-        purge_step = env_step * num_worlds + 1 if env_step else None
-        self.writer = SummaryWriter(out_dir / "tensorboard", purge_step=purge_step)
-        self.file = open(self.path, "a")
-        self.started = time.perf_counter()
-        self._start_window(env_step)
-
-    def _drop_rows_after(self, env_step: int) -> None:
-        """A resumed run rewrites the rows after its checkpoint: drop them (and any half-written last line)."""
-        if not self.path.exists():
-            return
-        kept = []
-        for line in self.path.read_text().splitlines():
-            try:
-                if json.loads(line)["env_step"] <= env_step:
-                    kept.append(line + "\n")
-            except (json.JSONDecodeError, KeyError, TypeError):
-                continue
-        temporary = self.path.with_name(f".{self.path.name}.tmp")
-        temporary.write_text("".join(kept))
-        os.replace(temporary, self.path)
-
-    def _start_window(self, env_step: int) -> None:
-        self.sums: dict[str, Tensor] = {}
-        self.window_start, self.window_env_step = time.perf_counter(), env_step
-        self.updates = self.actor_updates = 0
-
-    def _add(self, name: str, value: Tensor) -> None:
-        self.sums[name] = self.sums[name] + value if name in self.sums else value.double()
-
-    def record_step(self, action, terminated, done, info) -> None:
-        self._add("nonfinite_actions", (~torch.isfinite(action)).any(dim=1).sum())
-        self._add("episodes", done.sum())
-        self._add("falls", terminated.sum())
-        for name in ("episode_return", "episode_length", "episode_distance_m"):
-            self._add(name, torch.where(done, info[name], 0).sum())
-        for term, value in info["reward_terms"].items():
-            self._add(f"reward/{term}", value.sum())
-
-    def record_update(self, critic_loss: Tensor, q_mean: Tensor, actor_loss: Tensor | None) -> None:
-        self._add("critic_loss", critic_loss)
-        self._add("q_mean", q_mean)
-        self.updates += 1
-        if actor_loss is not None:
-            self._add("actor_loss", actor_loss)
-            self.actor_updates += 1
-
-    def write(self, env_step: int) -> dict | None:
-        """Write the row of the env steps since the last one (None if there were none).
-
-        Raises FloatingPointError if the actor produced a non-finite action or the critic loss is non-finite.
-        """
-        steps = env_step - self.window_env_step
-        if steps == 0:
-            return None
-        names = list(self.sums)
-        sums = dict(zip(names, torch.stack([self.sums[name] for name in names]).tolist()))  # the one host sync
-        elapsed = time.perf_counter() - self.window_start
-        if sums["nonfinite_actions"] > 0:
-            raise FloatingPointError(
-                f"the actor produced non-finite (NaN or inf) actions in {sums['nonfinite_actions']:.0f} worlds "
-                f"within env steps {self.window_env_step}..{env_step}: check the env's observations and rewards "
-                f"for NaN/inf, or lower the learning rates"
-            )
-        if self.updates and not math.isfinite(sums["critic_loss"]):
-            raise FloatingPointError(f"the critic loss became {sums['critic_loss']} within env steps "
-                                     f"{self.window_env_step}..{env_step}: check the env's rewards for NaN/inf")
-
-        def mean(name, count):
-            return sums[name] / count if count else None
-
-        episodes = sums["episodes"]
-        row = {
-            "env_step": env_step,
-            "transitions": env_step * self.num_worlds,
-            "wall_s": time.perf_counter() - self.started,
-            "episodes": int(episodes),
-            **{name: mean(name, episodes) for name in ("episode_return", "episode_length", "episode_distance_m")},
-            "fall_rate": mean("falls", episodes),
-            **{name: sums[name] / (steps * self.num_worlds) for name in names if name.startswith("reward/")},
-            "critic_loss": mean("critic_loss", self.updates),
-            "actor_loss": mean("actor_loss", self.actor_updates),
-            "q_mean": mean("q_mean", self.updates),
-            "env_steps_per_s": steps / elapsed,
-            "transitions_per_s": steps * self.num_worlds / elapsed,
-        }
-        for name, value in row.items():
-            if value is not None and name not in ("env_step", "transitions"):
-                self.writer.add_scalar(name, value, global_step=row["transitions"])
-        self.file.write(json.dumps(row) + "\n")
-        self.file.flush()
-        self._start_window(env_step)
-        return row
-
-    def close(self) -> None:
-        self.writer.close()
-        self.file.close()
+    @torch.no_grad()
+    def step(self, actor: Callable[[Tensor], Tensor] | None) -> None:
+        """One env step; ``actor`` None: uniformly random actions in [-1, 1]."""
+        obs = self.runner.obs
+        self.normalizer.update(obs)
+        if actor is None:
+            action = torch.rand(obs.shape[0], self.runner.env.action_dim, device=obs.device) * 2.0 - 1.0
+        else:
+            action = (actor(self.normalizer(obs)) + self.noise.sample()).clamp(-1.0, 1.0)
+        step = self.runner.step(action)
+        transition = self.nstep.push(step.obs, step.action, step.reward, step.terminated, step.truncated,
+                                     step.final_obs)
+        if transition is not None:
+            self.buffer.add(transition)
+        self.noise.reset(step.done)
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # The training loop
 # ---------------------------------------------------------------------------------------------------------------
-REQUIRED_INFO = ("final_obs", "reward_terms", "episode_return", "episode_length", "episode_distance_m")
+def train(env, config: DDPGConfig, out_dir: str | os.PathLike, loop: LoopConfig = LoopConfig(), *,
+          resume: bool = False, env_config=None, evaluator=None, eval_every_s: float = 60.0,
+          progress: bool = True) -> dict:
+    """Train a DDPG (or, ``config.td3``, TD3) agent on ``env`` until ``loop.total_transitions`` transitions.
 
-
-def check_step(env, obs, reward, terminated, truncated, info) -> None:
-    """Raise ValueError unless ``env.step`` returned the shapes and keys of the env interface (no device sync)."""
-    missing = [key for key in REQUIRED_INFO if key not in info]
-    if missing:
-        raise ValueError(f"env.step returned an info dict without {missing}")
-    worlds, obs_dim = env.num_worlds, env.obs_dim
-    expected = {
-        "obs": (obs, (worlds, obs_dim)),
-        "reward": (reward, (worlds,)),
-        "terminated": (terminated, (worlds,)),
-        "truncated": (truncated, (worlds,)),
-        'info["final_obs"]': (info["final_obs"], (worlds, obs_dim)),
-    }
-    for name, (value, shape) in expected.items():
-        if tuple(value.shape) != shape:
-            raise ValueError(f"env.step returned {name} of shape {tuple(value.shape)}, expected {shape}")
-    if terminated.dtype != torch.bool or truncated.dtype != torch.bool:
-        raise ValueError(f"env.step returned terminated {terminated.dtype}, truncated {truncated.dtype}: expected bool")
-
-
-def rng_state() -> dict:
-    """The torch RNG states: CPU, and every CUDA device's if CUDA is in use."""
-    return {"cpu": torch.get_rng_state(), "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_initialized() else []}
-
-
-def set_rng_state(state: dict) -> None:
-    torch.set_rng_state(state["cpu"])
-    if state["cuda"] and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(state["cuda"])
-
-
-def reset(env, seed: int) -> Tensor:
-    """A copy of ``env.reset(seed=seed)``'s observations; a Gymnasium-style ``(obs, info)`` result is accepted."""
-    result = env.reset(seed=seed)
-    return (result[0] if isinstance(result, tuple) else result).clone()
-
-
-def train(
-    env,
-    config: DDPGConfig,
-    out_dir: str | os.PathLike,
-    total_transitions: int,
-    resume: bool = False,
-    seed: int = 0,
-    log_every: int = 100,
-    checkpoint_every: int = 5_000,
-    progress: bool = True,
-    keep_checkpoints: int = 3,
-    checkpoint_buffer: bool = False,
-    env_config=None,
-) -> dict:
-    """Train a DDPG agent on ``env`` until ``total_transitions`` transitions (env steps × N worlds) are collected.
-
-    The run takes ceil(total_transitions / N) env steps. The first ``config.learning_starts`` transitions use
-    uniformly random actions; after that each env step is followed by ``config.updates_per_step`` updates.
-    Every ``log_every`` env steps (and before each checkpoint) one row of metrics goes to TensorBoard and
-    ``out_dir/metrics.jsonl`` (see :class:`MetricsLog`) and the progress bar's postfix is refreshed.
-
-    Checkpoints go to ``out_dir/checkpoints`` every ``checkpoint_every`` env steps, at the end, and when the run is
-    interrupted (KeyboardInterrupt: the run then returns normally with ``"interrupted": True``); the newest
-    ``keep_checkpoints`` are kept. They hold the actor, critic, targets, optimisers, observation normaliser, noise
-    state, torch RNG states, counters and the config (as a dict). The replay buffer is not saved by default
-    (1e6 transitions are hundreds of MB): a run resumed from such a checkpoint starts with an empty buffer, resets
-    the env (episodes restart) and resumes updates once ``batch_size`` transitions are stored again.
-    ``checkpoint_buffer=True`` also saves what an exact continuation needs: the buffer, the n-step windows, the
-    current observation and, if the env has ``state_dict()``/``load_state_dict()``, the env state. Resumed from
-    such a checkpoint, a CPU run then repeats the uninterrupted run bit for bit. Without env state (or from an
-    interrupt checkpoint, which may be taken mid-step) the env is reset and the episodes restart instead.
-
-    ``env_config`` (a dataclass such as :class:`warpbiped.env.EnvConfig`, optional) is saved in the checkpoints as
-    a dict, so that evaluation can rebuild the env (:func:`load_env_config`); a resumed run without it keeps the
-    checkpoint's.
-
-    ``resume=True`` continues from the newest checkpoint in ``out_dir``; it must have been written with the same
-    config, observation and action sizes and number of worlds (:class:`~warpbiped.train.checkpoint.CheckpointError`
-    naming the file otherwise, as for a corrupt file; nothing is deleted). The saved RNG states replace ``seed``,
-    which then only seeds the env reset. ``resume=False`` refuses an ``out_dir`` that already holds checkpoints.
-
-    Returns a JSON-ready summary: out_dir, checkpoint (newest), resumed_from, interrupted, env_steps, transitions,
-    updates, episodes, the latest episode_return, episode_distance_m and fall_rate, transitions_per_s (this session)
-    and wall_s.
+    The first ``config.learning_starts`` transitions use uniformly random actions; after that each env step is
+    followed by ``config.updates_per_step`` updates (once ``batch_size`` transitions are stored). The run folder,
+    metrics, checkpoints, resume, evaluation and several ranks are :class:`~warpbiped.train.loop.Run`'s (see
+    there); ``env_config`` (e.g. a :class:`warpbiped.env.EnvConfig`) goes into the checkpoints and config.json.
+    Returns the run's summary (:meth:`Run.summary`).
     """
-    num_worlds, obs_dim, action_dim, device = env.num_worlds, env.obs_dim, env.action_dim, torch.device(env.device)
-    for name, value in [("total_transitions", total_transitions), ("log_every", log_every),
-                        ("checkpoint_every", checkpoint_every), ("keep_checkpoints", keep_checkpoints)]:
-        if not isinstance(value, int) or value < 1:
-            raise ValueError(f"{name}={value!r} is invalid: must be a positive int")
-    if config.buffer_size < num_worlds:
-        raise ValueError(f"DDPGConfig.buffer_size={config.buffer_size} is less than one env step of {num_worlds} worlds")
-    out_dir = Path(out_dir)
-    checkpoint_dir = out_dir / "checkpoints"
+    if config.buffer_size < env.num_worlds:
+        raise ValueError(f"DDPGConfig.buffer_size={config.buffer_size} is less than one env step of "
+                         f"{env.num_worlds} worlds")
+    run = Run(out_dir, algorithm_name(config), config, loop, env, resume=resume, env_config=env_config,
+              evaluator=evaluator, eval_every_s=eval_every_s, progress=progress)
+    device = torch.device(env.device)
 
-    # Find and validate the checkpoint first: an unusable one must leave the run's folder untouched.
-    identity = dict(config=dataclasses.asdict(config), obs_dim=obs_dim, action_dim=action_dim, num_worlds=num_worlds)
-    saved = resumed_from = None
-    if resume:
-        found = list_checkpoints(checkpoint_dir)
-        if not found:
-            raise FileNotFoundError(f"resume=True but {checkpoint_dir} holds no checkpoint")
-        resumed_from = found[-1]
-        saved = load_checkpoint(resumed_from)
-        check_compatible(resumed_from, saved, identity)
-    elif list_checkpoints(checkpoint_dir):
-        raise FileExistsError(f"{checkpoint_dir} already holds checkpoints: pass resume=True or use another out_dir")
+    torch.manual_seed(loop.seed)
+    agent = DDPG(env.obs_dim, env.action_dim, config, device)
+    normalizer = ObsNormalizer(env.obs_dim, device, config.obs_norm)
+    if run.saved is not None:
+        agent.load_state_dict(run.saved["agent"])
+        normalizer.load_state_dict(run.saved["obs_normalizer"])
+    torch.manual_seed(run.seed)  # each rank and session explores differently
+    buffer = ReplayBuffer(config.buffer_size, env.obs_dim, env.action_dim, device)
+    collector = ReplayCollector(EnvRunner(env, run.log, run.seed), config, buffer, normalizer)
+    run.attach(state=lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()},
+               policy=lambda: NormalizedPolicy(agent.actor, normalizer), learner=agent.stats)
 
-    torch.manual_seed(seed)
-    agent = DDPG(obs_dim, action_dim, config, device)
-    buffer = ReplayBuffer(config.buffer_size, obs_dim, action_dim, device)
-    nstep = NStepReturns(config.n_step, config.gamma, num_worlds, obs_dim, action_dim, device)
-    noise = ExplorationNoise(config, num_worlds, action_dim, device)
-    normalizer = ObsNormalizer(obs_dim, device, config.obs_norm)
-    env_step = episodes = 0
-    env_config = dataclasses.asdict(env_config) if env_config is not None else (saved or {}).get("env_config")
-    if saved is None:
-        obs = reset(env, seed)
-    else:
-        env_step, episodes = saved["env_step"], saved["episodes"]
-        agent.load_state_dict(saved["agent"])
-        normalizer.load_state_dict(saved["obs_normalizer"])
-        noise.load_state_dict(saved["noise"])
-        if saved["buffer"] is not None:
-            buffer.load_state_dict(saved["buffer"])
-        if saved["env"] is not None and hasattr(env, "load_state_dict"):
-            env.load_state_dict(saved["env"])
-            nstep.load_state_dict(saved["nstep"])
-            obs = saved["obs"].to(device)
-        else:
-            obs = reset(env, seed + env_step)
-            noise.reset(torch.ones(num_worlds, dtype=torch.bool, device=device))
-        set_rng_state(saved["rng"])
-    if tuple(obs.shape) != (num_worlds, obs_dim):
-        raise ValueError(f"env.reset returned obs of shape {tuple(obs.shape)}, expected {(num_worlds, obs_dim)}")
-
-    def checkpoint(exact: bool) -> Path:
-        with_env = exact and checkpoint_buffer and hasattr(env, "state_dict")
-        state = {
-            **identity,
-            "env_config": env_config,
-            "env_step": env_step,
-            "episodes": episodes,
-            "agent": agent.state_dict(),
-            "obs_normalizer": normalizer.state_dict(),
-            "noise": noise.state_dict(),
-            "rng": rng_state(),
-            "buffer": buffer.state_dict() if checkpoint_buffer else None,
-            "env": env.state_dict() if with_env else None,
-            "nstep": nstep.state_dict() if with_env else None,
-            "obs": obs.cpu() if with_env else None,
-        }
-        return save_checkpoint(checkpoint_dir, env_step, state, keep=keep_checkpoints)
-
-    total_env_steps = math.ceil(total_transitions / num_worlds)
-    log = MetricsLog(out_dir, num_worlds, env_step)
-    bar = tqdm(total=total_env_steps * num_worlds, initial=env_step * num_worlds, unit="transition",
-               unit_scale=True, disable=not progress, dynamic_ncols=True)
-    latest, newest, interrupted = {}, resumed_from, False
-    session_start, session_env_step = time.perf_counter(), env_step
-
-    def log_row() -> None:
-        nonlocal episodes
-        row = log.write(env_step)
-        if row is None:
-            return
-        episodes += row["episodes"]
-        latest.update({name: value for name, value in row.items() if value is not None})
-        shown = {"steps/s": "env_steps_per_s", "return": "episode_return", "dist_m": "episode_distance_m",
-                 "falls": "fall_rate"}
-        bar.set_postfix({label: f"{latest[name]:.3g}" for label, name in shown.items() if name in latest}, refresh=False)
-
-    try:
-        while env_step < total_env_steps:
-            normalizer.update(obs)
-            with torch.no_grad():
-                if env_step * num_worlds < config.learning_starts:
-                    action = torch.rand(num_worlds, action_dim, device=device) * 2.0 - 1.0
-                else:
-                    action = (agent.actor(normalizer(obs)) + noise.sample()).clamp(-1.0, 1.0)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            check_step(env, next_obs, reward, terminated, truncated, info)
-            done = terminated | truncated
-            transition = nstep.push(obs, action, reward, terminated, truncated, info["final_obs"])
-            if transition is not None:
-                buffer.add(transition)
-            noise.reset(done)
-            log.record_step(action, terminated, done, info)
-            obs = next_obs.clone()  # BipedEnv overwrites the tensors it returned in place at the next step
-            env_step += 1
-            bar.update(num_worlds)
-
-            if env_step * num_worlds >= config.learning_starts and buffer.size >= config.batch_size:
+    with run:
+        while run.running():
+            collector.step(None if run.transitions < config.learning_starts else agent.actor)
+            run.count_step()
+            if run.transitions >= config.learning_starts and buffer.size >= config.batch_size:
                 for _ in range(config.updates_per_step):
-                    batch = buffer.sample(config.batch_size)
-                    batch = batch._replace(obs=normalizer(batch.obs), next_obs=normalizer(batch.next_obs))
-                    log.record_update(*agent.update(batch))
-
-            checkpoint_due = env_step % checkpoint_every == 0 or env_step == total_env_steps
-            if env_step % log_every == 0 or checkpoint_due:
-                log_row()
-            if checkpoint_due:
-                newest = checkpoint(exact=True)
-    except KeyboardInterrupt:
-        interrupted = True
-        log_row()
-        newest = checkpoint(exact=False)
-    finally:
-        bar.close()
-        log.close()
-
-    wall_s = time.perf_counter() - session_start
-    return {
-        "out_dir": str(out_dir),
-        "checkpoint": None if newest is None else str(newest),
-        "resumed_from": None if resumed_from is None else str(resumed_from),
-        "interrupted": interrupted,
-        "env_steps": env_step,
-        "transitions": env_step * num_worlds,
-        "updates": agent.updates,
-        "episodes": episodes,
-        **{name: latest.get(name) for name in ("episode_return", "episode_distance_m", "fall_rate")},
-        "transitions_per_s": (env_step - session_env_step) * num_worlds / wall_s,
-        "wall_s": wall_s,
-    }
+                    agent.update(buffer, normalizer)
+            run.end_step()
+    return run.summary(updates=agent.updates)
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Evaluation
+# The policy of a checkpoint
 # ---------------------------------------------------------------------------------------------------------------
-def load_policy(checkpoint_path: str | os.PathLike, device: str | torch.device) -> Callable[[Tensor], Tensor]:
-    """The deterministic policy μ(s) of a checkpoint, with its observation normaliser: obs (..., obs_dim) -> action
-    (..., action_dim) in [-1, 1], on ``device``, without gradients and without exploration noise."""
-    state = load_checkpoint(checkpoint_path)
-    try:
-        config = DDPGConfig(**state["config"])
-    except (TypeError, ValueError) as error:
-        raise CheckpointError(f"checkpoint {checkpoint_path} holds an unusable DDPG config: {error}") from error
-    obs_dim, device = state["obs_dim"], torch.device(device)
-    actor = Actor(obs_dim, state["action_dim"], config.hidden_sizes).to(device)
+def checkpoint_policy(state: dict, device: torch.device) -> NormalizedPolicy:
+    """The deterministic policy μ(s) of a checkpoint's dict, with its observation normaliser."""
+    config = dataclass_from_dict(DDPGConfig, state["config"])
+    actor = Actor(state["obs_dim"], state["action_dim"], config.hidden_sizes)
     actor.load_state_dict(state["agent"]["actor"])
-    normalizer = ObsNormalizer(obs_dim, device, config.obs_norm)
+    normalizer = ObsNormalizer(state["obs_dim"], torch.device("cpu"), config.obs_norm)
     normalizer.load_state_dict(state["obs_normalizer"])
-
-    @torch.no_grad()
-    def policy(obs: Tensor) -> Tensor:
-        if obs.shape[-1] != obs_dim:
-            raise ValueError(f"policy expects observations of shape (..., {obs_dim}), got {tuple(obs.shape)}")
-        return actor(normalizer(obs.to(device)))
-
-    return policy
-
-
-def load_env_config(checkpoint_path: str | os.PathLike):
-    """The :class:`warpbiped.env.EnvConfig` a checkpoint's run was trained with (``train(..., env_config=...)``)."""
-    from warpbiped.env import EnvConfig  # here, not at the top: training itself does not need the simulator
-
-    values = load_checkpoint(checkpoint_path).get("env_config")
-    if values is None:
-        raise CheckpointError(f"checkpoint {checkpoint_path} holds no env config (train was called without env_config)")
-    try:
-        return dataclass_from_dict(EnvConfig, values)
-    except (TypeError, ValueError) as error:
-        raise CheckpointError(f"checkpoint {checkpoint_path} holds an unusable env config: {error}") from error
-
-
-def dataclass_from_dict(cls, values: dict):
-    """Rebuild a (nested) dataclass from ``dataclasses.asdict``'s output."""
-    hints = get_type_hints(cls)
-    fields = {}
-    for name, value in values.items():
-        field_type = hints.get(name)
-        nested = dataclasses.is_dataclass(field_type) and isinstance(value, dict)
-        fields[name] = dataclass_from_dict(field_type, value) if nested else value
-    return cls(**fields)
+    return NormalizedPolicy(actor, normalizer).to(device)

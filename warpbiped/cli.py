@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import json
 import sys
 
@@ -74,39 +75,100 @@ CUDA_TRAIN = {"num_worlds": 4096, "total_steps": 4096 * 15_000, "preset": "fast"
 
 
 def _add_train(sub):
-    parser = sub.add_parser("train", help="train a walking policy with DDPG (short CPU run by default without CUDA)")
-    parser.add_argument("--device", default=None, help="cuda:0 when present, else cpu")
-    parser.add_argument("--num-worlds", type=int, help=f"parallel worlds (cpu {CPU_TRAIN['num_worlds']}, cuda {CUDA_TRAIN['num_worlds']})")
+    from warpbiped.train.algorithms import ALGORITHMS
+
+    parser = sub.add_parser("train", help="train a walking policy with DDPG, TD3 or PPO (short CPU run by default "
+                            "without CUDA)")
+    parser.add_argument("--algo", choices=sorted(ALGORITHMS),
+                        help="algorithm (default: the preset's DDPG variant: td3 for fast, ddpg for paper and cpu)")
+    parser.add_argument("--device", default=None, help="cuda:0 when present, else cpu (under torchrun: "
+                        "cuda:LOCAL_RANK)")
+    parser.add_argument("--num-worlds", type=int,
+                        help=f"parallel worlds per process (cpu {CPU_TRAIN['num_worlds']}, cuda "
+                        f"{CUDA_TRAIN['num_worlds']})")
     parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
     parser.add_argument("--gait", choices=["off", "track", "residual"],
                         help="reference gait: residual (its joint PD is the base, the policy adds torques; the "
                         "default), track (reward term only) or off (the study's setup; the default with --preset paper)")
     parser.add_argument("--total-steps", type=int,
-                        help=f"transitions to collect, env steps x worlds (cpu {CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})")
-    parser.add_argument("--preset", help="DDPG hyperparameters: paper, fast or cpu (cpu: cpu, cuda: fast)")
+                        help=f"transitions to collect over all processes, env steps x worlds (cpu "
+                        f"{CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})")
+    parser.add_argument("--preset", help="hyperparameters: paper, fast or cpu for ddpg/td3; fast or cpu for ppo "
+                        "(default cpu on the CPU, fast on CUDA)")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="set any hyperparameter after the preset and the flags, e.g. algo.batch_size=1024, "
+                        "env.rewards.alive=1.0, train.checkpoint_every=1000 (sections: algo, env, train); repeatable")
     parser.add_argument("--out", default="runs/default", help="run folder: checkpoints, logs (default runs/default)")
     parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=0, help="seed (default 0; each process adds its rank)")
+    parser.add_argument("--eval-worlds", type=int,
+                        help="evaluate during training on this many worlds of a separate env (default: no evaluation)")
+    parser.add_argument("--eval-every-s", type=float, default=60.0,
+                        help="seconds of training between evaluations (default 60)")
+    parser.add_argument("--eval-seconds", type=float, default=30.0, help="evaluation episode length [s] (default 30)")
+    parser.add_argument("--eval-distance", type=float, default=25.0,
+                        help="distance an evaluation episode must walk to succeed [m] (default 25)")
     parser.set_defaults(func=_run_train)
 
 
-def _run_train(args):
-    from warpbiped.env import BipedEnv, EnvConfig
-    from warpbiped.train.ddpg import PRESETS, train
+def _check_train_args(args) -> None:
+    """Every numeric train flag given must be positive (the seed non-negative): ValueError naming it."""
+    for flag in ("num_worlds", "total_steps", "eval_worlds", "eval_every_s", "eval_seconds", "eval_distance"):
+        value = getattr(args, flag)
+        if value is not None and not value > 0:
+            raise ValueError(f"--{flag.replace('_', '-')}={value} is invalid: must be positive")
+    if args.seed < 0:
+        raise ValueError(f"--seed={args.seed} is invalid: must be >= 0")
 
-    device = _default_device(args.device)
+
+def _run_train(args):
+    from warpbiped.train import distributed
+
+    _check_train_args(args)
+    if distributed.launched_by_torchrun():
+        device = distributed.init_from_environment(args.device)
+    else:
+        device = _default_device(args.device)
+    try:
+        _train(args, device)
+    finally:
+        if distributed.world_size() > 1:
+            distributed.barrier()
+            import torch.distributed
+
+            torch.distributed.destroy_process_group()
+
+
+def _train(args, device):
+    """Build the configs (preset, flags, then --set), the env(s), and run the algorithm."""
+    from warpbiped.env import BipedEnv, EnvConfig
+    from warpbiped.train import distributed
+    from warpbiped.train.algorithms import algorithm_module
+    from warpbiped.train.config import LoopConfig, apply_overrides
+
     defaults = CUDA_TRAIN if device.startswith("cuda") else CPU_TRAIN
     preset = args.preset or defaults["preset"]
-    if preset not in PRESETS:
-        raise ValueError(f"--preset={preset!r}; choose one of {sorted(PRESETS)}")
+    num_worlds = args.num_worlds or defaults["num_worlds"]
+    module = algorithm_module(args.algo or "ddpg")
     gait = args.gait or ("off" if preset == "paper" else "residual")  # paper: the study's setup
-    env_config = EnvConfig(soil=args.soil, gait=gait, seed=args.seed)
-    env = BipedEnv(args.num_worlds or defaults["num_worlds"], device, env_config)
-    summary = train(
-        env, PRESETS[preset](), args.out, args.total_steps or defaults["total_steps"], resume=args.resume,
-        seed=args.seed, env_config=env_config,
-    )
-    print(json.dumps(summary))
+    sections = {
+        "algo": module.configure(args.algo, preset, num_worlds),
+        "env": EnvConfig(soil=args.soil, gait=gait, seed=args.seed),
+        "train": LoopConfig(total_transitions=args.total_steps or defaults["total_steps"], seed=args.seed),
+    }
+    sections = apply_overrides(sections, args.set)
+    env_config = sections["env"]
+    evaluator = None
+    if args.eval_worlds and distributed.is_main():
+        from warpbiped.train.evaluator import Evaluator
+
+        eval_config = dataclasses.replace(env_config, episode_seconds=args.eval_seconds)
+        evaluator = Evaluator(BipedEnv(args.eval_worlds, device, eval_config), args.eval_seconds, args.eval_distance)
+    env = BipedEnv(num_worlds, device, env_config)
+    summary = module.train(env, sections["algo"], args.out, sections["train"], resume=args.resume,
+                           env_config=env_config, evaluator=evaluator, eval_every_s=args.eval_every_s)
+    if distributed.is_main():
+        print(json.dumps(summary))
 
 
 def _add_eval(sub):
@@ -140,8 +202,6 @@ def _default_device(device):
 
 
 def _run_eval(args):
-    import dataclasses
-
     from warpbiped.env import BipedEnv, EnvConfig
     from warpbiped.evaluate import evaluate, format_table, reference_env_config, zero_policy
 
@@ -159,7 +219,7 @@ def _run_eval(args):
         env = BipedEnv(args.episodes, device, config)
         policy = zero_policy(env)
     else:
-        from warpbiped.train.ddpg import load_policy, load_env_config
+        from warpbiped.train.algorithms import load_env_config, load_policy
 
         if not args.checkpoint:
             raise ValueError("--controller policy needs --checkpoint FILE")

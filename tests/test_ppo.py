@@ -1,0 +1,71 @@
+"""PPO trainer (warpbiped.train.ppo) on the toy batched env, CPU only."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+import torch
+
+from toy_env import ReachEnv, evaluate, zero_policy
+from warpbiped.train.algorithms import load_policy
+from warpbiped.train.config import LoopConfig
+from warpbiped.train.ppo import PRESETS, PPOConfig, adapt_learning_rate, bootstrap_truncated, gae, train
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_gae_matches_hand_computation():
+    """One world, 4 steps, γ = 0.5, λ = 0.8: terminated at step 1, truncated at step 3 (V(final obs) = 10)."""
+    gamma, lam = 0.5, 0.8
+    value = torch.tensor([[1.0], [2.0], [3.0], [4.0]])
+    truncated = torch.tensor([[0.0], [0.0], [0.0], [1.0]])
+    done = torch.tensor([[0.0], [1.0], [0.0], [1.0]])
+    reward = bootstrap_truncated(torch.tensor([[1.0], [1.0], [1.0], [1.0]]), truncated, torch.full((4, 1), 10.0),
+                                 gamma)
+    assert reward[:, 0].tolist() == [1.0, 1.0, 1.0, 1.0 + 0.5 * 10.0]
+    advantage, returns = gae(reward, value, done, last_value=torch.tensor([100.0]), gamma=gamma, lam=lam)
+    # by hand, backwards: the value after step 3 (100) is cut off by its end, step 1's end cuts off step 2
+    d3 = 6.0 - 4.0
+    a3 = d3
+    d2 = 1.0 + 0.5 * 4.0 - 3.0
+    a2 = d2 + 0.5 * 0.8 * a3
+    d1 = 1.0 - 2.0
+    a1 = d1
+    d0 = 1.0 + 0.5 * 2.0 - 1.0
+    a0 = d0 + 0.5 * 0.8 * a1
+    torch.testing.assert_close(advantage[:, 0], torch.tensor([a0, a1, a2, a3]))
+    torch.testing.assert_close(returns[:, 0], torch.tensor([a0 + 1.0, a1 + 2.0, a2 + 3.0, a3 + 4.0]))
+
+
+def test_adaptive_learning_rate_follows_kl():
+    config = PPOConfig(desired_kl=0.01, lr_min=1e-5, lr_max=1e-2)
+    assert adapt_learning_rate(1e-3, 0.03, config) == pytest.approx(1e-3 / 1.5)
+    assert adapt_learning_rate(1e-3, 0.001, config) == pytest.approx(1.5e-3)
+    assert adapt_learning_rate(1e-3, 0.01, config) == 1e-3
+    assert adapt_learning_rate(1.2e-5, 0.5, config) == 1e-5 and adapt_learning_rate(9e-3, 1e-4, config) == 1e-2
+
+
+def test_ppo_solves_reach_task(tmp_path):
+    """The `cpu` preset on 64 worlds beats standing still (≈ 38.9) by far within 64 rollouts of 16 env steps."""
+    config = dataclasses.replace(PRESETS["cpu"](), gamma=0.9)
+    loop = LoopConfig(total_transitions=64 * 16 * 64, log_every=64, checkpoint_every=512)
+    summary = train(ReachEnv(64), config, tmp_path, loop, progress=False)
+    policy = load_policy(summary["checkpoint"], "cpu")
+    learned, still = evaluate(policy, ReachEnv(256)), evaluate(zero_policy, ReachEnv(256))
+    print(f"reach (PPO): return {learned:.2f} (standing still {still:.2f}) in {summary['wall_s']:.1f} s")
+    assert learned > 45.0 > still
+    state = torch.load(summary["checkpoint"], weights_only=True)
+    assert state["algo"] == "ppo" and summary["updates"] == 64 * 5 * 2
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert {"surrogate_loss", "value_loss", "entropy", "kl", "learning_rate", "action_std"} <= rows[-1].keys()
+    assert rows[-1]["action_std"] < 1.0  # σ shrinks as the policy learns
+    with pytest.raises(ValueError, match="PPOConfig.clip_param"):
+        PPOConfig(clip_param=0.0)

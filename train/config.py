@@ -1,0 +1,236 @@
+"""Run configuration: the loop's own settings, ``section.field=value`` overrides of any (nested, frozen)
+dataclass, and the run folder's ``config.json``.
+
+A run has three sections of hyperparameters, each a frozen dataclass: ``algo`` (the algorithm's config, e.g.
+:class:`warpbiped.train.ddpg.DDPGConfig`), ``env`` (:class:`warpbiped.env.EnvConfig`) and ``train``
+(:class:`LoopConfig`). :func:`apply_overrides` sets any of their fields from text such as
+``algo.batch_size=1024`` or ``env.rewards.alive=1.0``, parsing the value by the field's annotation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import types
+import typing
+from importlib import metadata
+from pathlib import Path
+from typing import get_type_hints
+
+CONFIG_FILE = "config.json"
+"""The run folder's record of its hyperparameters, package versions and git commit."""
+
+RESUME_KEYS = ("algorithm", "algo", "env", "num_worlds")
+"""Keys of ``config.json`` a resumed run must repeat exactly (the loop's settings and versions may change)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopConfig:
+    """The training loop's settings (the ``train`` section), shared by every algorithm. Counts are env steps
+    (one ``env.step`` of all worlds of every rank) unless they say transitions (env steps × worlds × ranks)."""
+
+    total_transitions: int = 6400
+    """Transitions to collect in all, over every rank (the run stops at the first env step reaching it)."""
+    log_every: int = 100
+    """Env steps between rows of metrics (and lines of plain progress output)."""
+    checkpoint_every: int = 5000
+    """Env steps between checkpoints (one is also written at the end and on Ctrl-C)."""
+    keep_checkpoints: int = 3
+    """Newest checkpoints kept (older ones are deleted after each write; ``best.pt`` apart)."""
+    seed: int = 0
+    """Seed of the networks' initialisation (rank 0's) and, plus the rank, of each rank's exploration."""
+    max_wall_s: float | None = None
+    """Stop once the run's training wall time (summed over resumed sessions) reaches this [s]; None: no limit."""
+
+    def __post_init__(self):
+        for name in ("total_transitions", "log_every", "checkpoint_every", "keep_checkpoints"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name}={value!r} is invalid: must be a positive int")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed={self.seed!r} is invalid: must be an int >= 0")
+        if self.max_wall_s is not None and not self.max_wall_s > 0:
+            raise ValueError(f"max_wall_s={self.max_wall_s!r} is invalid: must be > 0 (or None)")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# section.field=value overrides
+# ---------------------------------------------------------------------------------------------------------------
+TRUE, FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def parse_value(text: str, annotation, key: str):
+    """``text`` as a value of type ``annotation`` (int, float, bool, str, ``tuple[X, ...]``, ``X | None``).
+
+    ``key`` names the field in the error: ValueError("env.seed='x' is not an int").
+    """
+    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
+    if origin in (typing.Union, types.UnionType):
+        if text.strip().lower() == "none" and type(None) in args:
+            return None
+        (annotation,) = [arg for arg in args if arg is not type(None)]
+        return parse_value(text, annotation, key)
+    if origin is tuple:
+        items = [item.strip() for item in text.strip().strip("()[]").split(",") if item.strip()]
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(parse_value(item, args[0], key) for item in items)
+        if len(items) != len(args):
+            raise ValueError(f"{key}={text!r} needs {len(args)} comma-separated values")
+        return tuple(parse_value(item, arg, key) for item, arg in zip(items, args))
+    if annotation is bool:
+        if text.strip().lower() in TRUE + FALSE:
+            return text.strip().lower() in TRUE
+        raise ValueError(f"{key}={text!r} is not a bool (true/false)")
+    if annotation is int:
+        try:
+            number = float(text)
+        except ValueError:
+            raise ValueError(f"{key}={text!r} is not an int") from None
+        if not number.is_integer():
+            raise ValueError(f"{key}={text!r} is not an int")
+        return int(number)
+    if annotation is float:
+        try:
+            return float(text)
+        except ValueError:
+            raise ValueError(f"{key}={text!r} is not a float") from None
+    if annotation is str:
+        return text
+    raise ValueError(f"{key} has a type ({annotation}) that cannot be set from the command line")
+
+
+def replace_field(config, path: list[str], text: str, key: str):
+    """A copy of the (frozen, nested) dataclass ``config`` with the field at ``path`` set from ``text``."""
+    name = path[0]
+    hints = get_type_hints(type(config))
+    known = [field.name for field in dataclasses.fields(config)]
+    if name not in known:
+        raise ValueError(f"unknown key {key!r}: {type(config).__name__} has no field {name!r} (fields: {known})")
+    annotation = hints[name]
+    if dataclasses.is_dataclass(annotation):
+        if len(path) == 1:
+            fields = [field.name for field in dataclasses.fields(annotation)]
+            raise ValueError(f"{key!r} is a section: set one of its fields ({key}.FIELD=VALUE, fields: {fields})")
+        value = replace_field(getattr(config, name), path[1:], text, key)
+    elif len(path) > 1:
+        raise ValueError(f"unknown key {key!r}: {type(config).__name__}.{name} has no fields")
+    else:
+        value = parse_value(text, annotation, key)
+    return dataclasses.replace(config, **{name: value})
+
+
+def apply_overrides(sections: dict[str, object], assignments: list[str]) -> dict[str, object]:
+    """Apply ``section.field[.field...]=value`` assignments to ``sections`` (name -> frozen dataclass).
+
+    Returns the new sections (the dataclasses re-validate themselves). Raises ValueError naming the bad key
+    or value: an unknown section or field, a value of the wrong type, or one the dataclass rejects.
+    """
+    sections = dict(sections)
+    for assignment in assignments:
+        key, equals, text = assignment.partition("=")
+        key = key.strip()
+        path = key.split(".")
+        if not equals or len(path) < 2:
+            raise ValueError(f"--set {assignment!r}: expected SECTION.FIELD=VALUE, e.g. algo.batch_size=1024")
+        if path[0] not in sections:
+            raise ValueError(f"--set {assignment!r}: unknown section {path[0]!r} (sections: {sorted(sections)})")
+        sections[path[0]] = replace_field(sections[path[0]], path[1:], text.strip(), key)
+    return sections
+
+
+def dataclass_from_dict(cls, values: dict):
+    """Rebuild a (nested) dataclass from ``dataclasses.asdict``'s output (lists become tuples where annotated)."""
+    hints = get_type_hints(cls)
+    fields = {}
+    for name, value in values.items():
+        field_type = hints.get(name)
+        if dataclasses.is_dataclass(field_type) and isinstance(value, dict):
+            value = dataclass_from_dict(field_type, value)
+        elif isinstance(value, list):
+            value = tuple(value)
+        fields[name] = value
+    return cls(**fields)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# config.json
+# ---------------------------------------------------------------------------------------------------------------
+def package_versions() -> dict[str, str | None]:
+    """Versions of python and of the packages a run's numbers depend on (None: not installed)."""
+    versions = {"python": platform.python_version()}
+    for name, distribution in (("torch", "torch"), ("warp", "warp-lang"), ("newton", "newton"), ("numpy", "numpy")):
+        try:
+            versions[name] = metadata.version(distribution)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def git_commit() -> str | None:
+    """The commit of the git checkout this package sits in (None if it is not in one, or git is missing)."""
+    folder = Path(__file__).resolve().parent
+    try:
+        result = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True,
+                                timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return result.stdout.strip() if result.returncode == 0 else None
+
+
+def as_dict(config) -> dict | None:
+    """A dataclass as plain JSON-ready data (tuples as lists); None stays None."""
+    if config is None:
+        return None
+    return json.loads(json.dumps(dataclasses.asdict(config)))
+
+
+def run_record(algorithm: str, algo, env, loop: LoopConfig, num_worlds: int, world_size: int) -> dict:
+    """The content of ``config.json``: every hyperparameter section, the sizes, versions and git commit."""
+    return {
+        "algorithm": algorithm,
+        "algo": as_dict(algo),
+        "env": as_dict(env),
+        "train": as_dict(loop),
+        "num_worlds": num_worlds,
+        "world_size": world_size,
+        "versions": package_versions(),
+        "git_commit": git_commit(),
+    }
+
+
+def differing_keys(old, new, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two JSON-like values (nested dicts compared key by key)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        keys = sorted(old.keys() | new.keys())
+        return [key for name in keys for key in differing_keys(old.get(name), new.get(name), f"{prefix}{name}.")]
+    return [] if old == new else [prefix.rstrip(".")]
+
+
+def check_resume_record(path: Path, record: dict) -> None:
+    """Raise ValueError naming every key of :data:`RESUME_KEYS` in which ``record`` differs from the file's."""
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path} cannot be read ({error}): cannot check the resumed run's config") from error
+    differences = [key for name in RESUME_KEYS for key in differing_keys(saved.get(name), record.get(name), f"{name}.")]
+    if differences:
+        shown = ", ".join(f"{key} ({_lookup(saved, key)!r} -> {_lookup(record, key)!r})" for key in differences)
+        raise ValueError(f"--resume: this run's config differs from {path} in {shown}; use the same settings "
+                         f"or another --out")
+
+
+def _lookup(record: dict, dotted: str):
+    value = record
+    for part in dotted.split("."):
+        value = value.get(part) if isinstance(value, dict) else None
+    return value
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write ``data`` as JSON to ``path`` through a temporary file and a rename."""
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(temporary, path)

@@ -1,0 +1,317 @@
+"""What every algorithm's training loop shares: stepping the env (:class:`EnvRunner`) and the run around the
+loop (:class:`Run`: run folder, ``config.json``, resume, metrics rows, progress, checkpoints, evaluation during
+training, the summary).
+
+Words used throughout:
+
+* an *env step* is one call of ``env.step``: all N worlds of every rank advance one control step;
+* a *transition* is one world's (s, a, r, s') from one env step, so each env step makes N × ranks of them.
+
+The env follows the interface of :class:`warpbiped.env.BipedEnv`: ``num_worlds``, ``obs_dim``, ``action_dim``,
+``device``, ``control_dt``; ``reset(seed) -> obs`` (or ``(obs, info)``) and
+``step(action) -> obs, reward, terminated, truncated, info`` with actions in [-1, 1], same-step autoreset
+(``info["final_obs"]`` holds the true last observation of an episode that just ended), the weighted reward terms
+and episode statistics in ``info`` (other keys are ignored). The returned tensors may be overwritten in place by
+the next step: the runner copies what it keeps.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from warpbiped.train import distributed
+from warpbiped.train.checkpoint import check_compatible, list_checkpoints, load_checkpoint, save_best, save_checkpoint
+from warpbiped.train.config import (
+    CONFIG_FILE,
+    LoopConfig,
+    as_dict,
+    check_resume_record,
+    run_record,
+    write_json_atomic,
+)
+from warpbiped.train.metrics import LearnerStats, MetricsLog, Progress
+
+REQUIRED_INFO = ("final_obs", "reward_terms", "episode_return", "episode_length", "episode_distance_m")
+
+
+def check_step(env, obs, reward, terminated, truncated, info) -> None:
+    """Raise ValueError unless ``env.step`` returned the shapes and keys of the env interface (no device sync)."""
+    missing = [key for key in REQUIRED_INFO if key not in info]
+    if missing:
+        raise ValueError(f"env.step returned an info dict without {missing}")
+    worlds, obs_dim = env.num_worlds, env.obs_dim
+    expected = {
+        "obs": (obs, (worlds, obs_dim)),
+        "reward": (reward, (worlds,)),
+        "terminated": (terminated, (worlds,)),
+        "truncated": (truncated, (worlds,)),
+        'info["final_obs"]': (info["final_obs"], (worlds, obs_dim)),
+    }
+    for name, (value, shape) in expected.items():
+        if tuple(value.shape) != shape:
+            raise ValueError(f"env.step returned {name} of shape {tuple(value.shape)}, expected {shape}")
+    if terminated.dtype != torch.bool or truncated.dtype != torch.bool:
+        raise ValueError(f"env.step returned terminated {terminated.dtype}, truncated {truncated.dtype}: expected bool")
+
+
+def reset_env(env, seed: int) -> Tensor:
+    """A copy of ``env.reset(seed=seed)``'s observations; a Gymnasium-style ``(obs, info)`` result is accepted."""
+    result = env.reset(seed=seed)
+    obs = (result[0] if isinstance(result, tuple) else result).clone()
+    if tuple(obs.shape) != (env.num_worlds, env.obs_dim):
+        raise ValueError(f"env.reset returned obs of shape {tuple(obs.shape)}, expected {(env.num_worlds, env.obs_dim)}")
+    return obs
+
+
+def session_seed(seed: int, rank: int, env_step: int) -> int:
+    """Seed of one rank's exploration (torch RNG and env resets) in a session that starts at ``env_step``: every
+    rank and every resumed session draws a different stream."""
+    return int(np.random.SeedSequence([seed, rank, env_step]).generate_state(1)[0] & 0x7FFF_FFFF)
+
+
+class Step(NamedTuple):
+    """What one env step gives the collector (copies where the env reuses its tensors)."""
+
+    obs: Tensor
+    """s, the observation the action was taken on (world, obs_dim)."""
+    action: Tensor
+    """a (world, action_dim), in [-1, 1]."""
+    reward: Tensor
+    """r (world,)."""
+    terminated: Tensor
+    """(world,) bool: the episode ended in a fall (no bootstrap)."""
+    truncated: Tensor
+    """(world,) bool: the episode hit its time limit (bootstrap from ``final_obs``)."""
+    final_obs: Tensor
+    """s': the next observation, the true last one where the episode ended (world, obs_dim)."""
+    done: Tensor
+    """terminated | truncated (world,)."""
+
+
+class EnvRunner:
+    """Holds the env's current observation ``obs``; ``step`` steps the env, checks its output, records the
+    episode metrics, and returns the transition."""
+
+    def __init__(self, env, log: MetricsLog, seed: int):
+        self.env, self.log = env, log
+        self.obs = reset_env(env, seed)
+
+    def step(self, action: Tensor) -> Step:
+        next_obs, reward, terminated, truncated, info = self.env.step(action)
+        check_step(self.env, next_obs, reward, terminated, truncated, info)
+        done = terminated | truncated
+        self.log.record_step(action, terminated, done, info)
+        step = Step(self.obs, action, reward.clone(), terminated.clone(), truncated.clone(),
+                    info["final_obs"].clone(), done)
+        self.obs = next_obs.clone()  # BipedEnv overwrites the tensors it returned in place at the next step
+        return step
+
+
+def better(score: tuple[float, float], best: tuple[float, float] | None) -> bool:
+    """Whether an evaluation ``(success_rate, distance_m)`` beats the best so far (success first)."""
+    return best is None or score > tuple(best)
+
+
+class Run:
+    """The parts of a training run that do not depend on the algorithm.
+
+    Made before the algorithm's networks: checks the arguments, finds the checkpoint to resume from and checks
+    it (and ``config.json``) against this run, writes ``config.json`` and opens the metrics log, all before
+    anything of the old run is touched (a bad resume raises and leaves the folder as it was). The algorithm
+    then loads ``saved`` (the checkpoint's dict, None for a fresh run) into its networks, calls
+    :meth:`attach` with what a checkpoint holds and the deterministic policy, and runs its loop inside
+    ``with run:``, calling :meth:`count_step` after every env step and :meth:`end_step` after its updates.
+
+    Only rank 0 writes (``config.json``, metrics, TensorBoard, checkpoints); every rank keeps the counters.
+    ``transitions`` counts over all ranks, so a checkpoint resumes on any number of ranks.
+
+    Checkpoints (``out_dir/checkpoints``, see :mod:`warpbiped.train.checkpoint`) every ``checkpoint_every`` env
+    steps, at the end, and when the run is interrupted (KeyboardInterrupt: the run then ends normally with
+    ``interrupted``); they hold ``algo``, the algorithm's state (networks, optimisers, normaliser), the counters,
+    the config (a dict) and the env config. Per-rank state (replay buffer, rollout, exploration noise, RNG) is not
+    saved: a resumed run resets the env (episodes restart), re-seeds its exploration and refills its buffer.
+
+    With an ``evaluator`` (rank 0; see :class:`warpbiped.train.evaluator.Evaluator`) the deterministic policy is
+    evaluated at the first log row after every ``eval_every_s`` seconds of training and at the end; each result
+    is an evaluation row, and the best so far (success rate, then distance) is kept as ``checkpoints/best.pt``.
+    Evaluation time is not training time: ``wall_s`` pauses during it.
+    """
+
+    def __init__(self, out_dir: str | os.PathLike, algorithm: str, config, loop: LoopConfig, env, *,
+                 resume: bool = False, env_config=None, evaluator=None, eval_every_s: float = 60.0,
+                 progress: bool = True):
+        if not isinstance(loop, LoopConfig):
+            raise TypeError(f"loop must be a LoopConfig, got {type(loop).__name__}")
+        if not eval_every_s > 0:
+            raise ValueError(f"eval_every_s={eval_every_s!r} is invalid: must be > 0")
+        self.loop, self.env, self.evaluator, self.eval_every_s = loop, env, evaluator, eval_every_s
+        self.num_worlds = env.num_worlds
+        self.rank, self.world_size = distributed.rank(), distributed.world_size()
+        self.out_dir = Path(out_dir)
+        self.checkpoint_dir = self.out_dir / "checkpoints"
+        self.identity = dict(algo=algorithm, config=as_dict(config), obs_dim=env.obs_dim, action_dim=env.action_dim,
+                             num_worlds=self.num_worlds)
+        self.record = run_record(algorithm, config, env_config, loop, self.num_worlds, self.world_size)
+        self.saved, resumed_from = distributed.on_main(lambda: self._prepare(resume))
+        self.resumed_from = None if resumed_from is None else Path(resumed_from)
+        saved = self.saved or {}
+        self.env_config = as_dict(env_config) if env_config is not None else saved.get("env_config")
+        self.env_step, self.transitions = saved.get("env_step", 0), saved.get("transitions", 0)
+        self.episodes, self.best = saved.get("episodes", 0), saved.get("best_eval")
+        self.walked = saved.get("walked", False)
+        self.seed = session_seed(loop.seed, self.rank, self.env_step)
+        self.log = MetricsLog(self.out_dir, self.num_worlds, self.env_step, self.transitions, saved.get("wall_s", 0.0))
+        self.progress = Progress(progress, loop.total_transitions, self.transitions)
+        self.latest: dict = {}
+        self.newest, self.interrupted = self.resumed_from, False
+        self.session_start_wall, self.session_transitions = self.log.wall_s(), self.transitions
+        self.last_eval_wall = self.log.wall_s()
+        self._stop_for_time = False
+        self._state: Callable[[], dict] | None = None
+        self._policy = self._learner = None
+
+    def _prepare(self, resume: bool) -> tuple[dict | None, str | None]:
+        """Rank 0: validate the resume (checkpoint, then config.json), then write config.json."""
+        found = list_checkpoints(self.checkpoint_dir)
+        config_path = self.out_dir / CONFIG_FILE
+        saved = resumed_from = None
+        if resume:
+            if not found:
+                raise FileNotFoundError(f"resume=True but {self.checkpoint_dir} holds no checkpoint")
+            resumed_from = found[-1]
+            saved = load_checkpoint(resumed_from)
+            check_compatible(resumed_from, saved, self.identity)
+            if config_path.exists():
+                check_resume_record(config_path, self.record)
+        elif found:
+            raise FileExistsError(f"{self.checkpoint_dir} already holds checkpoints: pass resume=True or use another "
+                                  f"out_dir")
+        if saved is not None and self.record["env"] is None:
+            self.record["env"] = saved.get("env_config")
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(config_path, self.record)
+        return saved, None if resumed_from is None else str(resumed_from)
+
+    def attach(self, state: Callable[[], dict], policy: Callable[[], Callable[[Tensor], Tensor]],
+               learner: LearnerStats) -> None:
+        """``state()``: the algorithm's part of a checkpoint; ``policy()``: the current deterministic policy (for
+        evaluation); ``learner``: the learner's statistics for the metrics rows."""
+        self._state, self._policy, self._learner = state, policy, learner
+
+    # ---------------------------------------------------------------------------------------------- the loop
+    def running(self) -> bool:
+        """Whether the loop goes on: transitions left, and the wall-time limit (if any) not reached."""
+        return self.transitions < self.loop.total_transitions and not self._stop_for_time
+
+    @property
+    def transitions_per_env_step(self) -> int:
+        return self.num_worlds * self.world_size
+
+    def count_step(self) -> None:
+        """Count one env step (call it right after ``env.step``)."""
+        self.env_step += 1
+        self.transitions += self.transitions_per_env_step
+        self.progress.update(self.transitions_per_env_step)
+
+    def end_step(self) -> None:
+        """After the env step's updates: write the log row, evaluate and checkpoint when due."""
+        checkpoint_due = self.env_step % self.loop.checkpoint_every == 0 or not self.running()
+        if self.env_step % self.loop.log_every == 0 or checkpoint_due:
+            self._log_row()
+            if self.loop.max_wall_s is not None:
+                over = torch.tensor(float(self.log.wall_s() >= self.loop.max_wall_s), device=self.env.device)
+                self._stop_for_time = bool(distributed.all_reduce_sum(over).item() > 0)
+                checkpoint_due = checkpoint_due or self._stop_for_time
+            if self.evaluator is not None and (self.log.wall_s() - self.last_eval_wall >= self.eval_every_s
+                                               or not self.running()):
+                self._evaluate()
+        if checkpoint_due:
+            self.newest = self._checkpoint()
+
+    def _log_row(self) -> None:
+        row = self.log.write(self.env_step, self.transitions, self._learner)
+        if row is None:
+            return
+        self.episodes += row["episodes"]
+        self.latest.update({name: value for name, value in row.items() if value is not None})
+        self.progress.show(row)
+
+    def _evaluate(self) -> None:
+        started = self.log.wall_s()
+        result = self.evaluator.run(self._policy())
+        self.log.paused_s += self.log.wall_s() - started
+        self.last_eval_wall = self.log.wall_s()
+        row = {"env_step": self.env_step, "transitions": self.transitions, "wall_s": self.last_eval_wall,
+               **{f"eval/{name}": value for name, value in result.items()}}
+        if not self.walked and result["success_rate"] >= self.evaluator.walking_success_rate:
+            self.walked = True
+            row["time_to_walk_s"], row["transitions_to_walk"] = self.last_eval_wall, self.transitions
+        self.log.write_eval(row)
+        score = (result["success_rate"], result["distance_m"])
+        if better(score, self.best):
+            self.best = score
+            save_best(self.checkpoint_dir, self._checkpoint_state())
+
+    def _checkpoint_state(self) -> dict:
+        return {
+            **self.identity,
+            "env_config": self.env_config,
+            "env_step": self.env_step,
+            "transitions": self.transitions,
+            "episodes": self.episodes,
+            "wall_s": self.log.wall_s(),
+            "best_eval": self.best,
+            "walked": self.walked,
+            **self._state(),
+        }
+
+    def _checkpoint(self) -> Path | None:
+        if not distributed.is_main():
+            return None
+        return save_checkpoint(self.checkpoint_dir, self.env_step, self._checkpoint_state(),
+                               keep=self.loop.keep_checkpoints)
+
+    def __enter__(self) -> Run:
+        if self._state is None:
+            raise RuntimeError("Run.attach must be called before the loop starts")
+        return self
+
+    def __exit__(self, kind, error, traceback) -> bool:
+        try:
+            if kind is KeyboardInterrupt:
+                self.interrupted = True
+                if self.world_size == 1:  # the row's reduction would wait for ranks that may be gone
+                    self._log_row()
+                self.newest = self._checkpoint()
+        finally:
+            self.progress.close()
+            self.log.close()
+        return kind is KeyboardInterrupt
+
+    def summary(self, updates: int) -> dict:
+        """A JSON-ready summary of the run: out_dir, checkpoint (newest), resumed_from, interrupted, env_steps,
+        transitions, updates, episodes, the latest episode_return, episode_distance_m and fall_rate,
+        transitions_per_s (this session), wall_s (the run's training time) and best_eval."""
+        wall_s = self.log.wall_s()
+        session_s = wall_s - self.session_start_wall
+        return {
+            "out_dir": str(self.out_dir),
+            "checkpoint": None if self.newest is None else str(self.newest),
+            "resumed_from": None if self.resumed_from is None else str(self.resumed_from),
+            "interrupted": self.interrupted,
+            "env_steps": self.env_step,
+            "transitions": self.transitions,
+            "updates": updates,
+            "episodes": self.episodes,
+            **{name: self.latest.get(name) for name in ("episode_return", "episode_distance_m", "fall_rate")},
+            "transitions_per_s": (self.transitions - self.session_transitions) / session_s if session_s > 0 else None,
+            "wall_s": wall_s,
+            "best_eval": None if self.best is None else dict(zip(("success_rate", "distance_m"), self.best)),
+        }

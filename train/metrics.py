@@ -1,0 +1,223 @@
+"""Metrics of a training run: device-side sums between log rows, one host sync per row, rows reduced over
+ranks and written by rank 0 to ``metrics.jsonl`` and TensorBoard, and the progress output."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+from torch import Tensor
+from torch.utils.tensorboard import SummaryWriter
+from tqdm import tqdm
+
+from warpbiped.train import distributed
+
+
+class LearnerStats:
+    """Sums and counts of the learner's scalars (losses, Q, KL, ...) on the device between log rows.
+
+    ``record`` adds in place into one preallocated tensor, so that it can run inside a captured CUDA graph
+    (the first call with a given set of names, which allocates that set's mask, must happen before capture).
+    """
+
+    def __init__(self, names: tuple[str, ...], device: torch.device):
+        self.names = tuple(names)
+        self.totals = torch.zeros(2, len(self.names), dtype=torch.float64, device=device)  # (sum | count, name)
+        self._masks: dict[tuple[str, ...], Tensor] = {}
+
+    def record(self, values: dict[str, Tensor]) -> None:
+        key = tuple(sorted(values))
+        if key not in self._masks:
+            self._masks[key] = torch.tensor([name in values for name in self.names], dtype=torch.float64,
+                                            device=self.totals.device)
+        zero = self.totals[0, 0].new_zeros(())
+        stacked = torch.stack([values[name].double() if name in values else zero for name in self.names])
+        self.totals[0].add_(stacked)
+        self.totals[1].add_(self._masks[key])
+
+    def take(self) -> Tensor:
+        """The (2, names) sums and counts since the last call, and reset them."""
+        totals = self.totals.clone()
+        self.totals.zero_()
+        return totals
+
+
+class MetricsLog:
+    """Sums the collected quantities on the device between log points; ``write`` reduces them over ranks, syncs
+    once, and rank 0 writes one row to TensorBoard (``out_dir/tensorboard``, step = transitions) and to
+    ``out_dir/metrics.jsonl``.
+
+    Training rows (``"row": "train"``): env_step, transitions, wall_s; over the env steps since the last row:
+    episodes (that ended), episode_return, episode_length (env steps), episode_distance_m, fall_rate (share of
+    the ended episodes that were terminated rather than truncated), reward/<term> (mean per transition), the
+    learner's means (see :class:`LearnerStats`), env_steps_per_s and transitions_per_s. Means over nothing are
+    null (not logged to TensorBoard). Evaluation rows (``"row": "eval"``) come from :meth:`write_eval`.
+    """
+
+    def __init__(self, out_dir: Path, num_worlds: int, env_step: int, transitions: int, wall_s: float):
+        self.num_worlds, self.world_size = num_worlds, distributed.world_size()
+        self.main = distributed.is_main()
+        self.path = out_dir / "metrics.jsonl"
+        self.writer = self.file = None
+        if self.main:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            self._drop_rows_after(env_step)
+            # A resumed run: TensorBoard hides the previous session's events after the checkpoint's row.
+            self.writer = SummaryWriter(out_dir / "tensorboard", purge_step=transitions + 1 if transitions else None)
+            self.file = open(self.path, "a")
+        self.transitions, self.wall_before = transitions, wall_s
+        self.started = time.perf_counter()
+        self.paused_s = 0.0
+        self._start_window(env_step)
+
+    def _drop_rows_after(self, env_step: int) -> None:
+        """A resumed (or restarted) run rewrites the rows after its checkpoint: drop them and any half-written
+        last line."""
+        if not self.path.exists():
+            return
+        kept = []
+        for line in self.path.read_text().splitlines():
+            try:
+                if json.loads(line)["env_step"] <= env_step:
+                    kept.append(line + "\n")
+            except (json.JSONDecodeError, KeyError, TypeError):
+                continue
+        temporary = self.path.with_name(f".{self.path.name}.tmp")
+        temporary.write_text("".join(kept))
+        os.replace(temporary, self.path)
+
+    def rows(self) -> list[dict]:
+        """The rows in ``metrics.jsonl`` (rank 0; [] elsewhere)."""
+        if not (self.main and self.path.exists()):
+            return []
+        return [json.loads(line) for line in self.path.read_text().splitlines()]
+
+    def wall_s(self) -> float:
+        """Training wall time of the run [s]: earlier sessions' plus this one's, without evaluation pauses."""
+        return self.wall_before + time.perf_counter() - self.started - self.paused_s
+
+    def _start_window(self, env_step: int) -> None:
+        self.sums: dict[str, Tensor] = {}
+        self.window_start, self.window_env_step = time.perf_counter(), env_step
+        self.window_paused = self.paused_s
+
+    def _add(self, name: str, value: Tensor) -> None:
+        self.sums[name] = self.sums[name] + value if name in self.sums else value.double()
+
+    def record_step(self, action: Tensor, terminated: Tensor, done: Tensor, info: dict) -> None:
+        self._add("nonfinite_actions", (~torch.isfinite(action)).any(dim=1).sum())
+        self._add("episodes", done.sum())
+        self._add("falls", terminated.sum())
+        for name in ("episode_return", "episode_length", "episode_distance_m"):
+            self._add(name, torch.where(done, info[name], 0).sum())
+        for term, value in info["reward_terms"].items():
+            self._add(f"reward/{term}", value.sum())
+
+    def write(self, env_step: int, transitions: int, learner: LearnerStats) -> dict | None:
+        """Write the row of the env steps since the last one (None if there were none); every rank returns it.
+
+        Raises FloatingPointError if the actor produced a non-finite action or a learner mean is non-finite.
+        """
+        steps = env_step - self.window_env_step
+        if steps == 0:
+            return None
+        names = sorted(self.sums)
+        learner_totals = learner.take()
+        local = torch.cat([torch.stack([self.sums[name] for name in names]), learner_totals.reshape(-1)])
+        totals = distributed.all_reduce_sum(local).tolist()  # the one host sync
+        sums = dict(zip(names, totals[: len(names)]))
+        learner_sums = dict(zip(learner.names, totals[len(names) : len(names) + len(learner.names)]))
+        learner_counts = dict(zip(learner.names, totals[len(names) + len(learner.names) :]))
+        elapsed = time.perf_counter() - self.window_start - (self.paused_s - self.window_paused)
+        if sums["nonfinite_actions"] > 0:
+            raise FloatingPointError(
+                f"the actor produced non-finite (NaN or inf) actions in {sums['nonfinite_actions']:.0f} worlds "
+                f"within env steps {self.window_env_step}..{env_step}: check the env's observations and rewards "
+                f"for NaN/inf, or lower the learning rates"
+            )
+        learner_means = {name: learner_sums[name] / count if count else None for name, count in learner_counts.items()}
+        for name, value in learner_means.items():
+            if value is not None and not math.isfinite(value):
+                raise FloatingPointError(f"the learner's {name} became {value} within env steps "
+                                         f"{self.window_env_step}..{env_step}: check the env's rewards for NaN/inf")
+
+        def mean(name, count):
+            return sums[name] / count if count else None
+
+        episodes = sums["episodes"]
+        new_transitions = transitions - self.transitions
+        row = {
+            "row": "train",
+            "env_step": env_step,
+            "transitions": transitions,
+            "wall_s": self.wall_s(),
+            "episodes": int(episodes),
+            **{name: mean(name, episodes) for name in ("episode_return", "episode_length", "episode_distance_m")},
+            "fall_rate": mean("falls", episodes),
+            **{name: sums[name] / new_transitions for name in names if name.startswith("reward/")},
+            **learner_means,
+            "env_steps_per_s": steps / elapsed,
+            "transitions_per_s": new_transitions / elapsed,
+        }
+        self._emit(row)
+        self.transitions = transitions
+        self._start_window(env_step)
+        return row
+
+    def write_eval(self, row: dict) -> None:
+        """Write an evaluation row (rank 0)."""
+        self._emit({"row": "eval", **row})
+
+    def _emit(self, row: dict) -> None:
+        if not self.main:
+            return
+        for name, value in row.items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and name not in ("env_step", "transitions"):
+                self.writer.add_scalar(name, value, global_step=row["transitions"])
+        self.file.write(json.dumps(row) + "\n")
+        self.file.flush()
+
+    def close(self) -> None:
+        if self.main:
+            self.writer.close()
+            self.file.close()
+
+
+PROGRESS_FIELDS = {"steps/s": "env_steps_per_s", "return": "episode_return", "dist_m": "episode_distance_m",
+                   "falls": "fall_rate"}
+"""Label -> row key of what the progress output shows."""
+
+
+class Progress:
+    """Progress output of rank 0: a tqdm bar when stderr is a terminal, else one plain line per log row (for
+    log files); nothing when disabled."""
+
+    def __init__(self, enabled: bool, total: int, initial: int):
+        self.enabled = enabled and distributed.is_main()
+        self.bar = None
+        if self.enabled and sys.stderr.isatty():
+            self.bar = tqdm(total=total, initial=initial, unit="transition", unit_scale=True, dynamic_ncols=True)
+
+    def update(self, transitions: int) -> None:
+        if self.bar is not None:
+            self.bar.update(transitions)
+
+    def show(self, row: dict) -> None:
+        if not self.enabled:
+            return
+        shown = {label: row[name] for label, name in PROGRESS_FIELDS.items() if row.get(name) is not None}
+        if self.bar is not None:
+            self.bar.set_postfix({label: f"{value:.3g}" for label, value in shown.items()}, refresh=False)
+            return
+        text = " ".join(f"{label} {value:.4g}" for label, value in shown.items())
+        print(f"env_step {row['env_step']} transitions {row['transitions']} "
+              f"transitions/s {row['transitions_per_s']:.4g} {text}", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
