@@ -30,6 +30,7 @@ from warpbiped.train.loop import EnvRunner, Run
 from warpbiped.train.metrics import LearnerStats
 from warpbiped.train.networks import NormalizedPolicy, ObsNormalizer, mlp
 
+
 # ---------------------------------------------------------------------------------------------------------------
 # Hyperparameters and presets
 # ---------------------------------------------------------------------------------------------------------------

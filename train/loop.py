@@ -66,7 +66,8 @@ def reset_env(env, seed: int) -> Tensor:
     result = env.reset(seed=seed)
     obs = (result[0] if isinstance(result, tuple) else result).clone()
     if tuple(obs.shape) != (env.num_worlds, env.obs_dim):
-        raise ValueError(f"env.reset returned obs of shape {tuple(obs.shape)}, expected {(env.num_worlds, env.obs_dim)}")
+        expected = (env.num_worlds, env.obs_dim)
+        raise ValueError(f"env.reset returned obs of shape {tuple(obs.shape)}, expected {expected}")
     return obs
 
 

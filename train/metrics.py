@@ -177,7 +177,8 @@ class MetricsLog:
         if not self.main:
             return
         for name, value in row.items():
-            if isinstance(value, (int, float)) and not isinstance(value, bool) and name not in ("env_step", "transitions"):
+            scalar = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if scalar and name not in ("env_step", "transitions"):
                 self.writer.add_scalar(name, value, global_step=row["transitions"])
         self.file.write(json.dumps(row) + "\n")
         self.file.flush()

@@ -89,7 +89,8 @@ def _add_train(sub):
     parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
     parser.add_argument("--gait", choices=["off", "track", "residual"],
                         help="reference gait: residual (its joint PD is the base, the policy adds torques; the "
-                        "default), track (reward term only) or off (the study's setup; the default with --preset paper)")
+                        "default), track (reward term only) or off (the study's setup; the default with --preset "
+                        "paper)")
     parser.add_argument("--total-steps", type=int,
                         help=f"transitions to collect over all processes, env steps x worlds (cpu "
                         f"{CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})")
