@@ -344,3 +344,47 @@ def test_env_config_round_trip(tmp_path):
     config = env_module.EnvConfig(soil="mid", gait="track", rewards=env_module.RewardWeights(alive=0.5))
     summary = fit(ReachEnv(4), small_config(), tmp_path, total_transitions=40, progress=False, env_config=config)
     assert load_env_config(summary["checkpoint"]) == config
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Learner options
+# ---------------------------------------------------------------------------------------------------------------
+def test_learner_options_run_on_cpu(tmp_path):
+    """bf16 autocast trains on the CPU; cuda_graph is ignored there."""
+    config = small_config(amp_bf16=True, cuda_graph=True, td3=True, updates_per_step=2)
+    summary = fit(ReachEnv(4), config, tmp_path, total_transitions=4 * 30, log_every=10)
+    assert summary["updates"] == 2 * (30 - 15)  # updates from the 16th env step (64 transitions) on
+    state = torch.load(summary["checkpoint"], weights_only=True)
+    assert all(torch.isfinite(value).all() for value in state["agent"]["actor"].values())
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert rows[-1]["critic_loss"] > 0 and rows[-1]["actor_loss"] is not None
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_cuda_graph_updates_learn_like_eager_updates():
+    """The captured TD3 update (critic only / critic, actor and targets) replays with fresh samples: the
+    parameters move, stay finite, and the losses are counted like the eager update's."""
+    from warpbiped.train.ddpg import DDPG, Transition
+
+    device = torch.device("cuda:0")
+    config = small_config(td3=True, cuda_graph=True, batch_size=64)
+    buffer = ReplayBuffer(1024, 2, 1, device)
+    normalizer = ObsNormalizer(2, device, True)
+    for _ in range(8):
+        obs = torch.randn(64, 2, device=device)
+        normalizer.update(obs)
+        buffer.add(Transition(obs, torch.rand(64, 1, device=device) * 2 - 1, obs[:, 0], torch.full((64,), 0.9,
+                              device=device), obs + 0.1))
+    losses = {}
+    for graphs in (False, True):
+        torch.manual_seed(0)
+        agent = DDPG(2, 1, dataclasses.replace(config, cuda_graph=graphs), device)
+        before = agent.actor.net[0].weight.clone()
+        for _ in range(20):
+            agent.update(buffer, normalizer)
+        totals = agent.stats.take()
+        assert totals[1].tolist() == [20, 20, 10]  # counts of critic_loss, q_mean, actor_loss
+        assert not torch.equal(before, agent.actor.net[0].weight) and torch.isfinite(agent.actor.net[0].weight).all()
+        losses[graphs] = (totals[0, 0] / 20).item()
+    assert losses[True] == pytest.approx(losses[False], rel=0.5)

@@ -1,0 +1,105 @@
+"""Training throughput against env-only throughput, per algorithm, in one run.
+
+    python benchmarks/train_throughput.py --device cuda:0 --num-worlds 4096 --seconds 60 --algos td3,ppo
+    python benchmarks/train_throughput.py --device cuda:0 --algos td3 --set algo.cuda_graph=true
+    python benchmarks/train_throughput.py --device cpu --num-worlds 4 --seconds 10 --algos ddpg,td3,ppo
+
+For each algorithm, on one env (``--soil``, ``--gait``, the algorithm's ``--preset``, then ``--set`` overrides
+as in ``warpbiped train``): first ``--seconds`` of env steps with uniformly random actions (env only), then
+``--seconds`` of training (the full loop: collector, learner, metrics; no checkpoints but the last). Prints one
+JSON line per algorithm: the device's name, transitions/s and physics world-steps/s (transitions × physics
+steps per control step) of both, and their ratio. Training throughput is that of the metrics rows after the
+first (which holds compilation, graph capture and the random-action warm-up).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+import warp as wp
+
+from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.train.algorithms import algorithm_module
+from warpbiped.train.config import LoopConfig, apply_overrides
+
+
+def device_name(device: str) -> str:
+    return torch.cuda.get_device_name(torch.device(device)) if device.startswith("cuda") else "cpu"
+
+
+def env_only(env: BipedEnv, seconds: float) -> float:
+    """Transitions per second of env.step under uniformly random actions."""
+    env.reset(seed=0)
+    action = torch.rand(env.num_worlds, env.action_dim, device=env.device) * 2 - 1
+    env.step(action)  # warm-up: compiles, captures the graph on CUDA
+    wp.synchronize_device(env.wp_device)
+    steps, began = 0, time.perf_counter()
+    while time.perf_counter() - began < seconds:
+        env.step(torch.rand(env.num_worlds, env.action_dim, device=env.device) * 2 - 1)
+        steps += 1
+        if steps % 10 == 0:
+            wp.synchronize_device(env.wp_device)
+    wp.synchronize_device(env.wp_device)
+    return steps * env.num_worlds / (time.perf_counter() - began)
+
+
+def training(env: BipedEnv, algo: str, preset: str, overrides: list[str], env_config: EnvConfig,
+             seconds: float, log_every: int) -> tuple[float, dict]:
+    """Steady transitions per second of a training run of ``seconds``, and its summary."""
+    module = algorithm_module(algo)
+    loop = LoopConfig(total_transitions=10**15, log_every=log_every, checkpoint_every=10**9, max_wall_s=seconds)
+    sections = {"algo": module.configure(algo, preset, env.num_worlds), "train": loop}
+    sections = apply_overrides(sections, overrides)
+    with tempfile.TemporaryDirectory() as out:
+        summary = module.train(env, sections["algo"], out, sections["train"], env_config=env_config, progress=False)
+        rows = [json.loads(line) for line in (Path(out) / "metrics.jsonl").read_text().splitlines()]
+    rates = [row["transitions_per_s"] for row in rows if row["row"] == "train"][1:]
+    return (statistics.median(rates) if rates else summary["transitions_per_s"]), summary
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--num-worlds", type=int, default=4096)
+    parser.add_argument("--seconds", type=float, default=30.0, help="seconds of each measurement")
+    parser.add_argument("--algos", default="td3,ppo", help="comma-separated: ddpg, td3, ppo")
+    parser.add_argument("--preset", help="default: fast on CUDA, cpu on the CPU")
+    parser.add_argument("--soil", default="soft")
+    parser.add_argument("--gait", default="residual")
+    parser.add_argument("--log-every", type=int, default=20, help="env steps per metrics row")
+    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                        help="algo.* or train.* overrides, as in warpbiped train")
+    args = parser.parse_args()
+    if args.num_worlds < 1 or args.seconds <= 0 or args.log_every < 1:
+        parser.error("--num-worlds, --seconds and --log-every must be positive")
+    preset = args.preset or ("fast" if args.device.startswith("cuda") else "cpu")
+    env_config = EnvConfig(soil=args.soil, gait=args.gait)
+    env = BipedEnv(args.num_worlds, args.device, env_config)
+    substeps = env_config.substeps
+    for algo in args.algos.split(","):
+        env_rate = env_only(env, args.seconds)
+        train_rate, summary = training(env, algo, preset, args.set, env_config, args.seconds, args.log_every)
+        print(json.dumps({
+            "algo": algo,
+            "preset": preset,
+            "set": args.set,
+            "device": device_name(args.device),
+            "num_worlds": args.num_worlds,
+            "env_transitions_per_s": env_rate,
+            "env_world_steps_per_s": env_rate * substeps,
+            "train_transitions_per_s": train_rate,
+            "train_world_steps_per_s": train_rate * substeps,
+            "train_over_env": train_rate / env_rate,
+            "train_transitions": summary["transitions"],
+            "train_updates": summary["updates"],
+        }), flush=True)
+
+
+if __name__ == "__main__":
+    main()
