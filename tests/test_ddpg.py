@@ -388,3 +388,28 @@ def test_cuda_graph_updates_learn_like_eager_updates():
         assert not torch.equal(before, agent.actor.net[0].weight) and torch.isfinite(agent.actor.net[0].weight).all()
         losses[graphs] = (totals[0, 0] / 20).item()
     assert losses[True] == pytest.approx(losses[False], rel=0.5)
+
+
+def test_paper_preset_keeps_its_replay_ratio_at_many_worlds():
+    from warpbiped.train.ddpg import configure
+
+    one = configure(None, "paper", 1)
+    assert (one.batch_size, one.updates_per_step, one.buffer_size) == (64, 1, 10**6) and not one.td3
+    many = configure("td3", "paper", 4096)
+    assert many.td3 and (many.updates_per_step, many.batch_size, many.buffer_size) == (64, 4096, 4096 * 1024)
+    assert many.updates_per_step * many.batch_size / 4096 == 64  # the paper's samples per transition
+    assert configure(None, "fast", 4096).td3 and not configure("ddpg", "fast", 4096).td3
+    with pytest.raises(ValueError, match="not a DDPG/TD3 preset"):
+        configure(None, "nope", 4)
+
+
+def test_noise_spread_redraws_the_scales_of_ended_episodes():
+    from warpbiped.train.ddpg import ExplorationNoise
+
+    config = small_config(noise="gaussian", noise_spread=True, noise_sigma_min=0.01, noise_sigma_max=0.4)
+    noise = ExplorationNoise(config, 1000, 1, torch.device("cpu"))
+    before = noise.sigma.clone()
+    done = torch.arange(1000) % 2 == 0
+    noise.reset(done)
+    assert torch.equal(noise.sigma[~done], before[~done]) and (noise.sigma[done] != before[done]).all()
+    assert noise.sigma.min() >= 0.01 and noise.sigma.max() <= 0.4

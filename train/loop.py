@@ -260,6 +260,10 @@ class Run:
             self.best = score
             save_best(self.checkpoint_dir, self._checkpoint_state())
 
+    def algorithm_state(self) -> dict:
+        """The algorithm's part of a checkpoint (networks, optimisers, normaliser), on every rank."""
+        return self._state()
+
     def _checkpoint_state(self) -> dict:
         return {
             **self.identity,
