@@ -1,4 +1,4 @@
-"""The ``warpbiped`` command line: ``train``, ``eval`` and ``bevameter``."""
+"""The ``warpbiped`` command line: ``train``, ``eval``, ``export`` and ``bevameter``."""
 
 from __future__ import annotations
 
@@ -236,11 +236,26 @@ def _run_eval(args):
         print(f"wrote {usd} ({recorder.frames} frames)")
 
 
+def _add_export(sub):
+    parser = sub.add_parser("export", help="write a checkpoint's policy as ONNX (.onnx) or TorchScript (.pt), "
+                            "checked against the checkpoint (prints one JSON line)")
+    parser.add_argument("--checkpoint", required=True, help="checkpoint file of a trained policy")
+    parser.add_argument("--out", required=True, help="policy.onnx or policy.pt")
+    parser.set_defaults(func=_run_export)
+
+
+def _run_export(args):
+    from warpbiped.train.export import export
+
+    print(json.dumps(export(args.checkpoint, args.out)))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warpbiped", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_train(sub)
     _add_eval(sub)
+    _add_export(sub)
     _add_bevameter(sub)
     return parser
 

@@ -1,0 +1,67 @@
+"""`warpbiped export`: ONNX and TorchScript policies with the normaliser folded in, for every algorithm."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from toy_env import ReachEnv
+from warpbiped.cli import main
+from warpbiped.train.algorithms import algorithm_module, load_policy
+from warpbiped.train.config import LoopConfig
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch.jit.load
+
+SMALL = {
+    "ddpg": {"hidden_sizes": (8, 8), "obs_norm": True, "batch_size": 8, "learning_starts": 0},
+    "td3": {"hidden_sizes": (8, 8), "batch_size": 8, "learning_starts": 0},
+    "ppo": {"actor_hidden_sizes": (8, 8), "critic_hidden_sizes": (8, 8), "num_steps_per_env": 4},
+}
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory):
+    """A short run of each algorithm on the toy env."""
+    found = {}
+    for algo, changes in SMALL.items():
+        module = algorithm_module(algo)
+        config = dataclasses.replace(module.configure(algo, "cpu", 4), **changes)
+        summary = module.train(ReachEnv(4), config, tmp_path_factory.mktemp(algo), LoopConfig(total_transitions=4 * 8),
+                               progress=False)
+        found[algo] = summary["checkpoint"]
+    return found
+
+
+@pytest.mark.parametrize("algo", ["ddpg", "td3", "ppo"])
+def test_exported_models_give_the_checkpoints_actions(tmp_path, capsys, checkpoints, algo):
+    obs = torch.randn(64, 2) * 2.0
+    expected = load_policy(checkpoints[algo], "cpu")(obs).numpy()
+    onnx_path, script_path = tmp_path / "policy.onnx", tmp_path / "policy.pt"
+    assert main(["export", "--checkpoint", checkpoints[algo], "--out", str(onnx_path)]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["checked_with"] == "onnxruntime" and report["max_abs_diff"] <= 1e-5 and report["algo"] == algo
+    import onnxruntime
+
+    session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["obs"] and [o.name for o in session.get_outputs()] == ["action"]
+    np.testing.assert_allclose(session.run(["action"], {"obs": obs.numpy()})[0], expected, atol=1e-5, rtol=0)
+    properties = {p.key: p.value for p in onnx.load(str(onnx_path)).metadata_props}
+    assert json.loads(properties["observation_names"]) == report["observation_names"]
+
+    assert main(["export", "--checkpoint", checkpoints[algo], "--out", str(script_path)]) == 0
+    extra = {"metadata.json": ""}
+    scripted = torch.jit.load(str(script_path), _extra_files=extra)
+    np.testing.assert_allclose(scripted(obs).detach().numpy(), expected, atol=1e-5, rtol=0)
+    assert json.loads(extra["metadata.json"])["action_names"] == report["action_names"]
+
+
+def test_export_refuses_a_bad_out_path(checkpoints, tmp_path, capsys):
+    assert main(["export", "--checkpoint", checkpoints["td3"], "--out", str(tmp_path / "p.txt")]) == 2
+    assert ".onnx" in capsys.readouterr().err and not (tmp_path / "p.txt").exists()
+    assert main(["export", "--checkpoint", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "p.onnx")]) == 2
+    assert not (tmp_path / "p.onnx").exists()

@@ -1,0 +1,142 @@
+"""``warpbiped export``: a checkpoint's deterministic policy as ONNX or TorchScript, runnable without this package.
+
+The exported model is :class:`~warpbiped.train.networks.NormalizedPolicy`: the observation normaliser folded in
+front of the actor, actions clamped to [-1, 1]. Input ``obs`` (batch, obs_dim) float32, in the order of
+:func:`warpbiped.env.observation_names`; output ``action`` (batch, action_dim) float32, one column per joint of
+:data:`warpbiped.robot.JOINT_NAMES`. The names, the action scaling and the env config travel with the model:
+as ONNX metadata properties (and the graph's doc string), or as ``metadata.json`` beside a TorchScript module
+(``torch.jit.load(path, _extra_files={"metadata.json": ""})``). Before the file is put in place, the exported
+model and the checkpoint's policy are run on the same observations (ONNX: onnxruntime where installed, else
+skipped with a note; TorchScript: the loaded module) and must agree to ``TOLERANCE``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from pathlib import Path
+
+import torch
+
+from warpbiped.train.algorithms import load_policy
+from warpbiped.train.checkpoint import load_checkpoint
+
+TOLERANCE = 1e-5
+"""Largest |exported − checkpoint| action allowed by the export check."""
+
+CHECK_OBSERVATIONS = 512
+"""Observations the export check runs through both models."""
+
+
+def action_scaling(env_config: dict | None) -> str:
+    """What an action in [-1, 1] means to the env the policy was trained in."""
+    if env_config is None:
+        return "actions in [-1, 1] (the env's own scaling; the checkpoint holds no env config)"
+    from warpbiped.robot import JOINT_NAMES, RobotConfig
+
+    limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(JOINT_NAMES, RobotConfig().torque_limits(),
+                                                                 strict=True))
+    base = (" added to the reference gait's joint PD torques (gait residual)" if env_config.get("gait") == "residual"
+            else "")
+    return (f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}; see env_config "
+            f"for the action mode")
+
+
+def metadata(checkpoint: str | os.PathLike) -> dict:
+    """Names, scaling and provenance of a checkpoint's policy."""
+    state = load_checkpoint(checkpoint)
+    env_config = state.get("env_config")
+    if env_config is not None:
+        from warpbiped.env import observation_names
+        from warpbiped.robot import JOINT_NAMES
+        from warpbiped.train.algorithms import load_env_config
+
+        obs_names, action_names = observation_names(load_env_config(checkpoint)), list(JOINT_NAMES)
+    else:
+        obs_names = [f"obs_{i}" for i in range(state["obs_dim"])]
+        action_names = [f"action_{i}" for i in range(state["action_dim"])]
+    if (len(obs_names), len(action_names)) != (state["obs_dim"], state["action_dim"]):
+        raise ValueError(f"checkpoint {checkpoint}: its env config names {len(obs_names)} observations and "
+                         f"{len(action_names)} actions, its networks take {state['obs_dim']} and give "
+                         f"{state['action_dim']}")
+    return {
+        "algo": state["algo"],
+        "env_step": state["env_step"],
+        "observation_names": obs_names,
+        "action_names": action_names,
+        "action_scaling": action_scaling(env_config),
+        "env_config": env_config,
+    }
+
+
+def check_observations(obs_dim: int, policy) -> torch.Tensor:
+    """Observations spread around the normaliser's statistics (or N(0, 1) without normalisation)."""
+    generator = torch.Generator().manual_seed(0)
+    noise = torch.randn(CHECK_OBSERVATIONS, obs_dim, generator=generator)
+    inner = policy.policy
+    if inner.normalize:
+        return (inner.mean + 2.0 * inner.std * noise).float()
+    return noise
+
+
+def export(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict:
+    """Write the policy of ``checkpoint`` to ``out`` (``.onnx`` or ``.pt`` TorchScript), checked; returns a
+    JSON-ready report: out, format, the check's max_abs_diff and what ran it, and the names."""
+    out = Path(out)
+    if out.suffix not in (".onnx", ".pt"):
+        raise ValueError(f"--out {out}: the file must end in .onnx (ONNX) or .pt (TorchScript)")
+    if not out.parent.is_dir():
+        raise FileNotFoundError(f"--out {out}: the folder {out.parent} does not exist")
+    info = metadata(checkpoint)
+    policy = load_policy(checkpoint, "cpu")
+    module = policy.policy
+    obs = check_observations(len(info["observation_names"]), policy)
+    expected = policy(obs)
+    temporary = out.with_name(f".{out.name}.tmp")
+    try:
+        with warnings.catch_warnings():  # the TorchScript tracer and the ONNX exporter built on it are deprecated
+            warnings.simplefilter("ignore", DeprecationWarning)
+            if out.suffix == ".onnx":
+                checked_with, actual = _export_onnx(module, obs, info, temporary)
+            else:
+                checked_with, actual = _export_torchscript(module, obs, info, temporary)
+        difference = None if actual is None else (actual - expected).abs().max().item()
+        if difference is not None and not difference <= TOLERANCE:
+            raise ValueError(f"the exported model's actions differ from the checkpoint's by {difference:.3g} "
+                             f"(> {TOLERANCE}): not written")
+        os.replace(temporary, out)
+    finally:
+        temporary.unlink(missing_ok=True)
+    return {"out": str(out), "format": out.suffix[1:], "checked_with": checked_with, "max_abs_diff": difference,
+            **{key: info[key] for key in ("algo", "observation_names", "action_names", "action_scaling")}}
+
+
+def _export_onnx(module, obs: torch.Tensor, info: dict, path: Path):
+    import onnx
+
+    torch.onnx.export(module, (obs[:1],), str(path), dynamo=False, input_names=["obs"], output_names=["action"],
+                      dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}})
+    model = onnx.load(str(path))
+    model.doc_string = (f"warpbiped {info['algo']} policy. Input obs (batch, {len(info['observation_names'])}): "
+                        f"{', '.join(info['observation_names'])}. Output action (batch, {len(info['action_names'])}) "
+                        f"in [-1, 1]: {', '.join(info['action_names'])}. {info['action_scaling']}.")
+    for key, value in info.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value if isinstance(value, str) else json.dumps(value)
+    onnx.save(model, str(path))
+    try:
+        import onnxruntime
+    except ImportError:
+        return "not checked (onnxruntime is not installed)", None
+    session = onnxruntime.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return "onnxruntime", torch.from_numpy(session.run(["action"], {"obs": obs.numpy()})[0])
+
+
+def _export_torchscript(module, obs: torch.Tensor, info: dict, path: Path):
+    with torch.no_grad():
+        traced = torch.jit.trace(module, (obs[:1],))
+    torch.jit.save(traced, str(path), _extra_files={"metadata.json": json.dumps(info)})
+    loaded = torch.jit.load(str(path))
+    with torch.no_grad():
+        return "torchscript", loaded(obs)
