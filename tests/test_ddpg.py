@@ -413,3 +413,10 @@ def test_noise_spread_redraws_the_scales_of_ended_episodes():
     noise.reset(done)
     assert torch.equal(noise.sigma[~done], before[~done]) and (noise.sigma[done] != before[done]).all()
     assert noise.sigma.min() >= 0.01 and noise.sigma.max() <= 0.4
+
+
+def test_progress_is_plain_lines_when_stderr_is_not_a_terminal(tmp_path, capsys):
+    fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, log_every=10, progress=True)
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 2 and all("\r" not in line for line in lines)
+    assert lines[0].startswith("env_step 10 transitions 40 transitions/s ") and lines[1].startswith("env_step 20 ")

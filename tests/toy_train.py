@@ -1,6 +1,6 @@
 """Train on the toy env as ``warpbiped train`` trains on the biped, for the tests of several processes and kills.
 
-    python tests/toy_train.py OUT [--algo td3] [--transitions N] [--resume] [--params FILE]
+    python tests/toy_train.py OUT [--algo td3] [--transitions N] [--resume] [--params FILE] [--progress]
     torchrun --nproc-per-node 2 tests/toy_train.py OUT ...
 
 Under torchrun every rank joins the gloo group and trains its own 4-world ReachEnv; rank 0 prints the
@@ -34,7 +34,7 @@ SMALL = {
 """Per algorithm: the `cpu` preset shrunk for quick runs."""
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("out")
     parser.add_argument("--algo", default="td3")
@@ -43,7 +43,8 @@ def main() -> None:
     parser.add_argument("--log-every", type=int, default=5)
     parser.add_argument("--resume", action="store_true")
     parser.add_argument("--params")
-    args = parser.parse_args()
+    parser.add_argument("--progress", action="store_true", help="progress output (plain lines: stderr is a pipe)")
+    args = parser.parse_args(argv)
     torch.set_num_threads(1)
     if distributed.launched_by_torchrun():
         distributed.init_from_environment("cpu")
@@ -59,7 +60,7 @@ def main() -> None:
             return summary_of(run, updates)
 
         Run.summary = save_and_summarise
-    summary = module.train(ReachEnv(4), config, args.out, loop, resume=args.resume, progress=False)
+    summary = module.train(ReachEnv(4), config, args.out, loop, resume=args.resume, progress=args.progress)
     if distributed.is_main():
         print(json.dumps(summary), flush=True)
     if distributed.world_size() > 1:

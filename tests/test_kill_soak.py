@@ -1,0 +1,80 @@
+"""Training survives SIGKILL at random moments, some in the middle of a checkpoint write (toy env, CPU).
+
+Each session is a process forked from a fork server that has imported the trainer once, so that a session
+starts in milliseconds; the kill is a real SIGKILL of that process.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import random
+import signal
+import time
+from pathlib import Path
+
+import toy_train
+from warpbiped.train.checkpoint import SLOW_WRITE_VARIABLE, list_checkpoints, load_checkpoint
+
+CHECKPOINT_EVERY, LOG_EVERY, TOTAL_STEPS, WORLDS = 10, 5, 600, 4
+
+
+def newest_step(run: Path) -> int:
+    found = list_checkpoints(run / "checkpoints")
+    return int(found[-1].stem.split("_")[1]) if found else 0
+
+
+def logged_steps(run: Path) -> list[int]:
+    path = run / "metrics.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line)["env_step"] for line in path.read_text().splitlines() if line.endswith("}")]
+
+
+def test_kill_soak(tmp_path, monkeypatch):
+    """≥ 10 SIGKILLs, each at a random moment after the session wrote its first metrics row; after each, every
+    checkpoint file loads and at most one checkpoint interval is lost; at the end the resumed run completes with
+    every metrics row exactly once and no temporary file left."""
+    rng = random.Random(0)
+    run = tmp_path / "run"
+    monkeypatch.setenv(SLOW_WRITE_VARIABLE, "0.02")  # the forked sessions inherit it
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    context = multiprocessing.get_context("forkserver")
+    # what a session would import first: the trainer, and torch._dynamo, which Adam imports when first made
+    context.set_forkserver_preload(["toy_train", "warpbiped.train.ddpg", "torch._dynamo"])
+    arguments = [str(run), "--transitions", str(WORLDS * TOTAL_STEPS), "--checkpoint-every", str(CHECKPOINT_EVERY),
+                 "--log-every", str(LOG_EVERY)]
+    kills = mid_write = 0
+    while kills < 10:
+        resumed_from = newest_step(run)
+        metrics = run / "metrics.jsonl"
+        old_file = metrics.stat().st_ino if metrics.exists() else None  # a session rewrites it as it starts
+        session = context.Process(target=toy_train.main, args=([*arguments, *(["--resume"] if resumed_from else [])],))
+        session.start()
+        deadline = time.monotonic() + 60
+        def started() -> bool:
+            return metrics.exists() and metrics.stat().st_ino != old_file and max(logged_steps(run), default=0) > \
+                resumed_from
+
+        while not started() and session.is_alive() and time.monotonic() < deadline:
+            time.sleep(0.005)  # wait until this session writes its first row: training is running
+        time.sleep(rng.uniform(0.0, 0.3))
+        os.kill(session.pid, signal.SIGKILL)
+        session.join()
+        assert session.exitcode == -signal.SIGKILL, f"the session ended by itself ({session.exitcode}) before the kill"
+        kills += 1
+        mid_write += any(path.name.endswith(".tmp") for path in (run / "checkpoints").iterdir())
+        for path in list_checkpoints(run / "checkpoints"):
+            load_checkpoint(path)  # never a partial checkpoint under a checkpoint's name
+        assert max(logged_steps(run)) - newest_step(run) <= CHECKPOINT_EVERY  # at most one interval lost
+        assert newest_step(run) >= resumed_from
+    assert mid_write >= 1
+
+    final = context.Process(target=toy_train.main, args=([*arguments, "--resume"],))
+    final.start()
+    final.join(timeout=120)
+    assert final.exitcode == 0
+    assert newest_step(run) == TOTAL_STEPS
+    assert not [path for path in (run / "checkpoints").iterdir() if path.name.endswith(".tmp")]
+    assert logged_steps(run) == list(range(LOG_EVERY, TOTAL_STEPS + 1, LOG_EVERY))
