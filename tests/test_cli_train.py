@@ -33,28 +33,42 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
 
 
 def test_set_overrides_nested_hyperparameters_and_lands_in_config_json(tmp_path, capsys):
+    """PPO with --set overrides in all three sections and evaluation during training; then a resume with another
+    hyperparameter is refused, bad keys and values are errors, and `warpbiped eval` runs the PPO checkpoint."""
     run = tmp_path / "run"
-    args = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--out", str(run), "--algo", "td3",
-            "--set", "algo.batch_size=16", "--set", "env.rewards.alive=0.5", "--set", "train.checkpoint_every=5"]
-    assert main(args) == 0
+    base = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--algo", "ppo"]
+    sets = ["--set", "algo.num_mini_batches=2", "--set", "env.rewards.alive=0.5", "--set", "train.checkpoint_every=5"]
+    evaluation = ["--eval-worlds", "2", "--eval-seconds", "0.2", "--eval-distance", "0.01", "--eval-every-s", "1e-3"]
+    assert main([*base, "--out", str(run), *sets, *evaluation]) == 0
     config = json.loads((run / "config.json").read_text())
-    assert config["algorithm"] == "td3" and config["algo"]["td3"] and config["algo"]["batch_size"] == 16
+    assert config["algorithm"] == "ppo" and config["algo"]["num_mini_batches"] == 2
     assert config["env"]["rewards"]["alive"] == 0.5 and config["train"]["checkpoint_every"] == 5
     assert config["num_worlds"] == 2 and config["world_size"] == 1
     assert set(config["versions"]) == {"python", "torch", "warp", "newton", "numpy"}
     assert "git_commit" in config
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    evals = [row for row in rows if row["row"] == "eval"]  # due at every metrics row (one per checkpoint)
+    assert [row["env_step"] for row in evals] == [5, 10, 15, 20] and all(r["eval/episodes"] == 2 for r in evals)
+    assert (run / "checkpoints" / "best.pt").exists()
     before = (run / "config.json").read_text()
     capsys.readouterr()
-    resume = args[:-6] + ["--set", "algo.batch_size=32", "--set", "env.rewards.alive=0.5", "--resume"]
+
+    resume = [*base, "--out", str(run), "--set", "algo.num_mini_batches=4", "--set", "env.rewards.alive=0.5",
+              "--resume"]
     assert main(resume) == 2  # a different hyperparameter: refused, naming it, nothing written
-    err = capsys.readouterr().err
-    assert "algo.batch_size" in err or "config.batch_size" in err
+    assert "num_mini_batches" in capsys.readouterr().err
     assert (run / "config.json").read_text() == before
     for bad, named in [("algo.no_such_field=1", "no_such_field"), ("env.rewards.alive=abc", "env.rewards.alive"),
                        ("algo.gamma=2", "gamma"), ("env.rewards=1", "env.rewards"), ("nope.x=1", "nope")]:
-        assert main(args[:-6] + ["--out", str(tmp_path / "bad"), "--set", bad]) == 2
+        assert main([*base, "--out", str(tmp_path / "bad"), "--set", bad]) == 2
         assert named in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+    checkpoint = sorted((run / "checkpoints").glob("checkpoint_*.pt"))[-1]
+    out = tmp_path / "eval"
+    assert main(["eval", "--controller", "policy", "--checkpoint", str(checkpoint), "--episodes", "1", "--seconds",
+                 "0.2", "--device", "cpu", "--out", str(out)]) == 0
+    assert json.loads((out / "metrics.json").read_text())["episodes"] == 1
 
 
 def test_bad_numeric_train_flags_exit_2_and_write_nothing(tmp_path, capsys):
