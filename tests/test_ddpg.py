@@ -50,22 +50,6 @@ def small_config(**changes) -> DDPGConfig:
     return dataclasses.replace(PRESETS["cpu"](), **(small | changes))
 
 
-def assert_same(a, b, where="state"):
-    """Recursive bitwise equality of checkpoint contents."""
-    if isinstance(a, torch.Tensor):
-        assert isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b), where
-    elif isinstance(a, dict):
-        assert isinstance(b, dict) and a.keys() == b.keys(), where
-        for key in a:
-            assert_same(a[key], b[key], f"{where}.{key}")
-    elif isinstance(a, (list, tuple)):
-        assert type(a) is type(b) and len(a) == len(b), where
-        for i, (x, y) in enumerate(zip(a, b)):
-            assert_same(x, y, f"{where}[{i}]")
-    else:
-        assert a == b, where
-
-
 # ---------------------------------------------------------------------------------------------------------------
 # Learning
 # ---------------------------------------------------------------------------------------------------------------
@@ -420,3 +404,17 @@ def test_progress_is_plain_lines_when_stderr_is_not_a_terminal(tmp_path, capsys)
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 2 and all("\r" not in line for line in lines)
     assert lines[0].startswith("env_step 10 transitions 40 transitions/s ") and lines[1].startswith("env_step 20 ")
+
+
+def test_format_1_checkpoints_still_give_their_policy(tmp_path):
+    """A checkpoint of the layout before the algorithm tag (format 1) loads its policy but cannot be resumed."""
+    summary = fit(ReachEnv(4), small_config(td3=True), tmp_path / "run", total_transitions=4 * 5)
+    state = torch.load(summary["checkpoint"], weights_only=True)
+    old = {key: value for key, value in state.items() if key not in ("algo", "transitions", "wall_s")}
+    old_path = tmp_path / "old" / "checkpoints" / "checkpoint_000000000005.pt"
+    old_path.parent.mkdir(parents=True)
+    torch.save({**old, "format": 1}, old_path)
+    obs = torch.randn(9, 2)
+    assert torch.equal(load_policy(old_path, "cpu")(obs), load_policy(summary["checkpoint"], "cpu")(obs))
+    with pytest.raises(CheckpointError, match="algo"):
+        fit(ReachEnv(4), small_config(td3=True), tmp_path / "old", total_transitions=4 * 10, resume=True)

@@ -38,6 +38,8 @@ def load_policy(checkpoint_path: str | os.PathLike, device: str | torch.device) 
     gradients and without exploration noise."""
     state = load_checkpoint(checkpoint_path)
     algorithm = state.get("algo")
+    if state["format"] == 1 and isinstance(state.get("config"), dict):  # DDPG/TD3 checkpoints had no tag
+        algorithm = "td3" if state["config"].get("td3") else "ddpg"
     if algorithm not in ALGORITHMS:
         raise CheckpointError(f"checkpoint {checkpoint_path} names no known algorithm (algo={algorithm!r})")
     try:

@@ -23,6 +23,10 @@ import torch
 FORMAT = 2
 """Version of the checkpoint layout, stored under the key ``"format"`` of every checkpoint."""
 
+READABLE_FORMATS = (1, 2)
+"""Formats :func:`load_checkpoint` reads. Format 1 (DDPG/TD3 before the algorithm tag and the run counters) still
+gives its policy (:func:`warpbiped.train.algorithms.load_policy`) but cannot be resumed."""
+
 BEST = "best.pt"
 """File name of the best checkpoint (by evaluation during training) beside the newest ones."""
 
@@ -106,9 +110,10 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     except Exception as error:  # a truncated or garbled file fails in zipfile, pickle or torch
         reason = f"{type(error).__name__}: {error}"
         raise CheckpointError(f"checkpoint {path} is corrupt or unreadable ({reason})") from error
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
+    if not isinstance(state, dict) or state.get("format") not in READABLE_FORMATS:
         found = state.get("format") if isinstance(state, dict) else type(state).__name__
-        raise CheckpointError(f"checkpoint {path} is not a format-{FORMAT} checkpoint (found format {found!r})")
+        raise CheckpointError(f"checkpoint {path} is not a checkpoint of format {READABLE_FORMATS} (found format "
+                              f"{found!r})")
     return state
 
 

@@ -170,14 +170,23 @@ def package_versions() -> dict[str, str | None]:
 
 
 def git_commit() -> str | None:
-    """The commit of the git checkout this package sits in (None if it is not in one, or git is missing)."""
+    """The commit of the warpbiped git checkout this package sits in (None if it is not in one, e.g. installed
+    from a wheel, or git is missing)."""
     folder = Path(__file__).resolve().parent
     try:
-        result = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=10, check=False)
+        result = subprocess.run(["git", "-C", str(folder), "rev-parse", "--show-toplevel", "HEAD"],
+                                capture_output=True, text=True, timeout=10, check=False)
     except (OSError, subprocess.SubprocessError):
         return None
-    return result.stdout.strip() if result.returncode == 0 else None
+    lines = result.stdout.split()
+    if result.returncode != 0 or len(lines) != 2:
+        return None
+    pyproject = Path(lines[0]) / "pyproject.toml"
+    try:
+        ours = 'name = "warpbiped"' in pyproject.read_text()
+    except OSError:
+        ours = False
+    return lines[1] if ours else None
 
 
 def as_dict(config) -> dict | None:
