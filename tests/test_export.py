@@ -9,8 +9,8 @@ import numpy as np
 import onnx
 import pytest
 import torch
-
 from toy_env import ReachEnv
+
 from warpbiped.cli import main
 from warpbiped.train.algorithms import algorithm_module, load_policy
 from warpbiped.train.config import LoopConfig
