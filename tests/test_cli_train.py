@@ -22,7 +22,8 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     assert "resume" in capsys.readouterr().err
 
     out = tmp_path / "eval"
-    assert main(["eval", "--controller", "policy", "--checkpoint", str(checkpoints[-1]), "--episodes", "2", "--seconds", "0.5", "--device", "cpu", "--out", str(out)]) == 0
+    assert main(["eval", "--controller", "policy", "--checkpoint", str(checkpoints[-1]), "--episodes", "2", "--seconds",
+                 "0.5", "--device", "cpu", "--out", str(out)]) == 0
     assert json.loads((out / "metrics.json").read_text())["episodes"] == 2
 
     exported = tmp_path / "policy.onnx"
