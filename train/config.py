@@ -142,17 +142,20 @@ def apply_overrides(sections: dict[str, object], assignments: list[str]) -> dict
 
 
 def dataclass_from_dict(cls, values: dict):
-    """Rebuild a (nested) dataclass from ``dataclasses.asdict``'s output (lists become tuples where annotated)."""
+    """Rebuild a (nested) dataclass from :func:`as_dict`'s or ``dataclasses.asdict``'s output (JSON lists become
+    tuples, nested ones too)."""
     hints = get_type_hints(cls)
     fields = {}
     for name, value in values.items():
         field_type = hints.get(name)
         if dataclasses.is_dataclass(field_type) and isinstance(value, dict):
             value = dataclass_from_dict(field_type, value)
-        elif isinstance(value, list):
-            value = tuple(value)
-        fields[name] = value
+        fields[name] = _tuples(value)
     return cls(**fields)
+
+
+def _tuples(value):
+    return tuple(_tuples(item) for item in value) if isinstance(value, list) else value
 
 
 # ---------------------------------------------------------------------------------------------------------------

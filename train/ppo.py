@@ -334,7 +334,9 @@ class RolloutCollector:
         """The rollout's advantages and returns, bootstrapped from the value of the current observation."""
         r = self.rollout
         last_value = model.value(self.normalizer(self.runner.obs))
-        r.advantage, r.returns = gae(r.reward, r.value, r.done, last_value, self.config.gamma, self.config.lam)
+        advantage, returns = gae(r.reward, r.value, r.done, last_value, self.config.gamma, self.config.lam)
+        r.advantage.copy_(advantage)
+        r.returns.copy_(returns)
 
 
 # ---------------------------------------------------------------------------------------------------------------

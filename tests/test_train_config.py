@@ -1,0 +1,60 @@
+"""`--set SECTION.FIELD=VALUE` parsing (warpbiped.train.config) and the config.json comparison."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from warpbiped.train.config import LoopConfig, apply_overrides, dataclass_from_dict, differing_keys
+from warpbiped.train.ddpg import DDPGConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class Inner:
+    weight: float = 1.0
+    flag: bool = False
+
+
+@dataclasses.dataclass(frozen=True)
+class Outer:
+    name: str = "a"
+    sizes: tuple[int, ...] = (1, 2)
+    limit: float | None = None
+    inner: Inner = Inner()
+
+
+def test_values_are_parsed_by_the_fields_types():
+    sections = {"algo": DDPGConfig(), "train": LoopConfig(), "env": Outer()}
+    sets = ["algo.batch_size=1e3", "algo.hidden_sizes=64,32", "algo.td3=true", "algo.noise=gaussian",
+            "train.max_wall_s=90", "env.inner.weight=-2.5", "env.inner.flag=off", "env.limit=none", "env.sizes=(3, 4)"]
+    result = apply_overrides(sections, sets)
+    assert (result["algo"].batch_size, result["algo"].hidden_sizes, result["algo"].td3) == (1000, (64, 32), True)
+    assert result["algo"].noise == "gaussian" and result["train"].max_wall_s == 90.0
+    assert result["env"] == Outer(sizes=(3, 4), limit=None, inner=Inner(weight=-2.5, flag=False))
+    assert sections["algo"] == DDPGConfig()  # the inputs are left as they were
+    assert apply_overrides({"env": Outer()}, ["env.limit=0.5"])["env"].limit == 0.5
+
+
+@pytest.mark.parametrize(("assignment", "message"), [
+    ("algo.batch_size=1.5", "algo.batch_size='1.5' is not an int"),
+    ("algo.td3=maybe", "is not a bool"),
+    ("algo.gamma=x", "is not a float"),
+    ("algo.gamma=1.5", "DDPGConfig.gamma=1.5"),
+    ("algo.nope=1", "unknown key 'algo.nope'"),
+    ("env.inner=1", "'env.inner' is a section"),
+    ("env.name.x=1", "has no fields"),
+    ("other.x=1", "unknown section 'other'"),
+    ("algo.batch_size", "expected SECTION.FIELD=VALUE"),
+    ("train.log_every=0", "log_every=0 is invalid"),
+])
+def test_bad_assignments_name_the_key_or_value(assignment, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
+        apply_overrides({"algo": DDPGConfig(), "train": LoopConfig(), "env": Outer()}, [assignment])
+
+
+def test_round_trip_and_differences():
+    config = Outer(sizes=(5,), inner=Inner(flag=True))
+    values = {"name": "a", "sizes": [5], "limit": None, "inner": {"weight": 1.0, "flag": True}}
+    assert dataclass_from_dict(Outer, values) == config
+    assert differing_keys({"a": 1, "b": {"c": 2, "d": 3}}, {"a": 1, "b": {"c": 4, "e": 3}}) == ["b.c", "b.d", "b.e"]
