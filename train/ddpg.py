@@ -425,8 +425,6 @@ class DDPG:
         self.config, self.device = config, torch.device(device)
         cuda = self.device.type == "cuda"
         self.use_graphs = config.cuda_graph and cuda
-        if self.use_graphs and distributed.world_size() > 1:
-            raise ValueError("DDPGConfig.cuda_graph=True is not supported with several ranks (torch.distributed)")
         self.actor = Actor(obs_dim, action_dim, config.hidden_sizes).to(self.device)
         self.critic = Critics(2 if config.td3 else 1, obs_dim, action_dim, config.hidden_sizes).to(self.device)
         distributed.broadcast_modules(self.actor, self.critic)  # every rank starts from rank 0's networks
@@ -558,6 +556,9 @@ def train(env, config: DDPGConfig, out_dir: str | os.PathLike, loop: LoopConfig 
     if config.buffer_size < env.num_worlds:
         raise ValueError(f"DDPGConfig.buffer_size={config.buffer_size} is less than one env step of "
                          f"{env.num_worlds} worlds")
+    if config.cuda_graph and distributed.world_size() > 1:
+        raise ValueError("DDPGConfig.cuda_graph=True is not supported with several ranks (torch.distributed): the "
+                         "gradient all-reduce is not captured")
     run = Run(out_dir, algorithm_name(config), config, loop, env, resume=resume, env_config=env_config,
               evaluator=evaluator, eval_every_s=eval_every_s, progress=progress)
     device = torch.device(env.device)

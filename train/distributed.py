@@ -85,14 +85,6 @@ def broadcast_modules(*modules: nn.Module) -> None:
             dist.broadcast(tensor.data, src=0)
 
 
-def broadcast_tensors(*tensors: Tensor) -> None:
-    """Copy rank 0's values of ``tensors`` into every rank's, in place."""
-    if world_size() == 1:
-        return
-    for tensor in tensors:
-        dist.broadcast(tensor, src=0)
-
-
 def on_main(compute: Callable[[], object]):
     """Run ``compute`` on rank 0 only and return its result on every rank; an exception it raises is raised
     on every rank (so that no rank waits forever for one that failed)."""
