@@ -25,6 +25,7 @@ import torch
 from torch import Tensor, nn
 
 from warpbiped.train import distributed
+from warpbiped.train.algorithms import load_env_config, load_policy  # noqa: F401  (callers import them from here)
 from warpbiped.train.config import LoopConfig, dataclass_from_dict
 from warpbiped.train.loop import EnvRunner, Run
 from warpbiped.train.metrics import LearnerStats
