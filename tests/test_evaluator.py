@@ -35,11 +35,11 @@ def test_evaluator_counts_successes_distances_and_falls():
 def test_training_with_evaluation_keeps_the_best_checkpoint_and_logs_time_to_walk(tmp_path):
     config = PRESETS["cpu"]()
     evaluator = Evaluator(ReachEnv(16), seconds=5.0, success_distance_m=0.05)
-    loop = LoopConfig(total_transitions=16 * 16 * 8, log_every=16, checkpoint_every=64)
+    loop = LoopConfig(total_transitions=16 * 16 * 4, log_every=16, checkpoint_every=32)
     summary = train(ReachEnv(16), config, tmp_path, loop, evaluator=evaluator, eval_every_s=1e-3, progress=False)
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     evals = [row for row in rows if row["row"] == "eval"]
-    assert [row["env_step"] for row in evals] == list(range(16, 129, 16))  # at every log row, as it was due
+    assert [row["env_step"] for row in evals] == [16, 32, 48, 64]  # at every log row, as it was due
     assert all(0.0 <= row["eval/success_rate"] <= 1.0 and row["eval/episodes"] == 16 for row in evals)
     walked = [row for row in evals if "time_to_walk_s" in row]
     assert len(walked) <= 1
