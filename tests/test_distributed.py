@@ -9,10 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 import torch
-
-from warpbiped.train.checkpoint import list_checkpoints
 
 TOY_TRAIN = Path(__file__).parent / "toy_train.py"
 
