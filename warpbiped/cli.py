@@ -101,7 +101,9 @@ def _add_train(sub):
                         "env.rewards.alive=1.0, train.checkpoint_every=1000 (sections: algo, env, train); repeatable")
     parser.add_argument("--out", default="runs/default", help="run folder: checkpoints, logs (default runs/default)")
     parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
-    parser.add_argument("--seed", type=int, default=0, help="seed (default 0; each process adds its rank)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the networks (default 0); each process and resumed session explores with its "
+                        "own stream drawn from it and its rank")
     parser.add_argument("--eval-worlds", type=int,
                         help="evaluate during training on this many worlds of a separate env (default: no evaluation)")
     parser.add_argument("--eval-every-s", type=float, default=60.0,
