@@ -149,7 +149,8 @@ class GaussianActor(nn.Module):
 
     def distribution(self, obs: Tensor) -> torch.distributions.Normal:
         mean = self.mean(obs)
-        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean))
+        # without argument validation, which would wait for the device at every call
+        return torch.distributions.Normal(mean, self.log_std.exp().expand_as(mean), validate_args=False)
 
 
 class ActorCritic(nn.Module):
