@@ -3,7 +3,7 @@
 Each name maps to the module that implements it; a module provides ``PRESETS`` (name -> config factory),
 ``configure(algorithm, preset, num_worlds) -> config``, ``algorithm_name(config)``,
 ``train(env, config, out_dir, loop, ...) -> summary`` and ``checkpoint_policy(state, device) -> NormalizedPolicy``.
-Modules are imported only when used, so that the CLI does not import an algorithm it does not run.
+Modules (and torch) are imported only when used, so that the CLI imports no algorithm it does not run.
 """
 
 from __future__ import annotations
@@ -11,12 +11,6 @@ from __future__ import annotations
 import importlib
 import os
 from types import ModuleType
-
-import torch
-
-from warpbiped.train.checkpoint import CheckpointError, load_checkpoint
-from warpbiped.train.config import dataclass_from_dict
-from warpbiped.train.networks import NormalizedPolicy
 
 ALGORITHMS = {
     "ddpg": "warpbiped.train.ddpg",
@@ -32,10 +26,15 @@ def algorithm_module(name: str) -> ModuleType:
     return importlib.import_module(ALGORITHMS[name])
 
 
-def load_policy(checkpoint_path: str | os.PathLike, device: str | torch.device) -> NormalizedPolicy:
+def load_policy(checkpoint_path: str | os.PathLike, device):
     """The deterministic policy of a checkpoint of any algorithm, with its observation normaliser folded in:
     obs (..., obs_dim) -> action (..., action_dim) in [-1, 1], on ``device``, in eval mode, called without
-    gradients and without exploration noise."""
+    gradients and without exploration noise (a :class:`~warpbiped.train.networks.CheckedPolicy`)."""
+    import torch
+
+    from warpbiped.train.checkpoint import CheckpointError, load_checkpoint
+    from warpbiped.train.networks import CheckedPolicy
+
     state = load_checkpoint(checkpoint_path)
     algorithm = state.get("algo")
     if state["format"] == 1 and isinstance(state.get("config"), dict):  # DDPG/TD3 checkpoints had no tag
@@ -49,24 +48,11 @@ def load_policy(checkpoint_path: str | os.PathLike, device: str | torch.device) 
     return CheckedPolicy(policy.eval().requires_grad_(False), state["obs_dim"])
 
 
-class CheckedPolicy(torch.nn.Module):
-    """A policy that checks the observation width and runs without gradients on its own device."""
-
-    def __init__(self, policy: NormalizedPolicy, obs_dim: int):
-        super().__init__()
-        self.policy, self.obs_dim = policy, obs_dim
-        self.device = policy.mean.device
-
-    @torch.no_grad()
-    def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        if obs.shape[-1] != self.obs_dim:
-            raise ValueError(f"policy expects observations of shape (..., {self.obs_dim}), got {tuple(obs.shape)}")
-        return self.policy(obs.to(self.device))
-
-
 def load_env_config(checkpoint_path: str | os.PathLike):
     """The :class:`warpbiped.env.EnvConfig` a checkpoint's run was trained with (``train(..., env_config=...)``)."""
     from warpbiped.env import EnvConfig  # here, not at the top: training itself does not need the simulator
+    from warpbiped.train.checkpoint import CheckpointError, load_checkpoint
+    from warpbiped.train.config import dataclass_from_dict
 
     values = load_checkpoint(checkpoint_path).get("env_config")
     if values is None:

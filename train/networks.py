@@ -89,3 +89,18 @@ class NormalizedPolicy(nn.Module):
         if self.normalize:
             obs = ((obs - self.mean) / self.std).clamp(-OBS_CLIP, OBS_CLIP)
         return self.actor(obs).clamp(-1.0, 1.0)
+
+
+class CheckedPolicy(nn.Module):
+    """A policy that checks the observation width and runs without gradients on its own device."""
+
+    def __init__(self, policy: NormalizedPolicy, obs_dim: int):
+        super().__init__()
+        self.policy, self.obs_dim = policy, obs_dim
+        self.device = policy.mean.device
+
+    @torch.no_grad()
+    def forward(self, obs: Tensor) -> Tensor:
+        if obs.shape[-1] != self.obs_dim:
+            raise ValueError(f"policy expects observations of shape (..., {self.obs_dim}), got {tuple(obs.shape)}")
+        return self.policy(obs.to(self.device))
