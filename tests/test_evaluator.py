@@ -19,7 +19,7 @@ def test_evaluator_counts_successes_distances_and_falls():
     """A constant action u moves x by 0.1 u per step; episodes end after 50 steps (5 s) or at |x| > 2 m."""
     env = ReachEnv(8)
     evaluator = Evaluator(env, seconds=5.0, success_distance_m=1.0)
-    assert evaluator.steps == 50
+    assert evaluator.steps == 50 + 2
 
     def policy(obs):  # worlds 0..3 stand still, 4..7 run at full speed: |x| passes 2 m within 30 steps
         return torch.where(torch.arange(8)[:, None] < 4, 0.0, 1.0).expand(obs.shape[0], 1)

@@ -10,6 +10,9 @@ from torch import Tensor
 
 from warpbiped.train.loop import reset_env
 
+MARGIN_STEPS = 2
+"""Control steps an evaluation runs past its ``seconds``."""
+
 WALKING_SUCCESS_RATE = 0.95
 """Share of successful evaluation episodes from which the policy counts as walking (``time_to_walk_s``)."""
 
@@ -19,8 +22,9 @@ class Evaluator:
     world count and ``episode_seconds``) under the deterministic policy, each time from the same ``seed``.
 
     An episode succeeds if it walks at least ``success_distance_m`` (``info["episode_distance_m"]`` when it
-    ends). The env's episodes must end within ``seconds`` (its time limit at most that): an episode still
-    running after ``seconds`` counts as a failure with distance 0.
+    ends). The env's episodes must end within ``seconds`` (its time limit at most that): the evaluation runs
+    ``seconds`` and ``MARGIN_STEPS`` more control steps (for a time limit reached a step late by rounding), and an
+    episode still running then counts as a failure with distance 0.
     """
 
     walking_success_rate = WALKING_SUCCESS_RATE
@@ -31,7 +35,7 @@ class Evaluator:
         if not success_distance_m > 0:
             raise ValueError(f"success_distance_m={success_distance_m!r} is invalid: must be > 0")
         self.env, self.success_distance_m, self.seed = env, success_distance_m, seed
-        self.steps = math.ceil(seconds / env.control_dt - 1e-9)
+        self.steps = math.ceil(seconds / env.control_dt - 1e-9) + MARGIN_STEPS
 
     @torch.no_grad()
     def run(self, policy: Callable[[Tensor], Tensor]) -> dict:
