@@ -110,6 +110,9 @@ def replace_field(config, path: list[str], text: str, key: str):
     if name not in known:
         raise ValueError(f"unknown key {key!r}: {type(config).__name__} has no field {name!r} (fields: {known})")
     annotation = hints[name]
+    current = getattr(config, name)
+    if dataclasses.is_dataclass(current) and not dataclasses.is_dataclass(annotation) and len(path) > 1:
+        annotation = type(current)  # a union of a dataclass and other types, holding the dataclass
     if dataclasses.is_dataclass(annotation):
         if len(path) == 1:
             fields = [field.name for field in dataclasses.fields(annotation)]
