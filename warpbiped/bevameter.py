@@ -23,7 +23,7 @@ from newton import GeoType
 
 from warpbiped.kernels import bevameter as kernels
 from warpbiped.robot import GRAVITY
-from warpbiped.soil import SoilParams
+from warpbiped.soil import SoilParams, check_stability
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
 PLATE_THICKNESS = 0.02
@@ -180,10 +180,13 @@ def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, dev
     return BevameterResult(summary, series, ("sinkage_m", "pressure_pa", "analytic_pressure_pa"))
 
 
-def load_test(soil, lx, ly, mass, ramp=2.0, settle=1.0, spacing=0.01, dt=1e-3, device=None) -> BevameterResult:
+def load_test(
+    soil, lx, ly, mass, ramp=2.0, settle=1.0, spacing=0.01, dt=1e-3, device=None, soil_name="custom"
+) -> BevameterResult:
     """Ramp the weight m g onto a free (vertical) plate over ``ramp`` [s], hold it ``settle`` [s]."""
     if mass <= 0.0:
         raise ValueError(f"plate mass={mass!r} kg must be positive")
+    check_stability(soil, mass, lx * ly, dt, spacing, "plate", soil_name)
     rig = PlateRig(soil, lx, ly, spacing, 0.0, device)
     rig.drive(rig.start_x, rig.terrain.config.height, (0.0, 0.0, 0.0))
     steps = int(math.ceil((ramp + settle) / dt))

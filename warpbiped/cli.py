@@ -56,7 +56,7 @@ def _run_bevameter(args):
     if args.test == "sinkage":
         result = bevameter.sinkage_test(soil, lx, ly, speed=args.speed, depth=args.depth, **common)
     elif args.test == "load":
-        result = bevameter.load_test(soil, lx, ly, args.mass, ramp=args.ramp, **common)
+        result = bevameter.load_test(soil, lx, ly, args.mass, ramp=args.ramp, soil_name=args.soil, **common)
     else:
         result = bevameter.shear_test(soil, lx, ly, args.pressure, speed=args.speed, distance=args.distance, **common)
     if args.csv:

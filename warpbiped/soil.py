@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -41,7 +42,8 @@ class SoilParams:
     janosi: float = 0.01
     """Janosi–Hanamoto shear modulus K [m]."""
     elastic: float = 4e7
-    """Elastic stiffness K_e [Pa/m] of unloading and reloading below yield."""
+    """Elastic stiffness K_e [Pa/m] of unloading and reloading below yield; at least k_phi (otherwise the plastic
+    sinkage s_p = s - sigma / K_e would shrink under a growing load)."""
     damping: float = 3e4
     """Vertical damping R [Pa·s/m]."""
 
@@ -72,6 +74,11 @@ class SoilParams:
                 raise ValueError(f"soil parameter {name}={value!r} is invalid: must be finite and {valid_ranges[name]}")
         if self.k_phi + self.k_c <= 0.0:
             raise ValueError(f"soil parameters k_phi={self.k_phi!r} and k_c={self.k_c!r}: k_phi + k_c must be > 0")
+        if self.elastic < self.k_phi:
+            raise ValueError(
+                f"soil parameter elastic={self.elastic!r} is below k_phi={self.k_phi!r}: the elastic stiffness K_e must be"
+                " >= k_phi"
+            )
 
     def bekker_modulus(self, width_m: float) -> float:
         """k = k_c / b + k_φ [Pa/m^n] for a contact patch of width ``b`` [m]."""
@@ -92,6 +99,51 @@ SOIL_PRESETS: dict[str, SoilParams] = {
     ),
 }
 """Deformable soils by name. ``"rigid"`` (:data:`RIGID`) is the non-deformable ground, not an SCM soil."""
+
+
+def explicit_step_limit(damping_ratio: float) -> float:
+    """Largest stable omega dt of the explicit soil spring under semi-implicit Euler.
+
+    A mass on a spring k and a damper c whose force is taken from the state at the start of the step,
+    v <- v - (omega^2 x + 2 zeta omega v) dt, x <- x + v dt, is stable for
+    omega dt < 2 (sqrt(1 + zeta^2) - zeta), with zeta = c / (2 m omega) (2 when undamped).
+    """
+    return 2.0 * (math.sqrt(1.0 + damping_ratio**2) - damping_ratio)
+
+
+def check_stability(
+    soil: SoilParams, mass: float, area: float, dt: float, spacing: float, body: str, soil_name: str
+) -> float:
+    """omega dt of a body of ``mass`` [kg] resting with ``area`` [m^2] on the soil, checked against the explicit limit.
+
+    The stiffest soil contact is elastic: n loaded nodes of area spacing^2 each, k = n K_e spacing^2 = K_e A, so
+    omega = sqrt(K_e A / m), with A at least one node's area. The damping ratio zeta = R A / (2 m omega) lowers the
+    limit (:func:`explicit_step_limit`). Returns omega dt; warns (``RuntimeWarning``) above 1 and raises
+    ``ValueError`` above the limit, naming the soil, the body and the largest stable ``dt``.
+    """
+    if not (mass > 0.0 and area > 0.0 and dt > 0.0):
+        raise ValueError(f"stability check of {body!r}: mass={mass!r} kg, area={area!r} m^2 and dt={dt!r} s must be > 0")
+    area = max(area, spacing * spacing)
+    omega = math.sqrt(soil.elastic * area / mass)
+    limit = explicit_step_limit(soil.damping * area / (2.0 * mass * omega))
+    omega_dt = omega * dt
+    what = (
+        f"{body!r} ({mass:g} kg on {area:.3g} m^2) on soil {soil_name!r} (K_e = {soil.elastic:g} Pa/m) at dt = {dt:g} s:"
+        f" omega dt = {omega_dt:.3g}"
+    )
+    if omega_dt > limit:
+        raise ValueError(
+            f"the explicit soil step is unstable for {what} > {limit:.3g}; the largest stable dt is {limit / omega:.3g} s"
+            f" (omega dt <= 1 at dt <= {1.0 / omega:.3g} s)"
+        )
+    if omega_dt > 1.0:
+        warnings.warn(
+            f"little stability margin for {what} (explicit limit {limit:.3g}); dt <= {1.0 / omega:.3g} s keeps omega dt"
+            " <= 1",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return omega_dt
 
 
 def soil_preset(name: str) -> SoilParams:

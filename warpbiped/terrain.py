@@ -65,6 +65,25 @@ def bounding_radius(shape_type: int, scale: np.ndarray, vertices: np.ndarray | N
     raise ValueError(f"SCM supports box, sphere, capsule and mesh shapes, not {GeoType(shape_type).name}")
 
 
+def footprint_area(shape_type: int, scale: np.ndarray, vertices: np.ndarray | None = None) -> float:
+    """Largest area [m^2] the shape can press onto the soil (for :func:`warpbiped.soil.check_stability`).
+
+    box: its largest face, 4 max(h_x h_y, h_x h_z, h_y h_z); sphere: pi r^2; capsule lying flat: 4 r h + pi r^2;
+    mesh: the largest face of its vertices' bounding box.
+    """
+    scale = np.asarray(scale, dtype=float)
+    if shape_type == GeoType.SPHERE:
+        return float(np.pi * scale[0] ** 2)
+    if shape_type == GeoType.CAPSULE:
+        return float(4.0 * scale[0] * scale[1] + np.pi * scale[0] ** 2)
+    if shape_type == GeoType.MESH:
+        points = np.asarray(vertices) * scale
+        scale = 0.5 * (points.max(axis=0) - points.min(axis=0))
+    elif shape_type != GeoType.BOX:
+        raise ValueError(f"SCM supports box, sphere, capsule and mesh shapes, not {GeoType(shape_type).name}")
+    return float(4.0 * max(scale[0] * scale[1], scale[0] * scale[2], scale[1] * scale[2]))
+
+
 @dataclasses.dataclass
 class ContactShapes:
     """The collision shapes that press on the soil, as Warp arrays indexed by global shape id."""
