@@ -62,12 +62,12 @@ class SoilNode:
     """Plastic sinkage s_p [m]."""
     yield_pressure: float
     """Yield pressure σ_y [Pa]: the highest Bekker pressure reached so far."""
-    shear_disp: float
-    """Accumulated shear displacement j [m] of the current contact."""
-    pressure: float
-    """Normal pressure σ [Pa] of the step named in ``contact_step``."""
-    shear_stress: float
-    """Shear stress τ [Pa] of the step named in ``contact_step``."""
+    shear_disp: wp.vec2
+    """Elastic shear displacement J [m] (world x, y) of the current contact, |J| < K (see :func:`shear_increment`)."""
+    pressure_kpa: wp.float16
+    """Normal pressure σ [kPa] of the step named in ``contact_step`` (an output: half precision, 3 digits)."""
+    shear_stress_kpa: wp.float16
+    """Shear stress |τ| [kPa] of the step named in ``contact_step`` (an output: half precision, 3 digits)."""
     contact_step: int
     """Last step in which the node carried load."""
 
@@ -357,6 +357,19 @@ def node_position(grid: SoilGrid, i: int, j: int, z: float):
 
 
 @wp.func
+def grid_contains(grid: SoilGrid, world: int, i: int, j: int):
+    """True when the lattice node (i, j) is stored in the world's grid."""
+    return i >= 0 and i < grid.node.shape[1] and j >= 0 and j < grid.node.shape[2]
+
+
+@wp.func
+def node_slot(grid: SoilGrid, world: int, i: int, j: int):
+    """Storage slot of the lattice node (i, j) (inside the grid: :func:`grid_contains`): index
+    ``grid.node[world, slot[0], slot[1]]`` and the per-node arrays of :class:`ContactPatches` with it."""
+    return wp.vec2i(i, j)
+
+
+@wp.func
 def in_contact(grid: SoilGrid, world: int, i: int, j: int, step: int):
     """True when node (i, j) is inside the grid and loaded in ``step``."""
     nx = grid.node.shape[1]
@@ -485,9 +498,28 @@ def probe_node(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window
     if slot < 0 or sinkage <= 0.0 or sinkage <= node.plastic:
         return node, z_hit, -1
     if node.contact_step != step - 1:
-        node.shear_disp = 0.0
+        node.shear_disp = wp.vec2(0.0)
     node.contact_step = step
     return node, z_hit, slot
+
+
+@wp.func
+def shear_increment(shear_disp: wp.vec2, slip_velocity: wp.vec2, janosi: float, dt: float):
+    """Change dJ of the elastic shear displacement J over one step of slip at velocity v_t [m/s].
+
+    dJ/dt = v_t - |v_t| J / K: J relaxes towards K v_t / |v_t| over the slip path with the Janosi length K, so
+    |J| < K, and from J = 0 a straight slip j gives |J| = K (1 - exp(-j / K)), tau = tau_max |J| / K: the
+    Janosi-Hanamoto curve. Integrated exactly for v_t constant over the step:
+    dJ = (K v_t / |v_t| - J)(1 - exp(-|v_t| dt / K)).
+    """
+    speed = wp.length(slip_velocity)
+    if speed == 0.0:
+        return wp.vec2(0.0)
+    a = speed * dt / janosi
+    gain = 1.0 - wp.exp(-a)
+    if a < 1.0e-3:
+        gain = a * (1.0 - 0.5 * a)  # 1 - exp(-a) without the cancellation of an approximate exp near 1
+    return (janosi / speed * slip_velocity - shear_disp) * gain
 
 
 @wp.func
@@ -510,8 +542,9 @@ def load_node(
         sigma_y <- sigma;  s_p <- s - sigma / K_e
     else (unloading / reloading):            sigma = sigma_tr
     damping: sigma <- max(sigma - R v_n, 0)  (suction is clamped to zero; Chrono does not clamp)
-    shear:   j <- j + |v_t| dt;  tau = (c + sigma tan(phi)) (1 - exp(-j / K))
-    force:   F = A (sigma n + tau t), n = +z, t = -v_t / |v_t|;  wrench (F, (p - x_com) x F)
+    shear:   J <- J + dJ (:func:`shear_increment`);  tau_max = c + sigma tan(phi)
+             tau = tau_max J / K + R dJ / dt, its magnitude clamped at tau_max (a 2D vector)
+    force:   F = A (sigma n - tau), n = +z;  wrench (F, (p - x_com) x F)
     level:   z <- z0 - s
     """
     sinkage = node.z0 - z_hit
@@ -523,21 +556,20 @@ def load_node(
 
     p = node_position(grid, i, j, z_hit)
     v = motion.v_com + wp.cross(motion.omega, p - motion.x_com)
-    v_n = v[2]
-    v_t = wp.vec3(v[0], v[1], 0.0)
-    speed_t = wp.length(v_t)
-
-    sigma = wp.max(sigma - soil.damping * v_n, 0.0)
-    node.shear_disp = node.shear_disp + speed_t * dt
-    tau = (soil.cohesion + sigma * soil.tan_phi) * (1.0 - wp.exp(-node.shear_disp / soil.janosi))
-    node.pressure = sigma
-    node.shear_stress = tau
+    sigma = wp.max(sigma - soil.damping * v[2], 0.0)
+    d_shear = shear_increment(node.shear_disp, wp.vec2(v[0], v[1]), soil.janosi, dt)
+    node.shear_disp = node.shear_disp + d_shear
+    tau_max = soil.cohesion + sigma * soil.tan_phi
+    tau = tau_max / soil.janosi * node.shear_disp + soil.damping / dt * d_shear
+    tau_norm = wp.length(tau)
+    if tau_norm > tau_max:
+        tau = tau * (tau_max / tau_norm)
+        tau_norm = tau_max
+    node.pressure_kpa = wp.float16(1.0e-3 * sigma)
+    node.shear_stress_kpa = wp.float16(1.0e-3 * tau_norm)
     node.level = z_hit
 
-    tangent = wp.vec3(0.0)
-    if speed_t > 0.0:
-        tangent = -v_t / speed_t
-    force = grid.spacing * grid.spacing * (sigma * wp.vec3(0.0, 0.0, 1.0) + tau * tangent)
+    force = grid.spacing * grid.spacing * wp.vec3(-tau[0], -tau[1], sigma)
     return node, wp.spatial_vector(force, wp.cross(p - motion.x_com, force))
 
 

@@ -91,36 +91,87 @@ def test_unload_reload_slope_is_elastic_stiffness():
     assert p_loaded == pytest.approx(soil.k_phi * 0.04**soil.n, rel=0.02)  # yield memory kept
 
 
-def _drag(soil, distance, speed=0.05, probe_at=()):
-    """Sink a 9 x 6 cm plate 1 cm, drag it along x; (d, sigma, tau) of the front node row at each ``probe_at`` step."""
+HALF_PRECISION = 2e-3
+"""Relative tolerance of the per-node sigma and tau outputs, stored in half precision (2^-11 each)."""
+
+
+def _drag(soil, path, probe_at=()):
+    """Sink a 9 x 6 cm plate 1 cm, then move it along the (dx, dy) offsets of ``path``, one step each, at the
+    velocity of each move; (offset, sigma, tau, J) of a node near the plate's front at each ``probe_at`` step."""
     config = TerrainConfig(spacing=SPACING, length=1.0, width=0.3, origin=(0, 0))
     rig = Bodies([(0.045, 0.03, 0.01)], [0], soil, config=config)
     x0, y0 = plate_centre(9, 6)
     rig.press(0, (x0, y0), slow_push(0.01), 0.01)
     front_node = (5 + 8, 5 + 2)  # under the plate from the start until d = 8.5 cm
     samples = []
-    for k in range(1, int(round(distance / (speed * DT))) + 1):
-        d = speed * DT * k
-        rig.press(0, (x0 + d, y0), [-0.01], 0.01, velocity=(speed, 0, 0))
+    previous = np.zeros(2)
+    for k, offset in enumerate(np.asarray(path), start=1):
+        velocity = (offset - previous) / DT
+        previous = offset
+        rig.press(0, (x0 + offset[0], y0 + offset[1]), [-0.01], 0.01, velocity=(*velocity, 0))
         if k in probe_at:
-            samples.append((d, rig.terrain.pressure()[0][front_node], rig.terrain.shear_stress()[0][front_node]))
+            t = rig.terrain
+            shear_disp = t.nodes(0)[front_node]["shear_disp"].copy()  # nodes() is a view of the CPU array
+            samples.append((offset, t.pressure()[0][front_node], t.shear_stress()[0][front_node], shear_disp))
     return samples
 
 
+def _straight(distance, speed=0.05, direction=(1.0, 0.0), start=(0.0, 0.0)):
+    """Offsets of a drag at ``speed`` along ``direction`` from ``start``, one per step."""
+    steps = int(round(distance / (speed * DT)))
+    return np.asarray(start) + np.outer(speed * DT * np.arange(1, steps + 1), direction)
+
+
+def _tau_max(soil, sigma):
+    return soil.cohesion + sigma * math.tan(math.radians(soil.friction_deg))
+
+
 def test_janosi_build_up():
-    """A node under the plate from the start: tau(j) = (c + sigma tan phi)(1 - exp(-j / K)), j = d."""
+    """A node under the plate from the start, dragged at v: J = K (1 - exp(-d / K)) exactly (integrated over
+    each step), tau = tau_max J / K + R dJ / dt with dJ = K exp(-(d - v dt) / K) (1 - exp(-v dt / K))."""
     soil = SOIL_PRESETS["lete_sand"]
-    for d, sigma, tau in _drag(soil, 0.008, probe_at=(20, 60, 100, 160)):
-        tau_max = soil.cohesion + sigma * math.tan(math.radians(soil.friction_deg))
-        assert tau == pytest.approx(tau_max * (1 - math.exp(-d / soil.janosi)), rel=1e-3)
+    speed, k = 0.05, soil.janosi
+    for (d, _), sigma, tau, shear_disp in _drag(soil, _straight(0.008, speed), probe_at=(20, 60, 100, 160)):
+        assert shear_disp[0] == pytest.approx(k * (1 - math.exp(-d / k)), rel=1e-4) and shear_disp[1] == 0
+        d_shear = k * math.exp(-(d - speed * DT) / k) * (1 - math.exp(-speed * DT / k))
+        expected = _tau_max(soil, sigma) * (1 - math.exp(-d / k)) + soil.damping * d_shear / DT
+        assert tau == pytest.approx(expected, rel=HALF_PRECISION)
 
 
 def test_mohr_coulomb_limit():
     """After sliding 40 K the shear stress is the Mohr-Coulomb limit c + sigma tan phi."""
     soil = SOIL_PRESETS["lete_sand"].replace(janosi=0.001)
-    (d, sigma, tau), = _drag(soil, 0.04, probe_at=(800,))
+    (_, sigma, tau, _), = _drag(soil, _straight(0.04), probe_at=(800,))
     assert sigma > 0
-    assert tau == pytest.approx(soil.cohesion + sigma * math.tan(math.radians(soil.friction_deg)), rel=1e-4)
+    assert tau == pytest.approx(_tau_max(soil, sigma), rel=HALF_PRECISION)
+
+
+def test_shear_displacement_reverses_and_turns():
+    """J relaxes towards K v / |v| over the slip: after a slide along +x (J = K x), a slide back d' gives
+    J_x = -K + 2 K exp(-d' / K) (tau reverses after K ln 2), and a slide along +y from there turns J:
+    J = (J_x exp(-d / K), K (1 - exp(-d / K)))."""
+    soil = SOIL_PRESETS["soft"].replace(janosi=0.004)
+    k = soil.janosi
+    forward = _straight(0.04)
+    back = _straight(0.01, direction=(-1, 0), start=forward[-1])
+    turn = _straight(0.01, direction=(0, 1), start=back[-1])
+    probes = (800 + 20, 800 + 56, 800 + 200, 1000 + 40, 1000 + 200)
+    samples = _drag(soil, np.concatenate([forward, back, turn]), probe_at=probes)
+    for step, ((x, y), sigma, tau, shear_disp) in zip(probes, samples):
+        if step <= 1000:
+            d_back = 0.04 - x
+            np.testing.assert_allclose(shear_disp, (k * (2 * math.exp(-d_back / k) - 1), 0), rtol=1e-3, atol=1e-7)
+        else:
+            j_x = k * (2 * math.exp(-0.01 / k) - 1)
+            expected = (j_x * math.exp(-y / k), k * (1 - math.exp(-y / k)))
+            np.testing.assert_allclose(shear_disp, expected, rtol=1e-3, atol=1e-7)
+        assert tau <= _tau_max(soil, sigma) * (1 + HALF_PRECISION)
+    assert abs(samples[1][3][0]) < 0.02 * k  # 2.8 mm = K ln 2 back: J (and the elastic stress) crosses zero
+
+
+def test_node_state_is_one_32_byte_sector():
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], SOIL_PRESETS["soft"])
+    assert rig.terrain.nodes().dtype.itemsize == 32
 
 
 def test_wrench_is_sum_of_node_forces_off_centre():
@@ -147,10 +198,11 @@ def test_wrench_is_sum_of_node_forces_off_centre():
     x_com = np.array([x, y, z]) + rot @ np.array(com[0])
     v = rig.qd[0, :3] + np.cross(rig.qd[0, 3:], p - x_com)
     v_t = v * np.array([1, 1, 0])
-    direction = -v_t / np.linalg.norm(v_t, axis=1, keepdims=True)
+    direction = -v_t / np.linalg.norm(v_t, axis=1, keepdims=True)  # a new contact: J and tau along v_t
     forces = SPACING**2 * (sigma[loaded][:, None] * np.array([0, 0, 1]) + tau[loaded][:, None] * direction)
-    np.testing.assert_allclose(f[:3], forces.sum(axis=0), rtol=1e-4, atol=1e-6)
-    np.testing.assert_allclose(f[3:], np.cross(p - x_com, forces).sum(axis=0), rtol=1e-4, atol=1e-6)
+    scale = np.abs(forces).sum() * HALF_PRECISION
+    np.testing.assert_allclose(f[:3], forces.sum(axis=0), rtol=HALF_PRECISION, atol=scale)
+    np.testing.assert_allclose(f[3:], np.cross(p - x_com, forces).sum(axis=0), rtol=HALF_PRECISION, atol=0.1 * scale)
     # the loaded front end is ahead of the COM: pressure there pitches the plate nose-up (negative about +y)
     assert f[4] < 0
 

@@ -255,12 +255,12 @@ class Terrain:
         return self.nodes()["contact_step"] == int(self.step_counter.numpy()[0])
 
     def pressure(self) -> np.ndarray:
-        """Normal pressure σ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
-        return np.where(self.loaded_mask(), self.nodes()["pressure"], 0.0)
+        """Normal pressure σ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)`` float32."""
+        return np.where(self.loaded_mask(), 1e3 * self.nodes()["pressure_kpa"].astype(np.float32), 0.0)
 
     def shear_stress(self) -> np.ndarray:
-        """Shear stress τ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
-        return np.where(self.loaded_mask(), self.nodes()["shear_stress"], 0.0)
+        """Shear stress |τ| [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)`` float32."""
+        return np.where(self.loaded_mask(), 1e3 * self.nodes()["shear_stress_kpa"].astype(np.float32), 0.0)
 
     def sinkage(self) -> np.ndarray:
         """Depth of the surface below the undeformed level [m], ``(world, nx, ny)``."""
