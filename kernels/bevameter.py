@@ -16,20 +16,20 @@ def drive_plate(
 
 
 @wp.kernel
-def fall_plate(
+def push_plate(
     body_q: wp.array(dtype=wp.transform),
     body_qd: wp.array(dtype=wp.spatial_vector),
     body_f: wp.array(dtype=wp.spatial_vector),
     mass: float,
-    weight: float,
+    applied: wp.vec3,
     dt: float,
 ):
-    """Vertical semi-implicit Euler: v_z <- v_z + (F_z - W) / m dt;  z <- z + v_z dt."""
-    v = wp.spatial_top(body_qd[0])
-    vz = v[2] + (wp.spatial_top(body_f[0])[2] - weight) / mass * dt
-    p = wp.transform_get_translation(body_q[0])
-    body_q[0] = wp.transform(wp.vec3(p[0], p[1], p[2] + vz * dt), wp.quat_identity())
-    body_qd[0] = wp.spatial_vector(wp.vec3(0.0, 0.0, vz), wp.vec3(0.0))
+    """Free plate of ``mass`` [kg], translation only (semi-implicit Euler):
+    v <- v + (F_soil + F_applied) / m dt;  x <- x + v dt  (``applied`` [N] includes the weight)."""
+    v = wp.spatial_top(body_qd[0]) + (wp.spatial_top(body_f[0]) + applied) / mass * dt
+    p = wp.transform_get_translation(body_q[0]) + v * dt
+    body_q[0] = wp.transform(p, wp.quat_identity())
+    body_qd[0] = wp.spatial_vector(v, wp.vec3(0.0))
 
 
 @wp.kernel
@@ -39,10 +39,12 @@ def record_plate(
     row: int,
     history: wp.array2d(dtype=float),
 ):
-    """history[row] = (plate centre z [m], F_x, F_y, F_z [N]); then clear the wrench for the next step."""
+    """history[row] = (plate centre x, z [m], F_x, F_y, F_z [N]); then clear the wrench for the next step."""
     f = wp.spatial_top(body_f[0])
-    history[row, 0] = wp.transform_get_translation(body_q[0])[2]
-    history[row, 1] = f[0]
-    history[row, 2] = f[1]
-    history[row, 3] = f[2]
+    p = wp.transform_get_translation(body_q[0])
+    history[row, 0] = p[0]
+    history[row, 1] = p[2]
+    history[row, 2] = f[0]
+    history[row, 3] = f[1]
+    history[row, 4] = f[2]
     body_f[0] = wp.spatial_vector()

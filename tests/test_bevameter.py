@@ -58,3 +58,22 @@ def test_load_matches_on_stiffer_presets(capsys, soil):
 def test_bad_soil_value_is_a_clear_error(capsys):
     assert main(["bevameter", "load", "--kphi", "-3", "--mass", "1", "--plate", "0.1", "0.1"]) == 2
     assert "k_phi=-3.0" in capsys.readouterr().err
+
+
+def test_hold_at_half_the_limit_stops_near_the_plate_formula(capsys):
+    """A free 11 kg plate (2e4 Pa on 9 x 6 cm) pushed at 0.5 tau_max A holds: no creep after 3 s, and the slip is
+    that of the plate formula (rows entering under the leading edge start unsheared), within the saw-tooth of
+    one grid row."""
+    out = run(capsys, "hold", "--soil", "soft", "--plate", "0.09", "0.06", "--pressure", "2e4", "--lateral", "0.5")
+    s = SOIL_PRESETS["soft"]
+    assert out["janosi_slip_m"] == pytest.approx(-s.janosi * math.log(0.5), rel=1e-12)
+    d, k, lx = out["analytic_slip_m"], s.janosi, 0.09
+    assert (1 - math.exp(-d / k)) * (1 - (d + k) / lx) + d / lx == pytest.approx(0.5, rel=1e-9)  # F(d) = 0.5 tau_max A
+    assert abs(out["creep_rate_m_per_s"]) < 1e-4
+    assert out["slip_m"] == pytest.approx(out["analytic_slip_m"], rel=0.25) and not out["reached_travel"]
+
+
+def test_hold_above_the_limit_slides(capsys):
+    out = run(capsys, "hold", "--soil", "soft", "--plate", "0.09", "0.06", "--pressure", "2e4", "--lateral", "1.1")
+    assert out["analytic_slip_m"] is None and out["janosi_slip_m"] is None
+    assert out["reached_travel"] and out["creep_rate_m_per_s"] > 0.05

@@ -4,7 +4,9 @@ A rigid box plate (``lx`` x ``ly`` [m], 2 cm thick) on one world of soil:
 
 * :func:`sinkage_test` pushes it in at a slow constant speed and records pressure against sinkage;
 * :func:`load_test` ramps a weight onto it slowly and records where it settles;
-* :func:`shear_test` settles it under a normal pressure and drags it along x, recording the shear force.
+* :func:`shear_test` settles it under a normal pressure and drags it along x, recording the shear force;
+* :func:`hold_test` loads a free plate with a weight, then pushes it along x with a fraction of its shear limit
+  and records whether it holds (the Janosi slip) or slides.
 
 Each returns a :class:`BevameterResult`: a JSON-ready summary (measured, analytic and relative error) and
 the time series. The analytic formulas are the functions ``analytic_*`` below.
@@ -61,6 +63,36 @@ def analytic_shear_force(soil: SoilParams, lx: float, ly: float, pressure: float
 def shear_strength(soil: SoilParams, pressure: float) -> float:
     """Mohr–Coulomb limit tau_max = c + sigma tan(phi) [Pa]."""
     return soil.cohesion + pressure * math.tan(math.radians(soil.friction_deg))
+
+
+def janosi_slip(soil: SoilParams, lateral: float) -> float | None:
+    """Shear displacement [m] at which one node holds the fraction f of its shear limit, on the Janosi curve:
+    tau_max (1 - e^(-J/K)) = f tau_max  =>  J = -K ln(1 - f); None for f >= 1."""
+    return -soil.janosi * math.log(1.0 - lateral) if lateral < 1.0 else None
+
+
+def holding_limit(soil: SoilParams, lx: float) -> float:
+    """Largest fraction of tau_max A that a plate of length lx can hold: its shear force after a slip d = lx,
+    F(lx) / (tau_max A) = 1 - (K / lx)(1 - e^(-lx/K)) (the rows that entered under the leading edge have slid
+    less; beyond lx the force stays there: the plate slides)."""
+    return 1.0 - soil.janosi / lx * (1.0 - math.exp(-lx / soil.janosi))
+
+
+def analytic_hold_slip(soil: SoilParams, lx: float, lateral: float) -> float | None:
+    """Slip d [m] of a plate pushed with the fraction f of its shear limit tau_max A: the d <= lx at which its
+    shear force (:func:`analytic_shear_force`) is f tau_max A; None above :func:`holding_limit` (it slides).
+    F(d) grows monotonically on [0, lx] (dF/dd = tau_max ly (lx - d) e^(-d/K) / K): bisection."""
+    if lateral > holding_limit(soil, lx):
+        return None
+
+    def fraction(d):
+        return float(analytic_shear_force(soil, lx, 1.0, 1.0, d)) / (shear_strength(soil, 1.0) * lx)
+
+    lo, hi = 0.0, lx
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fraction(mid) < lateral else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 @dataclasses.dataclass
@@ -132,11 +164,20 @@ class PlateRig:
         self.terrain.step(self.body_q, self.body_qd, self.body_com, self.body_f, dt)
 
     def record(self, row: int, history: wp.array):
+        """history[row] = (centre x, z [m], soil force F_x, F_y, F_z [N]), history shaped ``(step, 5)``."""
         wp.launch(kernels.record_plate, 1, inputs=[self.body_q, self.body_f, row, history], device=self.device)
+
+    def history(self, steps: int) -> wp.array:
+        return wp.zeros((steps, 5), dtype=float, device=self.device)  # (step, [x, z, F_x, F_y, F_z])
+
+    def push(self, mass: float, applied: tuple[float, float, float], dt: float):
+        """Advance the free plate of ``mass`` [kg] under the soil force and ``applied`` [N] (weight included)."""
+        inputs = [self.body_q, self.body_qd, self.body_f, mass, wp.vec3(*applied), dt]
+        wp.launch(kernels.push_plate, 1, inputs=inputs, device=self.device)
 
     def sinkage_of(self, history: np.ndarray) -> np.ndarray:
         """Sinkage [m] of the sole below the undeformed level, from recorded centre heights."""
-        return self.terrain.config.height - (history[:, 0] - 0.5 * PLATE_THICKNESS)
+        return self.terrain.config.height - (history[:, 1] - 0.5 * PLATE_THICKNESS)
 
 
 def _rel_error(measured: float, analytic: float) -> float:
@@ -154,7 +195,7 @@ def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, dev
     rig = PlateRig(soil, lx, ly, spacing, 0.0, device)
     gap = 2.0 * speed * dt
     steps = int(math.ceil((depth + gap) / (speed * dt)))
-    history = wp.zeros((steps, 4), dtype=float, device=rig.device)
+    history = rig.history(steps)
     for k in range(steps):
         bottom = rig.terrain.config.height + gap - speed * dt * (k + 1)
         rig.drive(rig.start_x, bottom, (0.0, 0.0, -speed))
@@ -162,7 +203,7 @@ def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, dev
         rig.record(k, history)
     h = history.numpy()
     sinkage = rig.sinkage_of(h)
-    pressure = h[:, 3] / (lx * ly)
+    pressure = h[:, 4] / (lx * ly)
     analytic = analytic_pressure(soil, lx, ly, np.maximum(sinkage, 0.0), speed)
     fit_range = sinkage > 0.1 * depth
     fit_k, fit_n = _fit_power_law(sinkage[fit_range], pressure[fit_range] - soil.damping * speed)
@@ -191,10 +232,10 @@ def load_test(
     rig.drive(rig.start_x, rig.terrain.config.height, (0.0, 0.0, 0.0))
     steps = int(math.ceil((ramp + settle) / dt))
     weights = mass * GRAVITY * np.minimum(dt * np.arange(1, steps + 1) / ramp, 1.0)
-    history = wp.zeros((steps, 4), dtype=float, device=rig.device)
+    history = rig.history(steps)
     for k in range(steps):
         rig.soil_step(dt)
-        wp.launch(kernels.fall_plate, 1, inputs=[rig.body_q, rig.body_qd, rig.body_f, mass, float(weights[k]), dt], device=rig.device)
+        rig.push(mass, (0.0, 0.0, -float(weights[k])), dt)
         rig.record(k, history)
     sinkage = rig.sinkage_of(history.numpy())
     analytic = analytic_sinkage(soil, lx, ly, mass)
@@ -225,8 +266,8 @@ def shear_test(
     push_steps = int(math.ceil(depth / (push_speed * dt)))
     drag_steps = int(math.ceil(distance / (speed * dt)))
     top = rig.terrain.config.height
-    history = wp.zeros((drag_steps, 4), dtype=float, device=rig.device)
-    scratch = wp.zeros((1, 4), dtype=float, device=rig.device)
+    history = rig.history(drag_steps)
+    scratch = rig.history(1)
     for k in range(push_steps):
         bottom = top - min(push_speed * dt * (k + 1), depth)
         rig.drive(rig.start_x, bottom, (0.0, 0.0, -push_speed if k + 1 < push_steps else 0.0))
@@ -241,11 +282,11 @@ def shear_test(
         rig.record(k, history)
     h = history.numpy()
     displacement = speed * dt * np.arange(1, drag_steps + 1)
-    force = -h[:, 1]
+    force = -h[:, 2]
     analytic = analytic_shear_force(soil, lx, ly, pressure, displacement)
     summary = {
         "test": "shear",
-        "pressure_pa": float(h[-1, 3] / (lx * ly)),
+        "pressure_pa": float(h[-1, 4] / (lx * ly)),
         "displacement_m": float(displacement[-1]),
         "shear_force_n": float(force[-1]),
         "analytic_shear_force_n": float(analytic[-1]),
@@ -254,6 +295,82 @@ def shear_test(
     }
     series = {"time_s": displacement / speed, "displacement_m": displacement, "shear_force_n": force, "analytic_shear_force_n": analytic}
     return BevameterResult(summary, series, ("displacement_m", "shear_force_n", "analytic_shear_force_n"))
+
+
+def hold_test(
+    soil, lx, ly, pressure, lateral, ramp=2.0, push=0.5, hold=3.0, travel=0.3, spacing=0.01, dt=1e-3, device=None,
+    soil_name="custom",
+) -> BevameterResult:
+    """Load a free plate with the weight ``pressure`` [Pa] x A, then push it along x with the force
+    F = ``lateral`` x tau_max A (tau_max = c + sigma tan phi at that pressure).
+
+    The plate has the mass m = pressure A / g and is free in x and z (semi-implicit Euler at ``dt``). Its weight
+    is ramped on over ``ramp`` [s] and settles 1 s, as in :func:`load_test`; then F is ramped on over ``push``
+    [s] and held ``hold`` [s], or until the plate has slid ``travel`` [m] (the soil patch ends there). The
+    summary gives the final slip, the creep rate over the last second, the plate's analytic slip
+    (:func:`analytic_hold_slip`) and one node's Janosi slip (:func:`janosi_slip`).
+    """
+    if pressure <= 0.0:
+        raise ValueError(f"normal pressure={pressure!r} Pa must be positive")
+    if not lateral >= 0.0:
+        raise ValueError(f"lateral={lateral!r} must be a fraction >= 0 of the shear limit")
+    if not (hold >= 1.0 and push >= 0.0 and ramp > 0.0 and travel > 0.0):
+        raise ValueError(f"hold={hold!r} s must be >= 1 (the creep rate is over the last second); push={push!r} s >= 0, "
+                         f"ramp={ramp!r} s and travel={travel!r} m > 0")
+    area = lx * ly
+    mass = pressure * area / GRAVITY
+    check_stability(soil, mass, area, dt, spacing, "plate", soil_name)
+    limit = shear_strength(soil, pressure) * area
+    force = lateral * limit
+    rig = PlateRig(soil, lx, ly, spacing, travel, device)
+    rig.drive(rig.start_x, rig.terrain.config.height, (0.0, 0.0, 0.0))
+    weight = mass * GRAVITY
+    load_steps = int(math.ceil((ramp + 1.0) / dt))
+    push_steps = int(math.ceil((push + hold) / dt))
+    history = rig.history(load_steps + push_steps)
+    for k in range(load_steps):
+        rig.soil_step(dt)
+        rig.push(mass, (0.0, 0.0, -weight * min((k + 1) * dt / ramp, 1.0)), dt)
+        rig.record(k, history)
+    steps = load_steps
+    check_every = max(1, int(round(0.1 / dt)))  # look for the end of the travel every 0.1 s
+    for k in range(push_steps):
+        rig.soil_step(dt)
+        rig.push(mass, (force * min((k + 1) * dt / push, 1.0) if push > 0.0 else force, 0.0, -weight), dt)
+        rig.record(steps, history)
+        steps += 1
+        if (k + 1) % check_every == 0 and history[steps - 1].numpy()[0] - rig.start_x >= travel:
+            break
+    h = history.numpy()[:steps]
+    time = dt * np.arange(1, steps + 1)
+    slip = h[:, 0] - rig.start_x
+    second = min(int(round(1.0 / dt)), steps - 1)
+    analytic = analytic_hold_slip(soil, lx, lateral)
+    applied = force * np.clip((time - load_steps * dt) / push if push > 0.0 else 1.0, 0.0, 1.0)
+    summary = {
+        "test": "hold",
+        "mass_kg": mass,
+        "pressure_pa": float(h[-1, 4] / area),
+        "lateral_fraction": lateral,
+        "lateral_force_n": force,
+        "shear_limit_n": limit,
+        "slip_m": float(slip[-1]),
+        "creep_rate_m_per_s": float((slip[-1] - slip[-1 - second]) / (second * dt)),
+        "analytic_slip_m": analytic,
+        "janosi_slip_m": janosi_slip(soil, lateral),
+        "holding_limit_fraction": holding_limit(soil, lx),
+        "pushed_s": (steps - load_steps) * dt,
+        "reached_travel": bool(slip[-1] >= travel),
+    }
+    series = {
+        "time_s": time,
+        "lateral_force_n": applied,
+        "shear_force_n": -h[:, 2],
+        "sinkage_m": rig.sinkage_of(h),
+        "slip_m": slip,
+        "analytic_slip_m": np.where(time > load_steps * dt + push, np.nan if analytic is None else analytic, np.nan),
+    }
+    return BevameterResult(summary, series, ("time_s", "slip_m", "analytic_slip_m"))
 
 
 def _fit_janosi(soil, lx, ly, pressure, displacement, force) -> float:

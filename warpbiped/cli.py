@@ -43,6 +43,13 @@ def _add_bevameter(sub):
     p.add_argument("--pressure", type=float, required=True, help="normal pressure [Pa]")
     p.add_argument("--speed", type=float, default=0.01, help="drag speed [m/s] (default 0.01)")
     p.add_argument("--distance", type=float, help="drag distance [m], at most LX (default LX)")
+    p = tests.add_parser("hold", parents=[common], help="load a free plate, push it sideways with a fraction of its shear limit")
+    p.add_argument("--pressure", type=float, required=True, help="normal pressure of the plate's weight [Pa]")
+    p.add_argument("--lateral", type=float, required=True, help="push along x as a fraction of the shear limit tau_max A")
+    p.add_argument("--ramp", type=float, default=2.0, help="weight ramp time [s] (default 2)")
+    p.add_argument("--push", type=float, default=0.5, help="push ramp time [s] (default 0.5)")
+    p.add_argument("--hold", type=float, default=3.0, help="time the full push is held [s] (default 3)")
+    p.add_argument("--travel", type=float, default=0.3, help="stop when the plate has slid this far [m] (default 0.3)")
     parser.set_defaults(func=_run_bevameter)
 
 
@@ -57,8 +64,13 @@ def _run_bevameter(args):
         result = bevameter.sinkage_test(soil, lx, ly, speed=args.speed, depth=args.depth, **common)
     elif args.test == "load":
         result = bevameter.load_test(soil, lx, ly, args.mass, ramp=args.ramp, soil_name=args.soil, **common)
-    else:
+    elif args.test == "shear":
         result = bevameter.shear_test(soil, lx, ly, args.pressure, speed=args.speed, distance=args.distance, **common)
+    else:
+        result = bevameter.hold_test(
+            soil, lx, ly, args.pressure, args.lateral, ramp=args.ramp, push=args.push, hold=args.hold,
+            travel=args.travel, soil_name=args.soil, **common,
+        )
     if args.csv:
         result.write_csv(args.csv)
     if args.plot:
