@@ -171,14 +171,17 @@ class BodyState:
 
 
 # ----------------------------------------------------------------------------------------------------------
-# Ray casts in a shape's local frame. Each returns the ray parameter t in [0, t_max] of the first
-# surface point along origin + t * direction, or -1 on a miss (0 when the origin is inside).
+# Ray casts in a shape's local frame. Each returns the ray parameter t in [0, t_max] at which the ray
+# origin + t * direction enters the shape, or -1 on a miss. A ray that starts inside the shape misses it,
+# for every shape type alike: the shape reaches below the ray's start, out of the node's reach (a hit
+# there would be a guess, and t = 0 would sink the node by the whole RAY_BELOW at once).
 # ----------------------------------------------------------------------------------------------------------
 
 
 @wp.func
 def ray_box(origin: wp.vec3, direction: wp.vec3, half: wp.vec3, t_max: float):
-    """Slab test: t_enter = max_k min((±h_k - o_k) / d_k), t_exit = min_k max(...)."""
+    """Slab test: t_enter = max_k min((±h_k - o_k) / d_k), t_exit = min_k max(...); a hit needs
+    0 <= t_enter <= min(t_exit, t_max)."""
     t_enter = float(-1.0e30)
     t_exit = float(1.0e30)
     for k in range(3):
@@ -190,46 +193,41 @@ def ray_box(origin: wp.vec3, direction: wp.vec3, half: wp.vec3, t_max: float):
             t1 = (half[k] - origin[k]) / direction[k]
             t_enter = wp.max(t_enter, wp.min(t0, t1))
             t_exit = wp.min(t_exit, wp.max(t0, t1))
-    if t_enter > t_exit or t_exit < 0.0:
+    if t_enter > t_exit or t_enter < 0.0 or t_enter > t_max:
         return -1.0
-    t = wp.max(t_enter, 0.0)
-    if t > t_max:
-        return -1.0
-    return t
+    return t_enter
 
 
 @wp.func
 def ray_sphere(origin: wp.vec3, direction: wp.vec3, radius: float, t_max: float):
-    """|o + t d|^2 = r^2  =>  t = -(o.d) - sqrt((o.d)^2 - |o|^2 + r^2)  (d unit length)."""
+    """|o + t d|^2 = r^2  =>  t = -(o.d) - sqrt((o.d)^2 - |o|^2 + r^2)  (d unit length), a hit if in [0, t_max]."""
     b = wp.dot(origin, direction)
     c = wp.dot(origin, origin) - radius * radius
     disc = b * b - c
     if disc < 0.0:
         return -1.0
-    root = wp.sqrt(disc)
-    if -b + root < 0.0:
-        return -1.0
-    t = wp.max(-b - root, 0.0)
-    if t > t_max:
+    t = -b - wp.sqrt(disc)
+    if t < 0.0 or t > t_max:
         return -1.0
     return t
 
 
 @wp.func
 def ray_capsule(origin: wp.vec3, direction: wp.vec3, radius: float, half_height: float, t_max: float):
-    """Capsule along local z: the nearest hit of the cylinder |(o + t d)_xy| = r, |z| <= h, and the end spheres."""
+    """Capsule along local z (the points within r of the segment |z| <= h): a miss if the origin is inside,
+    else the nearest entry into the cylinder |(o + t d)_xy| = r, |z| <= h, or into an end sphere."""
+    axis_point = wp.vec3(0.0, 0.0, wp.clamp(origin[2], -half_height, half_height))
+    if wp.length_sq(origin - axis_point) < radius * radius:
+        return -1.0
     best = float(-1.0)
     a = direction[0] * direction[0] + direction[1] * direction[1]
     if a > 1.0e-12:
         b = origin[0] * direction[0] + origin[1] * direction[1]
         c = origin[0] * origin[0] + origin[1] * origin[1] - radius * radius
         disc = b * b - a * c
-        if disc >= 0.0:
+        if c > 0.0 and disc >= 0.0:  # outside the infinite cylinder: its entry
             t = (-b - wp.sqrt(disc)) / a
-            if c < 0.0:
-                t = 0.0  # origin inside the infinite cylinder
-            z = origin[2] + t * direction[2]
-            if t <= t_max and (-b + wp.sqrt(disc)) / a >= 0.0 and wp.abs(z) <= half_height:
+            if t >= 0.0 and t <= t_max and wp.abs(origin[2] + t * direction[2]) <= half_height:
                 best = t
     for k in range(2):
         end = wp.vec3(0.0, 0.0, half_height * (2.0 * float(k) - 1.0))
@@ -241,10 +239,11 @@ def ray_capsule(origin: wp.vec3, direction: wp.vec3, radius: float, half_height:
 
 @wp.func
 def ray_mesh(mesh: wp.uint64, origin: wp.vec3, direction: wp.vec3, scale: wp.vec3, t_max: float):
-    """Mesh ray query in unscaled mesh coordinates: o' = o / scale, d' = d / scale keep the same t."""
+    """Mesh ray query in unscaled mesh coordinates: o' = o / scale, d' = d / scale keep the same t. The first
+    face hit from behind (``sign`` < 0) means the ray starts inside: a miss (closed meshes, outward normals)."""
     inv = wp.cw_div(wp.vec3(1.0), scale)
     query = wp.mesh_query_ray(mesh, wp.cw_mul(origin, inv), wp.cw_mul(direction, inv), t_max)
-    if query.result:
+    if query.result and query.sign > 0.0:
         return query.t
     return -1.0
 

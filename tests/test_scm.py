@@ -299,26 +299,52 @@ def test_capsule_sphere_and_mesh_rays():
     assert sink[45, 15] == pytest.approx(0.004, abs=1e-6)  # under the sphere's centre
     assert np.count_nonzero(sink[:32]) > np.count_nonzero(sink[32:])  # the capsule is longer
 
-    mesh_f = _box_mesh_force(soil)
+    mesh_rig, mesh = _box_mesh_rig(soil, (0.045, 0.03, 0.01))
+    mesh_f = mesh_rig.press(0, plate_centre(9, 6), slow_push(0.01), 0.01)
     box = Bodies([(0.045, 0.03, 0.01)], [0], soil)
     box_f = box.press(0, plate_centre(9, 6), slow_push(0.01), 0.01)
     np.testing.assert_allclose(mesh_f, box_f, rtol=1e-4, atol=1e-5)
 
 
-def _box_mesh_force(soil):
+def _box_mesh_rig(soil, half):
+    """A rig whose one body is a closed triangle mesh of the box with ``half`` extents (outward normals); the
+    ``wp.Mesh`` is returned too and must be kept alive while the rig is used."""
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float32)
     faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
     mesh = wp.Mesh(points=wp.array(corners, dtype=wp.vec3, device="cpu"), indices=wp.array(np.array(faces).ravel(), dtype=int, device="cpu"))
     shapes = ContactShapes.from_arrays(
-        body=[0], transform=[[0, 0, 0, 0, 0, 0, 1]], shape_type=[int(GeoType.MESH)], scale=[(0.045, 0.03, 0.01)],
+        body=[0], transform=[[0, 0, 0, 0, 0, 0, 1]], shape_type=[int(GeoType.MESH)], scale=[half],
         shape_ids=[[0]], vertices={0: corners}, source=[mesh.id], device="cpu",
     )
-    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil)
+    rig = Bodies([half], [0], soil)
     rig.shapes = shapes
     rig.terrain = Terrain(1, shapes, soil, CONFIG, "cpu")
-    f = rig.press(0, plate_centre(9, 6), slow_push(0.01), 0.01)
-    del mesh
-    return f
+    return rig, mesh
+
+
+def test_rays_that_start_inside_a_shape_miss_it_alike_for_boxes_and_meshes():
+    """A 40 cm long box pitched 14 deg, its sole from 35 to 45 cm below fresh soil: where it reaches below a
+    node's ray start (RAY_BELOW = 0.4 m under the surface) the ray starts inside and the node is not loaded
+    (no 0.4 m jump), for the box and for the same box as a triangle mesh; the rest loads alike."""
+    soil = SOIL_PRESETS["mid"]
+    half = (0.2, 0.03, 0.05)
+    pitch = math.atan2(0.1, 0.4)
+    q = np.array([0, math.sin(pitch / 2), 0, math.cos(pitch / 2)])  # about +y: the +x end goes down
+    centre = np.array([0.3, 0.15, -0.4]) + _rotation(q) @ np.array([0, 0, half[2]])  # sole centre 0.4 m deep
+    box = Bodies([half], [0], soil)
+    mesh_rig, mesh = _box_mesh_rig(soil, half)
+    forces = []
+    for rig in (box, mesh_rig):
+        rig.q[0] = (*centre, *q)
+        forces.append(rig.step()[0])
+        loaded = rig.terrain.loaded_mask()[0]
+        sinkage = rig.terrain.sinkage()[0][loaded]
+        assert 0.34 < sinkage.min() and sinkage.max() < 0.4 + 1e-6  # never deeper than the ray start
+        xs, _ = rig.terrain.node_xy()
+        deep_sole = (xs > 0.3 + 0.005) & (xs < 0.3 + 0.2 * math.cos(pitch) - 0.05 * math.sin(pitch))
+        assert loaded[xs < 0.3].any() and not loaded[deep_sole].any()  # the shallow half of the sole only
+    np.testing.assert_allclose(forces[0], forces[1], rtol=1e-4, atol=1e-3)
+    assert forces[0][2] > 0
 
 
 @pytest.mark.parametrize(
