@@ -13,6 +13,7 @@ alone. Each block sums the wrench of its nodes in registers and adds it to the b
 (block-wide ``tile_sum``).
 """
 
+import math
 from typing import Any
 
 import warp as wp
@@ -29,6 +30,8 @@ RAY_ABOVE = wp.constant(0.1)
 """... and ends this far [m] above it."""
 NO_CONTACT_STEP = wp.constant(-1000000)
 """``contact_step`` of a node never loaded (or reset)."""
+HALF_DIAGONAL_CUT = wp.constant(0.5 * math.sqrt(0.5))
+"""Perimeter [spacings] of half a marching-squares segment that cuts a grid cell diagonally."""
 
 GEO_SPHERE = wp.constant(int(GeoType.SPHERE))
 GEO_CAPSULE = wp.constant(int(GeoType.CAPSULE))
@@ -779,9 +782,61 @@ def clear_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches
             patches.perimeter[world, node[1], node[2]] = 0.0
 
 
+@wp.func
+def loaded_neighbourhood(grid: SoilGrid, world: int, i: int, j: int, step: int):
+    """Which of the 8 neighbours of node (i, j) are loaded in ``step``: bit (di + 1) * 3 + (dj + 1) is set
+    for a loaded node (i + di, j + dj)."""
+    bits = int(0)
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            if (di != 0 or dj != 0) and in_contact(grid, world, i + di, j + dj, step):
+                bits = bits | (1 << ((di + 1) * 3 + dj + 1))
+    return bits
+
+
+@wp.func
+def neighbour_loaded(bits: int, di: int, dj: int):
+    return ((bits >> ((di + 1) * 3 + dj + 1)) & 1) == 1
+
+
+@wp.func
+def boundary_length(bits: int):
+    """A loaded node's share of its patch's perimeter [spacings], from its loaded 8-neighbourhood ``bits``:
+    marching squares on the loaded-node indicator, with the corners of axis-aligned edges kept square.
+
+    Each side e facing an unloaded node gives two halves, one for each tangent t = +-e_perp:
+    1/2 where the boundary runs on straight (p + t loaded, p + e + t not); 1/2 at a corner both of whose
+    edges run along the grid (p + t, p + e + t, p + e - t and p + t - e unloaded); else 1/(2 sqrt 2), the
+    diagonal cut of a slanted edge's step. Exact for patches with grid-aligned edges; for a slanted straight
+    edge at angle a the length is (cos a + (sqrt 2 - 1) sin a) times its own, at most 8 % over
+    (a = 22.5 deg), where the 4-neighbour staircase gives cos a + sin a (41 % over at 45 deg).
+    """
+    total = float(0.0)
+    for side in range(4):
+        e = neighbour(0, 0, side)
+        if not neighbour_loaded(bits, e[0], e[1]):
+            for k in range(2):
+                sign = 2 * k - 1
+                t = wp.vec2i(-e[1] * sign, e[0] * sign)
+                along = neighbour_loaded(bits, t[0], t[1])
+                outer = neighbour_loaded(bits, e[0] + t[0], e[1] + t[1])
+                if along and not outer:
+                    total += 0.5
+                elif (
+                    not along
+                    and not outer
+                    and not neighbour_loaded(bits, e[0] - t[0], e[1] - t[1])
+                    and not neighbour_loaded(bits, t[0] - e[0], t[1] - e[1])
+                ):
+                    total += 0.5
+                else:
+                    total += HALF_DIAGONAL_CUT
+    return total
+
+
 @wp.kernel
 def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
-    """A_patch += spacing^2 per node;  L_patch += spacing per side facing an unloaded node."""
+    """A_patch += spacing^2 per node;  L_patch += spacing * :func:`boundary_length` per node."""
     world, k, lane = wp.tid()
     step = step_counter[0]
     ny = grid.node.shape[2]
@@ -791,13 +846,9 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, 
         node = loaded_node(grid, windows, win, local, step)
         if node[0] == 1:
             label = patches.label[world, node[1], node[2]]
-            open_sides = int(0)
-            for side in range(4):
-                n = neighbour(node[1], node[2], side)
-                if not in_contact(grid, world, n[0], n[1], step):
-                    open_sides += 1
+            length = boundary_length(loaded_neighbourhood(grid, world, node[1], node[2], step))
             wp.atomic_add(patches.area, world, label / ny, label % ny, h * h)
-            wp.atomic_add(patches.perimeter, world, label / ny, label % ny, h * float(open_sides))
+            wp.atomic_add(patches.perimeter, world, label / ny, label % ny, h * length)
 
 
 @wp.kernel

@@ -236,6 +236,25 @@ def test_two_separate_feet_make_two_patches_with_their_own_width():
         assert f[body, 2] / (lx * ly) == pytest.approx((COHESIVE.k_c / b + COHESIVE.k_phi) * 0.03**1.1, rel=0.02)
 
 
+@pytest.mark.parametrize("yaw_deg,mean_tolerance", [(0, 1e-6), (30, 0.05), (45, 0.05)])
+def test_patch_width_of_a_yawed_plate(yaw_deg, mean_tolerance):
+    """b = 2 A / L of a 6 x 6 cm plate (0.03 m) pressed into lete_sand at yaw 0, 30, 45 deg, read back from the
+    patch sums. Averaged over 4 x 4 placements within a node spacing (which nodes the plate covers varies by
+    some 10 % at 45 deg) it is within 5 %; at 0 deg, exact at every placement."""
+    offsets = [((a + 0.5) / 4 * SPACING, (c + 0.5) / 4 * SPACING) for a in range(4) for c in range(4)]
+    config = TerrainConfig(spacing=SPACING, length=0.2, width=0.2, origin=(0.0, 0.0))
+    rig = Bodies([(0.03, 0.03, 0.01)] * len(offsets), list(range(len(offsets))), SOIL_PRESETS["lete_sand"], config)
+    yaw = math.radians(yaw_deg)
+    for body, (dx, dy) in enumerate(offsets):
+        rig.q[body] = (0.1 + dx, 0.1 + dy, 0.01 - 0.01, 0, 0, math.sin(yaw / 2), math.cos(yaw / 2))
+    rig.step()
+    loaded, width = rig.terrain.loaded_mask(), rig.terrain.patch_width()
+    b = np.array([np.unique(width[w][loaded[w]]) for w in range(len(offsets))])  # one patch, one b per world
+    assert b.shape == (len(offsets), 1)
+    assert np.mean(b) == pytest.approx(0.03, rel=mean_tolerance)
+    assert np.all(np.abs(b / 0.03 - 1) < 0.15)
+
+
 @pytest.mark.parametrize("lower_first", [True, False])
 def test_overlapping_windows_load_each_node_once_for_the_lowest_shape(lower_first):
     """Two plates of two bodies overlap by 6 x 6 nodes: the lower one takes the shared nodes, whichever

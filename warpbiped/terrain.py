@@ -262,6 +262,19 @@ class Terrain:
         """Shear stress |τ| [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)`` float32."""
         return np.where(self.loaded_mask(), 1e3 * self.nodes()["shear_stress_kpa"].astype(np.float32), 0.0)
 
+    def patch_width(self) -> np.ndarray:
+        """Contact-patch width b = 2 A / L [m] used by the last step at each loaded node, zero elsewhere,
+        ``(world, nx, ny)``; only when some soil has k_c > 0 (else no patches are kept)."""
+        if not self.cohesive:
+            raise ValueError("no contact patches: every soil has k_c = 0, so b is not computed")
+        loaded = self.loaded_mask()
+        world, i, j = np.nonzero(loaded)
+        label = self.patches.label.numpy()[world, i, j]
+        root = (world, label // self.ny, label % self.ny)
+        width = np.zeros(loaded.shape, dtype=np.float32)
+        width[world, i, j] = 2.0 * self.patches.area.numpy()[root] / self.patches.perimeter.numpy()[root]
+        return width
+
     def sinkage(self) -> np.ndarray:
         """Depth of the surface below the undeformed level [m], ``(world, nx, ny)``."""
         nodes = self.nodes()
