@@ -2,6 +2,7 @@
 
     python benchmarks/scm_throughput.py --device cuda:0 --worlds 1 64 4096
     python benchmarks/scm_throughput.py --device cpu --worlds 1 64 4096 --length 2
+    python benchmarks/scm_throughput.py --device cuda:0 --bulldozing
 
 Each world has two 9 x 6 x 2 cm foot boxes pressed 5 cm into the soil and sliding forward at 0.5 m/s
 (so that every step loads fresh nodes at the leading edges). A *node visit* is one candidate node under a
@@ -47,14 +48,16 @@ def slide_feet(
     body_qd[b] = wp.spatial_vector(wp.vec3(speed, 0.0, 0.0), wp.vec3(0.0))
 
 
-def bench(num_worlds: int, soil_name: str, device, length: float, steps: int, profile: bool = False) -> dict:
+def bench(
+    num_worlds: int, soil_name: str, device, length: float, steps: int, profile: bool = False, bulldozing: bool = False
+) -> dict:
     n = 2 * num_worlds
     shapes = ContactShapes.from_arrays(
         body=np.arange(n), transform=np.tile([0, 0, 0, 0, 0, 0, 1.0], (n, 1)), shape_type=np.full(n, int(GeoType.BOX)),
         scale=np.tile(FOOT_HALF, (n, 1)), shape_ids=np.arange(n).reshape(num_worlds, 2), device=device,
     )
     config = TerrainConfig(length=length)
-    terrain = Terrain(num_worlds, shapes, soil_preset(soil_name), config, device)
+    terrain = Terrain(num_worlds, shapes, soil_preset(soil_name).replace(bulldozing=bulldozing), config, device)
     q = np.tile([0.0, 0, 0, 0, 0, 0, 1], (n, 1))
     q[:, 0] = 0.3
     q[:, 1] = np.tile([-0.065, 0.065], num_worlds)
@@ -93,6 +96,7 @@ def bench(num_worlds: int, soil_name: str, device, length: float, steps: int, pr
     return {
         "device": wp.get_device(device).name,
         "soil": soil_name,
+        "bulldozing": bulldozing,
         "worlds": num_worlds,
         "steps": steps,
         "step_ms": 1e3 * elapsed / steps,
@@ -113,13 +117,14 @@ def main():
     parser.add_argument("--length", type=float, default=12.0, help="soil patch length [m] (memory grows with it)")
     parser.add_argument("--seconds", type=float, default=2.0, help="target timing per case [s]")
     parser.add_argument("--profile", action="store_true", help="also print per-kernel times of one step (CUDA)")
+    parser.add_argument("--bulldozing", action="store_true", help="the soils bulldoze (wider windows, erosion sweeps)")
     args = parser.parse_args()
     print(f"# {wp.get_device(args.device).name}: {wp.get_device(args.device).alias}")
     for soil in args.soils:
         for worlds in args.worlds:
-            probe = bench(worlds, soil, args.device, args.length, 20, args.profile)
+            probe = bench(worlds, soil, args.device, args.length, 20, args.profile, args.bulldozing)
             steps = max(20, int(args.seconds / (probe["step_ms"] * 1e-3)))
-            result = bench(worlds, soil, args.device, args.length, steps)
+            result = bench(worlds, soil, args.device, args.length, steps, bulldozing=args.bulldozing)
             print(json.dumps(result), flush=True)
 
 

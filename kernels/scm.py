@@ -105,6 +105,23 @@ class NoPatches:
 
 
 @wp.struct
+class Bulldozing:
+    """Soil pushed aside by the bodies (kept only when some soil bulldozes, see :func:`deposit_displaced_soil`)."""
+
+    moved: wp.array3d(dtype=float)
+    """Soil height [m] leaving a loaded node or arriving at an unloaded one this step, not applied yet,
+    ``(world, nx, ny)``; zero between steps."""
+    repose_slope: wp.array(dtype=float)
+    """tan of the repose (flow) angle of each world's soil, ``(world,)``; 0 where the soil does not bulldoze."""
+
+
+@wp.struct
+class NoBulldozing:
+    """What :func:`load_nodes` takes in place of :class:`Bulldozing` when no soil bulldozes (a separate type, so
+    that the kernel compiles without it)."""
+
+
+@wp.struct
 class BodyMotion:
     """A body's rigid motion in one step, world frame: a point p moves at v(p) = v_com + omega x (p - x_com)."""
 
@@ -646,8 +663,23 @@ def probe_window_node(
 
 
 @wp.func
+def record_displaced(bulldozing: NoBulldozing, world: int, i: int, j: int, level: float, new_level: float):
+    """No soil bulldozes: nothing to record."""
+    pass
+
+
+@wp.func
+def record_displaced(bulldozing: Bulldozing, world: int, i: int, j: int, level: float, new_level: float):
+    """moved[node] = level - new level: the soil height pushed out of the loaded node (i, j) this step
+    (negative when the surface follows a rising body up); in worlds whose soil bulldozes."""
+    if bulldozing.repose_slope[world] > 0.0:
+        bulldozing.moved[world, i, j] = level - new_level
+
+
+@wp.func
 def settle_node(
     patches: Any,
+    bulldozing: Any,
     grid: SoilGrid,
     windows: ShapeWindows,
     soil: SoilModel,
@@ -661,7 +693,7 @@ def settle_node(
     dt: float,
 ):
     """The soil law at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
-    the node. Returns the node's wrench when it acts on the window's own body; a wrench on another body is
+    the node and, when soil bulldozes, the height it pushed out (:func:`record_displaced`). Returns the node's wrench when it acts on the window's own body; a wrench on another body is
     added to ``body_f`` atomically here and zero is returned.
     """
     if slot < 0:
@@ -670,8 +702,10 @@ def settle_node(
     motion = win.motion
     if slot != win.slot:
         motion = windows.motion[win.world, slot]
+    level = node.level
     node, wrench = load_node(grid, soil, bekker_k, motion, i, j, node, z_hit, dt)
     grid.node[win.world, i, j] = node
+    record_displaced(bulldozing, win.world, i, j, level, node.level)
     if motion.body == win.motion.body:
         return wrench
     wp.atomic_add(body_f, motion.body, wrench)
@@ -684,6 +718,7 @@ def load_nodes(
     windows: ShapeWindows,
     geometry: Any,
     patches: Any,
+    bulldozing: Any,
     soils: wp.array(dtype=SoilModel),
     body_f: wp.array(dtype=wp.spatial_vector),
     step_counter: wp.array(dtype=int),
@@ -693,7 +728,8 @@ def load_nodes(
     the window's own body summed over the block first.
 
     ``patches`` is :class:`NoPatches` (every soil has k_c = 0: the nodes are probed here) or the
-    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law).
+    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law); ``bulldozing`` is
+    :class:`NoBulldozing` or the :class:`Bulldozing` state that records the soil each node pushes out.
     """
     world, k, lane = wp.tid()
     step = step_counter[0]
@@ -702,7 +738,7 @@ def load_nodes(
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(win), wp.block_dim()):
         i, j, node, z_hit, slot = probe_window_node(patches, grid, windows, geometry, win, local, step)
-        block_sum += settle_node(patches, grid, windows, soil, body_f, win, i, j, node, z_hit, slot, dt)
+        block_sum += settle_node(patches, bulldozing, grid, windows, soil, body_f, win, i, j, node, z_hit, slot, dt)
     add_block_wrench(block_sum, lane, win.motion.body, body_f)
 
 
@@ -849,6 +885,175 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, 
             length = boundary_length(loaded_neighbourhood(grid, world, node[1], node[2], step))
             wp.atomic_add(patches.area, world, label / ny, label % ny, h * h)
             wp.atomic_add(patches.perimeter, world, label / ny, label % ny, h * length)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Bulldozing: the soil pushed out of loaded nodes goes onto the rim and flows down to the repose angle
+# ----------------------------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def widen_windows(start: wp.array2d(dtype=wp.vec4i), margin: int, wide: wp.array2d(dtype=wp.vec4i)):
+    """wide = each non-empty window (:attr:`ShapeWindows.start`) grown by ``margin`` nodes on every side: the
+    rim that bulldozed soil is deposited on and flows over, ``(world, shape)``."""
+    world, k = wp.tid()
+    window = start[world, k]
+    if window[2] * window[3] > 0:
+        window = wp.vec4i(window[0] - margin, window[1] - margin, window[2] + 2 * margin, window[3] + 2 * margin)
+    wide[world, k] = window
+
+
+@wp.func
+def open_sides(grid: SoilGrid, world: int, i: int, j: int, step: int):
+    """Bit ``side`` set for each 4-neighbour (:func:`neighbour`) of node (i, j) inside the grid and not loaded."""
+    bits = int(0)
+    for side in range(4):
+        n = neighbour(i, j, side)
+        if grid_contains(grid, world, n[0], n[1]) and not in_contact(grid, world, n[0], n[1], step):
+            bits = bits | (1 << side)
+    return bits
+
+
+@wp.func
+def open_side_count(bits: int):
+    return (bits & 1) + ((bits >> 1) & 1) + ((bits >> 2) & 1) + ((bits >> 3) & 1)
+
+
+@wp.func
+def deposit(bulldozing: Bulldozing, grid: SoilGrid, world: int, i: int, j: int, bits: int, height: float):
+    """moved += ``height`` at each open side's neighbour of node (i, j) (``bits`` from :func:`open_sides`)."""
+    for side in range(4):
+        if (bits >> side) & 1 == 1:
+            n = neighbour(i, j, side)
+            slot = node_slot(grid, world, n[0], n[1])
+            wp.atomic_add(bulldozing.moved, world, slot[0], slot[1], height)
+
+
+@wp.kernel
+def deposit_displaced_soil(
+    grid: SoilGrid, windows: ShapeWindows, bulldozing: Bulldozing, step_counter: wp.array(dtype=int)
+):
+    """Put the soil height d that each loaded node pushed out (``moved``) onto unloaded 4-neighbours.
+
+    A node with n open sides (:func:`open_sides`) gives each of their neighbours d / n: a dragged foot's
+    leading nodes heap it up ahead. The d of nodes with no open side is pooled over the window and spread
+    evenly over all open sides of its loaded nodes: a stamp raises the whole rim. Volume is conserved:
+    sum d spacing^2 leaves the loaded nodes (their level is already the body's), the same arrives in
+    ``moved`` of the rim nodes (applied by :func:`apply_moved_soil`); only soil pushed across the grid's
+    edge is lost. ``windows`` are the shapes' own windows (the loaded nodes' owners).
+    """
+    world, k, lane = wp.tid()
+    if bulldozing.repose_slope[world] <= 0.0:
+        return
+    step = step_counter[0]
+    win = block_window(windows, world, k)
+    pooled = float(0.0)
+    sides = int(0)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        node = loaded_node(grid, windows, win, local, step)
+        if node[0] == 1:
+            slot = node_slot(grid, world, node[1], node[2])
+            displaced = bulldozing.moved[world, slot[0], slot[1]]
+            bulldozing.moved[world, slot[0], slot[1]] = 0.0
+            bits = open_sides(grid, world, node[1], node[2], step)
+            count = open_side_count(bits)
+            if count > 0:
+                deposit(bulldozing, grid, world, node[1], node[2], bits, displaced / float(count))
+            else:
+                pooled += displaced
+            sides += count
+    pool = wp.tile_extract(wp.tile_sum(wp.tile(pooled)), 0)
+    pool_sides = wp.tile_extract(wp.tile_sum(wp.tile(sides)), 0)
+    if pool == 0.0 or pool_sides == 0:
+        return
+    share = pool / float(pool_sides)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        node = loaded_node(grid, windows, win, local, step)
+        if node[0] == 1:
+            deposit(bulldozing, grid, world, node[1], node[2], open_sides(grid, world, node[1], node[2], step), share)
+
+
+@wp.kernel
+def erode_edges(
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    bulldozing: Bulldozing,
+    step_counter: wp.array(dtype=int),
+    axis: int,
+    parity: int,
+):
+    """Relax one class of grid edges towards the repose angle: the edges from each node (i, j) of the widened
+    windows (:func:`widen_windows`) whose index along ``axis`` (0: i, 1: j) has ``parity`` to its neighbour
+    one further along ``axis``. Where both nodes are unloaded and |z_a - z_b| exceeds spacing tan(repose),
+    half the excess moves downhill (level and z0 alike), leaving the pair at the repose slope. No node is on
+    two edges of one class, so each edge is applied at once, race-free and volume-conserving; the four
+    classes in turn make one sweep (Gauss-Seidel; Chrono's erosion moves 1/8 of the excess per iteration).
+    """
+    world, k, lane = wp.tid()
+    slope = bulldozing.repose_slope[world]
+    if slope <= 0.0:
+        return
+    step = step_counter[0]
+    limit = grid.spacing * slope
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        owned = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
+        n = wp.vec2i(owned[1] + 1 - axis, owned[2] + axis)
+        along = owned[1]
+        if axis == 1:
+            along = owned[2]
+        if (
+            owned[0] == 1
+            and along % 2 == parity
+            and grid_contains(grid, world, n[0], n[1])
+            and not in_contact(grid, world, owned[1], owned[2], step)
+            and not in_contact(grid, world, n[0], n[1], step)
+        ):
+            a = node_slot(grid, world, owned[1], owned[2])
+            b = node_slot(grid, world, n[0], n[1])
+            high = grid.node[world, a[0], a[1]]
+            low = grid.node[world, b[0], b[1]]
+            drop = high.level - low.level
+            excess = wp.abs(drop) - limit
+            if excess > 0.0:
+                flow = wp.sign(drop) * 0.5 * excess
+                high.level = high.level - flow
+                high.z0 = high.z0 - flow
+                low.level = low.level + flow
+                low.z0 = low.z0 + flow
+                grid.node[world, a[0], a[1]] = high
+                grid.node[world, b[0], b[1]] = low
+
+
+@wp.kernel
+def apply_moved_soil(grid: SoilGrid, windows: ShapeWindows, bulldozing: Bulldozing):
+    """Raise (or lower) each node of the widened windows (:func:`widen_windows`) by its ``moved`` height, level
+    and undeformed level z0 alike (deposited soil is fresh ground), and clear ``moved``."""
+    world, k, lane = wp.tid()
+    if bulldozing.repose_slope[world] <= 0.0:
+        return
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        owned = owned_node(windows, win, local, grid.node.shape[1], grid.node.shape[2])
+        if owned[0] == 1:
+            slot = node_slot(grid, world, owned[1], owned[2])
+            height = bulldozing.moved[world, slot[0], slot[1]]
+            if height != 0.0:
+                node = grid.node[world, slot[0], slot[1]]
+                node.level = node.level + height
+                node.z0 = node.z0 + height
+                grid.node[world, slot[0], slot[1]] = node
+                bulldozing.moved[world, slot[0], slot[1]] = 0.0
+
+
+@wp.kernel
+def restore_ground(grid: SoilGrid, world_mask: wp.array(dtype=wp.bool), height: float):
+    """z0 <- ``height`` in every world whose mask is set (bulldozing moves z0; :func:`reset_soil` keeps it)."""
+    world, i, j = wp.tid()
+    if world_mask[world]:
+        node = grid.node[world, i, j]
+        node.z0 = height
+        grid.node[world, i, j] = node
 
 
 @wp.kernel

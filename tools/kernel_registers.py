@@ -5,7 +5,7 @@
 The node kernels are bound by the latency of their memory reads, so the number of warps an SM can hold
 (set by registers per thread) matters; a stack frame means spills or a local array (the mesh ray query's
 BVH stack). Compiles every overload the terrain launches: both geometries, and for ``load_nodes`` both
-patch types.
+patch types and both bulldozing types.
 """
 
 import argparse
@@ -67,8 +67,9 @@ def main():
     for geometry in (scm.ShapeGeometry, scm.MeshGeometry):
         overloads[f"probe_nodes[{geometry.key}]"] = wp.overload(scm.probe_nodes, {"geometry": geometry})
         for patches in (scm.NoPatches, scm.ContactPatches):
-            kernel = wp.overload(scm.load_nodes, {"geometry": geometry, "patches": patches})
-            overloads[f"load_nodes[{geometry.key}, {patches.key}]"] = kernel
+            for dozing in (scm.NoBulldozing, scm.Bulldozing):
+                kernel = wp.overload(scm.load_nodes, {"geometry": geometry, "patches": patches, "bulldozing": dozing})
+                overloads[f"load_nodes[{geometry.key}, {patches.key}, {dozing.key}]"] = kernel
     module = scm.load_nodes.module
     options = dict(module.options, block_dim=args.block_dim)
     source = context.ModuleBuilder(module, options).codegen("cuda")
@@ -83,13 +84,13 @@ def main():
             attributes = kernel_attributes(f.read())
     named = {kernel.get_mangled_name(): label for label, kernel in overloads.items()}
     print(f"sm_{args.arch}, block_dim {args.block_dim}")
-    print(f"{'kernel':58s} {'registers':>9s} {'stack B':>8s}")
+    print(f"{'kernel':72s} {'registers':>9s} {'stack B':>8s}")
     for symbol, values in sorted(attributes.items()):
         if not symbol.endswith("_cuda_kernel_forward"):
             continue
         base = symbol.removesuffix("_cuda_kernel_forward")
         label = named.get(base, base.rsplit("_", 1)[0])
-        print(f"{label:58s} {values.get('registers', 0):9d} {values.get('frame', 0):8d}")
+        print(f"{label:72s} {values.get('registers', 0):9d} {values.get('frame', 0):8d}")
 
 
 if __name__ == "__main__":

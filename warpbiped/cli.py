@@ -16,6 +16,7 @@ SOIL_OVERRIDES = {
     "janosi": ("janosi", "Janosi shear modulus K [m]"),
     "elastic": ("elastic", "elastic stiffness K_e [Pa/m]"),
     "damping": ("damping", "damping R [Pa s/m]"),
+    "repose": ("repose_deg", "repose angle of bulldozed soil [deg]"),
 }
 
 
@@ -26,6 +27,8 @@ def _add_bevameter(sub):
     common.add_argument("--soil", default="soft", help="soil preset: soft (default), mid, lete_sand")
     for flag, (_, text) in SOIL_OVERRIDES.items():
         common.add_argument(f"--{flag}", type=float, help=f"override the preset's {text}")
+    common.add_argument("--bulldozing", action="store_true", default=None,
+                        help="displaced soil heaps up on the rim and flows to the repose angle")
     common.add_argument("--plate", nargs=2, type=float, metavar=("LX", "LY"), required=True, help="plate size [m]")
     common.add_argument("--grid", type=float, default=0.01, help="node spacing [m] (default 0.01)")
     common.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
@@ -57,7 +60,8 @@ def _run_bevameter(args):
     from warpbiped import bevameter
     from warpbiped.soil import soil_preset
 
-    soil = soil_preset(args.soil).replace(**{field: getattr(args, flag) for flag, (field, _) in SOIL_OVERRIDES.items()})
+    overrides = {field: getattr(args, flag) for flag, (field, _) in SOIL_OVERRIDES.items()}
+    soil = soil_preset(args.soil).replace(bulldozing=args.bulldozing, **overrides)
     lx, ly = args.plate
     common = dict(spacing=args.grid, dt=args.dt, device=args.device)
     if args.test == "sinkage":

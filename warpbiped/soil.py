@@ -45,7 +45,12 @@ class SoilParams:
     """Elastic stiffness K_e [Pa/m] of unloading and reloading below yield; at least k_phi (otherwise the plastic
     sinkage s_p = s - sigma / K_e would shrink under a growing load)."""
     damping: float = 3e4
-    """Vertical damping R [Pa·s/m]."""
+    """Vertical damping R [Pa·s/m]; it damps the rate of the elastic shear displacement too."""
+    bulldozing: bool = False
+    """Soil pushed out of the footprint heaps up on the rim and ahead of a dragged foot and flows down to the
+    repose angle, volume conserved (off: SCM's compaction only)."""
+    repose_deg: float = 40.0
+    """Repose (flow) angle [deg] of bulldozed soil, in (0, 90) (Chrono's erosion angle)."""
 
     def __post_init__(self):
         checks = {
@@ -57,6 +62,7 @@ class SoilParams:
             "janosi": self.janosi > 0.0,
             "elastic": self.elastic > 0.0,
             "damping": self.damping >= 0.0,
+            "repose_deg": 0.0 < self.repose_deg < 90.0,
         }
         valid_ranges = {
             "k_phi": ">= 0",
@@ -67,11 +73,14 @@ class SoilParams:
             "janosi": "> 0",
             "elastic": "> 0",
             "damping": ">= 0",
+            "repose_deg": "in (0, 90)",
         }
         for name, ok in checks.items():
             value = getattr(self, name)
             if not (ok and math.isfinite(value)):
                 raise ValueError(f"soil parameter {name}={value!r} is invalid: must be finite and {valid_ranges[name]}")
+        if not isinstance(self.bulldozing, bool):
+            raise ValueError(f"soil parameter bulldozing={self.bulldozing!r} must be True or False")
         if self.k_phi + self.k_c <= 0.0:
             raise ValueError(f"soil parameters k_phi={self.k_phi!r} and k_c={self.k_c!r}: k_phi + k_c must be > 0")
         if self.elastic < self.k_phi:
@@ -177,6 +186,21 @@ def soil_array(soils: SoilParams | Sequence[SoilParams], num_worlds: int, device
         model.damping = soil.damping
         values.append(model)
     return wp.array(values, dtype=SoilModel, device=device)
+
+
+def repose_slopes(soils: SoilParams | Sequence[SoilParams], num_worlds: int, device=None) -> wp.array:
+    """tan(repose angle) of each world's soil where it bulldozes, else 0, shape ``(world,)``."""
+    if isinstance(soils, SoilParams):
+        soils = [soils] * num_worlds
+    slopes = [math.tan(math.radians(s.repose_deg)) if s.bulldozing else 0.0 for s in soils]
+    return wp.array(np.asarray(slopes, dtype=np.float32), dtype=float, device=device)
+
+
+def any_bulldozing(soils: SoilParams | Sequence[SoilParams]) -> bool:
+    """True when some soil bulldozes, so the displaced soil must be tracked."""
+    if isinstance(soils, SoilParams):
+        soils = [soils]
+    return any(s.bulldozing for s in soils)
 
 
 def any_cohesive(soils: SoilParams | Sequence[SoilParams]) -> bool:

@@ -16,11 +16,17 @@ import warp as wp
 from newton import GeoType
 
 from warpbiped.kernels import scm
-from warpbiped.soil import SoilParams, any_cohesive, soil_array
+from warpbiped.soil import SoilParams, any_bulldozing, any_cohesive, repose_slopes, soil_array
 
 BLOCK_DIM = 32
 """Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid).
 Measured on an H100 at 4096 worlds, 32 beat 64 and 128, which leave more threads idle per window."""
+BULLDOZING_MARGIN = 6
+"""Nodes added to every side of a shape's window for the bulldozing kernels: the rim that displaced soil is
+deposited on and flows over (one node beyond it, the flow stops until a window covers it again)."""
+EROSION_SWEEPS = 2
+"""Relaxation sweeps towards the repose angle per step when some soil bulldozes, each over the four classes of
+grid edges (Chrono's erosion iterations)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,6 +203,18 @@ class Terrain:
         w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
         w.motion = wp.zeros(shapes.shape_ids.shape, dtype=scm.BodyMotion, device=self.device)  # (world, shape)
         self.windows = w
+        # displaced soil only when some soil bulldozes; its kernels see the windows BULLDOZING_MARGIN nodes wider
+        self.bulldozes = any_bulldozing(soil)
+        self.bulldozing = scm.NoBulldozing()
+        if self.bulldozes:
+            self.bulldozing = scm.Bulldozing()
+            self.bulldozing.moved = wp.zeros(grid_shape, dtype=float, device=self.device)  # (world, nx, ny)
+            self.bulldozing.repose_slope = repose_slopes(soil, num_worlds, self.device)  # (world,)
+            wide = scm.ShapeWindows()  # the same shapes, poses and motions; start: the widened windows
+            wide.shape, wide.radius, wide.size = w.shape, w.radius, w.size
+            wide.world_to_shape, wide.motion = w.world_to_shape, w.motion
+            wide.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec4i, device=self.device)  # (world, shape)
+            self.wide_windows = wide
         # set by a label sweep that lowered some label: the sweeps repeat while it is (a device-side loop)
         self.labels_changed = wp.zeros(1, dtype=int, device=self.device)
         self.step_counter = wp.zeros(1, dtype=int, device=self.device)
@@ -211,9 +229,8 @@ class Terrain:
         g, w, geo, patches = self.grid, self.windows, self.shapes.geometry, self.patches
         bodies = scm.BodyState()
         bodies.q, bodies.qd, bodies.com = body_q, body_qd, body_com
-        wp.launch(
-            scm.place_windows, dim=w.start.shape, inputs=[w, self.shapes.primitives, bodies, g, self.config.height, self.step_counter], device=d
-        )
+        inputs = [w, self.shapes.primitives, bodies, g, self.config.height, self.step_counter]
+        wp.launch(scm.place_windows, dim=w.start.shape, inputs=inputs, device=d)
 
         def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
             wp.launch_tiled(kernel, dim=w.start.shape, inputs=inputs, block_dim=BLOCK_DIM, device=d)
@@ -228,7 +245,16 @@ class Terrain:
             wp.capture_while(self.labels_changed, label_sweep)
             launch_windows(scm.clear_patches, [g, w, patches, self.step_counter])
             launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
-        launch_windows(scm.load_nodes, [g, w, geo, patches, self.soils, body_f, self.step_counter, dt])
+        dozing = self.bulldozing
+        launch_windows(scm.load_nodes, [g, w, geo, patches, dozing, self.soils, body_f, self.step_counter, dt])
+        if self.bulldozes:
+            wide = self.wide_windows
+            wp.launch(scm.widen_windows, dim=w.start.shape, inputs=[w.start, BULLDOZING_MARGIN, wide.start], device=d)
+            launch_windows(scm.deposit_displaced_soil, [g, w, dozing, self.step_counter])
+            launch_windows(scm.apply_moved_soil, [g, wide, dozing])
+            for _ in range(EROSION_SWEEPS):
+                for axis, parity in ((0, 0), (0, 1), (1, 0), (1, 1)):
+                    launch_windows(scm.erode_edges, [g, wide, dozing, self.step_counter, axis, parity])
 
     def reset(self, world_mask: wp.array | np.ndarray | None = None):
         """Restore the undeformed soil of the masked worlds (all when ``world_mask`` is None)."""
@@ -236,7 +262,10 @@ class Terrain:
             world_mask = np.ones(self.num_worlds, dtype=bool)
         if not isinstance(world_mask, wp.array):
             world_mask = wp.array(np.asarray(world_mask, dtype=bool), dtype=wp.bool, device=self.device)
-        wp.launch(scm.reset_soil, dim=(self.num_worlds, self.nx, self.ny), inputs=[self.grid, world_mask], device=self.device)
+        dim = (self.num_worlds, self.nx, self.ny)
+        if self.bulldozes:  # bulldozing moves the undeformed level
+            wp.launch(scm.restore_ground, dim=dim, inputs=[self.grid, world_mask, self.config.height], device=self.device)
+        wp.launch(scm.reset_soil, dim=dim, inputs=[self.grid, world_mask], device=self.device)
 
     # ---- host-side views for tests, plots and export (these copy to the host) ----
 
