@@ -693,7 +693,8 @@ def settle_node(
     dt: float,
 ):
     """The soil law at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
-    the node and, when soil bulldozes, the height it pushed out (:func:`record_displaced`). Returns the node's wrench when it acts on the window's own body; a wrench on another body is
+    the node and, when soil bulldozes, the height it pushed out (:func:`record_displaced`). Returns the node's
+    wrench when it acts on the window's own body; a wrench on another body is
     added to ``body_f`` atomically here and zero is returned.
     """
     if slot < 0:

@@ -315,8 +315,10 @@ def hold_test(
     if not lateral >= 0.0:
         raise ValueError(f"lateral={lateral!r} must be a fraction >= 0 of the shear limit")
     if not (hold >= 1.0 and push >= 0.0 and ramp > 0.0 and travel > 0.0):
-        raise ValueError(f"hold={hold!r} s must be >= 1 (the creep rate is over the last second); push={push!r} s >= 0, "
-                         f"ramp={ramp!r} s and travel={travel!r} m > 0")
+        raise ValueError(
+            f"hold={hold!r} s must be >= 1 (the creep rate is over the last second); push={push!r} s >= 0, "
+            f"ramp={ramp!r} s and travel={travel!r} m > 0"
+        )
     area = lx * ly
     mass = pressure * area / GRAVITY
     check_stability(soil, mass, area, dt, spacing, "plate", soil_name)

@@ -85,8 +85,8 @@ class SoilParams:
             raise ValueError(f"soil parameters k_phi={self.k_phi!r} and k_c={self.k_c!r}: k_phi + k_c must be > 0")
         if self.elastic < self.k_phi:
             raise ValueError(
-                f"soil parameter elastic={self.elastic!r} is below k_phi={self.k_phi!r}: the elastic stiffness K_e must be"
-                " >= k_phi"
+                f"soil parameter elastic={self.elastic!r} is below k_phi={self.k_phi!r}: the elastic stiffness K_e"
+                " must be >= k_phi"
             )
 
     def bekker_modulus(self, width_m: float) -> float:
@@ -131,19 +131,19 @@ def check_stability(
     ``ValueError`` above the limit, naming the soil, the body and the largest stable ``dt``.
     """
     if not (mass > 0.0 and area > 0.0 and dt > 0.0):
-        raise ValueError(f"stability check of {body!r}: mass={mass!r} kg, area={area!r} m^2 and dt={dt!r} s must be > 0")
+        raise ValueError(f"stability check of {body!r}: mass={mass!r} kg, area={area!r} m^2, dt={dt!r} s must be > 0")
     area = max(area, spacing * spacing)
     omega = math.sqrt(soil.elastic * area / mass)
     limit = explicit_step_limit(soil.damping * area / (2.0 * mass * omega))
     omega_dt = omega * dt
     what = (
-        f"{body!r} ({mass:g} kg on {area:.3g} m^2) on soil {soil_name!r} (K_e = {soil.elastic:g} Pa/m) at dt = {dt:g} s:"
-        f" omega dt = {omega_dt:.3g}"
+        f"{body!r} ({mass:g} kg on {area:.3g} m^2) on soil {soil_name!r} (K_e = {soil.elastic:g} Pa/m)"
+        f" at dt = {dt:g} s: omega dt = {omega_dt:.3g}"
     )
     if omega_dt > limit:
         raise ValueError(
-            f"the explicit soil step is unstable for {what} > {limit:.3g}; the largest stable dt is {limit / omega:.3g} s"
-            f" (omega dt <= 1 at dt <= {1.0 / omega:.3g} s)"
+            f"the explicit soil step is unstable for {what} > {limit:.3g}; the largest stable dt is"
+            f" {limit / omega:.3g} s (omega dt <= 1 at dt <= {1.0 / omega:.3g} s)"
         )
     if omega_dt > 1.0:
         warnings.warn(

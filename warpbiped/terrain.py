@@ -262,10 +262,10 @@ class Terrain:
             world_mask = np.ones(self.num_worlds, dtype=bool)
         if not isinstance(world_mask, wp.array):
             world_mask = wp.array(np.asarray(world_mask, dtype=bool), dtype=wp.bool, device=self.device)
-        dim = (self.num_worlds, self.nx, self.ny)
+        dim, d = (self.num_worlds, self.nx, self.ny), self.device
         if self.bulldozes:  # bulldozing moves the undeformed level
-            wp.launch(scm.restore_ground, dim=dim, inputs=[self.grid, world_mask, self.config.height], device=self.device)
-        wp.launch(scm.reset_soil, dim=dim, inputs=[self.grid, world_mask], device=self.device)
+            wp.launch(scm.restore_ground, dim=dim, inputs=[self.grid, world_mask, self.config.height], device=d)
+        wp.launch(scm.reset_soil, dim=dim, inputs=[self.grid, world_mask], device=d)
 
     # ---- host-side views for tests, plots and export (these copy to the host) ----
 
