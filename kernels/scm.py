@@ -10,7 +10,11 @@ bounding radius). The node kernels are tiled launches over ``(world, shape)`` wi
 whose threads stride over the window's nodes: only the nodes near shapes are visited, never the grid. A
 node covered by several windows is *owned* by the first of them and processed by that window's block
 alone. Each block sums the wrench of its nodes in registers and adds it to the body with one atomic
-(block-wide ``tile_sum``).
+(block-wide ``tile_sum``). Optional features come as struct types chosen at launch, so that a kernel
+compiles without what it does not use: :class:`ContactPatches` / :class:`NoPatches` (k_c > 0) and
+:class:`Bulldozing` / :class:`NoBulldozing`; the bulldozing kernels work in the windows widened by a margin
+(:func:`widen_windows`). New code reads a node by lattice index through :func:`grid_contains` and
+:func:`node_slot`.
 """
 
 import math
@@ -663,17 +667,22 @@ def probe_window_node(
 
 
 @wp.func
-def record_displaced(bulldozing: NoBulldozing, world: int, i: int, j: int, level: float, new_level: float):
+def record_displaced(
+    bulldozing: NoBulldozing, grid: SoilGrid, world: int, i: int, j: int, level: float, new_level: float
+):
     """No soil bulldozes: nothing to record."""
     pass
 
 
 @wp.func
-def record_displaced(bulldozing: Bulldozing, world: int, i: int, j: int, level: float, new_level: float):
+def record_displaced(
+    bulldozing: Bulldozing, grid: SoilGrid, world: int, i: int, j: int, level: float, new_level: float
+):
     """moved[node] = level - new level: the soil height pushed out of the loaded node (i, j) this step
     (negative when the surface follows a rising body up); in worlds whose soil bulldozes."""
     if bulldozing.repose_slope[world] > 0.0:
-        bulldozing.moved[world, i, j] = level - new_level
+        slot = node_slot(grid, world, i, j)
+        bulldozing.moved[world, slot[0], slot[1]] = level - new_level
 
 
 @wp.func
@@ -706,7 +715,7 @@ def settle_node(
     level = node.level
     node, wrench = load_node(grid, soil, bekker_k, motion, i, j, node, z_hit, dt)
     grid.node[win.world, i, j] = node
-    record_displaced(bulldozing, win.world, i, j, level, node.level)
+    record_displaced(bulldozing, grid, win.world, i, j, level, node.level)
     if motion.body == win.motion.body:
         return wrench
     wp.atomic_add(body_f, motion.body, wrench)
