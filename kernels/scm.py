@@ -13,9 +13,14 @@ bounding radius). The node kernels are tiled launches over ``(world, shape)`` wi
 whose threads stride over the window's nodes: only the nodes near shapes are visited, never the grid. A
 node covered by several windows is *owned* by the first of them and processed by that window's block
 alone. Each block sums the wrench of its nodes in registers and adds it to the body with one atomic
-(block-wide ``tile_sum``).
+(block-wide ``tile_sum``). Optional features come as struct types chosen at launch, so that a kernel
+compiles without what it does not use: :class:`ContactPatches` / :class:`NoPatches` (k_c > 0) and
+:class:`Bulldozing` / :class:`NoBulldozing`; the bulldozing kernels work in the windows widened by a margin
+(:func:`widen_windows`). New code reads a node by lattice index through :func:`grid_contains` and
+:func:`node_slot`.
 """
 
+import math
 from typing import Any
 
 import warp as wp
@@ -34,6 +39,8 @@ RAY_ABOVE = wp.constant(0.1)
 """... and ends this far [m] above it."""
 NO_CONTACT_STEP = wp.constant(-1000000)
 """``contact_step`` of a node never loaded (or reset)."""
+HALF_DIAGONAL_CUT = wp.constant(0.5 * math.sqrt(0.5))
+"""Perimeter [spacings] of half a marching-squares segment that cuts a grid cell diagonally."""
 
 GEO_SPHERE = wp.constant(int(GeoType.SPHERE))
 GEO_CAPSULE = wp.constant(int(GeoType.CAPSULE))
@@ -67,12 +74,12 @@ class SoilNode:
     """Plastic sinkage s_p [m]."""
     yield_pressure: float
     """Yield pressure σ_y [Pa]: the highest Bekker pressure reached so far."""
-    shear_disp: float
-    """Accumulated shear displacement j [m] of the current contact."""
-    pressure: float
-    """Normal pressure σ [Pa] of the step named in ``contact_step``."""
-    shear_stress: float
-    """Shear stress τ [Pa] of the step named in ``contact_step``."""
+    shear_disp: wp.vec2
+    """Elastic shear displacement J [m] (world x, y) of the current contact, |J| < K (see :func:`shear_increment`)."""
+    pressure_kpa: wp.float16
+    """Normal pressure σ [kPa] of the step named in ``contact_step`` (an output: half precision, 3 digits)."""
+    shear_stress_kpa: wp.float16
+    """Shear stress |τ| [kPa] of the step named in ``contact_step`` (an output: half precision, 3 digits)."""
     contact_step: int
     """Last step in which the node carried load."""
 
@@ -108,6 +115,23 @@ class NoPatches:
     """What :func:`load_nodes` takes in place of :class:`ContactPatches` when every soil has k_c = 0: b drops
     out of the law, and the kernel probes the nodes itself (a separate type, so that this kernel compiles
     without the patch code). :func:`probe_nodes` passes one too, to probe."""
+
+
+@wp.struct
+class Bulldozing:
+    """Soil pushed aside by the bodies (kept only when some soil bulldozes, see :func:`deposit_displaced_soil`)."""
+
+    moved: wp.array3d(dtype=float)
+    """Soil height [m] leaving a loaded node or arriving at an unloaded one this step, not applied yet,
+    ``(world, nx, ny)``; zero between steps."""
+    repose_slope: wp.array(dtype=float)
+    """tan of the repose (flow) angle of each world's soil, ``(world,)``; 0 where the soil does not bulldoze."""
+
+
+@wp.struct
+class NoBulldozing:
+    """What :func:`load_nodes` takes in place of :class:`Bulldozing` when no soil bulldozes (a separate type, so
+    that the kernel compiles without it)."""
 
 
 @wp.struct
@@ -180,14 +204,17 @@ class BodyState:
 
 
 # ----------------------------------------------------------------------------------------------------------
-# Ray casts in a shape's local frame. Each returns the ray parameter t in [0, t_max] of the first
-# surface point along origin + t * direction, or -1 on a miss (0 when the origin is inside).
+# Ray casts in a shape's local frame. Each returns the ray parameter t in [0, t_max] at which the ray
+# origin + t * direction enters the shape, or -1 on a miss. A ray that starts inside the shape misses it,
+# for every shape type alike: the shape reaches below the ray's start, out of the node's reach (a hit
+# there would be a guess, and t = 0 would sink the node by the whole RAY_BELOW at once).
 # ----------------------------------------------------------------------------------------------------------
 
 
 @wp.func
 def ray_box(origin: wp.vec3, direction: wp.vec3, half: wp.vec3, t_max: float):
-    """Slab test: t_enter = max_k min((±h_k - o_k) / d_k), t_exit = min_k max(...)."""
+    """Slab test: t_enter = max_k min((±h_k - o_k) / d_k), t_exit = min_k max(...); a hit needs
+    0 <= t_enter <= min(t_exit, t_max)."""
     t_enter = float(-1.0e30)
     t_exit = float(1.0e30)
     for k in range(3):
@@ -199,46 +226,41 @@ def ray_box(origin: wp.vec3, direction: wp.vec3, half: wp.vec3, t_max: float):
             t1 = (half[k] - origin[k]) / direction[k]
             t_enter = wp.max(t_enter, wp.min(t0, t1))
             t_exit = wp.min(t_exit, wp.max(t0, t1))
-    if t_enter > t_exit or t_exit < 0.0:
+    if t_enter > t_exit or t_enter < 0.0 or t_enter > t_max:
         return -1.0
-    t = wp.max(t_enter, 0.0)
-    if t > t_max:
-        return -1.0
-    return t
+    return t_enter
 
 
 @wp.func
 def ray_sphere(origin: wp.vec3, direction: wp.vec3, radius: float, t_max: float):
-    """|o + t d|^2 = r^2  =>  t = -(o.d) - sqrt((o.d)^2 - |o|^2 + r^2)  (d unit length)."""
+    """|o + t d|^2 = r^2  =>  t = -(o.d) - sqrt((o.d)^2 - |o|^2 + r^2)  (d unit length), a hit if in [0, t_max]."""
     b = wp.dot(origin, direction)
     c = wp.dot(origin, origin) - radius * radius
     disc = b * b - c
     if disc < 0.0:
         return -1.0
-    root = wp.sqrt(disc)
-    if -b + root < 0.0:
-        return -1.0
-    t = wp.max(-b - root, 0.0)
-    if t > t_max:
+    t = -b - wp.sqrt(disc)
+    if t < 0.0 or t > t_max:
         return -1.0
     return t
 
 
 @wp.func
 def ray_capsule(origin: wp.vec3, direction: wp.vec3, radius: float, half_height: float, t_max: float):
-    """Capsule along local z: the nearest hit of the cylinder |(o + t d)_xy| = r, |z| <= h, and the end spheres."""
+    """Capsule along local z (the points within r of the segment |z| <= h): a miss if the origin is inside,
+    else the nearest entry into the cylinder |(o + t d)_xy| = r, |z| <= h, or into an end sphere."""
+    axis_point = wp.vec3(0.0, 0.0, wp.clamp(origin[2], -half_height, half_height))
+    if wp.length_sq(origin - axis_point) < radius * radius:
+        return -1.0
     best = float(-1.0)
     a = direction[0] * direction[0] + direction[1] * direction[1]
     if a > 1.0e-12:
         b = origin[0] * direction[0] + origin[1] * direction[1]
         c = origin[0] * origin[0] + origin[1] * origin[1] - radius * radius
         disc = b * b - a * c
-        if disc >= 0.0:
+        if c > 0.0 and disc >= 0.0:  # outside the infinite cylinder: its entry
             t = (-b - wp.sqrt(disc)) / a
-            if c < 0.0:
-                t = 0.0  # origin inside the infinite cylinder
-            z = origin[2] + t * direction[2]
-            if t <= t_max and (-b + wp.sqrt(disc)) / a >= 0.0 and wp.abs(z) <= half_height:
+            if t >= 0.0 and t <= t_max and wp.abs(origin[2] + t * direction[2]) <= half_height:
                 best = t
     for k in range(2):
         end = wp.vec3(0.0, 0.0, half_height * (2.0 * float(k) - 1.0))
@@ -250,10 +272,11 @@ def ray_capsule(origin: wp.vec3, direction: wp.vec3, radius: float, half_height:
 
 @wp.func
 def ray_mesh(mesh: wp.uint64, origin: wp.vec3, direction: wp.vec3, scale: wp.vec3, t_max: float):
-    """Mesh ray query in unscaled mesh coordinates: o' = o / scale, d' = d / scale keep the same t."""
+    """Mesh ray query in unscaled mesh coordinates: o' = o / scale, d' = d / scale keep the same t. The first
+    face hit from behind (``sign`` < 0) means the ray starts inside: a miss (closed meshes, outward normals)."""
     inv = wp.cw_div(wp.vec3(1.0), scale)
     query = wp.mesh_query_ray(mesh, wp.cw_mul(origin, inv), wp.cw_mul(direction, inv), t_max)
-    if query.result:
+    if query.result and query.sign > 0.0:
         return query.t
     return -1.0
 
@@ -520,9 +543,28 @@ def probe_node(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window
     if slot < 0 or sinkage <= 0.0 or sinkage <= node.plastic:
         return node, z_hit, -1
     if node.contact_step != step - 1:
-        node.shear_disp = 0.0
+        node.shear_disp = wp.vec2(0.0)
     node.contact_step = step
     return node, z_hit, slot
+
+
+@wp.func
+def shear_increment(shear_disp: wp.vec2, slip_velocity: wp.vec2, janosi: float, dt: float):
+    """Change dJ of the elastic shear displacement J over one step of slip at velocity v_t [m/s].
+
+    dJ/dt = v_t - |v_t| J / K: J relaxes towards K v_t / |v_t| over the slip path with the Janosi length K, so
+    |J| < K, and from J = 0 a straight slip j gives |J| = K (1 - exp(-j / K)), tau = tau_max |J| / K: the
+    Janosi-Hanamoto curve. Integrated exactly for v_t constant over the step:
+    dJ = (K v_t / |v_t| - J)(1 - exp(-|v_t| dt / K)).
+    """
+    speed = wp.length(slip_velocity)
+    if speed == 0.0:
+        return wp.vec2(0.0)
+    a = speed * dt / janosi
+    gain = 1.0 - wp.exp(-a)
+    if a < 1.0e-3:
+        gain = a * (1.0 - 0.5 * a)  # 1 - exp(-a) without the cancellation of an approximate exp near 1
+    return (janosi / speed * slip_velocity - shear_disp) * gain
 
 
 @wp.func
@@ -545,8 +587,9 @@ def load_node(
         sigma_y <- sigma;  s_p <- s - sigma / K_e
     else (unloading / reloading):            sigma = sigma_tr
     damping: sigma <- max(sigma - R v_n, 0)  (suction is clamped to zero; Chrono does not clamp)
-    shear:   j <- j + |v_t| dt;  tau = (c + sigma tan(phi)) (1 - exp(-j / K))
-    force:   F = A (sigma n + tau t), n = +z, t = -v_t / |v_t|;  wrench (F, (p - x_com) x F)
+    shear:   J <- J + dJ (:func:`shear_increment`);  tau_max = c + sigma tan(phi)
+             tau = tau_max J / K + R dJ / dt, its magnitude clamped at tau_max (a 2D vector)
+    force:   F = A (sigma n - tau), n = +z;  wrench (F, (p - x_com) x F)
     level:   z <- z0 - s
     """
     sinkage = node.z0 - z_hit
@@ -558,21 +601,20 @@ def load_node(
 
     p = node_position(grid, i, j, z_hit)
     v = motion.v_com + wp.cross(motion.omega, p - motion.x_com)
-    v_n = v[2]
-    v_t = wp.vec3(v[0], v[1], 0.0)
-    speed_t = wp.length(v_t)
-
-    sigma = wp.max(sigma - soil.damping * v_n, 0.0)
-    node.shear_disp = node.shear_disp + speed_t * dt
-    tau = (soil.cohesion + sigma * soil.tan_phi) * (1.0 - wp.exp(-node.shear_disp / soil.janosi))
-    node.pressure = sigma
-    node.shear_stress = tau
+    sigma = wp.max(sigma - soil.damping * v[2], 0.0)
+    d_shear = shear_increment(node.shear_disp, wp.vec2(v[0], v[1]), soil.janosi, dt)
+    node.shear_disp = node.shear_disp + d_shear
+    tau_max = soil.cohesion + sigma * soil.tan_phi
+    tau = tau_max / soil.janosi * node.shear_disp + soil.damping / dt * d_shear
+    tau_norm = wp.length(tau)
+    if tau_norm > tau_max:
+        tau = tau * (tau_max / tau_norm)
+        tau_norm = tau_max
+    node.pressure_kpa = wp.float16(1.0e-3 * sigma)
+    node.shear_stress_kpa = wp.float16(1.0e-3 * tau_norm)
     node.level = z_hit
 
-    tangent = wp.vec3(0.0)
-    if speed_t > 0.0:
-        tangent = -v_t / speed_t
-    force = grid.spacing * grid.spacing * (sigma * wp.vec3(0.0, 0.0, 1.0) + tau * tangent)
+    force = grid.spacing * grid.spacing * wp.vec3(-tau[0], -tau[1], sigma)
     return node, wp.spatial_vector(force, wp.cross(p - motion.x_com, force))
 
 
@@ -657,8 +699,28 @@ def probe_window_node(
 
 
 @wp.func
+def record_displaced(
+    bulldozing: NoBulldozing, grid: SoilGrid, world: int, i: int, j: int, level: float, new_level: float
+):
+    """No soil bulldozes: nothing to record."""
+    pass
+
+
+@wp.func
+def record_displaced(
+    bulldozing: Bulldozing, grid: SoilGrid, world: int, i: int, j: int, level: float, new_level: float
+):
+    """moved[node] = level - new level: the soil height pushed out of the loaded node (i, j) this step
+    (negative when the surface follows a rising body up); in worlds whose soil bulldozes."""
+    if bulldozing.repose_slope[world] > 0.0:
+        slot = node_slot(grid, i, j)
+        bulldozing.moved[world, slot[0], slot[1]] = level - new_level
+
+
+@wp.func
 def settle_node(
     patches: Any,
+    bulldozing: Any,
     grid: SoilGrid,
     windows: ShapeWindows,
     soil: SoilModel,
@@ -671,7 +733,8 @@ def settle_node(
     dt: float,
 ):
     """The soil law at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
-    the node. Returns the node's wrench when it acts on the window's own body; a wrench on another body is
+    the node and, when soil bulldozes, the height it pushed out (:func:`record_displaced`). Returns the node's
+    wrench when it acts on the window's own body; a wrench on another body is
     added to ``body_f`` atomically here and zero is returned.
     """
     if slot < 0:
@@ -680,8 +743,10 @@ def settle_node(
     motion = win.motion
     if slot != win.slot:
         motion = windows.motion[win.world, slot]
+    level = node.level
     node, wrench = load_node(grid, soil, bekker_k, motion, node_index[0], node_index[1], node, z_hit, dt)
     grid.node[win.world, node_index[2], node_index[3]] = node
+    record_displaced(bulldozing, grid, win.world, node_index[0], node_index[1], level, node.level)
     if motion.body == win.motion.body:
         return wrench
     wp.atomic_add(body_f, motion.body, wrench)
@@ -694,6 +759,7 @@ def load_nodes(
     windows: ShapeWindows,
     geometry: Any,
     patches: Any,
+    bulldozing: Any,
     soils: wp.array(dtype=SoilModel),
     body_f: wp.array(dtype=wp.spatial_vector),
     step_counter: wp.array(dtype=int),
@@ -703,7 +769,8 @@ def load_nodes(
     the window's own body summed over the block first.
 
     ``patches`` is :class:`NoPatches` (every soil has k_c = 0: the nodes are probed here) or the
-    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law).
+    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law); ``bulldozing`` is
+    :class:`NoBulldozing` or the :class:`Bulldozing` state that records the soil each node pushes out.
     """
     world, k, lane = wp.tid()
     step = step_counter[0]
@@ -712,7 +779,9 @@ def load_nodes(
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node_index, node, z_hit, slot = probe_window_node(patches, grid, windows, geometry, win, local, step)
-        block_sum += settle_node(patches, grid, windows, soil, body_f, win, node_index, node, z_hit, slot, dt)
+        block_sum += settle_node(
+            patches, bulldozing, grid, windows, soil, body_f, win, node_index, node, z_hit, slot, dt
+        )
     add_block_wrench(block_sum, lane, win.motion.body, body_f)
 
 
@@ -796,9 +865,61 @@ def clear_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches
             patches.perimeter[world, node[2], node[3]] = 0.0
 
 
+@wp.func
+def loaded_neighbourhood(grid: SoilGrid, world: int, i: int, j: int, step: int):
+    """Which of the 8 neighbours of node (i, j) are loaded in ``step``: bit (di + 1) * 3 + (dj + 1) is set
+    for a loaded node (i + di, j + dj)."""
+    bits = int(0)
+    for di in range(-1, 2):
+        for dj in range(-1, 2):
+            if (di != 0 or dj != 0) and in_contact(grid, world, i + di, j + dj, step):
+                bits = bits | (1 << ((di + 1) * 3 + dj + 1))
+    return bits
+
+
+@wp.func
+def neighbour_loaded(bits: int, di: int, dj: int):
+    return ((bits >> ((di + 1) * 3 + dj + 1)) & 1) == 1
+
+
+@wp.func
+def boundary_length(bits: int):
+    """A loaded node's share of its patch's perimeter [spacings], from its loaded 8-neighbourhood ``bits``:
+    marching squares on the loaded-node indicator, with the corners of axis-aligned edges kept square.
+
+    Each side e facing an unloaded node gives two halves, one for each tangent t = +-e_perp:
+    1/2 where the boundary runs on straight (p + t loaded, p + e + t not); 1/2 at a corner both of whose
+    edges run along the grid (p + t, p + e + t, p + e - t and p + t - e unloaded); else 1/(2 sqrt 2), the
+    diagonal cut of a slanted edge's step. Exact for patches with grid-aligned edges; for a slanted straight
+    edge at angle a the length is (cos a + (sqrt 2 - 1) sin a) times its own, at most 8 % over
+    (a = 22.5 deg), where the 4-neighbour staircase gives cos a + sin a (41 % over at 45 deg).
+    """
+    total = float(0.0)
+    for side in range(4):
+        e = neighbour(0, 0, side)
+        if not neighbour_loaded(bits, e[0], e[1]):
+            for k in range(2):
+                sign = 2 * k - 1
+                t = wp.vec2i(-e[1] * sign, e[0] * sign)
+                along = neighbour_loaded(bits, t[0], t[1])
+                outer = neighbour_loaded(bits, e[0] + t[0], e[1] + t[1])
+                if along and not outer:
+                    total += 0.5
+                elif (
+                    not along
+                    and not outer
+                    and not neighbour_loaded(bits, e[0] - t[0], e[1] - t[1])
+                    and not neighbour_loaded(bits, t[0] - e[0], t[1] - e[1])
+                ):
+                    total += 0.5
+                else:
+                    total += HALF_DIAGONAL_CUT
+    return total
+
+
 @wp.kernel
 def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
-    """A_patch += spacing^2 per node;  L_patch += spacing per side facing an unloaded node."""
+    """A_patch += spacing^2 per node;  L_patch += spacing * :func:`boundary_length` per node."""
     world, k, lane = wp.tid()
     step = step_counter[0]
     h = grid.spacing
@@ -807,13 +928,9 @@ def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, 
         node = loaded_node(grid, windows, win, local, step)
         if node[2] >= 0:
             root = label_slot(patches, patches.label[world, node[2], node[3]])
-            open_sides = int(0)
-            for side in range(4):
-                n = neighbour(node[0], node[1], side)
-                if not in_contact(grid, world, n[0], n[1], step):
-                    open_sides += 1
+            length = boundary_length(loaded_neighbourhood(grid, world, node[0], node[1], step))
             wp.atomic_add(patches.area, world, root[0], root[1], h * h)
-            wp.atomic_add(patches.perimeter, world, root[0], root[1], h * float(open_sides))
+            wp.atomic_add(patches.perimeter, world, root[0], root[1], h * length)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -840,6 +957,165 @@ def window_start_for(grid: SoilGrid, anchor: wp.vec3, behind: wp.vec2):
         int(wp.floor((anchor[0] - behind[0] - grid.origin[0]) / grid.spacing)),
         int(wp.floor((anchor[1] - behind[1] - grid.origin[1]) / grid.spacing)),
     )
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Bulldozing: the soil pushed out of loaded nodes goes onto the rim and flows down to the repose angle
+# ----------------------------------------------------------------------------------------------------------
+
+
+@wp.kernel
+def widen_windows(start: wp.array2d(dtype=wp.vec4i), margin: int, wide: wp.array2d(dtype=wp.vec4i)):
+    """wide = each non-empty window (:attr:`ShapeWindows.start`) grown by ``margin`` nodes on every side: the
+    rim that bulldozed soil is deposited on and flows over, ``(world, shape)``."""
+    world, k = wp.tid()
+    window = start[world, k]
+    if window[2] * window[3] > 0:
+        window = wp.vec4i(window[0] - margin, window[1] - margin, window[2] + 2 * margin, window[3] + 2 * margin)
+    wide[world, k] = window
+
+
+@wp.func
+def open_sides(grid: SoilGrid, world: int, i: int, j: int, step: int):
+    """Bit ``side`` set for each 4-neighbour (:func:`neighbour`) of node (i, j) inside the grid and not loaded."""
+    bits = int(0)
+    for side in range(4):
+        n = neighbour(i, j, side)
+        if grid_contains(grid, world, n[0], n[1]) and not in_contact(grid, world, n[0], n[1], step):
+            bits = bits | (1 << side)
+    return bits
+
+
+@wp.func
+def open_side_count(bits: int):
+    return (bits & 1) + ((bits >> 1) & 1) + ((bits >> 2) & 1) + ((bits >> 3) & 1)
+
+
+@wp.func
+def deposit(bulldozing: Bulldozing, grid: SoilGrid, world: int, i: int, j: int, bits: int, height: float):
+    """moved += ``height`` at each open side's neighbour of node (i, j) (``bits`` from :func:`open_sides`)."""
+    for side in range(4):
+        if (bits >> side) & 1 == 1:
+            n = neighbour(i, j, side)
+            slot = node_slot(grid, n[0], n[1])
+            wp.atomic_add(bulldozing.moved, world, slot[0], slot[1], height)
+
+
+@wp.kernel
+def deposit_displaced_soil(
+    grid: SoilGrid, windows: ShapeWindows, bulldozing: Bulldozing, step_counter: wp.array(dtype=int)
+):
+    """Put the soil height d that each loaded node pushed out (``moved``) onto unloaded 4-neighbours.
+
+    A node with n open sides (:func:`open_sides`) gives each of their neighbours d / n: a dragged foot's
+    leading nodes heap it up ahead. The d of nodes with no open side is pooled over the window and spread
+    evenly over all open sides of its loaded nodes: a stamp raises the whole rim. Volume is conserved:
+    sum d spacing^2 leaves the loaded nodes (their level is already the body's), the same arrives in
+    ``moved`` of the rim nodes (applied by :func:`apply_moved_soil`); only soil pushed across the grid's
+    edge is lost. ``windows`` are the shapes' own windows (the loaded nodes' owners).
+    """
+    world, k, lane = wp.tid()
+    if bulldozing.repose_slope[world] <= 0.0:
+        return
+    step = step_counter[0]
+    win = block_window(windows, world, k)
+    pooled = float(0.0)
+    sides = int(0)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        node = loaded_node(grid, windows, win, local, step)
+        if node[2] >= 0:
+            displaced = bulldozing.moved[world, node[2], node[3]]
+            bulldozing.moved[world, node[2], node[3]] = 0.0
+            bits = open_sides(grid, world, node[0], node[1], step)
+            count = open_side_count(bits)
+            if count > 0:
+                deposit(bulldozing, grid, world, node[0], node[1], bits, displaced / float(count))
+            else:
+                pooled += displaced
+            sides += count
+    pool = wp.tile_extract(wp.tile_sum(wp.tile(pooled)), 0)
+    pool_sides = wp.tile_extract(wp.tile_sum(wp.tile(sides)), 0)
+    if pool == 0.0 or pool_sides == 0:
+        return
+    share = pool / float(pool_sides)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        node = loaded_node(grid, windows, win, local, step)
+        if node[2] >= 0:
+            deposit(bulldozing, grid, world, node[0], node[1], open_sides(grid, world, node[0], node[1], step), share)
+
+
+@wp.kernel
+def erode_edges(
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    bulldozing: Bulldozing,
+    step_counter: wp.array(dtype=int),
+    axis: int,
+    parity: int,
+):
+    """Relax one class of grid edges towards the repose angle: the edges from each node (i, j) of the widened
+    windows (:func:`widen_windows`) whose index along ``axis`` (0: i, 1: j) has ``parity`` to its neighbour
+    one further along ``axis``. Where both nodes are unloaded and |z_a - z_b| exceeds spacing tan(repose),
+    half the excess moves downhill (level and z0 alike), leaving the pair at the repose slope. No node is on
+    two edges of one class, so each edge is applied at once, race-free and volume-conserving; the four
+    classes in turn make one sweep (Gauss-Seidel; Chrono's erosion moves 1/8 of the excess per iteration).
+    """
+    world, k, lane = wp.tid()
+    slope = bulldozing.repose_slope[world]
+    if slope <= 0.0:
+        return
+    step = step_counter[0]
+    limit = grid.spacing * slope
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        owned = owned_node(grid, windows, win, local)
+        n = wp.vec2i(owned[0] + 1 - axis, owned[1] + axis)
+        along = owned[0]
+        if axis == 1:
+            along = owned[1]
+        if (
+            owned[2] >= 0
+            and along % 2 == parity
+            and grid_contains(grid, world, n[0], n[1])
+            and not in_contact(grid, world, owned[0], owned[1], step)
+            and not in_contact(grid, world, n[0], n[1], step)
+        ):
+            a = wp.vec2i(owned[2], owned[3])
+            b = node_slot(grid, n[0], n[1])
+            high = grid.node[world, a[0], a[1]]
+            low = grid.node[world, b[0], b[1]]
+            drop = high.level - low.level
+            excess = wp.abs(drop) - limit
+            if excess > 0.0:
+                flow = wp.sign(drop) * 0.5 * excess
+                high.level = high.level - flow
+                high.z0 = high.z0 - flow
+                low.level = low.level + flow
+                low.z0 = low.z0 + flow
+                grid.node[world, a[0], a[1]] = high
+                grid.node[world, b[0], b[1]] = low
+
+
+@wp.kernel
+def apply_moved_soil(grid: SoilGrid, windows: ShapeWindows, bulldozing: Bulldozing):
+    """Raise (or lower) each node of the widened windows (:func:`widen_windows`) by its ``moved`` height, level
+    and undeformed level z0 alike (deposited soil is fresh ground), and clear ``moved``."""
+    world, k, lane = wp.tid()
+    if bulldozing.repose_slope[world] <= 0.0:
+        return
+    win = block_window(windows, world, k)
+    for local in range(lane, window_nodes(win), wp.block_dim()):
+        owned = owned_node(grid, windows, win, local)
+        if owned[2] >= 0:
+            slot = wp.vec2i(owned[2], owned[3])
+            height = bulldozing.moved[world, slot[0], slot[1]]
+            if height != 0.0:
+                node = grid.node[world, slot[0], slot[1]]
+                node.level = node.level + height
+                node.z0 = node.z0 + height
+                grid.node[world, slot[0], slot[1]] = node
+                bulldozing.moved[world, slot[0], slot[1]] = 0.0
+
 
 
 @wp.kernel

@@ -61,7 +61,7 @@ def drag_forces(config: TerrainConfig, follow: bool, distance: float, drift_y: f
         rig.step(0.0, 0.0, -push * DT * (k + 1), (0.0, 0.0, -push), follow)
     steps = int(round(distance / (speed * DT)))
     vy = drift_y / distance * speed
-    history = wp.zeros((steps, 4), dtype=float, device="cpu")
+    history = wp.zeros((steps, 5), dtype=float, device="cpu")
     q, qd = rig.body_q.numpy(), rig.body_qd.numpy()
     for k in range(steps):
         q[0] = (speed * DT * (k + 1), vy * DT * (k + 1), -depth + HALF[2], 0, 0, 0, 1)
@@ -72,7 +72,7 @@ def drag_forces(config: TerrainConfig, follow: bool, distance: float, drift_y: f
             rig.terrain.follow(rig.body_q)
         rig.terrain.step(rig.body_q, rig.body_qd, rig.body_com, rig.body_f, DT)
         wp.launch(plate_kernels.record_plate, 1, inputs=[rig.body_q, rig.body_f, k, history], device="cpu")
-    return history.numpy()[:, 1:], rig
+    return history.numpy()[:, 2:], rig
 
 
 def test_a_20_m_drag_in_a_moving_window_matches_a_fixed_grid():
@@ -189,6 +189,7 @@ def test_mixed_grounds_cycle_over_the_worlds():
         (lambda: TerrainConfig(behind_fraction=1.0), "behind_fraction=1.0"),
         (lambda: BipedEnv(1, "cpu", EnvConfig(terrain=TerrainConfig(length=0.8))), "length behind the robot"),
         (lambda: BipedEnv(1, "cpu", EnvConfig(terrain=TerrainConfig(width=0.15))), "half width"),
+        (lambda: BipedEnv(1, "cpu", EnvConfig(soil="lete_sand", physics_dt=2e-3)), "left_foot.*largest stable dt"),
     ],
 )
 def test_bad_windows_and_grounds_raise(make, match):

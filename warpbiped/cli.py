@@ -17,6 +17,7 @@ SOIL_OVERRIDES = {
     "janosi": ("janosi", "Janosi shear modulus K [m]"),
     "elastic": ("elastic", "elastic stiffness K_e [Pa/m]"),
     "damping": ("damping", "damping R [Pa s/m]"),
+    "repose": ("repose_deg", "repose angle of bulldozed soil [deg]"),
 }
 
 
@@ -27,6 +28,8 @@ def _add_bevameter(sub):
     common.add_argument("--soil", default="soft", help="soil preset: soft (default), mid, lete_sand")
     for flag, (_, text) in SOIL_OVERRIDES.items():
         common.add_argument(f"--{flag}", type=float, help=f"override the preset's {text}")
+    common.add_argument("--bulldozing", action="store_true", default=None,
+                        help="displaced soil heaps up on the rim and flows to the repose angle")
     common.add_argument("--plate", nargs=2, type=float, metavar=("LX", "LY"), required=True, help="plate size [m]")
     common.add_argument("--grid", type=float, default=0.01, help="node spacing [m] (default 0.01)")
     common.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
@@ -44,6 +47,13 @@ def _add_bevameter(sub):
     p.add_argument("--pressure", type=float, required=True, help="normal pressure [Pa]")
     p.add_argument("--speed", type=float, default=0.01, help="drag speed [m/s] (default 0.01)")
     p.add_argument("--distance", type=float, help="drag distance [m], at most LX (default LX)")
+    p = tests.add_parser("hold", parents=[common], help="load a free plate, push it sideways (a fraction of its limit)")
+    p.add_argument("--pressure", type=float, required=True, help="normal pressure of the plate's weight [Pa]")
+    p.add_argument("--lateral", type=float, required=True, help="push along x, a fraction of the shear limit tau_max A")
+    p.add_argument("--ramp", type=float, default=2.0, help="weight ramp time [s] (default 2)")
+    p.add_argument("--push", type=float, default=0.5, help="push ramp time [s] (default 0.5)")
+    p.add_argument("--hold", type=float, default=3.0, help="time the full push is held [s] (default 3)")
+    p.add_argument("--travel", type=float, default=0.3, help="stop when the plate has slid this far [m] (default 0.3)")
     parser.set_defaults(func=_run_bevameter)
 
 
@@ -51,15 +61,21 @@ def _run_bevameter(args):
     from warpbiped import bevameter
     from warpbiped.soil import soil_preset
 
-    soil = soil_preset(args.soil).replace(**{field: getattr(args, flag) for flag, (field, _) in SOIL_OVERRIDES.items()})
+    overrides = {field: getattr(args, flag) for flag, (field, _) in SOIL_OVERRIDES.items()}
+    soil = soil_preset(args.soil).replace(bulldozing=args.bulldozing, **overrides)
     lx, ly = args.plate
     common = dict(spacing=args.grid, dt=args.dt, device=args.device)
     if args.test == "sinkage":
         result = bevameter.sinkage_test(soil, lx, ly, speed=args.speed, depth=args.depth, **common)
     elif args.test == "load":
-        result = bevameter.load_test(soil, lx, ly, args.mass, ramp=args.ramp, **common)
-    else:
+        result = bevameter.load_test(soil, lx, ly, args.mass, ramp=args.ramp, soil_name=args.soil, **common)
+    elif args.test == "shear":
         result = bevameter.shear_test(soil, lx, ly, args.pressure, speed=args.speed, distance=args.distance, **common)
+    else:
+        result = bevameter.hold_test(
+            soil, lx, ly, args.pressure, args.lateral, ramp=args.ramp, push=args.push, hold=args.hold,
+            travel=args.travel, soil_name=args.soil, **common,
+        )
     if args.csv:
         result.write_csv(args.csv)
     if args.plot:

@@ -40,8 +40,8 @@ from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
 from warpbiped.robot import JOINT_NAMES, RobotConfig
-from warpbiped.soil import RIGID, soil_preset
-from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+from warpbiped.soil import RIGID, check_stability, soil_preset
+from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
 
 REWARD_TERMS = ("forward", "lateral", "vertical", "alive", "torque", "gait")
 SOLVERS = ("mujoco", "featherstone")
@@ -169,6 +169,19 @@ def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
             )
 
 
+def check_soil_step(model: newton.Model, shapes: np.ndarray, soil, soil_name: str, dt: float, spacing: float):
+    """The explicit soil step's stability guard (:func:`warpbiped.soil.check_stability`) for the lightest body
+    among ``shapes`` (one world's SCM shapes) pressing with its shapes' largest faces: warns above
+    omega dt = 1, raises ValueError above the explicit limit."""
+    body_of = model.shape_body.numpy()[shapes]
+    mass = model.body_mass.numpy()
+    lightest = int(body_of[np.argmin(mass[body_of])])
+    types, scales = model.shape_type.numpy(), model.shape_scale.numpy()
+    area = sum(footprint_area(int(types[s]), scales[s]) for s in shapes[body_of == lightest])
+    name = model.body_label[lightest].rsplit("/", 1)[-1]
+    check_stability(soil, float(mass[lightest]), area, dt, spacing, name, soil_name)
+
+
 def robot_state(state: newton.State) -> kernels.RobotState:
     """The Warp struct of a Newton state's body and joint arrays."""
     r = kernels.RobotState()
@@ -205,8 +218,10 @@ class BipedEnv:
         if not rigid:
             check_window(config.terrain, robot)
             shapes = ContactShapes.from_model(self.model, self.indices.shapes)
+            soil = soil_preset(config.soil)
+            check_soil_step(self.model, self.indices.shapes[0], soil, config.soil, config.physics_dt, config.terrain.spacing)
             self.terrain = Terrain(
-                num_worlds, shapes, soil_preset(config.soil), config.terrain, self.wp_device, ground=self.ground,
+                num_worlds, shapes, soil, config.terrain, self.wp_device, ground=self.ground,
                 anchor_bodies=self.indices.pelvis_body,
             )
         self._make_buffers()

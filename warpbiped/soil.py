@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -41,9 +42,15 @@ class SoilParams:
     janosi: float = 0.01
     """Janosi–Hanamoto shear modulus K [m]."""
     elastic: float = 4e7
-    """Elastic stiffness K_e [Pa/m] of unloading and reloading below yield."""
+    """Elastic stiffness K_e [Pa/m] of unloading and reloading below yield; at least k_phi (otherwise the plastic
+    sinkage s_p = s - sigma / K_e would shrink under a growing load)."""
     damping: float = 3e4
-    """Vertical damping R [Pa·s/m]."""
+    """Vertical damping R [Pa·s/m]; it damps the rate of the elastic shear displacement too."""
+    bulldozing: bool = False
+    """Soil pushed out of the footprint heaps up on the rim and ahead of a dragged foot and flows down to the
+    repose angle, volume conserved (off: SCM's compaction only)."""
+    repose_deg: float = 40.0
+    """Repose (flow) angle [deg] of bulldozed soil, in (0, 90) (Chrono's erosion angle)."""
 
     def __post_init__(self):
         checks = {
@@ -55,6 +62,7 @@ class SoilParams:
             "janosi": self.janosi > 0.0,
             "elastic": self.elastic > 0.0,
             "damping": self.damping >= 0.0,
+            "repose_deg": 0.0 < self.repose_deg < 90.0,
         }
         valid_ranges = {
             "k_phi": ">= 0",
@@ -65,13 +73,21 @@ class SoilParams:
             "janosi": "> 0",
             "elastic": "> 0",
             "damping": ">= 0",
+            "repose_deg": "in (0, 90)",
         }
         for name, ok in checks.items():
             value = getattr(self, name)
             if not (ok and math.isfinite(value)):
                 raise ValueError(f"soil parameter {name}={value!r} is invalid: must be finite and {valid_ranges[name]}")
+        if not isinstance(self.bulldozing, bool):
+            raise ValueError(f"soil parameter bulldozing={self.bulldozing!r} must be True or False")
         if self.k_phi + self.k_c <= 0.0:
             raise ValueError(f"soil parameters k_phi={self.k_phi!r} and k_c={self.k_c!r}: k_phi + k_c must be > 0")
+        if self.elastic < self.k_phi:
+            raise ValueError(
+                f"soil parameter elastic={self.elastic!r} is below k_phi={self.k_phi!r}: the elastic stiffness K_e"
+                " must be >= k_phi"
+            )
 
     def bekker_modulus(self, width_m: float) -> float:
         """k = k_c / b + k_φ [Pa/m^n] for a contact patch of width ``b`` [m]."""
@@ -92,6 +108,51 @@ SOIL_PRESETS: dict[str, SoilParams] = {
     ),
 }
 """Deformable soils by name. ``"rigid"`` (:data:`RIGID`) is the non-deformable ground, not an SCM soil."""
+
+
+def explicit_step_limit(damping_ratio: float) -> float:
+    """Largest stable omega dt of the explicit soil spring under semi-implicit Euler.
+
+    A mass on a spring k and a damper c whose force is taken from the state at the start of the step,
+    v <- v - (omega^2 x + 2 zeta omega v) dt, x <- x + v dt, is stable for
+    omega dt < 2 (sqrt(1 + zeta^2) - zeta), with zeta = c / (2 m omega) (2 when undamped).
+    """
+    return 2.0 * (math.sqrt(1.0 + damping_ratio**2) - damping_ratio)
+
+
+def check_stability(
+    soil: SoilParams, mass: float, area: float, dt: float, spacing: float, body: str, soil_name: str
+) -> float:
+    """omega dt of a body of ``mass`` [kg] resting with ``area`` [m^2] on the soil, checked against the explicit limit.
+
+    The stiffest soil contact is elastic: n loaded nodes of area spacing^2 each, k = n K_e spacing^2 = K_e A, so
+    omega = sqrt(K_e A / m), with A at least one node's area. The damping ratio zeta = R A / (2 m omega) lowers the
+    limit (:func:`explicit_step_limit`). Returns omega dt; warns (``RuntimeWarning``) above 1 and raises
+    ``ValueError`` above the limit, naming the soil, the body and the largest stable ``dt``.
+    """
+    if not (mass > 0.0 and area > 0.0 and dt > 0.0):
+        raise ValueError(f"stability check of {body!r}: mass={mass!r} kg, area={area!r} m^2, dt={dt!r} s must be > 0")
+    area = max(area, spacing * spacing)
+    omega = math.sqrt(soil.elastic * area / mass)
+    limit = explicit_step_limit(soil.damping * area / (2.0 * mass * omega))
+    omega_dt = omega * dt
+    what = (
+        f"{body!r} ({mass:g} kg on {area:.3g} m^2) on soil {soil_name!r} (K_e = {soil.elastic:g} Pa/m)"
+        f" at dt = {dt:g} s: omega dt = {omega_dt:.3g}"
+    )
+    if omega_dt > limit:
+        raise ValueError(
+            f"the explicit soil step is unstable for {what} > {limit:.3g}; the largest stable dt is"
+            f" {limit / omega:.3g} s (omega dt <= 1 at dt <= {1.0 / omega:.3g} s)"
+        )
+    if omega_dt > 1.0:
+        warnings.warn(
+            f"little stability margin for {what} (explicit limit {limit:.3g}); dt <= {1.0 / omega:.3g} s keeps omega dt"
+            " <= 1",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return omega_dt
 
 
 def soil_preset(name: str) -> SoilParams:
@@ -125,6 +186,21 @@ def soil_array(soils: SoilParams | Sequence[SoilParams], num_worlds: int, device
         model.damping = soil.damping
         values.append(model)
     return wp.array(values, dtype=SoilModel, device=device)
+
+
+def repose_slopes(soils: SoilParams | Sequence[SoilParams], num_worlds: int, device=None) -> wp.array:
+    """tan(repose angle) of each world's soil where it bulldozes, else 0, shape ``(world,)``."""
+    if isinstance(soils, SoilParams):
+        soils = [soils] * num_worlds
+    slopes = [math.tan(math.radians(s.repose_deg)) if s.bulldozing else 0.0 for s in soils]
+    return wp.array(np.asarray(slopes, dtype=np.float32), dtype=float, device=device)
+
+
+def any_bulldozing(soils: SoilParams | Sequence[SoilParams]) -> bool:
+    """True when some soil bulldozes, so the displaced soil must be tracked."""
+    if isinstance(soils, SoilParams):
+        soils = [soils]
+    return any(s.bulldozing for s in soils)
 
 
 def any_cohesive(soils: SoilParams | Sequence[SoilParams]) -> bool:

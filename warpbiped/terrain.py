@@ -23,7 +23,7 @@ from newton import GeoType
 
 from warpbiped.ground import Ground, GroundConfig
 from warpbiped.kernels import scm
-from warpbiped.soil import SoilParams, any_cohesive, soil_array
+from warpbiped.soil import SoilParams, any_bulldozing, any_cohesive, repose_slopes, soil_array
 
 BLOCK_DIM = 32
 """Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid);
@@ -37,6 +37,12 @@ SOIL_NODE_BYTES = 32
 """Size of one :class:`~warpbiped.kernels.scm.SoilNode` [bytes]."""
 PATCH_NODE_BYTES = 12
 """Contact-patch label, area and perimeter per node [bytes] (only when some soil has k_c > 0)."""
+BULLDOZING_MARGIN = 6
+"""Nodes added to every side of a shape's window for the bulldozing kernels: the rim that displaced soil is
+deposited on and flows over (one node beyond it, the flow stops until a window covers it again)."""
+EROSION_SWEEPS = 2
+"""Relaxation sweeps towards the repose angle per step when some soil bulldozes, each over the four classes of
+grid edges (Chrono's erosion iterations)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +103,25 @@ def bounding_radius(shape_type: int, scale: np.ndarray, vertices: np.ndarray | N
     if shape_type == GeoType.MESH:
         return float(np.max(np.linalg.norm(np.asarray(vertices) * scale, axis=1)))
     raise ValueError(f"SCM supports box, sphere, capsule and mesh shapes, not {GeoType(shape_type).name}")
+
+
+def footprint_area(shape_type: int, scale: np.ndarray, vertices: np.ndarray | None = None) -> float:
+    """Largest area [m^2] the shape can press onto the soil (for :func:`warpbiped.soil.check_stability`).
+
+    box: its largest face, 4 max(h_x h_y, h_x h_z, h_y h_z); sphere: pi r^2; capsule lying flat: 4 r h + pi r^2;
+    mesh: the largest face of its vertices' bounding box.
+    """
+    scale = np.asarray(scale, dtype=float)
+    if shape_type == GeoType.SPHERE:
+        return float(np.pi * scale[0] ** 2)
+    if shape_type == GeoType.CAPSULE:
+        return float(4.0 * scale[0] * scale[1] + np.pi * scale[0] ** 2)
+    if shape_type == GeoType.MESH:
+        points = np.asarray(vertices) * scale
+        scale = 0.5 * (points.max(axis=0) - points.min(axis=0))
+    elif shape_type != GeoType.BOX:
+        raise ValueError(f"SCM supports box, sphere, capsule and mesh shapes, not {GeoType(shape_type).name}")
+    return float(4.0 * max(scale[0] * scale[1], scale[0] * scale[2], scale[1] * scale[2]))
 
 
 @dataclasses.dataclass
@@ -224,6 +249,18 @@ class Terrain:
         w.world_to_shape = wp.zeros(shapes.shape_ids.shape, dtype=wp.transform, device=self.device)  # (world, shape)
         w.motion = wp.zeros(shapes.shape_ids.shape, dtype=scm.BodyMotion, device=self.device)  # (world, shape)
         self.windows = w
+        # displaced soil only when some soil bulldozes; its kernels see the windows BULLDOZING_MARGIN nodes wider
+        self.bulldozes = any_bulldozing(soil)
+        self.bulldozing = scm.NoBulldozing()
+        if self.bulldozes:
+            self.bulldozing = scm.Bulldozing()
+            self.bulldozing.moved = wp.zeros(grid_shape, dtype=float, device=self.device)  # (world, nx, ny)
+            self.bulldozing.repose_slope = repose_slopes(soil, num_worlds, self.device)  # (world,)
+            wide = scm.ShapeWindows()  # the same shapes, poses and motions; start: the widened windows
+            wide.shape, wide.radius, wide.size = w.shape, w.radius, w.size
+            wide.world_to_shape, wide.motion = w.world_to_shape, w.motion
+            wide.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec4i, device=self.device)  # (world, shape)
+            self.wide_windows = wide
         # set by a label sweep that lowered some label: the sweeps repeat while it is (a device-side loop)
         self.labels_changed = wp.zeros(1, dtype=int, device=self.device)
         self.step_counter = wp.zeros(1, dtype=int, device=self.device)
@@ -264,7 +301,16 @@ class Terrain:
             wp.capture_while(self.labels_changed, label_sweep)
             launch_windows(scm.clear_patches, [g, w, patches, self.step_counter])
             launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
-        launch_windows(scm.load_nodes, [g, w, geo, patches, self.soils, body_f, self.step_counter, dt])
+        dozing = self.bulldozing
+        launch_windows(scm.load_nodes, [g, w, geo, patches, dozing, self.soils, body_f, self.step_counter, dt])
+        if self.bulldozes:
+            wide = self.wide_windows
+            wp.launch(scm.widen_windows, dim=w.start.shape, inputs=[w.start, BULLDOZING_MARGIN, wide.start], device=d)
+            launch_windows(scm.deposit_displaced_soil, [g, w, dozing, self.step_counter])
+            launch_windows(scm.apply_moved_soil, [g, wide, dozing])
+            for _ in range(EROSION_SWEEPS):
+                for axis, parity in ((0, 0), (0, 1), (1, 0), (1, 1)):
+                    launch_windows(scm.erode_edges, [g, wide, dozing, self.step_counter, axis, parity])
 
     def follow(self, body_q: wp.array):
         """Move each world's window towards its anchor body (at most ``MAX_WINDOW_SHIFT`` nodes per axis),
@@ -347,12 +393,25 @@ class Terrain:
         return self.nodes()["contact_step"] == int(self.step_counter.numpy()[0])
 
     def pressure(self) -> np.ndarray:
-        """Normal pressure σ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
-        return np.where(self.loaded_mask(), self.nodes()["pressure"], 0.0)
+        """Normal pressure σ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)`` float32."""
+        return np.where(self.loaded_mask(), 1e3 * self.nodes()["pressure_kpa"].astype(np.float32), 0.0)
 
     def shear_stress(self) -> np.ndarray:
-        """Shear stress τ [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)``."""
-        return np.where(self.loaded_mask(), self.nodes()["shear_stress"], 0.0)
+        """Shear stress |τ| [Pa] of the last step, zero at unloaded nodes, ``(world, nx, ny)`` float32."""
+        return np.where(self.loaded_mask(), 1e3 * self.nodes()["shear_stress_kpa"].astype(np.float32), 0.0)
+
+    def patch_width(self) -> np.ndarray:
+        """Contact-patch width b = 2 A / L [m] used by the last step at each loaded node, zero elsewhere,
+        ``(world, nx, ny)``; only when some soil has k_c > 0 (else no patches are kept)."""
+        if not self.cohesive:
+            raise ValueError("no contact patches: every soil has k_c = 0, so b is not computed")
+        loaded = self.loaded_mask()
+        world, i, j = np.nonzero(loaded)
+        label = self.patches.label.numpy()[world, i, j]
+        root = (world, label // self.ny, label % self.ny)
+        width = np.zeros(loaded.shape, dtype=np.float32)
+        width[world, i, j] = 2.0 * self.patches.area.numpy()[root] / self.patches.perimeter.numpy()[root]
+        return width
 
     def sinkage(self) -> np.ndarray:
         """Depth of the surface below the undeformed level [m], ``(world, nx, ny)``."""
