@@ -26,11 +26,11 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
                  "0.5", "--device", "cpu", "--out", str(out)]) == 0
     assert json.loads((out / "metrics.json").read_text())["episodes"] == 2
 
-    exported = tmp_path / "policy.onnx"
+    exported = tmp_path / "policy.pt"
     assert main(["export", "--checkpoint", str(checkpoints[-1]), "--out", str(exported)]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert report["observation_names"] == observation_names(EnvConfig()) and report["action_names"] == list(JOINT_NAMES)
-    assert report["checked_with"] == "onnxruntime" and report["max_abs_diff"] <= 1e-5 and exported.stat().st_size > 0
+    assert report["checked_with"] == "torchscript" and report["max_abs_diff"] <= 1e-5 and exported.stat().st_size > 0
 
 
 def test_set_overrides_nested_hyperparameters_and_lands_in_config_json(tmp_path, capsys):

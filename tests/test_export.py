@@ -6,7 +6,6 @@ import dataclasses
 import json
 
 import numpy as np
-import onnx
 import pytest
 import torch
 from toy_env import ReachEnv
@@ -41,23 +40,26 @@ def checkpoints(tmp_path_factory):
 def test_exported_models_give_the_checkpoints_actions(tmp_path, capsys, checkpoints, algo):
     obs = torch.randn(64, 2) * 2.0
     expected = load_policy(checkpoints[algo], "cpu")(obs).numpy()
-    onnx_path, script_path = tmp_path / "policy.onnx", tmp_path / "policy.pt"
+    script_path = tmp_path / "policy.pt"
+    assert main(["export", "--checkpoint", checkpoints[algo], "--out", str(script_path)]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["checked_with"] == "torchscript" and report["max_abs_diff"] <= 1e-5
+    extra = {"metadata.json": ""}
+    scripted = torch.jit.load(str(script_path), _extra_files=extra)
+    np.testing.assert_allclose(scripted(obs).detach().numpy(), expected, atol=1e-5, rtol=0)
+    assert json.loads(extra["metadata.json"])["action_names"] == report["action_names"]
+
+    onnx = pytest.importorskip("onnx")
+    onnxruntime = pytest.importorskip("onnxruntime")
+    onnx_path = tmp_path / "policy.onnx"
     assert main(["export", "--checkpoint", checkpoints[algo], "--out", str(onnx_path)]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert report["checked_with"] == "onnxruntime" and report["max_abs_diff"] <= 1e-5 and report["algo"] == algo
-    import onnxruntime
-
     session = onnxruntime.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["obs"] and [o.name for o in session.get_outputs()] == ["action"]
     np.testing.assert_allclose(session.run(["action"], {"obs": obs.numpy()})[0], expected, atol=1e-5, rtol=0)
     properties = {p.key: p.value for p in onnx.load(str(onnx_path)).metadata_props}
     assert json.loads(properties["observation_names"]) == report["observation_names"]
-
-    assert main(["export", "--checkpoint", checkpoints[algo], "--out", str(script_path)]) == 0
-    extra = {"metadata.json": ""}
-    scripted = torch.jit.load(str(script_path), _extra_files=extra)
-    np.testing.assert_allclose(scripted(obs).detach().numpy(), expected, atol=1e-5, rtol=0)
-    assert json.loads(extra["metadata.json"])["action_names"] == report["action_names"]
 
 
 def test_export_refuses_a_bad_out_path(checkpoints, tmp_path, capsys):

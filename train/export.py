@@ -113,7 +113,11 @@ def export(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict:
 
 
 def _export_onnx(module, obs: torch.Tensor, info: dict, path: Path):
-    import onnx
+    try:
+        import onnx
+    except ImportError:
+        raise ValueError("ONNX export needs the onnx package (pip install onnx onnxruntime, or the extra "
+                         "warpbiped[export]); --out policy.pt writes TorchScript without it") from None
 
     torch.onnx.export(module, (obs[:1],), str(path), dynamo=False, input_names=["obs"], output_names=["action"],
                       dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}})
