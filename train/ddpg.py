@@ -18,6 +18,7 @@ import dataclasses
 import functools
 import math
 import os
+import warnings
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -456,7 +457,7 @@ class DDPG:
         elif with_actor in self.graphs:
             self.graphs[with_actor].replay()
         else:
-            self.graphs[with_actor] = self._capture(buffer, normalizer, with_actor)
+            self._capture(buffer, normalizer, with_actor)
         self.updates += 1
 
     def _update(self, buffer: ReplayBuffer, normalizer: ObsNormalizer, with_actor: bool) -> None:
@@ -484,18 +485,24 @@ class DDPG:
             values["actor_loss"] = actor_loss.detach()
         self.stats.record(values)
 
-    def _capture(self, buffer: ReplayBuffer, normalizer: ObsNormalizer, with_actor: bool) -> torch.cuda.CUDAGraph:
+    def _capture(self, buffer: ReplayBuffer, normalizer: ObsNormalizer, with_actor: bool) -> None:
         """Run this update eagerly on a side stream (it creates the optimiser states and workspaces), then
-        record the same update as a CUDA graph (recording runs nothing)."""
+        record the same update as a CUDA graph (recording runs nothing). If recording fails, warn and update
+        eagerly from then on."""
         side = torch.cuda.Stream(self.device)
         side.wait_stream(torch.cuda.current_stream(self.device))
         with torch.cuda.stream(side):
             self._update(buffer, normalizer, with_actor)
         torch.cuda.current_stream(self.device).wait_stream(side)
         graph = torch.cuda.CUDAGraph()
-        with torch.cuda.graph(graph):
-            self._update(buffer, normalizer, with_actor)
-        return graph
+        try:
+            with torch.cuda.graph(graph):
+                self._update(buffer, normalizer, with_actor)
+        except RuntimeError as error:
+            warnings.warn(f"capturing the DDPG update as a CUDA graph failed ({error}); updating eagerly", stacklevel=3)
+            self.use_graphs = False
+            return
+        self.graphs[with_actor] = graph
 
     def state_dict(self) -> dict:
         names = ("actor", "critic", "actor_target", "critic_target", "actor_optimizer", "critic_optimizer")
