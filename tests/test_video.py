@@ -13,6 +13,7 @@ import torch
 from matplotlib.animation import FFMpegWriter
 from PIL import Image
 
+from warpbiped.cli import main
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.evaluate import reference_env_config
 from warpbiped.terrain import TerrainConfig
@@ -126,3 +127,27 @@ def test_bad_paths_views_sizes_and_rates_raise(run, tmp_path, monkeypatch):
     (tmp_path / "walk.gif").mkdir()
     with pytest.raises(ValueError, match="is a folder"):
         VideoRecorder(tmp_path / "walk.gif", env)
+
+
+def test_eval_writes_the_video_and_the_usd_file(tmp_path, capsys):
+    """`warpbiped eval --video --usd`: both recorders see every control step (0.2 s: 11 calls; the last one ends the
+    episode at its time limit, so world 0 already shows its next episode: the video stops before it)."""
+    video, usd = tmp_path / "walk.gif", tmp_path / "walk.usdc"
+    args = ["eval", "--episodes", "1", "--seconds", "0.2", "--device", "cpu", "--out", str(tmp_path / "eval")]
+    assert main([*args, "--video", str(video), "--video-fps", "25", "--usd", str(usd)]) == 0
+    out = capsys.readouterr().out
+    assert f"wrote {usd} (11 frames)" in out and f"wrote {video} (5 frames)" in out
+    assert frames_of(video) == (5, (640, 480), 40)
+
+
+@pytest.mark.parametrize(
+    "flags", [["--video", "walk.avi"], ["--video", "walk.mp4"], ["--video", "walk.gif", "--video-view", "top"]]
+)
+def test_eval_refuses_a_bad_video_before_building_the_env(tmp_path, monkeypatch, capsys, flags):
+    """A bad extension, an .mp4 without ffmpeg or a bad view: exit status 2, no env built, nothing written."""
+    monkeypatch.setitem(matplotlib.rcParams, "animation.ffmpeg_path", str(tmp_path / "no-ffmpeg"))
+    monkeypatch.setattr("warpbiped.env.BipedEnv", lambda *a, **k: pytest.fail("the env was built"))
+    flags = [str(tmp_path / f) if f.startswith("walk") else f for f in flags]
+    assert main(["eval", "--episodes", "1", "--device", "cpu", "--out", str(tmp_path / "eval"), *flags]) == 2
+    assert flags[-1] in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

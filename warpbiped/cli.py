@@ -122,6 +122,11 @@ def _add_eval(sub):
     parser.add_argument("--usd", help="also write the run to this USD file (.usdc or .usd streamed, .usda)")
     parser.add_argument("--worlds", type=_world_list, default=(0,), help="worlds to write to --usd, e.g. 0,3 (default 0)")
     parser.add_argument("--fps", type=float, help="--usd frames per second, a whole fraction of the 50 Hz control rate (default 50)")
+    parser.add_argument("--video", help="also write a video of world 0 to this file (.gif, or .mp4 with ffmpeg)")
+    parser.add_argument("--video-fps", type=float, default=25.0,
+                        help="--video frames per second, a whole fraction of the 50 Hz control rate (default 25)")
+    parser.add_argument("--video-view", default="side",
+                        help="--video picture: side (default) or side+3d (adds a 3/4 view)")
     parser.set_defaults(func=_run_eval)
 
 
@@ -153,6 +158,10 @@ def _run_eval(args):
 
         usd = check_usd_path(args.usd)
         check_worlds(args.worlds, args.episodes)
+    if args.video:  # like --usd: a bad path or view fails before the env is built
+        from warpbiped.video import VideoRecorder, check_video
+
+        check_video(args.video, args.video_view)
     device = _default_device(args.device)
     if args.controller == "reference":
         config = reference_env_config(EnvConfig(soil=args.soil, episode_seconds=args.seconds))
@@ -167,12 +176,26 @@ def _run_eval(args):
         env = BipedEnv(args.episodes, device, config)
         policy = load_policy(args.checkpoint, env.device)
     title = f"{args.controller}, {args.soil} soil"
-    with UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder:
-        result = evaluate(env, policy, args.seconds, args.out, title, recorder.record_frame if recorder else None)
+    film = VideoRecorder(args.video, env, args.video_fps, args.video_view, title=title) if args.video else None
+    with (
+        UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder,
+        film or contextlib.nullcontext(),
+    ):
+        frame_callbacks = [r.record_frame for r in (recorder, film) if r is not None]
+        result = evaluate(env, policy, args.seconds, args.out, title, _call_each(frame_callbacks))
     print(format_table(result))
     print(f"wrote {args.out}/metrics.json, foot_forces.png, sinkage.png, snapshots.png")
     if usd:
         print(f"wrote {usd} ({recorder.frames} frames)")
+    if args.video:
+        print(f"wrote {args.video} ({film.frames} frames)")
+
+
+def _call_each(callbacks):
+    """One callback that calls each of ``callbacks`` with its arguments, or None when there are none."""
+    if not callbacks:
+        return None
+    return lambda *args: [callback(*args) for callback in callbacks]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -99,16 +99,22 @@ def check_video_path(path: str | Path) -> Path:
     return path
 
 
-def check_video_size(size: tuple[int, int], suffix: str) -> tuple[int, int]:
-    """``size`` (width, height) [px] as ints once both are whole and at least :data:`MIN_SIZE` (and even for
-    ``.mp4``, which H.264 needs); raises ValueError naming it."""
-    width, height = size
-    if not all(float(v).is_integer() and v >= MIN_SIZE for v in size) or (
-        suffix == ".mp4" and (width % 2 or height % 2)
-    ):
-        even = " and even (.mp4)" if suffix == ".mp4" else ""
-        raise ValueError(f"video size {tuple(size)} must be whole pixels, at least {MIN_SIZE}{even}")
-    return int(width), int(height)
+def check_video(
+    path: str | Path, view: str = "side", size: tuple[int, int] | None = None
+) -> tuple[Path, tuple[int, int]]:
+    """The video file and frame size (width, height) [px] once ``path`` passes :func:`check_video_path`, ``view``
+    is one of :data:`VIEWS` and ``size`` (default :data:`DEFAULT_SIZE` of the view) is whole pixels, at least
+    :data:`MIN_SIZE` and, for ``.mp4`` (H.264), even; raises ValueError naming the bad value."""
+    path = check_video_path(path)
+    if view not in VIEWS:
+        raise ValueError(f"video view {view!r}; choose one of {', '.join(VIEWS)}")
+    width, height = DEFAULT_SIZE[view] if size is None else size
+    mp4 = path.suffix == ".mp4"
+    if not all(float(v).is_integer() and v >= MIN_SIZE for v in (width, height)) or (mp4 and (width % 2 or height % 2)):
+        raise ValueError(
+            f"video size {(width, height)} must be whole pixels, at least {MIN_SIZE}{' and even' if mp4 else ''}"
+        )
+    return path, (int(width), int(height))
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -164,7 +170,8 @@ class VideoRecorder:
 
     ``fps`` [1/s] must divide the control rate into whole steps; ``view`` is one of :data:`VIEWS`; ``size`` the
     frame (width, height) [px] (default :data:`DEFAULT_SIZE` of the view); ``title`` is drawn above the side
-    view. Path, view, size and fps are checked here, before any frame: bad values raise ValueError naming them.
+    view. Path, view and size (:func:`check_video`) and fps are checked here, before any frame: bad values raise
+    ValueError naming them.
     As a context manager the file is written when the block ends without an exception.
     """
 
@@ -177,11 +184,8 @@ class VideoRecorder:
         size: tuple[int, int] | None = None,
         title: str = "",
     ):
-        self.path = check_video_path(path)
-        if view not in VIEWS:
-            raise ValueError(f"video view {view!r}; choose one of {', '.join(VIEWS)}")
+        self.path, self.size = check_video(path, view, size)
         self.view, self.title = view, title
-        self.size = check_video_size(DEFAULT_SIZE[view] if size is None else size, self.path.suffix)
         self.fps = float(fps)
         self.stride = frame_stride(self.fps, env.control_dt)
         self.env = env
