@@ -1,4 +1,4 @@
-"""The ``warpbiped`` command line: ``train``, ``eval`` and ``bevameter``."""
+"""The ``warpbiped`` command line: ``train``, ``eval``, ``play`` and ``bevameter``."""
 
 from __future__ import annotations
 
@@ -198,11 +198,50 @@ def _call_each(callbacks):
     return lambda *args: [callback(*args) for callback in callbacks]
 
 
+def _add_play(sub):
+    from warpbiped.play import VIEWERS
+
+    parser = sub.add_parser("play", help="run a controller in real time in one of Newton's viewers, soil shown")
+    parser.add_argument("--controller", choices=["reference", "policy"],
+                        help="policy (a trained checkpoint; the default with --checkpoint) or reference (the default)")
+    parser.add_argument("--checkpoint", help="checkpoint file of a trained policy")
+    parser.add_argument("--worlds", type=int, default=4, help="worlds, side by side (default 4)")
+    parser.add_argument("--soil", help="soft, mid, lete_sand or rigid (default: the checkpoint's; soft for reference)")
+    parser.add_argument("--viewer", choices=VIEWERS,
+                        help="gl (window), rerun, usd (file) or null (default: gl with a display, else rerun if "
+                        "installed, else usd)")
+    parser.add_argument("--out", default="out/play.usd", help="file of --viewer usd (default out/play.usd)")
+    parser.add_argument("--seconds", type=float,
+                        help="simulated time to play [s] (default: until the viewer closes; 10 for usd and null)")
+    parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
+    parser.set_defaults(func=_run_play)
+
+
+def _run_play(args):
+    from warpbiped.play import build_controller, check_viewer, default_viewer, make_viewer, play
+
+    if args.worlds < 1 or (args.seconds is not None and not args.seconds > 0):
+        raise ValueError(f"--worlds={args.worlds} and --seconds={args.seconds} must be positive")
+    viewer = check_viewer(args.viewer or default_viewer())
+    if viewer == "usd":  # checked before the env is built
+        from warpbiped.usd_export import check_usd_path
+
+        check_usd_path(args.out)
+    seconds = 10.0 if args.seconds is None and viewer in ("usd", "null") else args.seconds
+    controller = args.controller or ("policy" if args.checkpoint else "reference")
+    env, policy = build_controller(controller, args.checkpoint, args.worlds, _default_device(args.device), args.soil)
+    steps = play(env, policy, make_viewer(viewer, args.out, fps=round(1.0 / env.control_dt)), seconds)
+    print(f"played {steps * env.control_dt:.2f} s of {args.worlds} worlds ({controller}) in the {viewer} viewer")
+    if viewer == "usd":
+        print(f"wrote {args.out}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warpbiped", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _add_train(sub)
     _add_eval(sub)
+    _add_play(sub)
     _add_bevameter(sub)
     return parser
 
