@@ -57,6 +57,8 @@ def test_bad_viewer_and_values_exit_2(tmp_path, capsys):
     assert "--seconds=-1" in capsys.readouterr().err
     assert main(["play", "--viewer", "usd", "--out", str(tmp_path / "play.txt")]) == 2
     assert "play.txt" in capsys.readouterr().err
+    assert main(["play", "--viewer", "null", "--controller", "policy"]) == 2
+    assert "--checkpoint" in capsys.readouterr().err
     with pytest.raises(ValueError, match="vr"):
         check_viewer("vr")
     if importlib.util.find_spec("rerun") is None:

@@ -134,7 +134,7 @@ def play(env, policy, viewer, seconds: float | None = None, realtime: bool = Tru
     try:
         _draw(viewer, env, soil, 0.0)
         while steps < limit and viewer.is_running():
-            if not viewer.is_paused():
+            if viewer.should_step():  # False while a GL viewer is paused (space), except single steps
                 obs = env.step(policy(obs))[0]
                 steps += 1
             x = float(env.state_0.body_q.numpy()[pelvis, 0])
