@@ -7,9 +7,10 @@ its picture needs (not an image):
 
 * the 8 corners of each of world 0's boxes, world frame ``(shape, 8, 3)`` [m] (``env.state_0.body_q``
   composed with ``model.shape_transform``, half extents ``model.shape_scale``);
-* the soil level along the node row under each foot, ``(2, nx)`` [m] (``env.terrain.nodes(0)["level"]``
-  in lattice order, at ``env.terrain.node_xy(0)``; on rigid ground ``env.ground.level`` along x);
-* for the 3/4 view, the soil surface within ``SURFACE_HALF_LENGTH`` of the pelvis, every
+* the soil level along the node row under each foot, ``(2, points)`` [m] (``env.terrain.nodes(0)["level"]``
+  in lattice order, at ``env.terrain.node_xy(0)``, and ``env.ground.level`` for ``PROFILE_MARGIN`` beyond
+  the window's ends; on rigid ground ``env.ground.level`` alone);
+* for the 3/4 view, the soil surface and its sinkage within ``SURFACE_HALF_LENGTH`` of the pelvis, every
   ``SURFACE_STRIDE``-th node.
 
 The feet's soil normal force (``env.info["foot_force_n"][0]``, [N]) is kept at every call. :meth:`close`
@@ -24,7 +25,7 @@ Picture: the side view (x to the right, z up, equal scales) shows each box's sec
 (feet in the colours of their force curves), the soil cut along the left foot's node row (filled) and the
 right foot's row (dashed line, its ruts), the camera centred on the pelvis with the ground under the pelvis
 at ``GROUND_SHARE`` of the height, and the recording time. ``view="side+3d"`` adds a 3/4 view (mplot3d) of
-the boxes over the soil surface. The strip below plots both feet's force over the whole recording with a
+the boxes over the soil surface, coloured from SAND to RUT by sinkage. The strip below plots both feet's force over the whole recording with a
 cursor at the frame's time. The file is written under a temporary name and renamed when complete.
 """
 
