@@ -1,4 +1,4 @@
-"""The ``warpbiped`` command line: ``train``, ``eval``, ``export`` and ``bevameter``."""
+"""The ``warpbiped`` command line: ``train``, ``eval``, ``play``, ``export`` and ``bevameter``."""
 
 from __future__ import annotations
 
@@ -203,6 +203,11 @@ def _add_eval(sub):
     parser.add_argument("--usd", help="also write the run to this USD file (.usdc or .usd streamed, .usda)")
     parser.add_argument("--worlds", type=_world_list, default=(0,), help="worlds to write to --usd, e.g. 0,3 (default 0)")
     parser.add_argument("--fps", type=float, help="--usd frames per second, a whole fraction of the 50 Hz control rate (default 50)")
+    parser.add_argument("--video", help="also write a video of world 0 to this file (.gif, or .mp4 with ffmpeg)")
+    parser.add_argument("--video-fps", type=float, default=25.0,
+                        help="--video frames per second, a whole fraction of the 50 Hz control rate (default 25)")
+    parser.add_argument("--video-view", default="side",
+                        help="--video picture: side (default) or side+3d (adds a 3/4 view)")
     parser.set_defaults(func=_run_eval)
 
 
@@ -232,6 +237,10 @@ def _run_eval(args):
 
         usd = check_usd_path(args.usd)
         check_worlds(args.worlds, args.episodes)
+    if args.video:  # like --usd: a bad path or view fails before the env is built
+        from warpbiped.video import VideoRecorder, check_video
+
+        check_video(args.video, args.video_view)
     device = _default_device(args.device)
     if args.controller == "reference":
         config = reference_env_config(EnvConfig(soil=args.soil, episode_seconds=args.seconds))
@@ -246,12 +255,64 @@ def _run_eval(args):
         env = BipedEnv(args.episodes, device, config)
         policy = load_policy(args.checkpoint, env.device)
     title = f"{args.controller}, {args.soil} soil"
-    with UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder:
-        result = evaluate(env, policy, args.seconds, args.out, title, recorder.record_frame if recorder else None)
+    film = VideoRecorder(args.video, env, args.video_fps, args.video_view, title=title) if args.video else None
+    with (
+        UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder,
+        film or contextlib.nullcontext(),
+    ):
+        frame_callbacks = [r.record_frame for r in (recorder, film) if r is not None]
+        result = evaluate(env, policy, args.seconds, args.out, title, _call_each(frame_callbacks))
     print(format_table(result))
     print(f"wrote {args.out}/metrics.json, foot_forces.png, sinkage.png, snapshots.png")
     if usd:
         print(f"wrote {usd} ({recorder.frames} frames)")
+    if args.video:
+        print(f"wrote {args.video} ({film.frames} frames)")
+
+
+def _call_each(callbacks):
+    """One callback that calls each of ``callbacks`` with its arguments, or None when there are none."""
+    if not callbacks:
+        return None
+    return lambda *args: [callback(*args) for callback in callbacks]
+
+
+def _add_play(sub):
+    from warpbiped.play import VIEWERS
+
+    parser = sub.add_parser("play", help="run a controller in real time in one of Newton's viewers, soil shown")
+    parser.add_argument("--controller", choices=["reference", "policy"],
+                        help="policy (a trained checkpoint; the default with --checkpoint) or reference (the default)")
+    parser.add_argument("--checkpoint", help="checkpoint file of a trained policy")
+    parser.add_argument("--worlds", type=int, default=4, help="worlds, side by side (default 4)")
+    parser.add_argument("--soil", help="soft, mid, lete_sand or rigid (default: the checkpoint's; soft for reference)")
+    parser.add_argument("--viewer", choices=VIEWERS,
+                        help="gl (window), rerun, usd (file) or null (default: gl with a display, else rerun if "
+                        "installed, else usd)")
+    parser.add_argument("--out", default="out/play.usd", help="file of --viewer usd (default out/play.usd)")
+    parser.add_argument("--seconds", type=float,
+                        help="simulated time to play [s] (default: until the viewer closes; 10 for usd and null)")
+    parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
+    parser.set_defaults(func=_run_play)
+
+
+def _run_play(args):
+    from warpbiped.play import build_controller, check_viewer, default_viewer, make_viewer, play
+
+    if args.worlds < 1 or (args.seconds is not None and not args.seconds > 0):
+        raise ValueError(f"--worlds={args.worlds} and --seconds={args.seconds} must be positive")
+    viewer = check_viewer(args.viewer or default_viewer())
+    if viewer == "usd":  # checked before the env is built
+        from warpbiped.usd_export import check_usd_path
+
+        check_usd_path(args.out)
+    seconds = 10.0 if args.seconds is None and viewer in ("usd", "null") else args.seconds
+    controller = args.controller or ("policy" if args.checkpoint else "reference")
+    env, policy = build_controller(controller, args.checkpoint, args.worlds, _default_device(args.device), args.soil)
+    steps = play(env, policy, make_viewer(viewer, args.out, fps=round(1.0 / env.control_dt)), seconds)
+    print(f"played {steps * env.control_dt:.2f} s of {args.worlds} worlds ({controller}) in the {viewer} viewer")
+    if viewer == "usd":
+        print(f"wrote {args.out}")
 
 
 def _add_export(sub):
@@ -273,6 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_train(sub)
     _add_eval(sub)
+    _add_play(sub)
     _add_export(sub)
     _add_bevameter(sub)
     return parser
