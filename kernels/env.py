@@ -1,13 +1,22 @@
 """Warp kernels of the batched biped environment: actions, observations, rewards, episode ends, resets.
 
 Launch code: :mod:`warpbiped.env`. Every kernel runs one thread per world; arrays are ``(world, ...)``.
+
+Observation and reward terms are declared once, in :data:`OBSERVATION_TERMS` and :data:`REWARD_TERMS`:
+each names a term, its width and the ``wp.func`` that computes it from the world's :class:`Measurements`.
+The kernels loop over these tables at code-generation time (``wp.static``), so the columns of the
+observation, the reward weights and the names of :mod:`warpbiped.env` all follow from them.
 """
+
+import dataclasses
 
 import warp as wp
 
+from warpbiped.robot import JOINT_NAMES
+
 NUM_JOINTS = wp.constant(7)
-NUM_TERMS = wp.constant(6)
-"""Reward terms, in order: forward, lateral, vertical, alive, torque, gait."""
+vec7 = wp.types.vector(length=7, dtype=float)
+"""One value per actuated joint, in :data:`~warpbiped.robot.JOINT_NAMES` order."""
 
 
 @wp.struct
@@ -33,6 +42,8 @@ class RobotTables:
     """[N·m], ``(7,)``."""
     body_mass: wp.array(dtype=float)
     body_com: wp.array(dtype=wp.vec3)
+    sole_offset: float
+    """Height of a foot body's origin above its sole [m]."""
 
 
 @wp.struct
@@ -70,6 +81,24 @@ class Episodes:
 
 
 @wp.struct
+class ControlBuffers:
+    """What one control step applies and accumulates, per world."""
+
+    applied: wp.array2d(dtype=float)
+    """This control step's actions, clamped to [-1, 1], ``(world, 7)``."""
+    previous: wp.array2d(dtype=float)
+    """The previous control step's clamped actions (zero at an episode's start), ``(world, 7)``."""
+    q_ref: wp.array2d(dtype=float)
+    """Joint-angle reference of the last physics step [rad], ``(world, 7)``."""
+    qd_ref: wp.array2d(dtype=float)
+    """Joint-rate reference of the last physics step [rad/s], ``(world, 7)``."""
+    foot_force: wp.array2d(dtype=float)
+    """Mean soil normal force on each foot over the control step [N], ``(world, 2)``."""
+    effort: wp.array(dtype=float)
+    """Mean over the control step's physics steps of mean_k (tau_k / tau_max,k)^2, ``(world,)``."""
+
+
+@wp.struct
 class EpisodeRules:
     control_dt: float
     """[s]"""
@@ -80,59 +109,59 @@ class EpisodeRules:
     """cos of the torso tilt past which the robot has fallen."""
     ground_height: float
     """Undeformed ground level [m]."""
-    study_observation: int
-    """1: the study's observation only; 0: add torso pitch, pitch rate and foot forces."""
+    rigid_ground: int
+    """1 on rigid ground (no soil forces: a foot is loaded when its sole touches the ground level)."""
     inverse_weight: float
     """1 / (M g) [1/N]: foot forces are observed in body weights."""
+    columns: wp.array(dtype=int)
+    """First observation column of each term of :data:`OBSERVATION_TERMS`, -1 where not observed, ``(terms,)``."""
     weights: wp.array(dtype=float)
-    """Reward weights, ``(NUM_TERMS,)``."""
+    """Weight of each term of :data:`REWARD_TERMS`, ``(terms,)``."""
 
 
-@wp.kernel
-def clamp_actions(actions: wp.array2d(dtype=float), applied: wp.array2d(dtype=float), bad_action: wp.array(dtype=wp.bool)):
-    """a_k <- clamp(a_k, -1, 1) (normalised torques); a non-finite a_k is zeroed and the world flagged."""
-    world = wp.tid()
-    bad = bool(False)
-    for k in range(NUM_JOINTS):
-        a = actions[world, k]
-        if not wp.isfinite(a):
-            a = 0.0
-            bad = True
-        applied[world, k] = wp.clamp(a, -1.0, 1.0)
-    bad_action[world] = bad
+@wp.struct
+class Measurements:
+    """What the observation and reward terms read: one world after a control step (world frame, SI units)."""
+
+    com: wp.vec3
+    """Centre of mass x_c [m]."""
+    com_velocity: wp.vec3
+    """Centre-of-mass velocity v_c [m/s]."""
+    com_start: wp.vec3
+    """x_c at the episode's start [m]."""
+    com_prev: wp.vec3
+    """x_c one control step ago [m]."""
+    torso_up: wp.vec3
+    """The torso's up axis."""
+    torso_pitch_rate: float
+    """Torso angular velocity about +y [rad/s]."""
+    q: vec7
+    """Joint angles [rad]."""
+    qd: vec7
+    """Joint rates [rad/s]."""
+    q_ref: vec7
+    """Joint-angle reference [rad]."""
+    action: vec7
+    """This control step's clamped action."""
+    previous_action: vec7
+    """The previous control step's clamped action."""
+    effort: float
+    """Mean squared normalised joint torque over the control step."""
+    foot_force: wp.vec2
+    """Mean soil normal force on the left and right foot [N]."""
+    foot_slip: float
+    """sum over loaded feet of the squared horizontal foot speed [m²/s²]."""
+    control_dt: float
+    inverse_weight: float
 
 
-@wp.kernel
-def joint_torques(
-    applied: wp.array2d(dtype=float),
-    tables: RobotTables,
-    q_ref: wp.array2d(dtype=float),
-    qd_ref: wp.array2d(dtype=float),
-    kp: wp.array(dtype=float),
-    kd: wp.array(dtype=float),
-    state: RobotState,
-    joint_f: wp.array(dtype=float),
-):
-    """Each physics step: tau_k = clamp(a_k tau_max,k + kp_k (q_ref,k - q_k) + kd_k (qd_ref,k - qd_k), +-tau_max,k).
-
-    With zero gains this is the policy's torque; with gains, a joint PD at the physics rate plus a residual.
-    """
-    world = wp.tid()
-    for k in range(NUM_JOINTS):
-        c = tables.coords[world, k]
-        d = tables.dofs[world, k]
-        limit = tables.torque_limit[k]
-        pd = kp[k] * (q_ref[world, k] - state.joint_q[c]) + kd[k] * (qd_ref[world, k] - state.joint_qd[d])
-        joint_f[d] = wp.clamp(applied[world, k] * limit + pd, -limit, limit)
+FOOT_LOADED_FORCE = wp.constant(1.0)
+"""Soil normal force [N] above which a foot is loaded."""
+FOOT_CONTACT_HEIGHT = wp.constant(0.005)
+"""On rigid ground a foot is loaded while its sole is less than this [m] above the ground level."""
 
 
-@wp.kernel
-def accumulate_foot_forces(
-    body_f: wp.array(dtype=wp.spatial_vector), tables: RobotTables, weight: float, foot_force: wp.array2d(dtype=float)
-):
-    """foot_force[w, f] += weight * vertical soil force on foot f this physics step [N] (weight = 1 / substeps)."""
-    world, foot = wp.tid()
-    foot_force[world, foot] += weight * wp.spatial_top(body_f[tables.feet[world, foot]])[2]
+# ---------------------------------------------------------------- measurements
 
 
 @wp.func
@@ -156,50 +185,292 @@ def torso_up(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: i
 
 
 @wp.func
-def write_observation(
-    tables: RobotTables,
-    rules: EpisodeRules,
-    episodes: Episodes,
-    state: RobotState,
-    applied: wp.array2d(dtype=float),
-    foot_force: wp.array2d(dtype=float),
-    world: int,
-    com: wp.spatial_vector,
-    obs: wp.array2d(dtype=float),
+def joint_vector(values: wp.array2d(dtype=float), world: int):
+    """Row ``world`` of a ``(world, 7)`` array as a :data:`vec7`."""
+    v = vec7()
+    for k in range(NUM_JOINTS):
+        v[k] = values[world, k]
+    return v
+
+
+@wp.func
+def measure(
+    tables: RobotTables, rules: EpisodeRules, episodes: Episodes, state: RobotState, buffers: ControlBuffers, world: int
 ):
-    """obs = [y_c - y_0, z_c - z_0, q (7), qd (7), v_c (3), previous action (7)]  (the study's 26)
-    + [torso pitch, torso pitch rate, left and right foot normal force / (M g)]  (unless study-only).
+    """The :class:`Measurements` of one world."""
+    m = Measurements()
+    com = centre_of_mass(tables, state, world)
+    m.com = wp.spatial_top(com)
+    m.com_velocity = wp.spatial_bottom(com)
+    m.com_start = episodes.com_start[world]
+    m.com_prev = episodes.com_prev[world]
+    m.torso_up = torso_up(tables, state.body_q, world)
+    m.torso_pitch_rate = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
+    q = vec7()
+    qd = vec7()
+    for k in range(NUM_JOINTS):
+        q[k] = state.joint_q[tables.coords[world, k]]
+        qd[k] = state.joint_qd[tables.dofs[world, k]]
+    m.q = q
+    m.qd = qd
+    m.q_ref = joint_vector(buffers.q_ref, world)
+    m.action = joint_vector(buffers.applied, world)
+    m.previous_action = joint_vector(buffers.previous, world)
+    m.effort = buffers.effort[world]
+    m.foot_force = wp.vec2(buffers.foot_force[world, 0], buffers.foot_force[world, 1])
+    slip = float(0.0)
+    for f in range(2):
+        foot = tables.feet[world, f]
+        sole = wp.transform_get_translation(state.body_q[foot])[2] - tables.sole_offset - rules.ground_height
+        loaded = m.foot_force[f] > FOOT_LOADED_FORCE or (rules.rigid_ground != 0 and sole < FOOT_CONTACT_HEIGHT)
+        v = wp.spatial_top(state.body_qd[foot])
+        if loaded:
+            slip += v[0] * v[0] + v[1] * v[1]
+    m.foot_slip = slip
+    m.control_dt = rules.control_dt
+    m.inverse_weight = rules.inverse_weight
+    return m
+
+
+# ---------------------------------------------------------------- observation terms: (m, entry k) -> value
+
+
+@wp.func
+def observe_com_offset(m: Measurements, k: int) -> float:
+    """[y_c - y_c,0, z_c - z_c,0] [m]."""
+    return m.com[1 + k] - m.com_start[1 + k]
+
+
+@wp.func
+def observe_q(m: Measurements, k: int) -> float:
+    return m.q[k]
+
+
+@wp.func
+def observe_qd(m: Measurements, k: int) -> float:
+    return m.qd[k]
+
+
+@wp.func
+def observe_com_velocity(m: Measurements, k: int) -> float:
+    return m.com_velocity[k]
+
+
+@wp.func
+def observe_action(m: Measurements, k: int) -> float:
+    return m.action[k]
+
+
+@wp.func
+def observe_torso_pitch(m: Measurements, k: int) -> float:
+    """atan2(up_x, up_z) [rad]: positive leans forward."""
+    return wp.atan2(m.torso_up[0], m.torso_up[2])
+
+
+@wp.func
+def observe_torso_pitch_rate(m: Measurements, k: int) -> float:
+    return m.torso_pitch_rate
+
+
+@wp.func
+def observe_foot_force(m: Measurements, k: int) -> float:
+    """Soil normal force / (M g)."""
+    return m.foot_force[k] * m.inverse_weight
+
+
+@dataclasses.dataclass(frozen=True)
+class ObservationTerm:
+    """One observation term: ``width`` consecutive columns named ``name_label`` (``name`` when width 1)."""
+
+    name: str
+    func: wp.Function
+    """``(m: Measurements, k: int) -> float``: entry k of the term."""
+    doc: str
+    labels: tuple[str, ...] = ()
+
+    @property
+    def width(self) -> int:
+        return max(len(self.labels), 1)
+
+    def entry_names(self) -> list[str]:
+        return [f"{self.name}_{label}" for label in self.labels] if self.labels else [self.name]
+
+
+OBSERVATION_TERMS = (
+    ObservationTerm("com", observe_com_offset, "lateral and vertical centre-of-mass displacement since the "
+                    "episode's start [m]", ("y", "z")),
+    ObservationTerm("q", observe_q, "joint angles [rad]", JOINT_NAMES),
+    ObservationTerm("qd", observe_qd, "joint rates [rad/s]", JOINT_NAMES),
+    ObservationTerm("com_v", observe_com_velocity, "centre-of-mass velocity [m/s]", ("x", "y", "z")),
+    ObservationTerm("prev_action", observe_action, "the last clamped action", JOINT_NAMES),
+    ObservationTerm("torso_pitch", observe_torso_pitch, "torso pitch from vertical [rad], + leans forward"),
+    ObservationTerm("torso_pitch_rate", observe_torso_pitch_rate, "torso pitch rate [rad/s]"),
+    ObservationTerm("foot_force", observe_foot_force, "soil normal force on each foot [body weights]",
+                    ("left", "right")),
+)
+"""Every observation term; an observation set (:data:`warpbiped.env.OBSERVATION_SETS`) picks some, in order."""
+
+
+# ---------------------------------------------------------------- reward terms: m -> unweighted value
+
+
+@wp.func
+def reward_forward(m: Measurements) -> float:
+    """(x_c - x_c,prev) / dt_control [m/s]."""
+    return (m.com[0] - m.com_prev[0]) / m.control_dt
+
+
+@wp.func
+def reward_lateral(m: Measurements) -> float:
+    """-|y_c - y_c,0| [m]."""
+    return -wp.abs(m.com[1] - m.com_start[1])
+
+
+@wp.func
+def reward_vertical(m: Measurements) -> float:
+    """-|z_c - z_c,0| [m]."""
+    return -wp.abs(m.com[2] - m.com_start[2])
+
+
+@wp.func
+def reward_alive(m: Measurements) -> float:
+    return 1.0
+
+
+@wp.func
+def reward_torque(m: Measurements) -> float:
+    """-mean over the control step of mean_k (tau_k / tau_max,k)^2."""
+    return -m.effort
+
+
+@wp.func
+def reward_gait(m: Measurements) -> float:
+    """-mean_k (q_k - q_ref,k)^2 [rad^2]."""
+    e = m.q - m.q_ref
+    return -wp.dot(e, e) / float(NUM_JOINTS)
+
+
+@wp.func
+def reward_action_rate(m: Measurements) -> float:
+    """-mean_k (a_k - a_prev,k)^2."""
+    e = m.action - m.previous_action
+    return -wp.dot(e, e) / float(NUM_JOINTS)
+
+
+@wp.func
+def reward_foot_slip(m: Measurements) -> float:
+    """-sum over loaded feet of |v_xy|^2 [m²/s²]."""
+    return -m.foot_slip
+
+
+@wp.func
+def reward_orientation(m: Measurements) -> float:
+    """-(up_x^2 + up_y^2) of the torso: -sin^2 of its tilt."""
+    return -(m.torso_up[0] * m.torso_up[0] + m.torso_up[1] * m.torso_up[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardTerm:
+    """One reward term: ``weight * func(m)`` goes into the reward and ``info["reward_terms"][name]``."""
+
+    name: str
+    func: wp.Function
+    """``(m: Measurements) -> float``, the unweighted term."""
+    doc: str
+    study_weight: float = 0.0
+    """Its weight in the study's reward."""
+
+
+REWARD_TERMS = (
+    RewardTerm("forward", reward_forward, "per m/s of centre-of-mass forward speed", 1.0),
+    RewardTerm("lateral", reward_lateral, "per m of lateral centre-of-mass displacement (penalty)", 1.0),
+    RewardTerm("vertical", reward_vertical, "per m of vertical centre-of-mass displacement (penalty)", 1.0),
+    RewardTerm("alive", reward_alive, "per control step survived"),
+    RewardTerm("torque", reward_torque, "per unit mean squared normalised joint torque (penalty)"),
+    RewardTerm("gait", reward_gait, "per rad² of mean squared deviation from the joint reference (penalty)"),
+    RewardTerm("action_rate", reward_action_rate, "per unit mean squared action change (penalty)"),
+    RewardTerm("foot_slip", reward_foot_slip, "per m²/s² of squared horizontal speed of loaded feet (penalty)"),
+    RewardTerm("orientation", reward_orientation, "per unit sin² of the torso tilt (penalty)"),
+)
+"""Every reward term, in the order of ``EpisodeRules.weights`` and ``info["reward_terms"]``."""
+
+
+@wp.func
+def write_observation(m: Measurements, rules: EpisodeRules, world: int, obs: wp.array2d(dtype=float)):
+    """obs[world, columns[t] + k] = term_t(m, k) for every observed term t (see :data:`OBSERVATION_TERMS`).
 
     Returns False when any entry is not finite (the row is then zeroed).
     """
-    x = wp.spatial_top(com)
-    v = wp.spatial_bottom(com)
-    start = episodes.com_start[world]
-    obs[world, 0] = x[1] - start[1]
-    obs[world, 1] = x[2] - start[2]
-    for k in range(NUM_JOINTS):
-        obs[world, 2 + k] = state.joint_q[tables.coords[world, k]]
-        obs[world, 9 + k] = state.joint_qd[tables.dofs[world, k]]
-        obs[world, 19 + k] = applied[world, k]
-    obs[world, 16] = v[0]
-    obs[world, 17] = v[1]
-    obs[world, 18] = v[2]
-    n = int(26)
-    if rules.study_observation == 0:
-        up = torso_up(tables, state.body_q, world)
-        obs[world, 26] = wp.atan2(up[0], up[2])
-        obs[world, 27] = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
-        obs[world, 28] = foot_force[world, 0] * rules.inverse_weight
-        obs[world, 29] = foot_force[world, 1] * rules.inverse_weight
-        n = 30
     finite = bool(True)
-    for k in range(n):
-        if not wp.isfinite(obs[world, k]):
-            finite = False
+    for t in range(wp.static(len(OBSERVATION_TERMS))):
+        column = rules.columns[t]
+        if column >= 0:
+            for k in range(wp.static(OBSERVATION_TERMS[t].width)):
+                value = wp.static(OBSERVATION_TERMS[t].func)(m, k)
+                if not wp.isfinite(value):
+                    finite = False
+                obs[world, column + k] = value
     if not finite:
-        for k in range(n):
+        for k in range(obs.shape[1]):
             obs[world, k] = 0.0
     return finite
+
+
+# ---------------------------------------------------------------- kernels
+
+
+@wp.kernel
+def clamp_actions(actions: wp.array2d(dtype=float), buffers: ControlBuffers, bad_action: wp.array(dtype=wp.bool)):
+    """a_prev <- a; a_k <- clamp(a_k, -1, 1); a non-finite a_k is zeroed and the world flagged."""
+    world = wp.tid()
+    bad = bool(False)
+    for k in range(NUM_JOINTS):
+        a = actions[world, k]
+        if not wp.isfinite(a):
+            a = 0.0
+            bad = True
+        buffers.previous[world, k] = buffers.applied[world, k]
+        buffers.applied[world, k] = wp.clamp(a, -1.0, 1.0)
+    bad_action[world] = bad
+
+
+@wp.kernel
+def joint_torques(
+    buffers: ControlBuffers,
+    tables: RobotTables,
+    kp: wp.array(dtype=float),
+    kd: wp.array(dtype=float),
+    effort_weight: float,
+    state: RobotState,
+    joint_f: wp.array(dtype=float),
+):
+    """Each physics step: tau_k = clamp(a_k tau_max,k + kp_k (q_ref,k - q_k) + kd_k (qd_ref,k - qd_k), +-tau_max,k).
+
+    With zero gains this is the policy's torque; with gains, a joint PD at the physics rate plus a residual.
+    ``effort += effort_weight * mean_k (tau_k / tau_max,k)^2`` (``effort_weight`` = 1 / substeps).
+    """
+    world = wp.tid()
+    effort = float(0.0)
+    for k in range(NUM_JOINTS):
+        c = tables.coords[world, k]
+        d = tables.dofs[world, k]
+        limit = tables.torque_limit[k]
+        pd = kp[k] * (buffers.q_ref[world, k] - state.joint_q[c]) + kd[k] * (
+            buffers.qd_ref[world, k] - state.joint_qd[d]
+        )
+        tau = wp.clamp(buffers.applied[world, k] * limit + pd, -limit, limit)
+        joint_f[d] = tau
+        effort += (tau / limit) * (tau / limit)
+    buffers.effort[world] += effort_weight * effort / float(NUM_JOINTS)
+
+
+@wp.kernel
+def accumulate_foot_forces(
+    body_f: wp.array(dtype=wp.spatial_vector), tables: RobotTables, weight: float, buffers: ControlBuffers
+):
+    """foot_force[w, f] += weight * vertical soil force on foot f this physics step [N] (weight = 1 / substeps)."""
+    world, foot = wp.tid()
+    buffers.foot_force[world, foot] += weight * wp.spatial_top(body_f[tables.feet[world, foot]])[2]
 
 
 @wp.kernel
@@ -208,9 +479,7 @@ def finish_control_step(
     rules: EpisodeRules,
     episodes: Episodes,
     state: RobotState,
-    applied: wp.array2d(dtype=float),
-    foot_force: wp.array2d(dtype=float),
-    q_ref: wp.array2d(dtype=float),
+    buffers: ControlBuffers,
     obs: wp.array2d(dtype=float),
     terms: wp.array2d(dtype=float),
     reward: wp.array(dtype=float),
@@ -220,41 +489,16 @@ def finish_control_step(
 ):
     """Observation, weighted reward terms, and the episode's end, after the physics steps of one control step.
 
-    forward  = (x_c - x_c,prev) / dt_control          [m/s]
-    lateral  = -|y_c - y_c,0|                          [m]
-    vertical = -|z_c - z_c,0|                          [m]
-    alive    = 1
-    torque   = -mean_k a_k^2                           (a = normalised torque)
-    gait     = -mean_k (q_k - q_ref,k)^2              [rad^2]
-    reward = sum_i w_i term_i. Terminated: pelvis below ``fall_height`` above the ground, torso tilted past
-    the limit, or a non-finite state (``nonfinite``). Truncated: the episode's time is up.
+    terms[i] = w_i term_i(m) (see :data:`REWARD_TERMS`), reward = sum_i terms[i]; all zero when the observation
+    is not finite. Terminated: pelvis below ``fall_height`` above the ground, torso tilted past the limit, or a
+    non-finite state (``nonfinite``). Truncated: the episode's time is up.
     """
     world = wp.tid()
-    com = centre_of_mass(tables, state, world)
-    finite = write_observation(
-        tables, rules, episodes, state, applied, foot_force, world, com, obs
-    )
-    x = wp.spatial_top(com)
-    start = episodes.com_start[world]
-    torque = float(0.0)
-    tracking = float(0.0)
-    for k in range(NUM_JOINTS):
-        torque += applied[world, k] * applied[world, k]
-        e = state.joint_q[tables.coords[world, k]] - q_ref[world, k]
-        tracking += e * e
-    raw = wp.vector(
-        (x[0] - episodes.com_prev[world][0]) / rules.control_dt,
-        -wp.abs(x[1] - start[1]),
-        -wp.abs(x[2] - start[2]),
-        1.0,
-        -torque / float(NUM_JOINTS),
-        -tracking / float(NUM_JOINTS),
-        length=NUM_TERMS,
-        dtype=float,
-    )
+    m = measure(tables, rules, episodes, state, buffers, world)
+    finite = write_observation(m, rules, world, obs)
     total = float(0.0)
-    for i in range(NUM_TERMS):
-        term = rules.weights[i] * raw[i]
+    for i in range(wp.static(len(REWARD_TERMS))):
+        term = rules.weights[i] * wp.static(REWARD_TERMS[i].func)(m)
         if not finite:
             term = 0.0
         terms[world, i] = term
@@ -263,19 +507,19 @@ def finish_control_step(
 
     time = episodes.time[world] + rules.control_dt
     pelvis_height = wp.transform_get_translation(state.body_q[tables.pelvis[world]])[2] - rules.ground_height
-    fallen = pelvis_height < rules.fall_height or torso_up(tables, state.body_q, world)[2] < rules.fall_cos_tilt
+    fallen = pelvis_height < rules.fall_height or m.torso_up[2] < rules.fall_cos_tilt
     done = fallen or not finite
     terminated[world] = done
     truncated[world] = (not done) and time >= rules.episode_seconds - 0.5 * rules.control_dt
     nonfinite[world] = not finite
     episodes.time[world] = time
-    episodes.com_prev[world] = x
+    episodes.com_prev[world] = m.com
     episodes.return_so_far[world] = episodes.return_so_far[world] + total
     episodes.length[world] = episodes.length[world] + 1
     if done or truncated[world]:
         episodes.last_return[world] = episodes.return_so_far[world]
         episodes.last_length[world] = episodes.length[world]
-        episodes.last_distance[world] = x[0] - start[0]
+        episodes.last_distance[world] = m.com[0] - m.com_start[0]
 
 
 @wp.kernel
@@ -294,10 +538,10 @@ def reset_joints(
     angle_noise: float,
     joint_q: wp.array(dtype=float),
     joint_qd: wp.array(dtype=float),
-    applied: wp.array2d(dtype=float),
+    buffers: ControlBuffers,
 ):
     """Ended worlds: q <- q_initial (+ uniform noise in [-angle_noise, angle_noise] rad on actuated joints),
-    qd <- 0, previous action <- 0. The noise is seeded by (seed, world, episode count): reproducible."""
+    qd <- 0, actions <- 0. The noise is seeded by (seed, world, episode count): reproducible."""
     world = wp.tid()
     if not ended[world]:
         return
@@ -308,7 +552,8 @@ def reset_joints(
     rng = wp.rand_init(seed, world * 100003 + episodes.count[world])
     for k in range(NUM_JOINTS):
         joint_q[tables.coords[world, k]] += angle_noise * (2.0 * wp.randf(rng) - 1.0)
-        applied[world, k] = 0.0
+        buffers.applied[world, k] = 0.0
+        buffers.previous[world, k] = 0.0
 
 
 @wp.kernel
@@ -318,21 +563,21 @@ def begin_episodes(
     rules: EpisodeRules,
     episodes: Episodes,
     state: RobotState,
-    applied: wp.array2d(dtype=float),
-    foot_force: wp.array2d(dtype=float),
+    buffers: ControlBuffers,
     obs: wp.array2d(dtype=float),
 ):
     """Ended (just reset) worlds: zero the episode counters, remember the start, write the first observation."""
     world = wp.tid()
     if not ended[world]:
         return
-    com = centre_of_mass(tables, state, world)
-    episodes.com_start[world] = wp.spatial_top(com)
-    episodes.com_prev[world] = wp.spatial_top(com)
+    com = wp.spatial_top(centre_of_mass(tables, state, world))
+    episodes.com_start[world] = com
+    episodes.com_prev[world] = com
     episodes.time[world] = 0.0
     episodes.return_so_far[world] = 0.0
     episodes.length[world] = 0
     episodes.count[world] = episodes.count[world] + 1
-    foot_force[world, 0] = 0.0
-    foot_force[world, 1] = 0.0
-    write_observation(tables, rules, episodes, state, applied, foot_force, world, com, obs)
+    buffers.foot_force[world, 0] = 0.0
+    buffers.foot_force[world, 1] = 0.0
+    buffers.effort[world] = 0.0
+    write_observation(measure(tables, rules, episodes, state, buffers, world), rules, world, obs)

@@ -42,35 +42,38 @@ from warpbiped.robot import JOINT_NAMES, RobotConfig
 from warpbiped.soil import RIGID, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
-REWARD_TERMS = ("forward", "lateral", "vertical", "alive", "torque", "gait")
 SOLVERS = ("mujoco", "featherstone")
 GAIT_MODES = ("off", "track", "residual", "stand")
 RIGID_CONTACTS_PER_WORLD = 128
 """MuJoCo contact capacity per world on rigid ground (its estimate, 48, overflows once the robot lies down)."""
 
+OBSERVATION_SETS = {
+    "study": ("com", "q", "qd", "com_v", "prev_action"),
+    "extended": ("com", "q", "qd", "com_v", "prev_action", "torso_pitch", "torso_pitch_rate", "foot_force"),
+}
+"""Observation terms (:data:`warpbiped.kernels.env.OBSERVATION_TERMS`) of each ``EnvConfig.observation``, in order:
+``study`` is the study's 26 values, ``extended`` adds torso pitch, pitch rate and the feet's soil forces."""
 
-@dataclasses.dataclass(frozen=True)
-class RewardWeights:
-    """Weight of each reward term (see :func:`warpbiped.kernels.env.finish_control_step` for the terms).
+REWARD_TERMS = tuple(term.name for term in kernels.REWARD_TERMS)
+"""Names of the reward terms, in the order of ``info["reward_terms"]``."""
 
-    The defaults are the study's: forward progress rewarded, lateral and vertical translation penalised.
-    """
 
-    forward: float = 1.0
-    """Per m/s of centre-of-mass forward speed."""
-    lateral: float = 1.0
-    """Per m of lateral centre-of-mass displacement since the episode began."""
-    vertical: float = 1.0
-    """Per m of vertical centre-of-mass displacement since the episode began."""
-    alive: float = 0.0
-    """Per control step survived."""
-    torque: float = 0.0
-    """Per unit mean squared normalised torque."""
-    gait: float = 0.0
-    """Per rad² of mean squared deviation from the reference gait (needs ``gait != "off"``)."""
+def _reward_weights_class():
+    """:class:`RewardWeights`, one float field per reward term of :data:`warpbiped.kernels.env.REWARD_TERMS`."""
+    doc = "Weight of each reward term (defaults: the study's reward, forward progress with lateral and vertical\n"
+    doc += "displacement penalised). reward = sum_i weight_i term_i; the terms (penalties are negative):\n\n"
+    doc += "\n".join(f"* ``{t.name}``: {t.doc}" for t in kernels.REWARD_TERMS)
+    cls = dataclasses.make_dataclass(
+        "RewardWeights",
+        [(t.name, float, dataclasses.field(default=t.study_weight)) for t in kernels.REWARD_TERMS],
+        frozen=True,
+        namespace={"__doc__": doc, "values": lambda self: [getattr(self, name) for name in REWARD_TERMS]},
+    )
+    cls.__module__ = __name__
+    return cls
 
-    def values(self) -> list[float]:
-        return [getattr(self, name) for name in REWARD_TERMS]
+
+RewardWeights = _reward_weights_class()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,7 +93,7 @@ class EnvConfig:
     episode_seconds: float = 10.0
     """Time limit of an episode [s] (truncation)."""
     observation: str = "extended"
-    """``study``: the study's 26 values; ``extended``: plus torso pitch, pitch rate and foot forces (30)."""
+    """A key of :data:`OBSERVATION_SETS`: ``study`` (the study's 26 values) or ``extended`` (30)."""
     fall_height: float = 0.15
     """Pelvis height above the undeformed ground [m] under which the robot has fallen (standing straight it
     is 0.48 m; on one foot in ``soft`` soil about 0.48 - 0.19 m)."""
@@ -117,7 +120,7 @@ class EnvConfig:
             soil_preset(self.soil)  # raises on an unknown name
         for name, value, allowed in (
             ("solver", self.solver, SOLVERS),
-            ("observation", self.observation, ("study", "extended")),
+            ("observation", self.observation, tuple(OBSERVATION_SETS)),
             ("gait", self.gait, GAIT_MODES),
             ("root", self.root, ("planar", "free")),
         ):
@@ -133,16 +136,27 @@ class EnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        return 26 if self.observation == "study" else 30
+        return sum(term.width for term in observation_terms(self))
+
+
+def observation_terms(config: EnvConfig) -> list[kernels.ObservationTerm]:
+    """The observed terms of ``config``, in column order."""
+    by_name = {term.name: term for term in kernels.OBSERVATION_TERMS}
+    return [by_name[name] for name in OBSERVATION_SETS[config.observation]]
 
 
 def observation_names(config: EnvConfig) -> list[str]:
-    """Name of each observation entry, in order."""
-    names = ["com_y_m", "com_z_m"] + [f"q_{j}" for j in JOINT_NAMES] + [f"qd_{j}" for j in JOINT_NAMES]
-    names += ["com_vx", "com_vy", "com_vz"] + [f"prev_action_{j}" for j in JOINT_NAMES]
-    if config.observation == "extended":
-        names += ["torso_pitch", "torso_pitch_rate", "left_foot_force", "right_foot_force"]
-    return names
+    """Name of each observation column, in order (``q_left_hip``, ``com_v_x``, ...)."""
+    return [name for term in observation_terms(config) for name in term.entry_names()]
+
+
+def observation_columns(config: EnvConfig) -> list[int]:
+    """First column of each term of :data:`warpbiped.kernels.env.OBSERVATION_TERMS`, -1 where not observed."""
+    first, column = {}, 0
+    for term in observation_terms(config):
+        first[term.name] = column
+        column += term.width
+    return [first.get(term.name, -1) for term in kernels.OBSERVATION_TERMS]
 
 
 def robot_state(state: newton.State) -> kernels.RobotState:
@@ -191,7 +205,7 @@ class BipedEnv:
             self.kp.assign(kp)
             self.kd.assign(kd)
         if config.gait == "stand":
-            wp.to_torch(self.q_ref).copy_(standing_pose(robot=robot).expand(num_worlds, -1))
+            wp.to_torch(self.buffers.q_ref).copy_(standing_pose(robot=robot).expand(num_worlds, -1))
         self._graph = None
 
     # ------------------------------------------------------------------ set-up
@@ -225,6 +239,7 @@ class BipedEnv:
         t.dof_start = table(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
         t.torque_limit = wp.array(self.robot.torque_limits(), dtype=float, device=d)  # (7,)
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
+        t.sole_offset = self.robot.foot_size[2] / 2.0
         self.tables = t
 
         c = self.config
@@ -232,9 +247,10 @@ class BipedEnv:
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
         r.ground_height = c.terrain.height
-        r.study_observation = int(c.observation == "study")
+        r.rigid_ground = int(c.soil == RIGID)
         r.inverse_weight = 1.0 / self.robot.weight
-        r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (terms,)
+        r.columns = table(observation_columns(c))  # (observation terms,)
+        r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (reward terms,)
         self.rules = r
 
         e = kernels.Episodes()
@@ -249,10 +265,14 @@ class BipedEnv:
         def flags():
             return wp.zeros(n, dtype=wp.bool, device=d)
 
-        self.actions, self.applied = floats(n, 7), floats(n, 7)  # (world, joint), normalised torques
-        self.q_ref, self.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
+        self.actions = floats(n, 7)  # (world, joint) the policy's actions as given
+        b = kernels.ControlBuffers()
+        b.applied, b.previous = floats(n, 7), floats(n, 7)  # (world, joint) clamped actions
+        b.q_ref, b.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
+        b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
+        b.effort = floats(n)  # (world,) mean squared normalised torque over a control step
+        self.buffers = b
         self.kp, self.kd = floats(7), floats(7)  # (joint,) PD gains [N m/rad, N m s/rad]; zero: torques only
-        self.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
         self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
         self.terms = floats(n, len(REWARD_TERMS))  # (world, term)
         self.reward = floats(n)
@@ -267,7 +287,7 @@ class BipedEnv:
             "episode_length": view(e.last_length),
             "episode_distance_m": view(e.last_distance),
             "episode_time_s": view(e.time),
-            "foot_force_n": view(self.foot_force),
+            "foot_force_n": view(b.foot_force),
             "nonfinite": view(self.nonfinite),
             "bad_action": view(self.bad_action),
             "nonfinite_resets": torch.zeros((), dtype=torch.int64, device=self.device),
@@ -279,13 +299,13 @@ class BipedEnv:
         s0, s1 = self.state_0, self.state_1
         wp.launch(
             kernels.joint_torques, self.num_worlds,
-            inputs=[self.applied, self.tables, self.q_ref, self.qd_ref, self.kp, self.kd, robot_state(s0), self.control.joint_f],
+            inputs=[self.buffers, self.tables, self.kp, self.kd, 1.0 / self.config.substeps, robot_state(s0), self.control.joint_f],
             device=self.wp_device,
         )
         s0.clear_forces()
         if self.terrain is not None:
             self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
-            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.foot_force], device=self.wp_device)
+            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
         if self.collision is not None:
             self.collision.collide(s0, self.contacts)
         self.solver.step(s0, s1, self.control, self.contacts, self.config.physics_dt)
@@ -297,7 +317,7 @@ class BipedEnv:
         s = self.state_0
         wp.launch(
             kernels.reset_joints, n,
-            inputs=[self.ended, self.tables, self.episodes, self.initial_q, self.config.seed, self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.applied],
+            inputs=[self.ended, self.tables, self.episodes, self.initial_q, self.config.seed, self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.buffers],
             device=d,
         )
         newton.eval_fk(self.model, s.joint_q, s.joint_qd, s, mask=self.ended)
@@ -305,15 +325,16 @@ class BipedEnv:
             self.terrain.reset(self.ended)
         wp.launch(
             kernels.begin_episodes, n,
-            inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, self.obs],
+            inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.buffers, self.obs],
             device=d,
         )
 
     def _control_step(self):
         """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
         d, n = self.wp_device, self.num_worlds
-        wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.applied, self.bad_action], device=d)
-        self.foot_force.zero_()
+        wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
+        self.buffers.foot_force.zero_()
+        self.buffers.effort.zero_()
         for _ in range(self.config.substeps):
             self._physics_step()
         if self.config.substeps % 2 == 1:  # keep the state buffers where a replayed graph expects them
@@ -322,7 +343,7 @@ class BipedEnv:
         s = self.state_0
         wp.launch(
             kernels.finish_control_step, n,
-            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, self.q_ref],
+            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.buffers],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
         )
@@ -336,8 +357,8 @@ class BipedEnv:
             raise ValueError(f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}")
         if self.gait is not None:  # the reference for this control step, from each world's episode clock
             t = self.info["episode_time_s"]
-            wp.to_torch(self.q_ref).copy_(self.gait.positions(t))
-            wp.to_torch(self.qd_ref).copy_(self.gait.velocities(t))
+            wp.to_torch(self.buffers.q_ref).copy_(self.gait.positions(t))
+            wp.to_torch(self.buffers.qd_ref).copy_(self.gait.velocities(t))
         self.actions_t.copy_(actions)
         with self._ordered_streams():
             if self._graph is not None:

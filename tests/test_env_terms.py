@@ -1,0 +1,123 @@
+"""Observation and reward terms: each named column and each named reward term holds what its name says."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from warpbiped.env import REWARD_TERMS, BipedEnv, EnvConfig, RewardWeights, observation_names
+from warpbiped.kernels.env import OBSERVATION_TERMS
+from warpbiped.robot import JOINT_NAMES, RobotConfig
+from warpbiped.terrain import TerrainConfig
+
+SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
+
+
+def rotate(q, v):
+    """Rotate ``v`` by the unit quaternion ``q = (x, y, z, w)``."""
+    u, w = q[:3], q[3]
+    return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
+
+
+def host_measurements(env, world):
+    """The quantities the terms are made of, computed on the host from the env's Newton state."""
+    ix = env.indices
+    body_q, body_qd = env.state_0.body_q.numpy(), env.state_0.body_qd.numpy()
+    per_world = env.model.body_count // env.num_worlds
+    bodies = slice(world * per_world, (world + 1) * per_world)
+    mass = env.model.body_mass.numpy()[bodies]
+    com_local = env.model.body_com.numpy()[bodies]
+    points = np.array([rotate(q[3:], c) + q[:3] for q, c in zip(body_q[bodies], com_local)])
+    torso = ix.torso_body[world]
+    up = rotate(body_q[torso, 3:], np.array([0.0, 0.0, 1.0]))
+    feet = ix.foot_bodies[world]
+    return {
+        "com": (mass[:, None] * points).sum(0) / mass.sum(),
+        "com_v": (mass[:, None] * body_qd[bodies, :3]).sum(0) / mass.sum(),
+        "up": up,
+        "pitch_rate": body_qd[torso, 4],
+        "q": env.state_0.joint_q.numpy()[ix.joint_coords[world]],
+        "qd": env.state_0.joint_qd.numpy()[ix.joint_dofs[world]],
+        "foot_v": body_qd[feet, :3],
+        "sole_z": body_q[feet, 2] - env.robot.foot_size[2] / 2,
+    }
+
+
+def expected_observation(env, world, action, com_start):
+    m = host_measurements(env, world)
+    values = {"com_y": m["com"][1] - com_start[1], "com_z": m["com"][2] - com_start[2]}
+    for axis, value in zip("xyz", m["com_v"]):
+        values[f"com_v_{axis}"] = value
+    for k, joint in enumerate(JOINT_NAMES):
+        values[f"q_{joint}"], values[f"qd_{joint}"], values[f"prev_action_{joint}"] = m["q"][k], m["qd"][k], action[k]
+    values["torso_pitch"] = np.arctan2(m["up"][0], m["up"][2])
+    values["torso_pitch_rate"] = m["pitch_rate"]
+    force = env.info["foot_force_n"][world].numpy() / RobotConfig().weight
+    values["foot_force_left"], values["foot_force_right"] = force
+    return values
+
+
+def test_named_columns_hold_the_named_quantities():
+    env = BipedEnv(2, "cpu", EnvConfig(terrain=SMALL, reset_noise_rad=0.1, seed=3))
+    env.reset()
+    com_start = env.episodes.com_start.numpy().copy()
+    actions = torch.tensor([[0.3, -0.2, 0.5, 0.1, -0.4, 2.0, -0.1]] * 2)  # 2.0 is clamped to 1
+    for _ in range(3):
+        obs, *_ = env.step(actions)
+    names = observation_names(env.config)
+    assert len(names) == env.obs_dim == obs.shape[1] == 30
+    for world in range(2):
+        expected = expected_observation(env, world, actions[world].clamp(-1, 1).numpy(), com_start[world])
+        assert sorted(expected) == sorted(names)
+        for column, name in enumerate(names):
+            assert obs[world, column].item() == pytest.approx(expected[name], rel=1e-4, abs=1e-5), name
+
+
+def test_study_observation_is_the_studys_26_values_in_order():
+    names = observation_names(EnvConfig(observation="study"))
+    joints = list(JOINT_NAMES)
+    assert names == (["com_y", "com_z"] + [f"q_{j}" for j in joints] + [f"qd_{j}" for j in joints]
+                     + ["com_v_x", "com_v_y", "com_v_z"] + [f"prev_action_{j}" for j in joints])
+    assert EnvConfig(observation="study").obs_dim == 26
+    assert len({t.name for t in OBSERVATION_TERMS}) == len(OBSERVATION_TERMS)
+
+
+def test_reward_weights_follow_the_term_table():
+    assert [f.name for f in dataclasses.fields(RewardWeights)] == list(REWARD_TERMS)
+    study = RewardWeights()
+    assert (study.forward, study.lateral, study.vertical) == (1.0, 1.0, 1.0)
+    assert all(getattr(study, name) == 0.0 for name in REWARD_TERMS if name not in ("forward", "lateral", "vertical"))
+    for name in ("alive", "action_rate", "torque", "foot_slip", "orientation", "gait"):
+        assert name in REWARD_TERMS
+
+
+def test_each_reward_term_is_its_weight_times_its_formula():
+    weights = RewardWeights(**{name: 0.5 + i for i, name in enumerate(REWARD_TERMS)})
+    env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, rewards=weights, reset_noise_rad=0.1, seed=1))
+    env.reset()
+    a1 = torch.tensor([[0.2, -0.3, 0.4, 0.1, 0.0, -0.5, 0.3]])
+    a2 = torch.tensor([[-0.1, 0.2, 0.1, 0.3, -0.2, 0.1, -0.4]])
+    env.step(a1)
+    com_start = env.episodes.com_start.numpy()[0].copy()
+    com_prev = env.episodes.com_prev.numpy()[0].copy()
+    _, reward, _, _, info = env.step(a2)
+    m = host_measurements(env, 0)
+    loaded = (info["foot_force_n"][0].numpy() > 1.0)
+    raw = {
+        "forward": (m["com"][0] - com_prev[0]) / env.control_dt,
+        "lateral": -abs(m["com"][1] - com_start[1]),
+        "vertical": -abs(m["com"][2] - com_start[2]),
+        "alive": 1.0,
+        "torque": -(a2.numpy() ** 2).mean(),  # torque actions: tau / tau_max = a
+        "gait": -(m["q"] ** 2).mean(),  # no reference: q_ref = 0
+        "action_rate": -((a2 - a1).numpy() ** 2).mean(),
+        "foot_slip": -(loaded * (m["foot_v"][:, :2] ** 2).sum(1)).sum(),
+        "orientation": -(m["up"][0] ** 2 + m["up"][1] ** 2),
+    }
+    assert sorted(raw) == sorted(REWARD_TERMS)
+    assert loaded.any() and raw["foot_slip"] < 0 and raw["orientation"] < 0
+    for name in REWARD_TERMS:
+        value = info["reward_terms"][name][0].item()
+        assert value == pytest.approx(getattr(weights, name) * raw[name], rel=1e-4, abs=1e-6), name
+    torch.testing.assert_close(sum(info["reward_terms"].values()), reward)
