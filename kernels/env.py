@@ -18,6 +18,13 @@ NUM_JOINTS = wp.constant(7)
 vec7 = wp.types.vector(length=7, dtype=float)
 """One value per actuated joint, in :data:`~warpbiped.robot.JOINT_NAMES` order."""
 
+REFERENCE_NONE = wp.constant(0)
+"""No joint reference (q_ref = 0)."""
+REFERENCE_STAND = wp.constant(1)
+"""The standing pose."""
+REFERENCE_GAIT = wp.constant(2)
+"""The reference gait at each world's gait clock."""
+
 
 @wp.struct
 class RobotTables:
@@ -78,6 +85,8 @@ class Episodes:
     """Length of the last finished episode [control steps]."""
     last_distance: wp.array(dtype=float)
     """Forward distance of the centre of mass over the last finished episode [m]."""
+    gait_offset: wp.array(dtype=float)
+    """The gait clock at the episode's start [s]: the gait runs at ``time + gait_offset``."""
 
 
 @wp.struct
@@ -99,6 +108,37 @@ class ControlBuffers:
 
 
 @wp.struct
+class GaitTable:
+    """The reference gait sampled at ``samples`` evenly spaced times over one period (linearly interpolated)."""
+
+    q: wp.array2d(dtype=float)
+    """Joint angles [rad], ``(sample, 7)``."""
+    qd: wp.array2d(dtype=float)
+    """Joint rates [rad/s], ``(sample, 7)``."""
+    period: float
+    """[s]"""
+
+
+@wp.struct
+class JointControl:
+    """How actions and the joint reference make the joint torques (see :func:`joint_torques`)."""
+
+    reference: int
+    """``REFERENCE_NONE``, ``REFERENCE_STAND`` or ``REFERENCE_GAIT``."""
+    stand: wp.array(dtype=float)
+    """Standing pose [rad], ``(7,)``."""
+    gait: GaitTable
+    kp: wp.array(dtype=float)
+    """PD stiffness [N·m/rad], ``(7,)``; zero: no PD."""
+    kd: wp.array(dtype=float)
+    """PD damping [N·m·s/rad], ``(7,)``."""
+    torque_scale: float
+    """1 when actions are (residual) normalised torques, else 0."""
+    angle_scale: float
+    """Joint-angle offset per unit action [rad] when actions are position targets, else 0."""
+
+
+@wp.struct
 class EpisodeRules:
     control_dt: float
     """[s]"""
@@ -111,6 +151,8 @@ class EpisodeRules:
     """Undeformed ground level [m]."""
     rigid_ground: int
     """1 on rigid ground (no soil forces: a foot is loaded when its sole touches the ground level)."""
+    gait_period: float
+    """Period of the gait clock [s] (the gait phase is 2 pi (time + gait_offset) / period)."""
     inverse_weight: float
     """1 / (M g) [1/N]: foot forces are observed in body weights."""
     columns: wp.array(dtype=int)
@@ -151,6 +193,8 @@ class Measurements:
     """Mean soil normal force on the left and right foot [N]."""
     foot_slip: float
     """sum over loaded feet of the squared horizontal foot speed [m²/s²]."""
+    gait_phase: float
+    """2 pi (time + gait_offset) / period [rad]."""
     control_dt: float
     inverse_weight: float
 
@@ -227,6 +271,7 @@ def measure(
         if loaded:
             slip += v[0] * v[0] + v[1] * v[1]
     m.foot_slip = slip
+    m.gait_phase = 2.0 * wp.pi * (episodes.time[world] + episodes.gait_offset[world]) / rules.gait_period
     m.control_dt = rules.control_dt
     m.inverse_weight = rules.inverse_weight
     return m
@@ -278,6 +323,14 @@ def observe_foot_force(m: Measurements, k: int) -> float:
     return m.foot_force[k] * m.inverse_weight
 
 
+@wp.func
+def observe_gait_phase(m: Measurements, k: int) -> float:
+    """[sin, cos] of the gait phase."""
+    if k == 0:
+        return wp.sin(m.gait_phase)
+    return wp.cos(m.gait_phase)
+
+
 @dataclasses.dataclass(frozen=True)
 class ObservationTerm:
     """One observation term: ``width`` consecutive columns named ``name_label`` (``name`` when width 1)."""
@@ -307,6 +360,8 @@ OBSERVATION_TERMS = (
     ObservationTerm("torso_pitch_rate", observe_torso_pitch_rate, "torso pitch rate [rad/s]"),
     ObservationTerm("foot_force", observe_foot_force, "soil normal force on each foot [body weights]",
                     ("left", "right")),
+    ObservationTerm("gait_phase", observe_gait_phase, "sin and cos of the gait phase 2 pi (t + t_0) / period",
+                    ("sin", "cos")),
 )
 """Every observation term; an observation set (:data:`warpbiped.env.OBSERVATION_SETS`) picks some, in order."""
 
@@ -434,32 +489,65 @@ def clamp_actions(actions: wp.array2d(dtype=float), buffers: ControlBuffers, bad
     bad_action[world] = bad
 
 
+@wp.func
+def gait_value(values: wp.array2d(dtype=float), gait: GaitTable, time: float, k: int) -> float:
+    """Joint k of a :class:`GaitTable` column (``gait.q`` or ``gait.qd``) at gait time ``time`` [s], linearly
+    interpolated between the samples (periodic)."""
+    samples = values.shape[0]
+    u = time / gait.period
+    s = (u - wp.floor(u)) * float(samples)
+    i = wp.min(int(s), samples - 1)
+    f = s - float(i)
+    return (1.0 - f) * values[i, k] + f * values[(i + 1) % samples, k]
+
+
+@wp.func
+def reference_angle(control: JointControl, time: float, k: int) -> float:
+    """q_ref,k [rad] at gait time ``time``: 0, the standing pose, or the gait."""
+    if control.reference == REFERENCE_GAIT:
+        return gait_value(control.gait.q, control.gait, time, k)
+    if control.reference == REFERENCE_STAND:
+        return control.stand[k]
+    return 0.0
+
+
 @wp.kernel
 def joint_torques(
     buffers: ControlBuffers,
     tables: RobotTables,
-    kp: wp.array(dtype=float),
-    kd: wp.array(dtype=float),
+    control: JointControl,
+    episodes: Episodes,
+    substep_time: float,
     effort_weight: float,
     state: RobotState,
     joint_f: wp.array(dtype=float),
 ):
-    """Each physics step: tau_k = clamp(a_k tau_max,k + kp_k (q_ref,k - q_k) + kd_k (qd_ref,k - qd_k), +-tau_max,k).
+    """Each physics step, at gait time t_g = time + substep_time + gait_offset:
 
-    With zero gains this is the policy's torque; with gains, a joint PD at the physics rate plus a residual.
-    ``effort += effort_weight * mean_k (tau_k / tau_max,k)^2`` (``effort_weight`` = 1 / substeps).
+    tau_k = clamp(kp_k (q_ref,k + s_q a_k - q_k) + kd_k (qd_ref,k - qd_k) + s_tau a_k tau_max,k, +-tau_max,k)
+
+    with s_tau = ``torque_scale``, s_q = ``angle_scale`` (torque actions: kp = kd = 0, s_tau = 1; position: s_q =
+    action scale; residual: s_tau = 1). ``effort += effort_weight * mean_k (tau_k / tau_max,k)^2``
+    (``effort_weight`` = 1 / substeps). The reference is stored in ``buffers.q_ref``, ``qd_ref``.
     """
     world = wp.tid()
+    time = episodes.time[world] + substep_time + episodes.gait_offset[world]
     effort = float(0.0)
     for k in range(NUM_JOINTS):
         c = tables.coords[world, k]
         d = tables.dofs[world, k]
         limit = tables.torque_limit[k]
-        pd = kp[k] * (buffers.q_ref[world, k] - state.joint_q[c]) + kd[k] * (
-            buffers.qd_ref[world, k] - state.joint_qd[d]
-        )
-        tau = wp.clamp(buffers.applied[world, k] * limit + pd, -limit, limit)
+        a = buffers.applied[world, k]
+        q_ref = reference_angle(control, time, k)
+        qd_ref = float(0.0)
+        if control.reference == REFERENCE_GAIT:
+            qd_ref = gait_value(control.gait.qd, control.gait, time, k)
+        pd = control.kp[k] * (q_ref + control.angle_scale * a - state.joint_q[c])
+        pd += control.kd[k] * (qd_ref - state.joint_qd[d])
+        tau = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)
         joint_f[d] = tau
+        buffers.q_ref[world, k] = q_ref
+        buffers.qd_ref[world, k] = qd_ref
         effort += (tau / limit) * (tau / limit)
     buffers.effort[world] += effort_weight * effort / float(NUM_JOINTS)
 
@@ -494,6 +582,8 @@ def finish_control_step(
     non-finite state (``nonfinite``). Truncated: the episode's time is up.
     """
     world = wp.tid()
+    time = episodes.time[world] + rules.control_dt
+    episodes.time[world] = time
     m = measure(tables, rules, episodes, state, buffers, world)
     finite = write_observation(m, rules, world, obs)
     total = float(0.0)
@@ -505,14 +595,12 @@ def finish_control_step(
         total += term
     reward[world] = total
 
-    time = episodes.time[world] + rules.control_dt
     pelvis_height = wp.transform_get_translation(state.body_q[tables.pelvis[world]])[2] - rules.ground_height
     fallen = pelvis_height < rules.fall_height or m.torso_up[2] < rules.fall_cos_tilt
     done = fallen or not finite
     terminated[world] = done
     truncated[world] = (not done) and time >= rules.episode_seconds - 0.5 * rules.control_dt
     nonfinite[world] = not finite
-    episodes.time[world] = time
     episodes.com_prev[world] = m.com
     episodes.return_so_far[world] = episodes.return_so_far[world] + total
     episodes.length[world] = episodes.length[world] + 1
@@ -532,6 +620,7 @@ def episode_ends(terminated: wp.array(dtype=wp.bool), truncated: wp.array(dtype=
 def reset_joints(
     ended: wp.array(dtype=wp.bool),
     tables: RobotTables,
+    control: JointControl,
     episodes: Episodes,
     initial_q: wp.array(dtype=float),
     seed: int,
@@ -540,8 +629,9 @@ def reset_joints(
     joint_qd: wp.array(dtype=float),
     buffers: ControlBuffers,
 ):
-    """Ended worlds: q <- q_initial (+ uniform noise in [-angle_noise, angle_noise] rad on actuated joints),
-    qd <- 0, actions <- 0. The noise is seeded by (seed, world, episode count): reproducible."""
+    """Ended worlds: q <- q_initial, actuated joints at the reference pose of the episode's start (with a gait:
+    the gait at ``gait_offset``) + uniform noise in [-angle_noise, angle_noise] rad; qd <- 0; actions <- 0.
+    The noise is seeded by (seed, world, episode count): reproducible."""
     world = wp.tid()
     if not ended[world]:
         return
@@ -551,7 +641,10 @@ def reset_joints(
         joint_qd[d] = 0.0
     rng = wp.rand_init(seed, world * 100003 + episodes.count[world])
     for k in range(NUM_JOINTS):
-        joint_q[tables.coords[world, k]] += angle_noise * (2.0 * wp.randf(rng) - 1.0)
+        c = tables.coords[world, k]
+        if control.reference != REFERENCE_NONE:
+            joint_q[c] = reference_angle(control, episodes.gait_offset[world], k)
+        joint_q[c] += angle_noise * (2.0 * wp.randf(rng) - 1.0)
         buffers.applied[world, k] = 0.0
         buffers.previous[world, k] = 0.0
 

@@ -23,7 +23,7 @@ def hold_standing(env, seconds):
 
     Returns the pelvis heights of every control step.
     """
-    assert env.config.gait == "stand"
+    assert env.config.reference == "stand"
     heights = []
     for _ in range(int(round(seconds / env.control_dt))):
         env.step(torch.zeros(env.num_worlds, 7))
@@ -115,7 +115,7 @@ def test_same_seed_same_trajectory():
 def test_joint_pd_torques_are_clamped_to_the_limits():
     env = make_env(gait="stand", control_dt=1e-3)  # one physics step per control step
     env.reset()
-    env.buffers.q_ref.assign(np.full((1, 7), 1.5))  # far from the pose: saturates every joint
+    env.joint_control.stand.assign(np.full(7, 1.5))  # a reference far from the pose: saturates every joint
     env.step(torch.zeros(1, 7))
     limits = np.array(RobotConfig().torque_limits())
     np.testing.assert_allclose(env.control.joint_f.numpy()[env.indices.joint_dofs[0]], limits)

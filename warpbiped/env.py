@@ -43,7 +43,17 @@ from warpbiped.soil import RIGID, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
 SOLVERS = ("mujoco", "featherstone")
-GAIT_MODES = ("off", "track", "residual", "stand")
+ACTION_MODES = ("torque", "position", "residual")
+REFERENCES = ("none", "stand", "gait")
+GAIT_MODES = {
+    "off": ("torque", "none"),
+    "track": ("torque", "gait"),
+    "residual": ("residual", "gait"),
+    "stand": ("residual", "stand"),
+}
+"""``EnvConfig(gait=...)`` shorthands: (action, reference) of each."""
+GAIT_TABLE_SAMPLES = 1000
+"""Samples of the reference gait over one period in the device table (linearly interpolated)."""
 RIGID_CONTACTS_PER_WORLD = 128
 """MuJoCo contact capacity per world on rigid ground (its estimate, 48, overflows once the robot lies down)."""
 
@@ -101,31 +111,49 @@ class EnvConfig:
     """Torso tilt from vertical [deg] past which the robot has fallen."""
     reset_noise_rad: float = 0.0
     """Uniform noise on the actuated joint angles at each reset [rad] (seeded, reproducible)."""
-    gait: str = "off"
-    """How the reference gait enters (off for the study's setup):
+    action: str = "torque"
+    """What actions a in [-1, 1] are (the joint PD has the ``gait_config`` gains and runs at the physics rate):
 
-    * ``off``: actions are the joint torques;
-    * ``track``: as ``off``, and the reward's gait term compares q with the reference gait;
-    * ``residual``: as ``track``, and a joint PD (``gait_config`` gains, at the physics rate) tracks the
-      reference; actions add residual torques to it (zero actions = the reference walking controller);
-    * ``stand``: as ``residual`` with the standing pose as the reference (the PD-held standing robot).
+    * ``torque``: normalised joint torques, tau = a tau_max (the study's);
+    * ``position``: joint-angle targets q_ref + ``action_scale`` a tracked by the joint PD (legged_gym's);
+    * ``residual``: the joint PD tracks q_ref and the actions add a tau_max (zero actions: the reference
+      controller).
     """
+    reference: str = "none"
+    """The joint reference q_ref: ``none`` (zero; ``torque`` actions only), ``stand`` (the standing pose) or
+    ``gait`` (the reference gait at each world's gait clock; its phase is then observed). The reward's
+    ``gait`` term compares q with it."""
+    action_scale: float = 0.5
+    """Joint-angle offset [rad] per unit ``position`` action."""
+    gait: dataclasses.InitVar[str | None] = None
+    """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
+    (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
     rewards: RewardWeights = RewardWeights()
     gait_config: GaitConfig = GaitConfig()
     terrain: TerrainConfig = TerrainConfig()
     seed: int = 0
 
-    def __post_init__(self):
+    def __post_init__(self, gait):
+        if gait is not None:
+            if gait not in GAIT_MODES:
+                raise ValueError(f"env gait={gait!r}; choose one of {tuple(GAIT_MODES)}")
+            object.__setattr__(self, "action", GAIT_MODES[gait][0])
+            object.__setattr__(self, "reference", GAIT_MODES[gait][1])
         if self.soil != RIGID:
             soil_preset(self.soil)  # raises on an unknown name
         for name, value, allowed in (
             ("solver", self.solver, SOLVERS),
             ("observation", self.observation, tuple(OBSERVATION_SETS)),
-            ("gait", self.gait, GAIT_MODES),
+            ("action", self.action, ACTION_MODES),
+            ("reference", self.reference, REFERENCES),
             ("root", self.root, ("planar", "free")),
         ):
             if value not in allowed:
                 raise ValueError(f"env {name}={value!r}; choose one of {allowed}")
+        if self.action != "torque" and self.reference == "none":
+            raise ValueError(f"env action={self.action!r} needs a reference (stand or gait), not reference='none'")
+        if not (math.isfinite(self.action_scale) and self.action_scale > 0.0):
+            raise ValueError(f"env action_scale={self.action_scale!r} must be a positive angle [rad]")
         steps = self.control_dt / self.physics_dt
         if not (self.physics_dt > 0 and steps >= 1 and abs(steps - round(steps)) < 1e-6):
             raise ValueError(f"control_dt={self.control_dt} must be a whole multiple of physics_dt={self.physics_dt}")
@@ -140,9 +168,11 @@ class EnvConfig:
 
 
 def observation_terms(config: EnvConfig) -> list[kernels.ObservationTerm]:
-    """The observed terms of ``config``, in column order."""
+    """The observed terms of ``config``, in column order: its observation set, and the gait phase whenever the
+    gait clock drives the reference (``reference="gait"``)."""
     by_name = {term.name: term for term in kernels.OBSERVATION_TERMS}
-    return [by_name[name] for name in OBSERVATION_SETS[config.observation]]
+    names = OBSERVATION_SETS[config.observation] + (("gait_phase",) if config.reference == "gait" else ())
+    return [by_name[name] for name in names]
 
 
 def observation_names(config: EnvConfig) -> list[str]:
@@ -194,18 +224,11 @@ class BipedEnv:
             shapes = ContactShapes.from_model(self.model, self.indices.shapes)
             self.terrain = Terrain(num_worlds, shapes, soil_preset(config.soil), config.terrain, self.wp_device)
         self._make_buffers()
-        self.gait = GaitReference(config.gait_config, robot) if config.gait in ("track", "residual") else None
-        if self.gait is not None:  # start in the gait's first pose, soles on the ground
+        self.joint_control = self._make_joint_control()
+        if config.reference == "gait":  # the gait keeps the hips at its height: soles on the ground
             q0 = self.initial_q.numpy()
-            q0[self.indices.joint_coords] = self.gait.positions(torch.zeros(1)).numpy()
             q0[self.indices.root_coords[:, 1 if config.root == "planar" else 2]] = config.gait_config.hip_height
             self.initial_q.assign(q0)
-        if config.gait in ("residual", "stand"):
-            kp, kd = config.gait_config.gains()
-            self.kp.assign(kp)
-            self.kd.assign(kd)
-        if config.gait == "stand":
-            wp.to_torch(self.buffers.q_ref).copy_(standing_pose(robot=robot).expand(num_worlds, -1))
         self._graph = None
 
     # ------------------------------------------------------------------ set-up
@@ -222,6 +245,27 @@ class BipedEnv:
             return solver, None, None
         collision = newton.CollisionPipeline(self.model)
         return solver, collision, collision.contacts()
+
+    def _make_joint_control(self) -> kernels.JointControl:
+        c, d = self.config, self.wp_device
+        control = kernels.JointControl()
+        control.reference = {"none": kernels.REFERENCE_NONE, "stand": kernels.REFERENCE_STAND,
+                             "gait": kernels.REFERENCE_GAIT}[c.reference]
+        control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (7,)
+        table = kernels.GaitTable()
+        q = qd = np.zeros((1, 7))  # unused without a gait reference
+        if c.reference == "gait":
+            q, qd = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
+        table.q = wp.array(q, dtype=float, device=d)  # (sample, 7)
+        table.qd = wp.array(qd, dtype=float, device=d)  # (sample, 7)
+        table.period = c.gait_config.period
+        control.gait = table
+        kp, kd = c.gait_config.gains() if c.action != "torque" else ([0.0] * 7, [0.0] * 7)
+        control.kp = wp.array(kp, dtype=float, device=d)  # (7,)
+        control.kd = wp.array(kd, dtype=float, device=d)  # (7,)
+        control.torque_scale = 0.0 if c.action == "position" else 1.0
+        control.angle_scale = c.action_scale if c.action == "position" else 0.0
+        return control
 
     def _make_buffers(self):
         n, d = self.num_worlds, self.wp_device
@@ -248,6 +292,7 @@ class BipedEnv:
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
         r.ground_height = c.terrain.height
         r.rigid_ground = int(c.soil == RIGID)
+        r.gait_period = c.gait_config.period
         r.inverse_weight = 1.0 / self.robot.weight
         r.columns = table(observation_columns(c))  # (observation terms,)
         r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (reward terms,)
@@ -257,6 +302,7 @@ class BipedEnv:
         e.time, e.return_so_far, e.last_return, e.last_distance = (wp.zeros(n, dtype=float, device=d) for _ in range(4))
         e.count, e.length, e.last_length = (wp.zeros(n, dtype=int, device=d) for _ in range(3))
         e.com_start, e.com_prev = wp.zeros(n, dtype=wp.vec3, device=d), wp.zeros(n, dtype=wp.vec3, device=d)
+        e.gait_offset = wp.zeros(n, dtype=float, device=d)
         self.episodes = e
 
         def floats(*shape):
@@ -272,7 +318,6 @@ class BipedEnv:
         b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
         b.effort = floats(n)  # (world,) mean squared normalised torque over a control step
         self.buffers = b
-        self.kp, self.kd = floats(7), floats(7)  # (joint,) PD gains [N m/rad, N m s/rad]; zero: torques only
         self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
         self.terms = floats(n, len(REWARD_TERMS))  # (world, term)
         self.reward = floats(n)
@@ -295,11 +340,12 @@ class BipedEnv:
 
     # ------------------------------------------------------------------ the step
 
-    def _physics_step(self):
+    def _physics_step(self, substep: int):
         s0, s1 = self.state_0, self.state_1
         wp.launch(
             kernels.joint_torques, self.num_worlds,
-            inputs=[self.buffers, self.tables, self.kp, self.kd, 1.0 / self.config.substeps, robot_state(s0), self.control.joint_f],
+            inputs=[self.buffers, self.tables, self.joint_control, self.episodes, substep * self.config.physics_dt,
+                    1.0 / self.config.substeps, robot_state(s0), self.control.joint_f],
             device=self.wp_device,
         )
         s0.clear_forces()
@@ -317,7 +363,8 @@ class BipedEnv:
         s = self.state_0
         wp.launch(
             kernels.reset_joints, n,
-            inputs=[self.ended, self.tables, self.episodes, self.initial_q, self.config.seed, self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.buffers],
+            inputs=[self.ended, self.tables, self.joint_control, self.episodes, self.initial_q, self.config.seed,
+                    self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.buffers],
             device=d,
         )
         newton.eval_fk(self.model, s.joint_q, s.joint_qd, s, mask=self.ended)
@@ -335,8 +382,8 @@ class BipedEnv:
         wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
         self.buffers.foot_force.zero_()
         self.buffers.effort.zero_()
-        for _ in range(self.config.substeps):
-            self._physics_step()
+        for substep in range(self.config.substeps):
+            self._physics_step(substep)
         if self.config.substeps % 2 == 1:  # keep the state buffers where a replayed graph expects them
             self.state_1.assign(self.state_0)
             self.state_0, self.state_1 = self.state_1, self.state_0
@@ -352,13 +399,9 @@ class BipedEnv:
         self._reset_ended()
 
     def step(self, actions: torch.Tensor):
-        """Apply normalised torques ``actions (world, 7)`` for one control step; see the module docstring."""
+        """Apply ``actions (world, 7)`` in [-1, 1] for one control step; see the module docstring."""
         if tuple(actions.shape) != (self.num_worlds, self.action_dim):
             raise ValueError(f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}")
-        if self.gait is not None:  # the reference for this control step, from each world's episode clock
-            t = self.info["episode_time_s"]
-            wp.to_torch(self.buffers.q_ref).copy_(self.gait.positions(t))
-            wp.to_torch(self.buffers.qd_ref).copy_(self.gait.velocities(t))
         self.actions_t.copy_(actions)
         with self._ordered_streams():
             if self._graph is not None:

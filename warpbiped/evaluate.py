@@ -44,7 +44,7 @@ class Recording:
 
 def reference_env_config(config: EnvConfig) -> EnvConfig:
     """The env of the ``reference`` controller: the gait's joint PD with zero residual torques."""
-    return dataclasses.replace(config, gait="residual")
+    return dataclasses.replace(config, action="residual", reference="gait")
 
 
 def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], seconds: float,
@@ -224,6 +224,6 @@ def evaluate(env: BipedEnv, policy, seconds: float, out_dir: str | Path, title: 
 
 
 def zero_policy(env: BipedEnv):
-    """Zero residual torques (with ``gait="residual"`` this is the reference walking controller)."""
+    """Zero residual torques (with ``action="residual"``, ``reference="gait"`` this is the reference walking controller)."""
     zeros = torch.zeros(env.num_worlds, env.action_dim, device=env.device)
     return lambda obs: zeros

@@ -1,7 +1,8 @@
 """Reference walking gait: a cycloidal ankle path turned into joint angles by inverse kinematics.
 
-The env tracks it with a joint PD at the physics rate (``EnvConfig.gait = "residual"``, gains from
-:class:`GaitConfig`; the kernel is :func:`warpbiped.kernels.env.joint_torques`).
+The env tracks it with a joint PD at the physics rate (``EnvConfig(reference="gait")`` with ``action="residual"``
+or ``"position"``, gains from :class:`GaitConfig`), reading it from a table sampled once over one period
+(:meth:`GaitReference.table`; the kernel is :func:`warpbiped.kernels.env.joint_torques`).
 
 Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JOINT_NAMES` order):
 
@@ -23,6 +24,7 @@ import dataclasses
 import math
 import warnings
 
+import numpy as np
 import torch
 
 from warpbiped.robot import JOINT_NAMES, RobotConfig
@@ -211,6 +213,11 @@ class GaitReference:
         x, z = self.ankle_targets(t)
         hip, knee, ankle = _leg_angles(x, z, self.robot.thigh_length, self.robot.shank_length, 0.0)
         return _joint_vector(torch.full_like(t, self.gait.torso_pitch), hip, knee, ankle)
+
+    def table(self, samples: int) -> tuple[np.ndarray, np.ndarray]:
+        """Joint angles and rates ``(samples, 7)`` at ``t_i = i · period / samples``: the env's device table."""
+        t = torch.arange(samples, dtype=torch.float64) * (self.gait.period / samples)
+        return self.positions(t).numpy(), self.velocities(t).numpy()
 
     def velocities(self, t: torch.Tensor) -> torch.Tensor:
         """Reference joint velocities ``(..., 7)`` [rad/s]: ``(q(t + h) − q(t − h)) / (2 h)``, ``h = VELOCITY_STEP``.
