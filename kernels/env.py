@@ -139,6 +139,39 @@ class JointControl:
 
 
 @wp.struct
+class ResetNoise:
+    """What each reset draws, from one random stream per (seed, world, episode count)."""
+
+    seed: int
+    angle: float
+    """Half-width of the uniform noise on the actuated joint angles [rad]."""
+    rate: float
+    """Half-width of the uniform noise on the actuated joint rates [rad/s]."""
+    random_phase: int
+    """1: the gait clock starts at a uniform time in [0, period)."""
+
+
+@wp.struct
+class Pushes:
+    """Random pushes of the torso: ``count`` per episode, each a horizontal force of ``force`` [N] for
+    ``duration`` [s]; push k starts at a uniform time in the k-th of ``count`` equal slots of
+    [``earliest``, episode end)."""
+
+    count: int
+    force: float
+    duration: float
+    earliest: float
+    slot: float
+    """Length of one slot [s]."""
+    planar: int
+    """1: pushes along ±x (the planar root moves in x, z only); 0: in a uniform horizontal direction."""
+    start: wp.array2d(dtype=float)
+    """Start time of each push of the current episode [s], ``(world, count)``."""
+    vector: wp.array2d(dtype=wp.vec3)
+    """Force of each push [N], world frame, ``(world, count)``."""
+
+
+@wp.struct
 class EpisodeRules:
     control_dt: float
     """[s]"""
@@ -621,32 +654,68 @@ def reset_joints(
     ended: wp.array(dtype=wp.bool),
     tables: RobotTables,
     control: JointControl,
+    noise: ResetNoise,
+    pushes: Pushes,
     episodes: Episodes,
     initial_q: wp.array(dtype=float),
-    seed: int,
-    angle_noise: float,
     joint_q: wp.array(dtype=float),
     joint_qd: wp.array(dtype=float),
     buffers: ControlBuffers,
 ):
-    """Ended worlds: q <- q_initial, actuated joints at the reference pose of the episode's start (with a gait:
-    the gait at ``gait_offset``) + uniform noise in [-angle_noise, angle_noise] rad; qd <- 0; actions <- 0.
-    The noise is seeded by (seed, world, episode count): reproducible."""
+    """Ended worlds, from the random stream of (seed, world, episode count), in this order:
+
+    1. the gait clock's start ``gait_offset`` (uniform in [0, period) with ``random_phase``, else 0);
+    2. q <- q_initial, the actuated joints at the reference pose of that start (the gait at ``gait_offset``, the
+       standing pose, or q_initial) + uniform noise in +-``noise.angle`` [rad]; qd <- 0 + uniform noise in
+       +-``noise.rate`` [rad/s] on the actuated joints; actions <- 0;
+    3. the episode's pushes (see :class:`Pushes`).
+    """
     world = wp.tid()
     if not ended[world]:
         return
+    rng = wp.rand_init(noise.seed, world * 100003 + episodes.count[world])
+    offset = float(0.0)
+    if noise.random_phase != 0:
+        offset = control.gait.period * wp.randf(rng)
+    episodes.gait_offset[world] = offset
     for c in range(tables.coord_start[world], tables.coord_start[world + 1]):
         joint_q[c] = initial_q[c]
     for d in range(tables.dof_start[world], tables.dof_start[world + 1]):
         joint_qd[d] = 0.0
-    rng = wp.rand_init(seed, world * 100003 + episodes.count[world])
     for k in range(NUM_JOINTS):
         c = tables.coords[world, k]
         if control.reference != REFERENCE_NONE:
-            joint_q[c] = reference_angle(control, episodes.gait_offset[world], k)
-        joint_q[c] += angle_noise * (2.0 * wp.randf(rng) - 1.0)
+            joint_q[c] = reference_angle(control, offset, k)
+        joint_q[c] += noise.angle * (2.0 * wp.randf(rng) - 1.0)
+        joint_qd[tables.dofs[world, k]] = noise.rate * (2.0 * wp.randf(rng) - 1.0)
         buffers.applied[world, k] = 0.0
         buffers.previous[world, k] = 0.0
+    for p in range(pushes.count):
+        pushes.start[world, p] = pushes.earliest + (float(p) + wp.randf(rng)) * pushes.slot
+        direction = wp.vec3(1.0, 0.0, 0.0)
+        if pushes.planar != 0:
+            if wp.randf(rng) < 0.5:
+                direction = wp.vec3(-1.0, 0.0, 0.0)
+        else:
+            angle = 2.0 * wp.pi * wp.randf(rng)
+            direction = wp.vec3(wp.cos(angle), wp.sin(angle), 0.0)
+        pushes.vector[world, p] = pushes.force * direction
+
+
+@wp.kernel
+def apply_pushes(
+    tables: RobotTables, pushes: Pushes, episodes: Episodes, substep_time: float, body_f: wp.array(dtype=wp.spatial_vector)
+):
+    """body_f[torso] += the force of every push active at t = time + substep_time (start <= t < start + duration)."""
+    world = wp.tid()
+    t = episodes.time[world] + substep_time
+    force = wp.vec3(0.0)
+    for p in range(pushes.count):
+        start = pushes.start[world, p]
+        if t >= start and t < start + pushes.duration:
+            force += pushes.vector[world, p]
+    torso = tables.torso[world]
+    body_f[torso] = body_f[torso] + wp.spatial_vector(force, wp.vec3(0.0))
 
 
 @wp.kernel

@@ -15,7 +15,8 @@ SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
 
 
 def make_env(num_worlds=1, **changes):
-    return BipedEnv(num_worlds, "cpu", dataclasses.replace(EnvConfig(terrain=SMALL), **changes))
+    quiet = EnvConfig(terrain=SMALL, reset_noise_rad=0.0, reset_noise_rad_s=0.0)  # no reset noise unless asked
+    return BipedEnv(num_worlds, "cpu", dataclasses.replace(quiet, **changes))
 
 
 def hold_standing(env, seconds):

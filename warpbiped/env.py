@@ -39,7 +39,8 @@ from warpbiped.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
 from warpbiped.robot import JOINT_NAMES, RobotConfig
-from warpbiped.soil import RIGID, soil_preset
+from warpbiped.randomization import SoilRanges, draw_soils
+from warpbiped.soil import RIGID, SoilParams, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
 SOLVERS = ("mujoco", "featherstone")
@@ -85,13 +86,45 @@ def _reward_weights_class():
 
 RewardWeights = _reward_weights_class()
 
+RANDOM_SOIL = "random"
+"""``EnvConfig.soil`` that draws one soil per world from ``EnvConfig.soil_ranges``."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PushConfig:
+    """Random horizontal pushes of the torso (a force at its centre of mass, after the soil wrenches).
+
+    Each episode has ``count`` pushes of ``force`` [N] for ``duration`` [s]; push k starts at a uniform time
+    in the k-th of ``count`` equal slots of [``earliest``, episode end), in a random direction: ±x with the
+    planar root, uniform in the horizontal plane with the free one. Drawn at each reset on the device.
+    """
+
+    count: int = 0
+    force: float = 50.0
+    """[N]"""
+    duration: float = 0.2
+    """[s]"""
+    earliest: float = 1.0
+    """No push starts before this time of the episode [s]."""
+
+    def __post_init__(self):
+        if not (isinstance(self.count, int) and self.count >= 0):
+            raise ValueError(f"pushes count={self.count!r} must be a whole number >= 0")
+        for name, positive in (("force", False), ("duration", True), ("earliest", False)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
+                raise ValueError(f"pushes {name}={value!r} must be finite and {'> 0' if positive else '>= 0'}")
+
 
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """The task: soil, solver, rates, observation, reward and episode rules (SI units)."""
 
     soil: str = "soft"
-    """Soil preset (``soft``, ``mid``, ``lete_sand``) or ``rigid`` (Newton's rigid ground, no SCM)."""
+    """Soil preset (``soft``, ``mid``, ``lete_sand``), ``rigid`` (Newton's rigid ground, no SCM) or ``random``
+    (one soil per world drawn from ``soil_ranges`` with ``seed`` at construction)."""
+    soil_ranges: SoilRanges = SoilRanges()
+    """Ranges of the ``random`` soil's parameters."""
     root: str = "planar"
     """``planar`` (x, z, pitch) or ``free`` (6 DOF)."""
     solver: str = "mujoco"
@@ -109,8 +142,14 @@ class EnvConfig:
     is 0.48 m; on one foot in ``soft`` soil about 0.48 - 0.19 m)."""
     fall_tilt_deg: float = 60.0
     """Torso tilt from vertical [deg] past which the robot has fallen."""
-    reset_noise_rad: float = 0.0
-    """Uniform noise on the actuated joint angles at each reset [rad] (seeded, reproducible)."""
+    reset_noise_rad: float = 0.05
+    """Half-width of the uniform noise on the actuated joint angles at each reset [rad]."""
+    reset_noise_rad_s: float = 0.5
+    """Half-width of the uniform noise on the actuated joint rates at each reset [rad/s]."""
+    random_phase: bool = True
+    """Each episode's gait clock starts at a uniform time in [0, period) (with ``reference="gait"``).
+    The reset draws are seeded by (``seed``, world, episode count): reproducible."""
+    pushes: PushConfig = PushConfig()
     action: str = "torque"
     """What actions a in [-1, 1] are (the joint PD has the ``gait_config`` gains and runs at the physics rate):
 
@@ -139,8 +178,15 @@ class EnvConfig:
                 raise ValueError(f"env gait={gait!r}; choose one of {tuple(GAIT_MODES)}")
             object.__setattr__(self, "action", GAIT_MODES[gait][0])
             object.__setattr__(self, "reference", GAIT_MODES[gait][1])
-        if self.soil != RIGID:
+        if self.soil not in (RIGID, RANDOM_SOIL):
             soil_preset(self.soil)  # raises on an unknown name
+        for name in ("reset_noise_rad", "reset_noise_rad_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"env {name}={value!r} must be a noise amplitude >= 0")
+        if self.pushes.count > 0 and self.pushes.earliest >= self.episode_seconds:
+            raise ValueError(f"pushes earliest={self.pushes.earliest} s leaves no time in episodes of "
+                             f"{self.episode_seconds} s")
         for name, value, allowed in (
             ("solver", self.solver, SOLVERS),
             ("observation", self.observation, tuple(OBSERVATION_SETS)),
@@ -220,9 +266,10 @@ class BipedEnv:
         self.initial_q = wp.clone(self.model.joint_q)
         self.solver, self.collision, self.contacts = self._make_solver(rigid)
         self.terrain = None
+        self.soils = self._soils(num_worlds)
         if not rigid:
             shapes = ContactShapes.from_model(self.model, self.indices.shapes)
-            self.terrain = Terrain(num_worlds, shapes, soil_preset(config.soil), config.terrain, self.wp_device)
+            self.terrain = Terrain(num_worlds, shapes, self.soils, config.terrain, self.wp_device)
         self._make_buffers()
         self.joint_control = self._make_joint_control()
         if config.reference == "gait":  # the gait keeps the hips at its height: soles on the ground
@@ -245,6 +292,15 @@ class BipedEnv:
             return solver, None, None
         collision = newton.CollisionPipeline(self.model)
         return solver, collision, collision.contacts()
+
+    def _soils(self, num_worlds: int) -> list[SoilParams] | None:
+        """Each world's soil (None on rigid ground)."""
+        c = self.config
+        if c.soil == RIGID:
+            return None
+        if c.soil == RANDOM_SOIL:
+            return draw_soils(c.soil_ranges, num_worlds, c.seed)
+        return [soil_preset(c.soil)] * num_worlds
 
     def _make_joint_control(self) -> kernels.JointControl:
         c, d = self.config, self.wp_device
@@ -305,6 +361,17 @@ class BipedEnv:
         e.gait_offset = wp.zeros(n, dtype=float, device=d)
         self.episodes = e
 
+        self.noise = kernels.ResetNoise()
+        self.noise.seed, self.noise.angle, self.noise.rate = c.seed, c.reset_noise_rad, c.reset_noise_rad_s
+        self.noise.random_phase = int(c.random_phase and c.reference == "gait")
+        p = kernels.Pushes()
+        p.count, p.force, p.duration, p.earliest = c.pushes.count, c.pushes.force, c.pushes.duration, c.pushes.earliest
+        p.slot = (c.episode_seconds - c.pushes.earliest) / max(c.pushes.count, 1)
+        p.planar = int(c.root == "planar")
+        p.start = wp.zeros((n, max(c.pushes.count, 1)), dtype=float, device=d)  # (world, push) [s]
+        p.vector = wp.zeros((n, max(c.pushes.count, 1)), dtype=wp.vec3, device=d)  # (world, push) [N]
+        self.pushes = p
+
         def floats(*shape):
             return wp.zeros(shape, dtype=float, device=d)
 
@@ -352,6 +419,9 @@ class BipedEnv:
         if self.terrain is not None:
             self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
             wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
+        if self.pushes.count > 0:
+            wp.launch(kernels.apply_pushes, self.num_worlds, inputs=[self.tables, self.pushes, self.episodes,
+                      substep * self.config.physics_dt, s0.body_f], device=self.wp_device)
         if self.collision is not None:
             self.collision.collide(s0, self.contacts)
         self.solver.step(s0, s1, self.control, self.contacts, self.config.physics_dt)
@@ -363,8 +433,8 @@ class BipedEnv:
         s = self.state_0
         wp.launch(
             kernels.reset_joints, n,
-            inputs=[self.ended, self.tables, self.joint_control, self.episodes, self.initial_q, self.config.seed,
-                    self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.buffers],
+            inputs=[self.ended, self.tables, self.joint_control, self.noise, self.pushes, self.episodes,
+                    self.initial_q, s.joint_q, s.joint_qd, self.buffers],
             device=d,
         )
         newton.eval_fk(self.model, s.joint_q, s.joint_qd, s, mask=self.ended)
@@ -422,6 +492,7 @@ class BipedEnv:
         """
         if seed is not None:
             self.config = dataclasses.replace(self.config, seed=seed)
+            self.noise.seed = seed
             self.episodes.count.zero_()
             self._graph = None  # the seed is baked into a captured graph
         ended = wp.to_torch(self.ended)
@@ -429,6 +500,13 @@ class BipedEnv:
         with self._ordered_streams():
             self._reset_ended()
         return self.obs_t, self.info
+
+    def push_schedule(self) -> np.ndarray:
+        """The pushes of each world's current episode: ``(world, push, 4)`` rows of start time [s] and force
+        (x, y, z) [N] (copied to the host)."""
+        if self.pushes.count == 0:
+            return np.zeros((self.num_worlds, 0, 4))
+        return np.concatenate((self.pushes.start.numpy()[..., None], self.pushes.vector.numpy()), axis=-1)
 
     @contextlib.contextmanager
     def _ordered_streams(self):

@@ -1,0 +1,114 @@
+"""Randomisation: reset noise and gait phase, per-world soils, pushes."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from warpbiped.env import BipedEnv, EnvConfig, PushConfig
+from warpbiped.randomization import LOG_UNIFORM, SoilRanges, draw_soils
+from warpbiped.soil import SOIL_PRESETS
+from warpbiped.terrain import TerrainConfig
+
+SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
+
+
+def test_default_ranges_hold_the_presets():
+    ranges = SoilRanges()
+    for soil in SOIL_PRESETS.values():
+        for field in dataclasses.fields(ranges):
+            low, high = getattr(ranges, field.name)
+            assert low <= getattr(soil, field.name) <= high, field.name
+
+
+def test_soil_draws_lie_in_their_ranges_differ_per_world_and_repeat_per_seed():
+    ranges = SoilRanges(k_phi=(1e5, 1e7), n=(0.8, 1.0))
+    soils = draw_soils(ranges, 400, seed=5)
+    for field in dataclasses.fields(ranges):
+        values = np.array([getattr(s, field.name) for s in soils])
+        low, high = getattr(ranges, field.name)
+        assert (values >= low).all() and (values <= high).all(), field.name
+        if low < high:
+            assert len(set(values)) == len(values), field.name  # one draw per world
+            # log-uniform: half the draws below the geometric mean; uniform: below the arithmetic one
+            middle = np.sqrt(low * high) if field.name in LOG_UNIFORM else (low + high) / 2
+            assert 0.4 < (values < middle).mean() < 0.6, field.name
+    assert draw_soils(ranges, 400, seed=5) == soils and draw_soils(ranges, 400, seed=6) != soils
+
+
+def test_bad_ranges_and_noise_raise():
+    with pytest.raises(ValueError, match=r"soil_ranges n=\(1.2, 0.8\)"):
+        SoilRanges(n=(1.2, 0.8))
+    with pytest.raises(ValueError, match="soil_ranges k_phi.*log-uniformly"):
+        SoilRanges(k_phi=(0.0, 1e6))
+    with pytest.raises(ValueError, match="soil_ranges.*friction_deg"):
+        SoilRanges(friction_deg=(30.0, 95.0))
+    with pytest.raises(ValueError, match="soil_ranges cohesion"):
+        SoilRanges(cohesion=(0.0, float("inf")))
+    with pytest.raises(ValueError, match="reset_noise_rad=-0.1"):
+        EnvConfig(reset_noise_rad=-0.1)
+    with pytest.raises(ValueError, match="reset_noise_rad_s"):
+        EnvConfig(reset_noise_rad_s=float("nan"))
+    with pytest.raises(ValueError, match="pushes force"):
+        PushConfig(count=1, force=-5.0)
+    with pytest.raises(ValueError, match="pushes count"):
+        PushConfig(count=-1)
+    with pytest.raises(ValueError, match="earliest"):
+        EnvConfig(episode_seconds=1.0, pushes=PushConfig(count=1, earliest=2.0))
+
+
+def test_random_soil_gives_each_world_its_own_soil():
+    env = BipedEnv(3, "cpu", EnvConfig(soil="random", terrain=SMALL, seed=2))
+    assert env.soils == draw_soils(SoilRanges(), 3, seed=2)
+    assert env.terrain.cohesive  # some world has k_c > 0: the patch path runs
+    k_phi = np.array([s.k_phi for s in env.soils], dtype=np.float32)
+    np.testing.assert_array_equal(env.terrain.soils.numpy()["k_phi"], k_phi)
+
+
+def run_obs(config, steps, num_worlds=2):
+    env = BipedEnv(num_worlds, "cpu", config)
+    obs, _ = env.reset()
+    first = obs.clone()
+    rows = []
+    for _ in range(steps):
+        obs, *_ = env.step(torch.zeros(num_worlds, 7))
+        rows.append(obs.clone())
+    return env, first, torch.stack(rows) if rows else None
+
+
+def test_reset_noise_and_phase_differ_per_world_and_repeat_per_seed():
+    config = EnvConfig(terrain=SMALL, action="residual", reference="gait", seed=4)
+    env, first, _ = run_obs(config, 0)
+    offsets = env.episodes.gait_offset.numpy().copy()  # (numpy() is a view on the CPU)
+    assert offsets[0] != offsets[1] and (0 <= offsets).all() and (offsets < config.gait_config.period).all()
+    assert not torch.equal(first[0], first[1])  # noise and phase differ per world
+    qd = first[:, 9:16]
+    assert (qd.abs() <= config.reset_noise_rad_s).all() and qd.abs().max() > 0
+    env.reset()  # a second episode draws anew
+    assert not np.array_equal(env.episodes.gait_offset.numpy(), offsets)
+    env.reset(seed=4)  # the same seed restarts the same draws
+    np.testing.assert_array_equal(env.episodes.gait_offset.numpy(), offsets)
+    torch.testing.assert_close(env.obs_t, first, rtol=0, atol=0)
+    _, again, _ = run_obs(config, 0)
+    torch.testing.assert_close(again, first, rtol=0, atol=0)
+
+
+def test_pushes_change_the_trajectory_only_after_their_start():
+    base = EnvConfig(terrain=SMALL, gait="stand", episode_seconds=0.8, seed=1)
+    pushed = dataclasses.replace(base, pushes=PushConfig(count=1, force=80.0, duration=0.1, earliest=0.2))
+    _, _, quiet = run_obs(base, 30)
+    env, _, rows = run_obs(pushed, 30)
+    schedule = env.push_schedule()
+    assert schedule.shape == (2, 1, 4)
+    start = schedule[:, 0, 0]
+    assert ((0.2 <= start) & (start < 0.8)).all() and start[0] != start[1]
+    np.testing.assert_allclose(np.abs(schedule[:, 0, 1]), 80.0)  # planar root: along +-x
+    np.testing.assert_array_equal(schedule[:, 0, 2:], 0.0)
+    end = env.control_dt * np.arange(1, 31)
+    for world in range(2):
+        before = end <= start[world]
+        assert torch.equal(rows[before, world], quiet[before, world])
+        after = end > start[world] + env.control_dt
+        assert before.any() and after.any()
+        assert (rows[after, world] - quiet[after, world]).abs().amax(dim=1).min() > 1e-4
