@@ -110,16 +110,29 @@ def _run_train(args):
 
 
 def _add_eval(sub):
-    parser = sub.add_parser("eval", help="run a walking controller, write metrics.json and plots")
+    parser = sub.add_parser("eval", help="run randomised episodes of a walking controller, write metrics and plots")
     parser.add_argument("--controller", choices=["reference", "policy"], default="reference",
                         help="reference: the gait's joint PD; policy: a trained checkpoint")
     parser.add_argument("--checkpoint", help="checkpoint file of a trained policy (--controller policy)")
-    parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
-    parser.add_argument("--episodes", type=int, default=4, help="episodes, one per world (default 4)")
+    parser.add_argument("--soil", nargs="+", default=["soft"],
+                        help="one or more soils, a row each: soft (default), mid, lete_sand, rigid, random")
+    parser.add_argument("--episodes", type=int, default=4, help="episodes per soil, one per world (default 4)")
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the reset noise, phases, pushes, soils (default 0)")
+    parser.add_argument("--reset-noise", type=float, default=0.05, metavar="RAD",
+                        help="uniform noise on the joint angles at reset, +-RAD (default 0.05)")
+    parser.add_argument("--reset-rate-noise", type=float, metavar="RAD_S",
+                        help="uniform noise on the joint rates at reset, +-RAD_S [rad/s] (default 10 x --reset-noise)")
+    parser.add_argument("--fixed-phase", action="store_true", help="start every gait clock at 0 (default: random)")
+    parser.add_argument("--push", type=int, default=0, metavar="N", help="random horizontal pushes per episode (default 0)")
+    parser.add_argument("--push-force", type=float, default=50.0, help="push magnitude [N] (default 50)")
+    parser.add_argument("--push-duration", type=float, default=0.2, help="push duration [s] (default 0.2)")
+    parser.add_argument("--push-earliest", type=float, default=1.0, help="no push before this time [s] (default 1)")
+    parser.add_argument("--success-distance", type=float, default=25.0,
+                        help="distance [m] an episode must walk to count as a success (default 25)")
     parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
-    parser.add_argument("--out", default="out/eval", help="folder for metrics.json and the plots")
-    parser.add_argument("--usd", help="also write the run to this USD file (.usdc or .usd streamed, .usda)")
+    parser.add_argument("--out", default="out/eval", help="folder for metrics.json, episodes.csv and SOIL/*.png")
+    parser.add_argument("--usd", help="also write the run to this USD file (.usdc or .usd streamed, .usda; one soil)")
     parser.add_argument("--worlds", type=_world_list, default=(0,), help="worlds to write to --usd, e.g. 0,3 (default 0)")
     parser.add_argument("--fps", type=float, help="--usd frames per second, a whole fraction of the 50 Hz control rate (default 50)")
     parser.set_defaults(func=_run_eval)
@@ -142,11 +155,13 @@ def _default_device(device):
 def _run_eval(args):
     import dataclasses
 
-    from warpbiped.env import BipedEnv, EnvConfig
-    from warpbiped.evaluate import evaluate, format_table, reference_env_config, zero_policy
+    from warpbiped.env import BipedEnv, EnvConfig, PushConfig
+    from warpbiped.evaluate import evaluate, format_table, reference_env_config, write_report, zero_policy
 
     if args.episodes < 1 or args.seconds <= 0:
         raise ValueError(f"--episodes={args.episodes} and --seconds={args.seconds} must be positive")
+    if args.usd and len(args.soil) > 1:
+        raise ValueError(f"--usd records one soil, got --soil {' '.join(args.soil)}")
     usd = None
     if args.usd:  # checked before the env is built, so that a bad path fails before any simulation
         from warpbiped.usd_export import UsdRecorder, check_usd_path, check_worlds
@@ -155,22 +170,39 @@ def _run_eval(args):
         check_worlds(args.worlds, args.episodes)
     device = _default_device(args.device)
     if args.controller == "reference":
-        config = reference_env_config(EnvConfig(soil=args.soil, episode_seconds=args.seconds))
-        env = BipedEnv(args.episodes, device, config)
-        policy = zero_policy(env)
+        base = reference_env_config(EnvConfig())
     else:
-        from warpbiped.train.ddpg import load_policy, load_env_config
+        from warpbiped.train.ddpg import load_env_config, load_policy
 
         if not args.checkpoint:
             raise ValueError("--controller policy needs --checkpoint FILE")
-        config = dataclasses.replace(load_env_config(args.checkpoint), soil=args.soil, episode_seconds=args.seconds)
+        base = load_env_config(args.checkpoint)
+        policy = load_policy(args.checkpoint, device)
+    rate_noise = 10.0 * args.reset_noise if args.reset_rate_noise is None else args.reset_rate_noise
+    pushes = PushConfig(args.push, args.push_force, args.push_duration, args.push_earliest)
+    base = dataclasses.replace(base, episode_seconds=args.seconds, seed=args.seed, reset_noise_rad=args.reset_noise,
+                               reset_noise_rad_s=rate_noise, random_phase=not args.fixed_phase, pushes=pushes)
+    configs = {soil: dataclasses.replace(base, soil=soil) for soil in args.soil}  # all validated before any run
+    results, rows = {}, []
+    for soil, config in configs.items():
         env = BipedEnv(args.episodes, device, config)
-        policy = load_policy(args.checkpoint, env.device)
-    title = f"{args.controller}, {args.soil} soil"
-    with UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder:
-        result = evaluate(env, policy, args.seconds, args.out, title, recorder.record_frame if recorder else None)
-    print(format_table(result))
-    print(f"wrote {args.out}/metrics.json, foot_forces.png, sinkage.png, snapshots.png")
+        if args.controller == "reference":
+            policy = zero_policy(env)
+        with UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder:
+            results[soil], soil_rows = evaluate(
+                env, policy, args.seconds, f"{args.out}/{soil}", f"{args.controller}, {soil} soil",
+                recorder.record_frame if recorder else None, args.success_distance,
+            )
+        rows += soil_rows
+    settings = {
+        "controller": args.controller, "checkpoint": args.checkpoint, "episodes": args.episodes,
+        "seconds": args.seconds, "seed": args.seed, "reset_noise_rad": args.reset_noise,
+        "reset_noise_rad_s": rate_noise, "random_phase": not args.fixed_phase,
+        "pushes": dataclasses.asdict(pushes), "success_distance_m": args.success_distance,
+    }
+    write_report(args.out, settings, results, rows)
+    print(format_table(results))
+    print(f"wrote {args.out}/metrics.json, episodes.csv and per soil foot_forces.png, sinkage.png, snapshots.png")
     if usd:
         print(f"wrote {usd} ({recorder.frames} frames)")
 

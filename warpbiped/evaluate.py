@@ -1,19 +1,25 @@
-"""Evaluation of a walking controller: one episode per world, metrics, and the study's figures.
+"""Evaluation of a walking controller: randomised episodes, one per world, their distribution, and plots.
 
-``evaluate(...)`` runs N episodes (one per world) of at most S seconds and records every control step:
-the centre-of-mass distance, both feet's soil normal force and sole depth, the joint power, and side-view
-snapshots of world 0. It returns the metrics (also written to ``out/metrics.json``) and draws:
+:func:`evaluate` runs N episodes (one per world) of at most S seconds of one env and records every control
+step: the centre-of-mass distance, both feet's soil normal force and sole depth, the joint power, the pushes,
+and side-view snapshots of world 0. The episodes differ by the env's randomisation (reset noise, initial gait
+phase, pushes, soils: :class:`~warpbiped.env.EnvConfig`) and repeat under the same seed. It returns the
+metrics (:func:`metrics`: distributions of distance and fall position, success rate) with one row per episode
+(:func:`episode_rows`), and draws into its folder:
 
 * ``foot_forces.png``: normal force on the left and on the right foot over time (world 0),
 * ``sinkage.png``: depth of each sole below the undeformed ground over time (world 0),
 * ``snapshots.png``: the walker seen from the side over the deformed soil profile (world 0).
+
+:func:`write_report` writes ``metrics.json`` (the settings and each soil's metrics) and ``episodes.csv``.
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +30,12 @@ from warpbiped.robot import RobotConfig
 
 SNAPSHOTS = 8
 """Side-view snapshots in ``snapshots.png``, evenly spread over world 0's first episode."""
+
+SUCCESS_DISTANCE = 25.0
+"""Default distance [m] an episode must walk to count as a success."""
+
+SOIL_COLUMNS = ("k_phi", "k_c", "n", "cohesion", "friction_deg", "janosi", "elastic")
+"""Soil parameters written per episode to ``episodes.csv`` (empty on rigid ground)."""
 
 
 @dataclasses.dataclass
@@ -40,6 +52,10 @@ class Recording:
     fell: np.ndarray
     """Whether each world's episode ended in a fall, ``(world,)``."""
     snapshots: list[dict]
+    pushes: np.ndarray
+    """Each world's pushes, ``(world, push, 4)``: start time [s] and force (x, y, z) [N]."""
+    gait_offset_s: np.ndarray
+    """Each world's initial gait clock [s], ``(world,)``."""
 
 
 def reference_env_config(config: EnvConfig) -> EnvConfig:
@@ -60,6 +76,8 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
     ix = env.indices
     half_foot = env.robot.foot_size[2] / 2.0
     obs, info = env.reset()
+    pushes = env.push_schedule()
+    gait_offset = env.episodes.gait_offset.numpy().copy()
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
     if on_frame is not None:
@@ -90,7 +108,8 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
         if not alive.any():
             break
     chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
-    return Recording(**{k: np.array(v) for k, v in rows.items()}, fell=fell, snapshots=[snapshots[i] for i in chosen])
+    return Recording(**{k: np.array(v) for k, v in rows.items()}, fell=fell, snapshots=[snapshots[i] for i in chosen],
+                     pushes=pushes, gait_offset_s=gait_offset)
 
 
 def _snapshot(env: BipedEnv, time_s: float) -> dict:
@@ -121,28 +140,67 @@ def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
 
 
-def metrics(rec: Recording, robot: RobotConfig) -> dict:
-    """The evaluation's numbers, from a :class:`Recording` (the masks drop steps after a world's end)."""
-    alive = rec.alive
-    steps_alive = alive.sum(axis=0)
-    dt = rec.time_s[0]
-    duration = steps_alive * dt
+def episode_distances(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """Each episode's forward distance [m] at its end (fall or time limit) and its duration [s], ``(world,)``."""
+    steps_alive = rec.alive.sum(axis=0)
     distance = np.array([rec.distance_m[max(k - 1, 0), w] for w, k in enumerate(steps_alive)])
-    work = (rec.power_w * alive).sum(axis=0) * dt
+    return distance, steps_alive * rec.time_s[0]
+
+
+def pushes_applied(rec: Recording, duration: np.ndarray) -> list[np.ndarray]:
+    """Per world, the pushes (rows of start time and force) that began before its episode ended."""
+    return [world_pushes[world_pushes[:, 0] < duration[w]] for w, world_pushes in enumerate(rec.pushes)]
+
+
+def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCESS_DISTANCE) -> dict:
+    """The evaluation's numbers, from a :class:`Recording` (the masks drop steps after a world's end).
+
+    Success: an episode walked at least ``success_distance`` [m]. ``fall_x_m``: the forward distance at
+    which each fall happened.
+    """
+    alive = rec.alive
+    distance, duration = episode_distances(rec)
+    work = (rec.power_w * alive).sum(axis=0) * rec.time_s[0]
     moved = np.maximum(distance, 0.0).sum()
     force = np.where(alive[..., None], rec.foot_force_n, 0.0)
     depth = rec.sole_depth_m[alive]
     return {
         "episodes": int(alive.shape[1]),
-        "distance_m": {"mean": float(distance.mean()), "median": float(np.median(distance)), "min": float(distance.min())},
+        "distance_m": {
+            "mean": float(distance.mean()), "std": float(distance.std()), "p10": float(np.percentile(distance, 10)),
+            "median": float(np.median(distance)), "min": float(distance.min()), "max": float(distance.max()),
+        },
+        "success_distance_m": success_distance,
+        "success_rate": float((distance >= success_distance).mean()),
         "fall_rate": float(rec.fell.mean()),
+        "fall_x_m": [float(x) for x in distance[rec.fell]],
         "mean_forward_speed_m_s": float((distance / duration).mean()),
         # all episodes' absolute joint work (sum |tau qd| dt) over weight x forward distance; None if none went forward
         "cost_of_transport": float(work.sum() / (robot.weight * moved)) if moved > 0 else None,
         "sinkage_m": {"mean": float(depth.mean()), "peak": float(depth.max())},
         "peak_foot_force_n": {"left": float(force[..., 0].max()), "right": float(force[..., 1].max())},
-        "duration_s": {"mean": float(duration.mean())},
+        "duration_s": {"mean": float(duration.mean()), "min": float(duration.min())},
+        "pushes": sum(len(p) for p in pushes_applied(rec, duration)),
     }
+
+
+def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
+    """One row per episode (world) of ``episodes.csv``."""
+    distance, duration = episode_distances(rec)
+    rows = []
+    for w, world_pushes in enumerate(pushes_applied(rec, duration)):
+        soil = env.soils[w] if env.soils is not None else None
+        rows.append({
+            "soil": env.config.soil, "world": w, "seed": env.config.seed,
+            "distance_m": float(distance[w]), "duration_s": float(duration[w]), "fell": bool(rec.fell[w]),
+            "fall_x_m": float(distance[w]) if rec.fell[w] else "",
+            "gait_offset_s": float(rec.gait_offset_s[w]),
+            "pushes": len(world_pushes),
+            "push_times_s": ";".join(f"{p[0]:.3f}" for p in world_pushes),
+            "push_forces_n": ";".join(f"{p[1]:.1f} {p[2]:.1f} {p[3]:.1f}" for p in world_pushes),
+            **{name: getattr(soil, name) if soil is not None else "" for name in SOIL_COLUMNS},
+        })
+    return rows
 
 
 def plot(rec: Recording, out: Path, title: str):
@@ -192,38 +250,50 @@ def plot(rec: Recording, out: Path, title: str):
     plt.close(fig)
 
 
-def format_table(result: dict) -> str:
-    d = result["distance_m"]
-    rows = [
-        ("episodes", f"{result['episodes']}"),
-        ("distance mean / median / min [m]", f"{d['mean']:.2f} / {d['median']:.2f} / {d['min']:.2f}"),
-        ("fall rate", f"{result['fall_rate']:.2f}"),
-        ("mean forward speed [m/s]", f"{result['mean_forward_speed_m_s']:.3f}"),
-        ("cost of transport", "-" if result["cost_of_transport"] is None else f"{result['cost_of_transport']:.2f}"),
-        ("sinkage mean / peak [cm]", f"{100 * result['sinkage_m']['mean']:.1f} / {100 * result['sinkage_m']['peak']:.1f}"),
-        ("peak foot force left / right [N]", f"{result['peak_foot_force_n']['left']:.0f} / {result['peak_foot_force_n']['right']:.0f}"),
-    ]
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"{k:<{width}}  {v}" for k, v in rows)
+def format_table(results: dict[str, dict]) -> str:
+    """One row per soil: the distance distribution, success and fall rates, speed, cost of transport, sinkage."""
+    header = ("soil", "episodes", "distance mean ± std [m]", "p10 / min [m]", "success", "fall rate", "speed [m/s]",
+              "CoT", "sinkage mean / peak [cm]", "peak force L / R [N]")
+    rows = [header]
+    for soil, r in results.items():
+        d = r["distance_m"]
+        rows.append((
+            soil, f"{r['episodes']}", f"{d['mean']:.2f} ± {d['std']:.2f}", f"{d['p10']:.2f} / {d['min']:.2f}",
+            f"{r['success_rate']:.2f}", f"{r['fall_rate']:.2f}", f"{r['mean_forward_speed_m_s']:.3f}",
+            "-" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.2f}",
+            f"{100 * r['sinkage_m']['mean']:.1f} / {100 * r['sinkage_m']['peak']:.1f}",
+            f"{r['peak_foot_force_n']['left']:.0f} / {r['peak_foot_force_n']['right']:.0f}",
+        ))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    return "\n".join("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows)
 
 
-def evaluate(env: BipedEnv, policy, seconds: float, out_dir: str | Path, title: str, on_frame=None) -> dict:
-    """Record, compute the metrics, write ``metrics.json`` and the plots into ``out_dir``; return the metrics.
+def evaluate(env: BipedEnv, policy, seconds: float, out_dir: str | Path, title: str, on_frame=None,
+             success_distance: float = SUCCESS_DISTANCE) -> tuple[dict, list[dict]]:
+    """Record, draw the plots into ``out_dir``; return the metrics and the :func:`episode_rows`.
 
     ``on_frame`` is passed to :func:`record`.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rec = record(env, policy, seconds, on_frame)
-    result = metrics(rec, env.robot)
-    result["soil"] = env.config.soil
-    result["seconds"] = seconds
-    (out / "metrics.json").write_text(json.dumps(result, indent=2))
+    result = metrics(rec, env.robot, success_distance)
     plot(rec, out, title)
-    return result
+    return result, episode_rows(rec, env)
+
+
+def write_report(out_dir: str | Path, settings: dict, results: dict[str, dict], rows: Sequence[dict]):
+    """``metrics.json`` (``settings`` and ``{"soils": results}``) and ``episodes.csv`` (``rows``) in ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps({**settings, "soils": results}, indent=2))
+    with open(out / "episodes.csv", "w", newline="") as file:
+        writer = csv.DictWriter(file, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 def zero_policy(env: BipedEnv):
-    """Zero residual torques (with ``action="residual"``, ``reference="gait"`` this is the reference walking controller)."""
+    """Zero actions (with ``action="residual"``, ``reference="gait"``: the reference walking controller)."""
     zeros = torch.zeros(env.num_worlds, env.action_dim, device=env.device)
     return lambda obs: zeros
