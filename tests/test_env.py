@@ -15,7 +15,8 @@ SMALL = TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)
 
 
 def make_env(num_worlds=1, **changes):
-    return BipedEnv(num_worlds, "cpu", dataclasses.replace(EnvConfig(terrain=SMALL), **changes))
+    quiet = EnvConfig(terrain=SMALL, reset_noise_rad=0.0, reset_noise_rad_s=0.0)  # no reset noise unless asked
+    return BipedEnv(num_worlds, "cpu", dataclasses.replace(quiet, **changes))
 
 
 def hold_standing(env, seconds):
@@ -23,7 +24,7 @@ def hold_standing(env, seconds):
 
     Returns the pelvis heights of every control step.
     """
-    assert env.config.gait == "stand"
+    assert env.config.reference == "stand"
     heights = []
     for _ in range(int(round(seconds / env.control_dt))):
         env.step(torch.zeros(env.num_worlds, 7))
@@ -115,7 +116,7 @@ def test_same_seed_same_trajectory():
 def test_joint_pd_torques_are_clamped_to_the_limits():
     env = make_env(gait="stand", control_dt=1e-3)  # one physics step per control step
     env.reset()
-    env.q_ref.assign(np.full((1, 7), 1.5))  # far from the pose: saturates every joint
+    env.joint_control.stand.assign(np.full(7, 1.5))  # a reference far from the pose: saturates every joint
     env.step(torch.zeros(1, 7))
     limits = np.array(RobotConfig().torque_limits())
     np.testing.assert_allclose(env.control.joint_f.numpy()[env.indices.joint_dofs[0]], limits)

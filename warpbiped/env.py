@@ -40,38 +40,81 @@ from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
 from warpbiped.robot import JOINT_NAMES, RobotConfig
-from warpbiped.soil import RIGID, check_stability, soil_preset
+from warpbiped.randomization import SoilRanges, draw_soils
+from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
 
-REWARD_TERMS = ("forward", "lateral", "vertical", "alive", "torque", "gait")
 SOLVERS = ("mujoco", "featherstone")
-GAIT_MODES = ("off", "track", "residual", "stand")
+ACTION_MODES = ("torque", "position", "residual")
+REFERENCES = ("none", "stand", "gait")
+GAIT_MODES = {
+    "off": ("torque", "none"),
+    "track": ("torque", "gait"),
+    "residual": ("residual", "gait"),
+    "stand": ("residual", "stand"),
+}
+"""``EnvConfig(gait=...)`` shorthands: (action, reference) of each."""
+GAIT_TABLE_SAMPLES = 1000
+"""Samples of the reference gait over one period in the device table (linearly interpolated)."""
 RIGID_CONTACTS_PER_WORLD = 128
 """MuJoCo contact capacity per world on rigid ground (its estimate, 48, overflows once the robot lies down)."""
 
+OBSERVATION_SETS = {
+    "study": ("com", "q", "qd", "com_v", "prev_action"),
+    "extended": ("com", "q", "qd", "com_v", "prev_action", "torso_pitch", "torso_pitch_rate", "foot_force"),
+}
+"""Observation terms (:data:`warpbiped.kernels.env.OBSERVATION_TERMS`) of each ``EnvConfig.observation``, in order:
+``study`` is the study's 26 values, ``extended`` adds torso pitch, pitch rate and the feet's soil forces."""
+
+REWARD_TERMS = tuple(term.name for term in kernels.REWARD_TERMS)
+"""Names of the reward terms, in the order of ``info["reward_terms"]``."""
+
+
+def _reward_weights_class():
+    """:class:`RewardWeights`, one float field per reward term of :data:`warpbiped.kernels.env.REWARD_TERMS`."""
+    doc = "Weight of each reward term (defaults: the study's reward, forward progress with lateral and vertical\n"
+    doc += "displacement penalised). reward = sum_i weight_i term_i; the terms (penalties are negative):\n\n"
+    doc += "\n".join(f"* ``{t.name}``: {t.doc}" for t in kernels.REWARD_TERMS)
+    cls = dataclasses.make_dataclass(
+        "RewardWeights",
+        [(t.name, float, dataclasses.field(default=t.study_weight)) for t in kernels.REWARD_TERMS],
+        frozen=True,
+        namespace={"__doc__": doc, "values": lambda self: [getattr(self, name) for name in REWARD_TERMS]},
+    )
+    cls.__module__ = __name__
+    return cls
+
+
+RewardWeights = _reward_weights_class()
+
+RANDOM_SOIL = "random"
+"""``EnvConfig.soil`` that draws one soil per world from ``EnvConfig.soil_ranges``."""
+
 
 @dataclasses.dataclass(frozen=True)
-class RewardWeights:
-    """Weight of each reward term (see :func:`warpbiped.kernels.env.finish_control_step` for the terms).
+class PushConfig:
+    """Random horizontal pushes of the torso (a force at its centre of mass, after the soil wrenches).
 
-    The defaults are the study's: forward progress rewarded, lateral and vertical translation penalised.
+    Each episode has ``count`` pushes of ``force`` [N] for ``duration`` [s]; push k starts at a uniform time
+    in the k-th of ``count`` equal slots of [``earliest``, episode end), in a random direction: ±x with the
+    planar root, uniform in the horizontal plane with the free one. Drawn at each reset on the device.
     """
 
-    forward: float = 1.0
-    """Per m/s of centre-of-mass forward speed."""
-    lateral: float = 1.0
-    """Per m of lateral centre-of-mass displacement since the episode began."""
-    vertical: float = 1.0
-    """Per m of vertical centre-of-mass displacement since the episode began."""
-    alive: float = 0.0
-    """Per control step survived."""
-    torque: float = 0.0
-    """Per unit mean squared normalised torque."""
-    gait: float = 0.0
-    """Per rad² of mean squared deviation from the reference gait (needs ``gait != "off"``)."""
+    count: int = 0
+    force: float = 50.0
+    """[N]"""
+    duration: float = 0.2
+    """[s]"""
+    earliest: float = 1.0
+    """No push starts before this time of the episode [s]."""
 
-    def values(self) -> list[float]:
-        return [getattr(self, name) for name in REWARD_TERMS]
+    def __post_init__(self):
+        if not (isinstance(self.count, int) and self.count >= 0):
+            raise ValueError(f"pushes count={self.count!r} must be a whole number >= 0")
+        for name, positive in (("force", False), ("duration", True), ("earliest", False)):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
+                raise ValueError(f"pushes {name}={value!r} must be finite and {'> 0' if positive else '>= 0'}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,7 +122,10 @@ class EnvConfig:
     """The task: soil, solver, rates, observation, reward and episode rules (SI units)."""
 
     soil: str = "soft"
-    """Soil preset (``soft``, ``mid``, ``lete_sand``) or ``rigid`` (Newton's rigid ground, no SCM)."""
+    """Soil preset (``soft``, ``mid``, ``lete_sand``), ``rigid`` (Newton's rigid ground, no SCM) or ``random``
+    (one soil per world drawn from ``soil_ranges`` with ``seed`` at construction)."""
+    soil_ranges: SoilRanges = SoilRanges()
+    """Ranges of the ``random`` soil's parameters."""
     root: str = "planar"
     """``planar`` (x, z, pitch) or ``free`` (6 DOF)."""
     solver: str = "mujoco"
@@ -91,23 +137,37 @@ class EnvConfig:
     episode_seconds: float = 10.0
     """Time limit of an episode [s] (truncation)."""
     observation: str = "extended"
-    """``study``: the study's 26 values; ``extended``: plus torso pitch, pitch rate and foot forces (30)."""
+    """A key of :data:`OBSERVATION_SETS`: ``study`` (the study's 26 values) or ``extended`` (30)."""
     fall_height: float = 0.15
     """Pelvis height above the undeformed ground [m] under which the robot has fallen (standing straight it
     is 0.48 m; on one foot in ``soft`` soil about 0.48 - 0.19 m)."""
     fall_tilt_deg: float = 60.0
     """Torso tilt from vertical [deg] past which the robot has fallen."""
-    reset_noise_rad: float = 0.0
-    """Uniform noise on the actuated joint angles at each reset [rad] (seeded, reproducible)."""
-    gait: str = "off"
-    """How the reference gait enters (off for the study's setup):
+    reset_noise_rad: float = 0.05
+    """Half-width of the uniform noise on the actuated joint angles at each reset [rad]."""
+    reset_noise_rad_s: float = 0.5
+    """Half-width of the uniform noise on the actuated joint rates at each reset [rad/s]."""
+    random_phase: bool = True
+    """Each episode's gait clock starts at a uniform time in [0, period) (with ``reference="gait"``).
+    The reset draws are seeded by (``seed``, world, episode count): reproducible."""
+    pushes: PushConfig = PushConfig()
+    action: str = "torque"
+    """What actions a in [-1, 1] are (the joint PD has the ``gait_config`` gains and runs at the physics rate):
 
-    * ``off``: actions are the joint torques;
-    * ``track``: as ``off``, and the reward's gait term compares q with the reference gait;
-    * ``residual``: as ``track``, and a joint PD (``gait_config`` gains, at the physics rate) tracks the
-      reference; actions add residual torques to it (zero actions = the reference walking controller);
-    * ``stand``: as ``residual`` with the standing pose as the reference (the PD-held standing robot).
+    * ``torque``: normalised joint torques, tau = a tau_max (the study's);
+    * ``position``: joint-angle targets q_ref + ``action_scale`` a tracked by the joint PD (legged_gym's);
+    * ``residual``: the joint PD tracks q_ref and the actions add a tau_max (zero actions: the reference
+      controller).
     """
+    reference: str = "none"
+    """The joint reference q_ref: ``none`` (zero; ``torque`` actions only), ``stand`` (the standing pose) or
+    ``gait`` (the reference gait at each world's gait clock; its phase is then observed). The reward's
+    ``gait`` term compares q with it."""
+    action_scale: float = 0.5
+    """Joint-angle offset [rad] per unit ``position`` action."""
+    gait: dataclasses.InitVar[str | None] = None
+    """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
+    (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
     rewards: RewardWeights = RewardWeights()
     gait_config: GaitConfig = GaitConfig()
     terrain: TerrainConfig = TerrainConfig()
@@ -117,20 +177,37 @@ class EnvConfig:
     SCM soil only: ``rigid`` takes one shape)."""
     seed: int = 0
 
-    def __post_init__(self):
-        if self.soil != RIGID:
+    def __post_init__(self, gait):
+        if gait is not None:
+            if gait not in GAIT_MODES:
+                raise ValueError(f"env gait={gait!r}; choose one of {tuple(GAIT_MODES)}")
+            object.__setattr__(self, "action", GAIT_MODES[gait][0])
+            object.__setattr__(self, "reference", GAIT_MODES[gait][1])
+        if self.soil not in (RIGID, RANDOM_SOIL):
             soil_preset(self.soil)  # raises on an unknown name
         object.__setattr__(self, "ground", ground_config(self.ground))
         if self.soil == RIGID and not isinstance(self.ground, GroundConfig):
             raise ValueError(f"rigid ground takes one ground shape for every world, got {len(self.ground)}")
+        for name in ("reset_noise_rad", "reset_noise_rad_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"env {name}={value!r} must be a noise amplitude >= 0")
+        if self.pushes.count > 0 and self.pushes.earliest >= self.episode_seconds:
+            raise ValueError(f"pushes earliest={self.pushes.earliest} s leaves no time in episodes of "
+                             f"{self.episode_seconds} s")
         for name, value, allowed in (
             ("solver", self.solver, SOLVERS),
-            ("observation", self.observation, ("study", "extended")),
-            ("gait", self.gait, GAIT_MODES),
+            ("observation", self.observation, tuple(OBSERVATION_SETS)),
+            ("action", self.action, ACTION_MODES),
+            ("reference", self.reference, REFERENCES),
             ("root", self.root, ("planar", "free")),
         ):
             if value not in allowed:
                 raise ValueError(f"env {name}={value!r}; choose one of {allowed}")
+        if self.action != "torque" and self.reference == "none":
+            raise ValueError(f"env action={self.action!r} needs a reference (stand or gait), not reference='none'")
+        if not (math.isfinite(self.action_scale) and self.action_scale > 0.0):
+            raise ValueError(f"env action_scale={self.action_scale!r} must be a positive angle [rad]")
         steps = self.control_dt / self.physics_dt
         if not (self.physics_dt > 0 and steps >= 1 and abs(steps - round(steps)) < 1e-6):
             raise ValueError(f"control_dt={self.control_dt} must be a whole multiple of physics_dt={self.physics_dt}")
@@ -141,16 +218,29 @@ class EnvConfig:
 
     @property
     def obs_dim(self) -> int:
-        return 26 if self.observation == "study" else 30
+        return sum(term.width for term in observation_terms(self))
+
+
+def observation_terms(config: EnvConfig) -> list[kernels.ObservationTerm]:
+    """The observed terms of ``config``, in column order: its observation set, and the gait phase whenever the
+    gait clock drives the reference (``reference="gait"``)."""
+    by_name = {term.name: term for term in kernels.OBSERVATION_TERMS}
+    names = OBSERVATION_SETS[config.observation] + (("gait_phase",) if config.reference == "gait" else ())
+    return [by_name[name] for name in names]
 
 
 def observation_names(config: EnvConfig) -> list[str]:
-    """Name of each observation entry, in order."""
-    names = ["com_y_m", "com_z_m"] + [f"q_{j}" for j in JOINT_NAMES] + [f"qd_{j}" for j in JOINT_NAMES]
-    names += ["com_vx", "com_vy", "com_vz"] + [f"prev_action_{j}" for j in JOINT_NAMES]
-    if config.observation == "extended":
-        names += ["torso_pitch", "torso_pitch_rate", "left_foot_force", "right_foot_force"]
-    return names
+    """Name of each observation column, in order (``q_left_hip``, ``com_v_x``, ...)."""
+    return [name for term in observation_terms(config) for name in term.entry_names()]
+
+
+def observation_columns(config: EnvConfig) -> list[int]:
+    """First column of each term of :data:`warpbiped.kernels.env.OBSERVATION_TERMS`, -1 where not observed."""
+    first, column = {}, 0
+    for term in observation_terms(config):
+        first[term.name] = column
+        column += term.width
+    return [first.get(term.name, -1) for term in kernels.OBSERVATION_TERMS]
 
 
 def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
@@ -215,28 +305,24 @@ class BipedEnv:
         self.initial_q = wp.clone(self.model.joint_q)
         self.solver, self.collision, self.contacts = self._make_solver(rigid)
         self.terrain = None
+        self.soils = self._soils(num_worlds)
         if not rigid:
             check_window(config.terrain, robot)
             shapes = ContactShapes.from_model(self.model, self.indices.shapes)
-            soil = soil_preset(config.soil)
-            check_soil_step(self.model, self.indices.shapes[0], soil, config.soil, config.physics_dt, config.terrain.spacing)
+            stiffest = max(self.soils, key=lambda soil: soil.elastic)  # the explicit step's limit
+            check_soil_step(
+                self.model, self.indices.shapes[0], stiffest, config.soil, config.physics_dt, config.terrain.spacing
+            )
             self.terrain = Terrain(
-                num_worlds, shapes, soil, config.terrain, self.wp_device, ground=self.ground,
+                num_worlds, shapes, self.soils, config.terrain, self.wp_device, ground=self.ground,
                 anchor_bodies=self.indices.pelvis_body,
             )
         self._make_buffers()
-        self.gait = GaitReference(config.gait_config, robot) if config.gait in ("track", "residual") else None
-        if self.gait is not None:  # start in the gait's first pose, soles on the ground
+        self.joint_control = self._make_joint_control()
+        if config.reference == "gait":  # the gait keeps the hips at its height: soles on the ground
             q0 = self.initial_q.numpy()
-            q0[self.indices.joint_coords] = self.gait.positions(torch.zeros(1)).numpy()
             q0[self.indices.root_coords[:, 1 if config.root == "planar" else 2]] = config.gait_config.hip_height
             self.initial_q.assign(q0)
-        if config.gait in ("residual", "stand"):
-            kp, kd = config.gait_config.gains()
-            self.kp.assign(kp)
-            self.kd.assign(kd)
-        if config.gait == "stand":
-            wp.to_torch(self.q_ref).copy_(standing_pose(robot=robot).expand(num_worlds, -1))
         self._graph = None
 
     # ------------------------------------------------------------------ set-up
@@ -254,6 +340,36 @@ class BipedEnv:
         collision = newton.CollisionPipeline(self.model)
         return solver, collision, collision.contacts()
 
+    def _soils(self, num_worlds: int) -> list[SoilParams] | None:
+        """Each world's soil (None on rigid ground)."""
+        c = self.config
+        if c.soil == RIGID:
+            return None
+        if c.soil == RANDOM_SOIL:
+            return draw_soils(c.soil_ranges, num_worlds, c.seed)
+        return [soil_preset(c.soil)] * num_worlds
+
+    def _make_joint_control(self) -> kernels.JointControl:
+        c, d = self.config, self.wp_device
+        control = kernels.JointControl()
+        control.reference = {"none": kernels.REFERENCE_NONE, "stand": kernels.REFERENCE_STAND,
+                             "gait": kernels.REFERENCE_GAIT}[c.reference]
+        control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (7,)
+        table = kernels.GaitTable()
+        q = qd = np.zeros((1, 7))  # unused without a gait reference
+        if c.reference == "gait":
+            q, qd = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
+        table.q = wp.array(q, dtype=float, device=d)  # (sample, 7)
+        table.qd = wp.array(qd, dtype=float, device=d)  # (sample, 7)
+        table.period = c.gait_config.period
+        control.gait = table
+        kp, kd = c.gait_config.gains() if c.action != "torque" else ([0.0] * 7, [0.0] * 7)
+        control.kp = wp.array(kp, dtype=float, device=d)  # (7,)
+        control.kd = wp.array(kd, dtype=float, device=d)  # (7,)
+        control.torque_scale = 0.0 if c.action == "position" else 1.0
+        control.angle_scale = c.action_scale if c.action == "position" else 0.0
+        return control
+
     def _make_buffers(self):
         n, d = self.num_worlds, self.wp_device
         ix = self.indices
@@ -270,6 +386,7 @@ class BipedEnv:
         t.dof_start = table(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
         t.torque_limit = wp.array(self.robot.torque_limits(), dtype=float, device=d)  # (7,)
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
+        t.sole_offset = self.robot.foot_size[2] / 2.0
         self.tables = t
         root = ix.root_coords  # (world, 3) planar (x, z, pitch) or (world, 7) free (x, y, z, quaternion)
         free = self.config.root == "free"
@@ -282,16 +399,30 @@ class BipedEnv:
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
         r.ground = self.ground.shapes
-        r.study_observation = int(c.observation == "study")
+        r.rigid_ground = int(c.soil == RIGID)
+        r.gait_period = c.gait_config.period
         r.inverse_weight = 1.0 / self.robot.weight
-        r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (terms,)
+        r.columns = table(observation_columns(c))  # (observation terms,)
+        r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (reward terms,)
         self.rules = r
 
         e = kernels.Episodes()
         e.time, e.return_so_far, e.last_return, e.last_distance = (wp.zeros(n, dtype=float, device=d) for _ in range(4))
         e.count, e.length, e.last_length = (wp.zeros(n, dtype=int, device=d) for _ in range(3))
         e.com_start, e.com_prev = wp.zeros(n, dtype=wp.vec3, device=d), wp.zeros(n, dtype=wp.vec3, device=d)
+        e.gait_offset = wp.zeros(n, dtype=float, device=d)
         self.episodes = e
+
+        self.noise = kernels.ResetNoise()
+        self.noise.seed, self.noise.angle, self.noise.rate = c.seed, c.reset_noise_rad, c.reset_noise_rad_s
+        self.noise.random_phase = int(c.random_phase and c.reference == "gait")
+        p = kernels.Pushes()
+        p.count, p.force, p.duration, p.earliest = c.pushes.count, c.pushes.force, c.pushes.duration, c.pushes.earliest
+        p.slot = (c.episode_seconds - c.pushes.earliest) / max(c.pushes.count, 1)
+        p.planar = int(c.root == "planar")
+        p.start = wp.zeros((n, max(c.pushes.count, 1)), dtype=float, device=d)  # (world, push) [s]
+        p.vector = wp.zeros((n, max(c.pushes.count, 1)), dtype=wp.vec3, device=d)  # (world, push) [N]
+        self.pushes = p
 
         def floats(*shape):
             return wp.zeros(shape, dtype=float, device=d)
@@ -299,10 +430,13 @@ class BipedEnv:
         def flags():
             return wp.zeros(n, dtype=wp.bool, device=d)
 
-        self.actions, self.applied = floats(n, 7), floats(n, 7)  # (world, joint), normalised torques
-        self.q_ref, self.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
-        self.kp, self.kd = floats(7), floats(7)  # (joint,) PD gains [N m/rad, N m s/rad]; zero: torques only
-        self.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
+        self.actions = floats(n, 7)  # (world, joint) the policy's actions as given
+        b = kernels.ControlBuffers()
+        b.applied, b.previous = floats(n, 7), floats(n, 7)  # (world, joint) clamped actions
+        b.q_ref, b.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
+        b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
+        b.effort = floats(n)  # (world,) mean squared normalised torque over a control step
+        self.buffers = b
         self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
         self.terms = floats(n, len(REWARD_TERMS))  # (world, term)
         self.reward = floats(n)
@@ -317,7 +451,7 @@ class BipedEnv:
             "episode_length": view(e.last_length),
             "episode_distance_m": view(e.last_distance),
             "episode_time_s": view(e.time),
-            "foot_force_n": view(self.foot_force),
+            "foot_force_n": view(b.foot_force),
             "nonfinite": view(self.nonfinite),
             "bad_action": view(self.bad_action),
             "nonfinite_resets": torch.zeros((), dtype=torch.int64, device=self.device),
@@ -325,17 +459,21 @@ class BipedEnv:
 
     # ------------------------------------------------------------------ the step
 
-    def _physics_step(self):
+    def _physics_step(self, substep: int):
         s0, s1 = self.state_0, self.state_1
         wp.launch(
             kernels.joint_torques, self.num_worlds,
-            inputs=[self.applied, self.tables, self.q_ref, self.qd_ref, self.kp, self.kd, robot_state(s0), self.control.joint_f],
+            inputs=[self.buffers, self.tables, self.joint_control, self.episodes, substep * self.config.physics_dt,
+                    1.0 / self.config.substeps, robot_state(s0), self.control.joint_f],
             device=self.wp_device,
         )
         s0.clear_forces()
         if self.terrain is not None:
             self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
-            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.foot_force], device=self.wp_device)
+            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
+        if self.pushes.count > 0:
+            wp.launch(kernels.apply_pushes, self.num_worlds, inputs=[self.tables, self.pushes, self.episodes,
+                      substep * self.config.physics_dt, s0.body_f], device=self.wp_device)
         if self.collision is not None:
             self.collision.collide(s0, self.contacts)
         self.solver.step(s0, s1, self.control, self.contacts, self.config.physics_dt)
@@ -347,7 +485,8 @@ class BipedEnv:
         s = self.state_0
         wp.launch(
             kernels.reset_joints, n,
-            inputs=[self.ended, self.tables, self.episodes, self.initial_q, self.config.seed, self.config.reset_noise_rad, s.joint_q, s.joint_qd, self.applied],
+            inputs=[self.ended, self.tables, self.joint_control, self.noise, self.pushes, self.episodes,
+                    self.initial_q, s.joint_q, s.joint_qd, self.buffers],
             device=d,
         )
         wp.launch(
@@ -359,26 +498,27 @@ class BipedEnv:
             self.terrain.reset(self.ended, s.body_q)
         wp.launch(
             kernels.begin_episodes, n,
-            inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, self.obs],
+            inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.buffers, self.obs],
             device=d,
         )
 
     def _control_step(self):
         """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
         d, n = self.wp_device, self.num_worlds
-        wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.applied, self.bad_action], device=d)
+        wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
         if self.terrain is not None:
             self.terrain.follow(self.state_0.body_q)
-        self.foot_force.zero_()
-        for _ in range(self.config.substeps):
-            self._physics_step()
+        self.buffers.foot_force.zero_()
+        self.buffers.effort.zero_()
+        for substep in range(self.config.substeps):
+            self._physics_step(substep)
         if self.config.substeps % 2 == 1:  # keep the state buffers where a replayed graph expects them
             self.state_1.assign(self.state_0)
             self.state_0, self.state_1 = self.state_1, self.state_0
         s = self.state_0
         wp.launch(
             kernels.finish_control_step, n,
-            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.applied, self.foot_force, self.q_ref],
+            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.buffers],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
         )
@@ -387,13 +527,9 @@ class BipedEnv:
         self._reset_ended()
 
     def step(self, actions: torch.Tensor):
-        """Apply normalised torques ``actions (world, 7)`` for one control step; see the module docstring."""
+        """Apply ``actions (world, 7)`` in [-1, 1] for one control step; see the module docstring."""
         if tuple(actions.shape) != (self.num_worlds, self.action_dim):
             raise ValueError(f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}")
-        if self.gait is not None:  # the reference for this control step, from each world's episode clock
-            t = self.info["episode_time_s"]
-            wp.to_torch(self.q_ref).copy_(self.gait.positions(t))
-            wp.to_torch(self.qd_ref).copy_(self.gait.velocities(t))
         self.actions_t.copy_(actions)
         with self._ordered_streams():
             if self._graph is not None:
@@ -414,6 +550,7 @@ class BipedEnv:
         """
         if seed is not None:
             self.config = dataclasses.replace(self.config, seed=seed)
+            self.noise.seed = seed
             self.episodes.count.zero_()
             self._graph = None  # the seed is baked into a captured graph
         ended = wp.to_torch(self.ended)
@@ -421,6 +558,13 @@ class BipedEnv:
         with self._ordered_streams():
             self._reset_ended()
         return self.obs_t, self.info
+
+    def push_schedule(self) -> np.ndarray:
+        """The pushes of each world's current episode: ``(world, push, 4)`` rows of start time [s] and force
+        (x, y, z) [N] (copied to the host)."""
+        if self.pushes.count == 0:
+            return np.zeros((self.num_worlds, 0, 4))
+        return np.concatenate((self.pushes.start.numpy()[..., None], self.pushes.vector.numpy()), axis=-1)
 
     @contextlib.contextmanager
     def _ordered_streams(self):
