@@ -120,8 +120,9 @@ def test_repose_angle_is_validated():
 @pytest.mark.skipif(not wp.is_cuda_available(), reason="needs CUDA")
 def test_bulldozing_step_is_capturable():
     """The bulldozing step replays from a CUDA graph and gives what it gives uncaptured."""
-    from warpbiped.terrain import ContactShapes, Terrain
     from newton import GeoType
+
+    from warpbiped.terrain import ContactShapes, Terrain
 
     levels = []
     for captured in (False, True):

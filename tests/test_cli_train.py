@@ -2,8 +2,10 @@
 
 import json
 
+from warpbiped.train.algorithms import load_env_config
+
 from warpbiped.cli import main
-from warpbiped.env import EnvConfig, observation_names
+from warpbiped.env import observation_names
 from warpbiped.robot import JOINT_NAMES
 
 
@@ -24,12 +26,13 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     out = tmp_path / "eval"
     assert main(["eval", "--controller", "policy", "--checkpoint", str(checkpoints[-1]), "--episodes", "2", "--seconds",
                  "0.5", "--device", "cpu", "--out", str(out)]) == 0
-    assert json.loads((out / "metrics.json").read_text())["episodes"] == 2
+    assert json.loads((out / "metrics.json").read_text())["soils"]["soft"]["episodes"] == 2
 
     exported = tmp_path / "policy.pt"
     assert main(["export", "--checkpoint", str(checkpoints[-1]), "--out", str(exported)]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert report["observation_names"] == observation_names(EnvConfig()) and report["action_names"] == list(JOINT_NAMES)
+    trained = load_env_config(checkpoints[-1])
+    assert report["observation_names"] == observation_names(trained) and report["action_names"] == list(JOINT_NAMES)
     assert report["checked_with"] == "torchscript" and report["max_abs_diff"] <= 1e-5 and exported.stat().st_size > 0
 
 

@@ -6,12 +6,10 @@ import numpy as np
 import pytest
 import torch
 import warp as wp
+from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.robot import RobotConfig
-from warpbiped.terrain import TerrainConfig
-
-SMALL = TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)
 
 
 def make_env(num_worlds=1, **changes):

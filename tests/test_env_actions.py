@@ -6,12 +6,10 @@ import math
 import numpy as np
 import pytest
 import torch
+from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, observation_names
 from warpbiped.gait import GaitReference
-from warpbiped.terrain import TerrainConfig
-
-SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
 
 
 def make_env(num_worlds=1, **changes):

@@ -5,13 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
 from warpbiped.randomization import LOG_UNIFORM, SoilRanges, draw_soils
 from warpbiped.soil import SOIL_PRESETS
-from warpbiped.terrain import TerrainConfig
-
-SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
 
 
 def test_default_ranges_hold_the_presets():

@@ -5,13 +5,17 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-
-from warpbiped.env import REWARD_TERMS, BipedEnv, EnvConfig, RewardWeights, observation_names
+from small import SMALL
 from warpbiped.kernels.env import OBSERVATION_TERMS
-from warpbiped.robot import JOINT_NAMES, RobotConfig
-from warpbiped.terrain import TerrainConfig
 
-SMALL = TerrainConfig(length=1.0, width=0.4, origin=(-0.5, -0.2))
+from warpbiped.env import (
+    REWARD_TERMS,
+    BipedEnv,
+    EnvConfig,
+    RewardWeights,
+    observation_names,
+)
+from warpbiped.robot import JOINT_NAMES, RobotConfig
 
 
 def rotate(q, v):

@@ -15,8 +15,11 @@ import time
 from pathlib import Path
 
 import toy_train
-
-from warpbiped.train.checkpoint import SLOW_WRITE_VARIABLE, list_checkpoints, load_checkpoint
+from warpbiped.train.checkpoint import (
+    SLOW_WRITE_VARIABLE,
+    list_checkpoints,
+    load_checkpoint,
+)
 
 CHECKPOINT_EVERY, LOG_EVERY, TOTAL_STEPS, WORLDS = 10, 5, 600, 4
 

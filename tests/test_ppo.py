@@ -8,10 +8,16 @@ import json
 import pytest
 import torch
 from toy_env import ReachEnv, evaluate, zero_policy
-
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.config import LoopConfig
-from warpbiped.train.ppo import PRESETS, PPOConfig, adapt_learning_rate, bootstrap_truncated, gae, train
+from warpbiped.train.ppo import (
+    PRESETS,
+    PPOConfig,
+    adapt_learning_rate,
+    bootstrap_truncated,
+    gae,
+    train,
+)
 
 
 @pytest.fixture(autouse=True)

@@ -8,7 +8,12 @@ import pytest
 from newton import GeoType
 
 from warpbiped.cli import main
-from warpbiped.soil import SOIL_PRESETS, SoilParams, check_stability, explicit_step_limit
+from warpbiped.soil import (
+    SOIL_PRESETS,
+    SoilParams,
+    check_stability,
+    explicit_step_limit,
+)
 from warpbiped.terrain import footprint_area
 
 FOOT_AREA = 0.09 * 0.06

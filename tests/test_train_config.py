@@ -5,8 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-
-from warpbiped.train.config import LoopConfig, apply_overrides, dataclass_from_dict, differing_keys
+from warpbiped.train.config import (
+    LoopConfig,
+    apply_overrides,
+    dataclass_from_dict,
+    differing_keys,
+)
 from warpbiped.train.ddpg import DDPGConfig
 
 

@@ -7,14 +7,13 @@ import numpy as np
 import pytest
 import torch
 from pxr import Usd, UsdGeom, UsdValidation
+from small import SMALL
 
 from warpbiped.cli import main
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.evaluate import reference_env_config
-from warpbiped.terrain import TerrainConfig
 from warpbiped.usd_export import FOOT_FORCE_ATTRS, UsdRecorder
 
-SMALL = TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)
 STEPS = 12
 """Control steps recorded (after the reset); the reference gait is in single support by then."""
 

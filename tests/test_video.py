@@ -12,14 +12,13 @@ import pytest
 import torch
 from matplotlib.animation import FFMpegWriter
 from PIL import Image
+from small import SMALL
 
 from warpbiped.cli import main
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.evaluate import reference_env_config
-from warpbiped.terrain import TerrainConfig
 from warpbiped.video import VideoRecorder, box_corners, check_video_path, side_sections
 
-SMALL = TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)
 STEPS = 6
 """Control steps recorded after the reset (7 calls of record_frame, then one with world 0 inactive)."""
 
