@@ -102,7 +102,9 @@ def run_articulation(solver: str, worlds: int, seconds: float, device, profile: 
     config = EnvConfig(solver=solver)
     model = build_model(worlds, device, root=config.root).model
     if solver == "mujoco":
-        solver_ = newton.solvers.SolverMuJoCo(model, use_mujoco_cpu=False, use_mujoco_contacts=True, disable_contacts=True)
+        solver_ = newton.solvers.SolverMuJoCo(
+            model, use_mujoco_cpu=False, use_mujoco_contacts=True, disable_contacts=True
+        )
     else:
         solver_ = newton.solvers.SolverFeatherstone(model)
     states = [model.state(), model.state()]
@@ -134,8 +136,12 @@ def main():
     parser.add_argument("--worlds", type=int, nargs="+", default=[4])
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated time per case [s]")
     parser.add_argument("--solvers", nargs="+", default=["mujoco"], choices=list(SOLVERS))
-    parser.add_argument("--soils", nargs="+", default=["soft", "rigid", ARTICULATION],
-                        help=f"soft, mid, lete_sand, rigid and/or {ARTICULATION} (the contact-free solver alone)")
+    parser.add_argument(
+        "--soils",
+        nargs="+",
+        default=["soft", "rigid", ARTICULATION],
+        help=f"soft, mid, lete_sand, rigid and/or {ARTICULATION} (the contact-free solver alone)",
+    )
     parser.add_argument("--profile", action="store_true", help="per-kernel GPU times of one control step")
     args = parser.parse_args()
     device = wp.get_device(args.device)

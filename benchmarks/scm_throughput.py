@@ -6,7 +6,8 @@
 
 Each world has two 9 x 6 x 2 cm foot boxes pressed 5 cm into the soil and sliding forward at 0.5 m/s
 (so that every step loads fresh nodes at the leading edges). A *node visit* is one candidate node under a
-foot's window (the nodes under its bounding box, what the kernels loop over); a *loaded-node update* is one node that carried load
+foot's window (the nodes under its bounding box, what the kernels loop over); a *loaded-node update* is one
+node that carried load
 and went through the full soil law. On CUDA the step is captured once in a CUDA graph and replayed.
 """
 
@@ -53,8 +54,12 @@ def bench(
 ) -> dict:
     n = 2 * num_worlds
     shapes = ContactShapes.from_arrays(
-        body=np.arange(n), transform=np.tile([0, 0, 0, 0, 0, 0, 1.0], (n, 1)), shape_type=np.full(n, int(GeoType.BOX)),
-        scale=np.tile(FOOT_HALF, (n, 1)), shape_ids=np.arange(n).reshape(num_worlds, 2), device=device,
+        body=np.arange(n),
+        transform=np.tile([0, 0, 0, 0, 0, 0, 1.0], (n, 1)),
+        shape_type=np.full(n, int(GeoType.BOX)),
+        scale=np.tile(FOOT_HALF, (n, 1)),
+        shape_ids=np.arange(n).reshape(num_worlds, 2),
+        device=device,
     )
     config = TerrainConfig(length=length)
     terrain = Terrain(num_worlds, shapes, soil_preset(soil_name).replace(bulldozing=bulldozing), config, device)

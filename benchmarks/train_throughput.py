@@ -23,10 +23,10 @@ from pathlib import Path
 
 import torch
 import warp as wp
-
-from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.train.algorithms import algorithm_module
 from warpbiped.train.config import LoopConfig, apply_overrides
+
+from warpbiped.env import BipedEnv, EnvConfig
 
 
 def device_name(device: str) -> str:
@@ -49,8 +49,9 @@ def env_only(env: BipedEnv, seconds: float) -> float:
     return steps * env.num_worlds / (time.perf_counter() - began)
 
 
-def training(env: BipedEnv, algo: str, preset: str, overrides: list[str], env_config: EnvConfig,
-             seconds: float, log_every: int) -> tuple[float, dict]:
+def training(
+    env: BipedEnv, algo: str, preset: str, overrides: list[str], env_config: EnvConfig, seconds: float, log_every: int
+) -> tuple[float, dict]:
     """Steady transitions per second of a training run of ``seconds``, and its summary."""
     module = algorithm_module(algo)
     loop = LoopConfig(total_transitions=10**15, log_every=log_every, checkpoint_every=10**9, max_wall_s=seconds)
@@ -73,8 +74,13 @@ def main() -> None:
     parser.add_argument("--soil", default="soft")
     parser.add_argument("--gait", default="residual")
     parser.add_argument("--log-every", type=int, default=20, help="env steps per metrics row")
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                        help="algo.* or train.* overrides, as in warpbiped train")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="algo.* or train.* overrides, as in warpbiped train",
+    )
     args = parser.parse_args()
     if args.num_worlds < 1 or args.seconds <= 0 or args.log_every < 1:
         parser.error("--num-worlds, --seconds and --log-every must be positive")
@@ -85,20 +91,25 @@ def main() -> None:
     for algo in args.algos.split(","):
         env_rate = env_only(env, args.seconds)
         train_rate, summary = training(env, algo, preset, args.set, env_config, args.seconds, args.log_every)
-        print(json.dumps({
-            "algo": algo,
-            "preset": preset,
-            "set": args.set,
-            "device": device_name(args.device),
-            "num_worlds": args.num_worlds,
-            "env_transitions_per_s": env_rate,
-            "env_world_steps_per_s": env_rate * substeps,
-            "train_transitions_per_s": train_rate,
-            "train_world_steps_per_s": train_rate * substeps,
-            "train_over_env": train_rate / env_rate,
-            "train_transitions": summary["transitions"],
-            "train_updates": summary["updates"],
-        }), flush=True)
+        print(
+            json.dumps(
+                {
+                    "algo": algo,
+                    "preset": preset,
+                    "set": args.set,
+                    "device": device_name(args.device),
+                    "num_worlds": args.num_worlds,
+                    "env_transitions_per_s": env_rate,
+                    "env_world_steps_per_s": env_rate * substeps,
+                    "train_transitions_per_s": train_rate,
+                    "train_world_steps_per_s": train_rate * substeps,
+                    "train_over_env": train_rate / env_rate,
+                    "train_transitions": summary["transitions"],
+                    "train_updates": summary["updates"],
+                }
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -99,10 +99,18 @@ def main():
                 walk.frame(k)
                 recorder.record_frame()
                 if (k + 1) % args.report == 0:
-                    print(f"{k + 1} frames: peak RSS {peak_rss_mb():.0f} MB, file {os.path.getsize(path) / 1e6:.0f} MB", flush=True)
+                    print(
+                        f"{k + 1} frames: peak RSS {peak_rss_mb():.0f} MB, file {os.path.getsize(path) / 1e6:.0f} MB",
+                        flush=True,
+                    )
         seconds = time.perf_counter() - start
-        result = {"frames": args.frames, "flush_mb": args.flush_mb, "peak_rss_mb": round(peak_rss_mb()),
-                  "file_mb": round(os.path.getsize(path) / 1e6, 1), "seconds": round(seconds, 1)}
+        result = {
+            "frames": args.frames,
+            "flush_mb": args.flush_mb,
+            "peak_rss_mb": round(peak_rss_mb()),
+            "file_mb": round(os.path.getsize(path) / 1e6, 1),
+            "seconds": round(seconds, 1),
+        }
     print(json.dumps(result))
 
 

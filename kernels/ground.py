@@ -44,7 +44,9 @@ def ground_ceiling(ground: GroundShapes, world: int, x: float, half_x: float):
 
 
 @wp.kernel
-def sample_ground(ground: GroundShapes, world: wp.array(dtype=int), xy: wp.array(dtype=wp.vec2), z: wp.array(dtype=float)):
+def sample_ground(
+    ground: GroundShapes, world: wp.array(dtype=int), xy: wp.array(dtype=wp.vec2), z: wp.array(dtype=float)
+):
     """z[p] = z0 of ``world[p]`` at ``xy[p]`` (host queries: metrics, plots, export)."""
     p = wp.tid()
     z[p] = ground_level(ground, world[p], xy[p][0], xy[p][1])

@@ -2,21 +2,21 @@
 
 Only kernels and functions live here; the launch code is :mod:`warpbiped.terrain`.
 
-Arrays are shaped by world. Each world's soil is a *window* of ``(nx, ny)`` nodes over an unbounded lattice:
+Arrays are shaped by world. Each world's soil is a *soil window* of ``(nx, ny)`` nodes over an unbounded lattice:
 lattice node ``(i, j)`` sits at ``origin + (i, j) * spacing`` in the world frame, and the window holds the
 nodes ``start <= (i, j) < start + (nx, ny)`` of its world (``SoilGrid.start``). The window is a ring buffer:
 node ``(i, j)`` is stored in slot ``(i mod nx, j mod ny)`` of the ``(world, nx, ny)`` array of
 :class:`SoilNode` structs (a node's whole state in one 32-byte sector), so moving the window rewrites only the
-rows and columns that enter it (:func:`recycle_soil`), never copies the others. Each collision shape that takes part in SCM owns a *window*: the nodes under its
-world-frame bounding box, re-placed every step (at most ``size x size`` nodes, ``size`` from the shape's
-bounding radius). The node kernels are tiled launches over ``(world, shape)`` with one block per window,
-whose threads stride over the window's nodes: only the nodes near shapes are visited, never the grid. A
-node covered by several windows is *owned* by the first of them and processed by that window's block
-alone. Each block sums the wrench of its nodes in registers and adds it to the body with one atomic
-(block-wide ``tile_sum``). Optional features come as struct types chosen at launch, so that a kernel
-compiles without what it does not use: :class:`ContactPatches` / :class:`NoPatches` (k_c > 0) and
-:class:`Bulldozing` / :class:`NoBulldozing`; the bulldozing kernels work in the windows widened by a margin
-(:func:`widen_windows`). New code reads a node by lattice index through :func:`grid_contains` and
+rows and columns that enter it (:func:`recycle_soil`), never copies the others. Each collision shape that
+takes part in SCM owns a *shape window*: the nodes under its world-frame bounding box, re-placed every step (at most
+``size x size`` nodes, ``size`` from the shape's bounding radius). The node kernels are tiled launches over
+``(world, shape)`` with one block per window, whose threads stride over the window's nodes: only the nodes
+near shapes are visited, never the grid. A node covered by several windows is *owned* by the first of them and
+processed by that window's block alone. Each block sums the wrench of its nodes in registers and adds it to
+the body with one atomic (block-wide ``tile_sum``). Optional features come as struct types chosen at launch,
+so that a kernel compiles without what it does not use: :class:`ContactPatches` / :class:`NoPatches` (k_c > 0)
+and :class:`Bulldozing` / :class:`NoBulldozing`; the bulldozing kernels work in the windows widened by a
+margin (:func:`widen_windows`). Nodes are addressed by lattice index through :func:`grid_contains` and
 :func:`node_slot`.
 """
 
@@ -25,7 +25,6 @@ from typing import Any
 
 import warp as wp
 from newton import GeoType
-
 from warpbiped.kernels.ground import GroundShapes, ground_ceiling, ground_level
 
 # CUDA only: approximate division, square root and pow/exp (a few ulp; the CPU build is unaffected). The
@@ -660,7 +659,12 @@ def bekker_modulus(patches: ContactPatches, soil: SoilModel, world: int, node_in
 
 @wp.func
 def probe_owned_node(
-    patches: NoPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, node_index: wp.vec4i,
+    patches: NoPatches,
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: Any,
+    win: Window,
+    node_index: wp.vec4i,
     step: int,
 ):
     """Probe the owned node here (see :func:`probe_node`): (node, z_hit, slot hit)."""
@@ -669,8 +673,13 @@ def probe_owned_node(
 
 @wp.func
 def probe_owned_node(
-    patches: ContactPatches, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window,
-    node_index: wp.vec4i, step: int,
+    patches: ContactPatches,
+    grid: SoilGrid,
+    windows: ShapeWindows,
+    geometry: Any,
+    win: Window,
+    node_index: wp.vec4i,
+    step: int,
 ):
     """The owned node was probed before (:func:`probe_nodes`): if it is loaded, cast its ray again for the
     hit. Returns (node, z_hit, slot hit)."""
@@ -1115,7 +1124,6 @@ def apply_moved_soil(grid: SoilGrid, windows: ShapeWindows, bulldozing: Bulldozi
                 node.z0 = node.z0 + height
                 grid.node[world, slot[0], slot[1]] = node
                 bulldozing.moved[world, slot[0], slot[1]] = 0.0
-
 
 
 @wp.kernel

@@ -126,9 +126,17 @@ def test_worlds_replicate(planar):
         "dof": model.joint_dof_count // 2,
         "shape": model.shape_count // 2,
     }
-    for name, kind in [("pelvis_body", "body"), ("torso_body", "body"), ("foot_bodies", "body"),
-                       ("joint_coords", "coord"), ("joint_dofs", "dof"), ("root_coords", "coord"),
-                       ("root_dofs", "dof"), ("shapes", "shape"), ("foot_shapes", "shape")]:
+    for name, kind in [
+        ("pelvis_body", "body"),
+        ("torso_body", "body"),
+        ("foot_bodies", "body"),
+        ("joint_coords", "coord"),
+        ("joint_dofs", "dof"),
+        ("root_coords", "coord"),
+        ("root_dofs", "dof"),
+        ("shapes", "shape"),
+        ("foot_shapes", "shape"),
+    ]:
         table = getattr(idx, name)
         assert table.shape[0] == 2
         np.testing.assert_array_equal(table[1] - table[0], per_world[kind], err_msg=name)

@@ -26,7 +26,21 @@ def test_robot_on_one_foot_sinks_as_predicted(capsys):
 @pytest.mark.parametrize("soil", sorted(SOIL_PRESETS))
 def test_sinkage_matches_bekker_on_every_preset(capsys, soil, tmp_path):
     csv_path, png = tmp_path / "s.csv", tmp_path / "s.png"
-    out = run(capsys, "sinkage", "--soil", soil, "--plate", "0.09", "0.06", "--depth", "0.05", "--csv", str(csv_path), "--plot", str(png))
+    out = run(
+        capsys,
+        "sinkage",
+        "--soil",
+        soil,
+        "--plate",
+        "0.09",
+        "0.06",
+        "--depth",
+        "0.05",
+        "--csv",
+        str(csv_path),
+        "--plot",
+        str(png),
+    )
     s = SOIL_PRESETS[soil]
     k = s.k_c / (0.09 * 0.06 / 0.15) + s.k_phi
     assert out["analytic_pressure_pa"] == pytest.approx(k * 0.05**s.n + s.damping * 0.01, rel=1e-6)

@@ -127,7 +127,11 @@ def test_bulldozing_step_is_capturable():
     levels = []
     for captured in (False, True):
         shapes = ContactShapes.from_arrays(
-            body=[0], transform=[[0, 0, 0, 0, 0, 0, 1]], shape_type=[int(GeoType.BOX)], scale=[FOOT], shape_ids=[[0]],
+            body=[0],
+            transform=[[0, 0, 0, 0, 0, 0, 1]],
+            shape_type=[int(GeoType.BOX)],
+            scale=[FOOT],
+            shape_ids=[[0]],
             device="cuda:0",
         )
         terrain = Terrain(1, shapes, DOZING, CONFIG, "cuda:0")

@@ -24,8 +24,26 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     assert "resume" in capsys.readouterr().err
 
     out = tmp_path / "eval"
-    assert main(["eval", "--controller", "policy", "--checkpoint", str(checkpoints[-1]), "--episodes", "2", "--seconds",
-                 "0.5", "--device", "cpu", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--controller",
+                "policy",
+                "--checkpoint",
+                str(checkpoints[-1]),
+                "--episodes",
+                "2",
+                "--seconds",
+                "0.5",
+                "--device",
+                "cpu",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "metrics.json").read_text())["soils"]["soft"]["episodes"] == 2
 
     exported = tmp_path / "policy.pt"
@@ -57,27 +75,64 @@ def test_set_overrides_nested_hyperparameters_and_lands_in_config_json(tmp_path,
     before = (run / "config.json").read_text()
     capsys.readouterr()
 
-    resume = [*base, "--out", str(run), "--set", "algo.num_mini_batches=4", "--set", "env.rewards.alive=0.5",
-              "--resume"]
+    resume = [
+        *base,
+        "--out",
+        str(run),
+        "--set",
+        "algo.num_mini_batches=4",
+        "--set",
+        "env.rewards.alive=0.5",
+        "--resume",
+    ]
     assert main(resume) == 2  # a different hyperparameter: refused, naming it, nothing written
     assert "num_mini_batches" in capsys.readouterr().err
     assert (run / "config.json").read_text() == before
-    for bad, named in [("algo.no_such_field=1", "no_such_field"), ("env.rewards.alive=abc", "env.rewards.alive"),
-                       ("algo.gamma=2", "gamma"), ("env.rewards=1", "env.rewards"), ("nope.x=1", "nope")]:
+    for bad, named in [
+        ("algo.no_such_field=1", "no_such_field"),
+        ("env.rewards.alive=abc", "env.rewards.alive"),
+        ("algo.gamma=2", "gamma"),
+        ("env.rewards=1", "env.rewards"),
+        ("nope.x=1", "nope"),
+    ]:
         assert main([*base, "--out", str(tmp_path / "bad"), "--set", bad]) == 2
         assert named in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
 
     checkpoint = sorted((run / "checkpoints").glob("checkpoint_*.pt"))[-1]
     out = tmp_path / "eval"
-    assert main(["eval", "--controller", "policy", "--checkpoint", str(checkpoint), "--episodes", "1", "--seconds",
-                 "0.2", "--device", "cpu", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "--controller",
+                "policy",
+                "--checkpoint",
+                str(checkpoint),
+                "--episodes",
+                "1",
+                "--seconds",
+                "0.2",
+                "--device",
+                "cpu",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "metrics.json").read_text())["episodes"] == 1
 
 
 def test_bad_numeric_train_flags_exit_2_and_write_nothing(tmp_path, capsys):
-    for flag, value in [("--num-worlds", "0"), ("--total-steps", "-5"), ("--seed", "-1"), ("--eval-worlds", "0"),
-                        ("--eval-seconds", "0"), ("--eval-every-s", "-1")]:
+    for flag, value in [
+        ("--num-worlds", "0"),
+        ("--total-steps", "-5"),
+        ("--seed", "-1"),
+        ("--eval-worlds", "0"),
+        ("--eval-seconds", "0"),
+        ("--eval-every-s", "-1"),
+    ]:
         assert main(["train", "--device", "cpu", "--out", str(tmp_path / "run"), flag, value]) == 2
         assert flag in capsys.readouterr().err
     assert not (tmp_path / "run").exists()

@@ -69,8 +69,18 @@ def test_ddpg_solves_reach_task(tmp_path):
 
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert [row["env_step"] for row in rows] == list(range(25, 376, 25))
-    expected = {"episode_return", "episode_distance_m", "fall_rate", "reward/reach", "reward/effort",
-                "critic_loss", "actor_loss", "q_mean", "env_steps_per_s", "transitions_per_s"}
+    expected = {
+        "episode_return",
+        "episode_distance_m",
+        "fall_rate",
+        "reward/reach",
+        "reward/effort",
+        "critic_loss",
+        "actor_loss",
+        "q_mean",
+        "env_steps_per_s",
+        "transitions_per_s",
+    }
     assert expected <= rows[-1].keys()
     assert rows[0]["critic_loss"] is None and rows[-1]["critic_loss"] > 0
     assert rows[-1]["reward/reach"] + rows[-1]["reward/effort"] > 0.9
@@ -212,8 +222,15 @@ def test_resume_without_buffer_restarts_episodes(tmp_path):
 
 
 def test_checkpoint_rotation_keeps_the_last_few(tmp_path):
-    fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False,
-          checkpoint_every=1, keep_checkpoints=2)
+    fit(
+        ReachEnv(4),
+        small_config(),
+        tmp_path,
+        total_transitions=4 * 6,
+        progress=False,
+        checkpoint_every=1,
+        keep_checkpoints=2,
+    )
     folder, newest_two = tmp_path / "checkpoints", ["checkpoint_000000000005.pt", "checkpoint_000000000006.pt"]
     assert [path.name for path in list_checkpoints(folder)] == newest_two
     assert sorted(path.name for path in folder.iterdir()) == newest_two  # no temporary files left
@@ -357,8 +374,15 @@ def test_cuda_graph_updates_learn_like_eager_updates():
     for _ in range(8):
         obs = torch.randn(64, 2, device=device)
         normalizer.update(obs)
-        buffer.add(Transition(obs, torch.rand(64, 1, device=device) * 2 - 1, obs[:, 0], torch.full((64,), 0.9,
-                              device=device), obs + 0.1))
+        buffer.add(
+            Transition(
+                obs,
+                torch.rand(64, 1, device=device) * 2 - 1,
+                obs[:, 0],
+                torch.full((64,), 0.9, device=device),
+                obs + 0.1,
+            )
+        )
     losses = {}
     for graphs in (False, True):
         torch.manual_seed(0)

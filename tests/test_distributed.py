@@ -24,11 +24,25 @@ def toy_train(out, *args, processes: int = 1) -> list[dict]:
     """Run tests/toy_train.py (under torchrun with ``processes`` > 1); return rank 0's summaries."""
     launcher = [sys.executable]
     if processes > 1:
-        launcher += ["-m", "torch.distributed.run", "--nproc-per-node", str(processes), "--master-addr", "127.0.0.1",
-                     "--master-port", str(free_port())]
+        launcher += [
+            "-m",
+            "torch.distributed.run",
+            "--nproc-per-node",
+            str(processes),
+            "--master-addr",
+            "127.0.0.1",
+            "--master-port",
+            str(free_port()),
+        ]
     environment = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path), "OMP_NUM_THREADS": "1"}
-    result = subprocess.run([*launcher, str(TOY_TRAIN), str(out), *args], capture_output=True, text=True,
-                            timeout=240, env=environment, check=False)
+    result = subprocess.run(
+        [*launcher, str(TOY_TRAIN), str(out), *args],
+        capture_output=True,
+        text=True,
+        timeout=240,
+        env=environment,
+        check=False,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     return [json.loads(line) for line in result.stdout.strip().splitlines() if line.startswith("{")]
 
@@ -52,10 +66,19 @@ def test_two_ranks_stay_identical_write_one_run_and_resume_in_one_process(tmp_pa
     """TD3 and PPO, each 40 env steps of 2 ranks × 4 worlds, in one torchrun launch; then each resumed in one
     process for 20 env steps more."""
     algorithms = ["td3", "ppo"]
-    summaries = toy_train(tmp_path / "runs", "--algo", ",".join(algorithms), "--transitions", str(2 * 4 * 40),
-                          "--params", str(tmp_path / "params_"), processes=2)
-    resumed = toy_train(tmp_path / "runs", "--algo", ",".join(algorithms), "--transitions", str(2 * 4 * 40 + 4 * 20),
-                        "--resume")
+    summaries = toy_train(
+        tmp_path / "runs",
+        "--algo",
+        ",".join(algorithms),
+        "--transitions",
+        str(2 * 4 * 40),
+        "--params",
+        str(tmp_path / "params_"),
+        processes=2,
+    )
+    resumed = toy_train(
+        tmp_path / "runs", "--algo", ",".join(algorithms), "--transitions", str(2 * 4 * 40 + 4 * 20), "--resume"
+    )
     for algo, summary, again in zip(algorithms, summaries, resumed, strict=True):
         run = tmp_path / "runs" / algo
         assert summary["transitions"] == 2 * 4 * 40 and summary["env_steps"] == 40 and summary["updates"] > 0
@@ -72,5 +95,10 @@ def test_two_ranks_stay_identical_write_one_run_and_resume_in_one_process(tmp_pa
         assert [row["env_step"] for row in rows] == list(range(5, 61, 5))  # one log, each row once
         assert rows[7]["transitions"] == 2 * 4 * 40 and rows[-1]["transitions"] == 2 * 4 * 40 + 4 * 20
         assert again["resumed_from"].endswith("checkpoint_000000000040.pt") and again["env_steps"] == 60
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["params_ppo0", "params_ppo1", "params_td30",
-                                                          "params_td31", "runs"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "params_ppo0",
+        "params_ppo1",
+        "params_td30",
+        "params_td31",
+        "runs",
+    ]

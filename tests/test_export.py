@@ -30,8 +30,9 @@ def checkpoints(tmp_path_factory):
     for algo, changes in SMALL.items():
         module = algorithm_module(algo)
         config = dataclasses.replace(module.configure(algo, "cpu", 4), **changes)
-        summary = module.train(ReachEnv(4), config, tmp_path_factory.mktemp(algo), LoopConfig(total_transitions=4 * 8),
-                               progress=False)
+        summary = module.train(
+            ReachEnv(4), config, tmp_path_factory.mktemp(algo), LoopConfig(total_transitions=4 * 8), progress=False
+        )
         found[algo] = summary["checkpoint"]
     return found
 

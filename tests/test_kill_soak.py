@@ -47,8 +47,15 @@ def test_kill_soak(tmp_path, monkeypatch):
     context = multiprocessing.get_context("forkserver")
     # what a session would import first: the trainer, and torch._dynamo, which Adam imports when first made
     context.set_forkserver_preload(["toy_train", "warpbiped.train.ddpg", "torch._dynamo"])
-    arguments = [str(run), "--transitions", str(WORLDS * TOTAL_STEPS), "--checkpoint-every", str(CHECKPOINT_EVERY),
-                 "--log-every", str(LOG_EVERY)]
+    arguments = [
+        str(run),
+        "--transitions",
+        str(WORLDS * TOTAL_STEPS),
+        "--checkpoint-every",
+        str(CHECKPOINT_EVERY),
+        "--log-every",
+        str(LOG_EVERY),
+    ]
     kills = mid_write = 0
     while kills < 10:
         resumed_from = newest_step(run)
@@ -57,9 +64,13 @@ def test_kill_soak(tmp_path, monkeypatch):
         session = context.Process(target=toy_train.main, args=([*arguments, *(["--resume"] if resumed_from else [])],))
         session.start()
         deadline = time.monotonic() + 60
-        def started() -> bool:
-            return metrics.exists() and metrics.stat().st_ino != old_file and max(logged_steps(run), default=0) > \
-                resumed_from
+
+        def started(metrics=metrics, old_file=old_file, resumed_from=resumed_from) -> bool:
+            return (
+                metrics.exists()
+                and metrics.stat().st_ino != old_file
+                and max(logged_steps(run), default=0) > resumed_from
+            )
 
         while not started() and session.is_alive() and time.monotonic() < deadline:
             time.sleep(0.005)  # wait until this session writes its first row: training is running

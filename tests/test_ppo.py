@@ -34,8 +34,7 @@ def test_gae_matches_hand_computation():
     value = torch.tensor([[1.0], [2.0], [3.0], [4.0]])
     truncated = torch.tensor([[0.0], [0.0], [0.0], [1.0]])
     done = torch.tensor([[0.0], [1.0], [0.0], [1.0]])
-    reward = bootstrap_truncated(torch.tensor([[1.0], [1.0], [1.0], [1.0]]), truncated, torch.full((4, 1), 10.0),
-                                 gamma)
+    reward = bootstrap_truncated(torch.tensor([[1.0], [1.0], [1.0], [1.0]]), truncated, torch.full((4, 1), 10.0), gamma)
     assert reward[:, 0].tolist() == [1.0, 1.0, 1.0, 1.0 + 0.5 * 10.0]
     advantage, returns = gae(reward, value, done, last_value=torch.tensor([100.0]), gamma=gamma, lam=lam)
     # by hand, backwards: the value after step 3 (100) is cut off by its end, step 1's end cuts off step 2

@@ -25,8 +25,12 @@ class Bodies:
         ids = [[s for s in range(n) if world_of_body[s] == w] for w in range(num_worlds)]
         types = shape_types or [int(GeoType.BOX)] * n
         self.shapes = ContactShapes.from_arrays(
-            body=list(range(n)), transform=[[0, 0, 0, 0, 0, 0, 1]] * n, shape_type=types,
-            scale=half_extents, shape_ids=ids, device="cpu",
+            body=list(range(n)),
+            transform=[[0, 0, 0, 0, 0, 0, 1]] * n,
+            shape_type=types,
+            scale=half_extents,
+            shape_ids=ids,
+            device="cpu",
         )
         self.terrain = Terrain(num_worlds, self.shapes, soil, config, "cpu")
         self.q = np.tile(np.array([0, 0, 0, 0, 0, 0, 1], dtype=np.float32), (n, 1))
@@ -141,7 +145,7 @@ def test_janosi_build_up():
 def test_mohr_coulomb_limit():
     """After sliding 40 K the shear stress is the Mohr-Coulomb limit c + sigma tan phi."""
     soil = SOIL_PRESETS["lete_sand"].replace(janosi=0.001)
-    (_, sigma, tau, _), = _drag(soil, _straight(0.04), probe_at=(800,))
+    ((_, sigma, tau, _),) = _drag(soil, _straight(0.04), probe_at=(800,))
     assert sigma > 0
     assert tau == pytest.approx(_tau_max(soil, sigma), rel=HALF_PRECISION)
 
@@ -224,7 +228,7 @@ def test_two_separate_feet_make_two_patches_with_their_own_width():
     half = [(0.5 * SPACING * nx, 0.5 * SPACING * ny, 0.01) for nx, ny in plates]
     rig = Bodies(half, [0, 0], COHESIVE)
     centres = [plate_centre(9, 6, first=(5, 5)), plate_centre(4, 4, first=(30, 5))]
-    for k, bottom in enumerate(slow_push(0.03)):
+    for bottom in slow_push(0.03):
         for body in range(2):
             rig.q[body, :3] = (*centres[body], bottom + 0.01)
         f = rig.step()
@@ -329,11 +333,33 @@ def _box_mesh_rig(soil, half):
     """A rig whose one body is a closed triangle mesh of the box with ``half`` extents (outward normals); the
     ``wp.Mesh`` is returned too and must be kept alive while the rig is used."""
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float32)
-    faces = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6), (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
-    mesh = wp.Mesh(points=wp.array(corners, dtype=wp.vec3, device="cpu"), indices=wp.array(np.array(faces).ravel(), dtype=int, device="cpu"))
+    faces = [
+        (0, 1, 3),
+        (0, 3, 2),
+        (4, 6, 7),
+        (4, 7, 5),
+        (0, 4, 5),
+        (0, 5, 1),
+        (2, 3, 7),
+        (2, 7, 6),
+        (0, 2, 6),
+        (0, 6, 4),
+        (1, 5, 7),
+        (1, 7, 3),
+    ]
+    mesh = wp.Mesh(
+        points=wp.array(corners, dtype=wp.vec3, device="cpu"),
+        indices=wp.array(np.array(faces).ravel(), dtype=int, device="cpu"),
+    )
     shapes = ContactShapes.from_arrays(
-        body=[0], transform=[[0, 0, 0, 0, 0, 0, 1]], shape_type=[int(GeoType.MESH)], scale=[half],
-        shape_ids=[[0]], vertices={0: corners}, source=[mesh.id], device="cpu",
+        body=[0],
+        transform=[[0, 0, 0, 0, 0, 0, 1]],
+        shape_type=[int(GeoType.MESH)],
+        scale=[half],
+        shape_ids=[[0]],
+        vertices={0: corners},
+        source=[mesh.id],
+        device="cpu",
     )
     rig = Bodies([half], [0], soil)
     rig.shapes = shapes
@@ -368,7 +394,17 @@ def test_rays_that_start_inside_a_shape_miss_it_alike_for_boxes_and_meshes():
 
 @pytest.mark.parametrize(
     "field,value",
-    [("k_phi", -1.0), ("k_c", -5.0), ("n", 0.0), ("cohesion", -1.0), ("friction_deg", 90.0), ("janosi", 0.0), ("elastic", -4e7), ("damping", -1.0), ("k_phi", float("nan"))],
+    [
+        ("k_phi", -1.0),
+        ("k_c", -5.0),
+        ("n", 0.0),
+        ("cohesion", -1.0),
+        ("friction_deg", 90.0),
+        ("janosi", 0.0),
+        ("elastic", -4e7),
+        ("damping", -1.0),
+        ("k_phi", float("nan")),
+    ],
 )
 def test_invalid_soil_values_raise_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):

@@ -57,7 +57,7 @@ def test_explicit_limit_matches_the_amplification_matrix():
     for zeta in (0.0, 0.05, 0.5):
         h = explicit_step_limit(zeta)
 
-        def radius(x):
+        def radius(x, zeta=zeta):
             m = np.array([[1 - x * x, x * (1 - 2 * zeta * x)], [-x, 1 - 2 * zeta * x]])  # (omega x, v) per step
             return np.max(np.abs(np.linalg.eigvals(m)))
 

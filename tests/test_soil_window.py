@@ -26,9 +26,12 @@ class Plate:
 
     def __init__(self, config: TerrainConfig, ground=GroundConfig(), num_worlds=1):
         shapes = ContactShapes.from_arrays(
-            body=list(range(num_worlds)), transform=[[0, 0, 0, 0, 0, 0, 1]] * num_worlds,
-            shape_type=[int(GeoType.BOX)] * num_worlds, scale=[HALF] * num_worlds,
-            shape_ids=[[w] for w in range(num_worlds)], device="cpu",
+            body=list(range(num_worlds)),
+            transform=[[0, 0, 0, 0, 0, 0, 1]] * num_worlds,
+            shape_type=[int(GeoType.BOX)] * num_worlds,
+            scale=[HALF] * num_worlds,
+            shape_ids=[[w] for w in range(num_worlds)],
+            device="cpu",
         )
         self.terrain = Terrain(
             num_worlds, shapes, SOIL_PRESETS["soft"], config, "cpu", ground=ground, anchor_bodies=range(num_worlds)
@@ -175,7 +178,9 @@ def test_slope_and_rough_ground_levels():
 def test_mixed_grounds_cycle_over_the_worlds():
     grounds = (GroundConfig(), GroundConfig(kind="slope", slope_deg=5.0))
     ground = Ground(4, grounds)
-    np.testing.assert_allclose(ground.level([0, 1, 2, 3], 1.0, 0.0), [0, math.tan(math.radians(5)), 0, math.tan(math.radians(5))], atol=1e-6)
+    np.testing.assert_allclose(
+        ground.level([0, 1, 2, 3], 1.0, 0.0), [0, math.tan(math.radians(5)), 0, math.tan(math.radians(5))], atol=1e-6
+    )
 
 
 @pytest.mark.parametrize(
@@ -198,7 +203,11 @@ def test_bad_windows_and_grounds_raise(make, match):
 
 
 def pelvis_drop(ground: GroundConfig, seconds=0.6):
-    env = BipedEnv(1, "cpu", EnvConfig(gait="stand", ground=ground, terrain=TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)))
+    env = BipedEnv(
+        1,
+        "cpu",
+        EnvConfig(gait="stand", ground=ground, terrain=TerrainConfig(length=1.2, width=0.4, behind_fraction=0.5)),
+    )
     env.reset()
     pelvis = env.indices.pelvis_body
     start = env.state_0.body_q.numpy()[pelvis].copy()

@@ -30,8 +30,17 @@ class Outer:
 
 def test_values_are_parsed_by_the_fields_types():
     sections = {"algo": DDPGConfig(), "train": LoopConfig(), "env": Outer()}
-    sets = ["algo.batch_size=1e3", "algo.hidden_sizes=64,32", "algo.td3=true", "algo.noise=gaussian",
-            "train.max_wall_s=90", "env.inner.weight=-2.5", "env.inner.flag=off", "env.limit=none", "env.sizes=(3, 4)"]
+    sets = [
+        "algo.batch_size=1e3",
+        "algo.hidden_sizes=64,32",
+        "algo.td3=true",
+        "algo.noise=gaussian",
+        "train.max_wall_s=90",
+        "env.inner.weight=-2.5",
+        "env.inner.flag=off",
+        "env.limit=none",
+        "env.sizes=(3, 4)",
+    ]
     result = apply_overrides(sections, sets)
     assert (result["algo"].batch_size, result["algo"].hidden_sizes, result["algo"].td3) == (1000, (64, 32), True)
     assert result["algo"].noise == "gaussian" and result["train"].max_wall_s == 90.0
@@ -40,18 +49,21 @@ def test_values_are_parsed_by_the_fields_types():
     assert apply_overrides({"env": Outer()}, ["env.limit=0.5"])["env"].limit == 0.5
 
 
-@pytest.mark.parametrize(("assignment", "message"), [
-    ("algo.batch_size=1.5", "algo.batch_size='1.5' is not an int"),
-    ("algo.td3=maybe", "is not a bool"),
-    ("algo.gamma=x", "is not a float"),
-    ("algo.gamma=1.5", "DDPGConfig.gamma=1.5"),
-    ("algo.nope=1", "unknown key 'algo.nope'"),
-    ("env.inner=1", "'env.inner' is a section"),
-    ("env.name.x=1", "has no fields"),
-    ("other.x=1", "unknown section 'other'"),
-    ("algo.batch_size", "expected SECTION.FIELD=VALUE"),
-    ("train.log_every=0", "log_every=0 is invalid"),
-])
+@pytest.mark.parametrize(
+    ("assignment", "message"),
+    [
+        ("algo.batch_size=1.5", "algo.batch_size='1.5' is not an int"),
+        ("algo.td3=maybe", "is not a bool"),
+        ("algo.gamma=x", "is not a float"),
+        ("algo.gamma=1.5", "DDPGConfig.gamma=1.5"),
+        ("algo.nope=1", "unknown key 'algo.nope'"),
+        ("env.inner=1", "'env.inner' is a section"),
+        ("env.name.x=1", "has no fields"),
+        ("other.x=1", "unknown section 'other'"),
+        ("algo.batch_size", "expected SECTION.FIELD=VALUE"),
+        ("train.log_every=0", "log_every=0 is invalid"),
+    ],
+)
 def test_bad_assignments_name_the_key_or_value(assignment, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(".", r"\.")):
         apply_overrides({"algo": DDPGConfig(), "train": LoopConfig(), "env": Outer()}, [assignment])

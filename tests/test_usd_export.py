@@ -48,7 +48,10 @@ def run(tmp_path_factory):
     zeros = torch.zeros(env.num_worlds, env.action_dim)
     body_q, sinkage, starts, foot_force, sizes = [], [], [], [], []
     usdc, usda = str(folder / "run.usdc"), str(folder / "sub" / "run.usda")
-    with UsdRecorder(usdc, env, worlds=(0, 1), flush_bytes=1) as every, UsdRecorder(usda, env, worlds=(1,), fps=25) as half:
+    with (
+        UsdRecorder(usdc, env, worlds=(0, 1), flush_bytes=1) as every,
+        UsdRecorder(usda, env, worlds=(1,), fps=25) as half,
+    ):
         for call in range(STEPS + 1):
             if call:
                 env.step(zeros)
@@ -64,11 +67,17 @@ def run(tmp_path_factory):
 
 
 def bodies(stage, world):
-    return [UsdGeom.Xformable(p) for p in stage.GetPrimAtPath(f"/World/world_{world}").GetChildren() if p.GetTypeName() == "Xform"]
+    return [
+        UsdGeom.Xformable(p)
+        for p in stage.GetPrimAtPath(f"/World/world_{world}").GetChildren()
+        if p.GetTypeName() == "Xform"
+    ]
 
 
 def soil_points(stage, world, frame):
-    meshes = [UsdGeom.Mesh(p) for p in Usd.PrimRange(stage.GetPrimAtPath(f"/World/world_{world}/soil")) if p.IsA(UsdGeom.Mesh)]
+    meshes = [
+        UsdGeom.Mesh(p) for p in Usd.PrimRange(stage.GetPrimAtPath(f"/World/world_{world}/soil")) if p.IsA(UsdGeom.Mesh)
+    ]
     return np.concatenate([np.asarray(m.GetPointsAttr().Get(frame)) for m in meshes])
 
 
@@ -96,7 +105,9 @@ def test_every_body_is_a_sampled_transform_carrying_its_boxes(run):
     per_world = model.body_count // run.env.num_worlds
     for world, frames in ((0, STEPS + 1), (1, STEPS)):  # world 1 was inactive at the last frame
         xforms = bodies(stage, world)
-        assert [x.GetPrim().GetName() for x in xforms] == [label.rsplit("/", 1)[-1] for label in model.body_label[:per_world]]
+        assert [x.GetPrim().GetName() for x in xforms] == [
+            label.rsplit("/", 1)[-1] for label in model.body_label[:per_world]
+        ]
         for b, xform in enumerate(xforms):
             translate, orient = xform.GetOrderedXformOps()
             assert translate.GetNumTimeSamples() == orient.GetNumTimeSamples() == frames
@@ -108,7 +119,9 @@ def test_every_body_is_a_sampled_transform_carrying_its_boxes(run):
             (cube,) = xform.GetPrim().GetChildren()
             assert cube.IsA(UsdGeom.Cube)
             world_box = UsdGeom.Xformable(cube).ComputeLocalToWorldTransform(3)
-            np.testing.assert_allclose(np.array(world_box.ExtractTranslation()), run.body_q[3][world * per_world + b][:3], atol=1e-6)
+            np.testing.assert_allclose(
+                np.array(world_box.ExtractTranslation()), run.body_q[3][world * per_world + b][:3], atol=1e-6
+            )
     # the .usda file: every other control step, world 1 only
     stage = Usd.Stage.Open(run.usda)
     assert not stage.GetPrimAtPath("/World/world_0")
@@ -147,11 +160,17 @@ def test_soil_points_are_lowered_by_the_simulated_sinkage(run):
             exported[i, j] = True
             assert exported[loaded].all(), "a sunk node is missing from the export"
     # soil samples are sparse: a tile away from the feet keeps its first one
-    counts = [UsdGeom.Mesh(p).GetPointsAttr().GetNumTimeSamples() for p in Usd.PrimRange(stage.GetPrimAtPath("/World/world_0/soil")) if p.IsA(UsdGeom.Mesh)]
+    counts = [
+        UsdGeom.Mesh(p).GetPointsAttr().GetNumTimeSamples()
+        for p in Usd.PrimRange(stage.GetPrimAtPath("/World/world_0/soil"))
+        if p.IsA(UsdGeom.Mesh)
+    ]
     assert min(counts) == 1 and max(counts) > 1
 
 
-@pytest.mark.parametrize("name, match", [("run.txt", "extension"), ("folder.usd", "is a folder"), ("file/run.usdc", "cannot write")])
+@pytest.mark.parametrize(
+    "name, match", [("run.txt", "extension"), ("folder.usd", "is a folder"), ("file/run.usdc", "cannot write")]
+)
 def test_bad_paths_fail_before_any_step(tmp_path, name, match):
     (tmp_path / "folder.usd").mkdir()
     (tmp_path / "file").write_text("not a folder")
@@ -184,13 +203,29 @@ def test_cli_checks_the_usd_path_before_building_the_env(tmp_path, monkeypatch, 
     bad = tmp_path / "run.obj"
     assert main(["eval", "--episodes", "1", "--seconds", "0.1", "--device", "cpu", "--usd", str(bad)]) == 2
     assert str(bad) in capsys.readouterr().err
-    assert main(["eval", "--episodes", "2", "--device", "cpu", "--usd", str(tmp_path / "a.usdc"), "--worlds", "0,2"]) == 2
+    assert (
+        main(["eval", "--episodes", "2", "--device", "cpu", "--usd", str(tmp_path / "a.usdc"), "--worlds", "0,2"]) == 2
+    )
     assert "worlds" in capsys.readouterr().err
 
 
 def test_cli_eval_writes_the_usd_file(tmp_path, capsys):
     path = tmp_path / "eval.usdc"
-    args = ["eval", "--episodes", "1", "--seconds", "0.1", "--device", "cpu", "--out", str(tmp_path / "eval"), "--usd", str(path), "--fps", "25"]
+    args = [
+        "eval",
+        "--episodes",
+        "1",
+        "--seconds",
+        "0.1",
+        "--device",
+        "cpu",
+        "--out",
+        str(tmp_path / "eval"),
+        "--usd",
+        str(path),
+        "--fps",
+        "25",
+    ]
     assert main(args) == 0
     stage = Usd.Stage.Open(str(path))
     assert stage.GetTimeCodesPerSecond() == 25.0

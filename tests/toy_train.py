@@ -61,8 +61,9 @@ def main(argv: list[str] | None = None) -> None:
             Run.summary = save_and_summarise
         module = algorithm_module(algo)
         config = dataclasses.replace(module.configure(algo, "cpu", 4), **SMALL[algo])
-        loop = LoopConfig(total_transitions=args.transitions, checkpoint_every=args.checkpoint_every,
-                          log_every=args.log_every)
+        loop = LoopConfig(
+            total_transitions=args.transitions, checkpoint_every=args.checkpoint_every, log_every=args.log_every
+        )
         summary = module.train(ReachEnv(4), config, out, loop, resume=args.resume, progress=args.progress)
         if distributed.is_main():
             print(json.dumps(summary), flush=True)

@@ -15,9 +15,9 @@ import tempfile
 
 import warp as wp
 from warp._src import build, context
+from warpbiped.kernels import scm
 
 from warpbiped import terrain
-from warpbiped.kernels import scm
 
 EIATTR_REGCOUNT = 0x2F
 EIATTR_FRAME_SIZE = 0x11
@@ -78,7 +78,13 @@ def main():
         with open(cu, "w") as f:
             f.write(source)
         build.build_cuda(
-            cu, args.arch, cubin, pch_dir=None, config="release", use_precompiled_headers=False, fast_math=options["fast_math"]
+            cu,
+            args.arch,
+            cubin,
+            pch_dir=None,
+            config="release",
+            use_precompiled_headers=False,
+            fast_math=options["fast_math"],
         )
         with open(cubin, "rb") as f:
             attributes = kernel_attributes(f.read())

@@ -1,7 +1,8 @@
 """Draw an exported USD run headless from what the file holds: side views and an oblique 3D view.
 
-    python tools/render_usd.py FILE.usdc PREFIX TITLE  ->  PREFIX_side.png, PREFIX_3d.png
+python tools/render_usd.py FILE.usdc PREFIX TITLE  ->  PREFIX_side.png, PREFIX_3d.png
 """
+
 import sys
 
 import matplotlib
@@ -57,7 +58,9 @@ def side_views():
         ax.fill_between(x, z, -0.25, color="peru", alpha=0.5, lw=0)
         ax.plot(*row_profile(pts, -0.07), color="saddlebrown", lw=0.8, ls="--")
         corners = boxes(t)
-        ax.add_collection(PolyCollection([c[f][:, [0, 2]] for c in corners for f in FACES], facecolor="0.8", edgecolor="k", lw=0.3))
+        ax.add_collection(
+            PolyCollection([c[f][:, [0, 2]] for c in corners for f in FACES], facecolor="0.8", edgecolor="k", lw=0.3)
+        )
         cx = np.mean([c[:, 0].mean() for c in corners])
         ax.set_xlim(cx - 0.35, cx + 0.35)
         ax.set_ylim(-0.25, 0.85)
@@ -65,7 +68,11 @@ def side_views():
         ax.set_title(f"frame {t} (t = {t / fps:.2f} s)", fontsize=8)
         ax.set_xlabel("x [m]", fontsize=8)
     axes[0].set_ylabel("z [m]")
-    fig.suptitle(f"{title}, read back from the USD file: body Cubes; soil Mesh rows at y = +0.07 m (filled, left foot) and -0.07 m (dashed, right foot)", fontsize=9)
+    fig.suptitle(
+        f"{title}, read back from the USD file: body Cubes; soil Mesh rows at y = +0.07 m (filled, left foot)"
+        " and -0.07 m (dashed, right foot)",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(f"{out}_side.png", dpi=120)
     plt.close(fig)
@@ -89,7 +96,11 @@ def oblique_view(t):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title(f"{title}, USD frame {t} (t = {t / fps:.2f} s):\nsoil Mesh tiles in their displayColor (darker = deeper), body Cubes", fontsize=9)
+    ax.set_title(
+        f"{title}, USD frame {t} (t = {t / fps:.2f} s):\n"
+        "soil Mesh tiles in their displayColor (darker = deeper), body Cubes",
+        fontsize=9,
+    )
     fig.tight_layout()
     fig.savefig(f"{out}_3d.png", dpi=120)
     plt.close(fig)

@@ -112,8 +112,9 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise CheckpointError(f"checkpoint {path} is corrupt or unreadable ({reason})") from error
     if not isinstance(state, dict) or state.get("format") not in READABLE_FORMATS:
         found = state.get("format") if isinstance(state, dict) else type(state).__name__
-        raise CheckpointError(f"checkpoint {path} is not a checkpoint of format {READABLE_FORMATS} (found format "
-                              f"{found!r})")
+        raise CheckpointError(
+            f"checkpoint {path} is not a checkpoint of format {READABLE_FORMATS} (found format {found!r})"
+        )
     return state
 
 

@@ -180,8 +180,13 @@ def git_commit() -> str | None:
     from a wheel, or git is missing)."""
     folder = Path(__file__).resolve().parent
     try:
-        result = subprocess.run(["git", "-C", str(folder), "rev-parse", "--show-toplevel", "HEAD"],
-                                capture_output=True, text=True, timeout=10, check=False)
+        result = subprocess.run(
+            ["git", "-C", str(folder), "rev-parse", "--show-toplevel", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     lines = result.stdout.split()
@@ -233,8 +238,9 @@ def check_resume_record(path: Path, record: dict) -> None:
     differences = [key for name in RESUME_KEYS for key in differing_keys(saved.get(name), record.get(name), f"{name}.")]
     if differences:
         shown = ", ".join(f"{key} ({_lookup(saved, key)!r} -> {_lookup(record, key)!r})" for key in differences)
-        raise ValueError(f"--resume: this run's config differs from {path} in {shown}; use the same settings "
-                         f"or another --out")
+        raise ValueError(
+            f"--resume: this run's config differs from {path} in {shown}; use the same settings or another --out"
+        )
 
 
 def _lookup(record: dict, dotted: str):

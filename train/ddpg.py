@@ -24,7 +24,6 @@ from typing import NamedTuple
 
 import torch
 from torch import Tensor, nn
-
 from warpbiped.train import distributed
 from warpbiped.train.algorithms import load_env_config, load_policy  # noqa: F401  (callers import them from here)
 from warpbiped.train.config import LoopConfig, dataclass_from_dict
@@ -113,8 +112,7 @@ class DDPGConfig:
         buffer_rule = "an int >= batch_size"
 
         rules = {
-            "hidden_sizes": (len(self.hidden_sizes) > 0 and all(map(positive_int, self.hidden_sizes)),
-                             "positive ints"),
+            "hidden_sizes": (len(self.hidden_sizes) > 0 and all(map(positive_int, self.hidden_sizes)), "positive ints"),
             "actor_lr": (self.actor_lr > 0, "> 0"),
             "critic_lr": (self.critic_lr > 0, "> 0"),
             "critic_weight_decay": (self.critic_weight_decay >= 0, ">= 0"),
@@ -192,8 +190,9 @@ def configure(algorithm: str | None, preset: str, num_worlds: int) -> DDPGConfig
     if preset == "paper" and num_worlds > 1:
         updates = math.ceil(num_worlds / 64)
         batch = math.ceil(config.batch_size * num_worlds / updates)
-        config = dataclasses.replace(config, updates_per_step=updates, batch_size=batch,
-                                     buffer_size=max(config.buffer_size, 1024 * num_worlds))
+        config = dataclasses.replace(
+            config, updates_per_step=updates, batch_size=batch, buffer_size=max(config.buffer_size, 1024 * num_worlds)
+        )
     return config
 
 
@@ -440,8 +439,9 @@ class DDPG:
         if config.compile:
             for network in (self.actor, self.critic, self.actor_target, self.critic_target):
                 network.compile()
-        self.autocast = functools.partial(torch.autocast, self.device.type, dtype=torch.bfloat16,
-                                          enabled=config.amp_bf16, cache_enabled=False)
+        self.autocast = functools.partial(
+            torch.autocast, self.device.type, dtype=torch.bfloat16, enabled=config.amp_bf16, cache_enabled=False
+        )
         self.policy_delay = config.td3_policy_delay if config.td3 else 1
         self.stats = LearnerStats(("critic_loss", "q_mean", "actor_loss"), self.device)
         self.graphs: dict[bool, torch.cuda.CUDAGraph] = {}
@@ -527,8 +527,9 @@ class ReplayCollector:
         env = runner.env
         self.runner, self.buffer, self.normalizer = runner, buffer, normalizer
         self.noise = ExplorationNoise(config, env.num_worlds, env.action_dim, buffer.device)
-        self.nstep = NStepReturns(config.n_step, config.gamma, env.num_worlds, env.obs_dim, env.action_dim,
-                                  buffer.device)
+        self.nstep = NStepReturns(
+            config.n_step, config.gamma, env.num_worlds, env.obs_dim, env.action_dim, buffer.device
+        )
 
     @torch.no_grad()
     def step(self, actor: Callable[[Tensor], Tensor] | None) -> None:
@@ -540,8 +541,9 @@ class ReplayCollector:
         else:
             action = (actor(self.normalizer(obs)) + self.noise.sample()).clamp(-1.0, 1.0)
         step = self.runner.step(action)
-        transition = self.nstep.push(step.obs, step.action, step.reward, step.terminated, step.truncated,
-                                     step.final_obs)
+        transition = self.nstep.push(
+            step.obs, step.action, step.reward, step.terminated, step.truncated, step.final_obs
+        )
         if transition is not None:
             self.buffer.add(transition)
         self.noise.reset(step.done)
@@ -550,9 +552,18 @@ class ReplayCollector:
 # ---------------------------------------------------------------------------------------------------------------
 # The training loop
 # ---------------------------------------------------------------------------------------------------------------
-def train(env, config: DDPGConfig, out_dir: str | os.PathLike, loop: LoopConfig = LoopConfig(), *,
-          resume: bool = False, env_config=None, evaluator=None, eval_every_s: float = 60.0,
-          progress: bool = True) -> dict:
+def train(
+    env,
+    config: DDPGConfig,
+    out_dir: str | os.PathLike,
+    loop: LoopConfig = LoopConfig(),
+    *,
+    resume: bool = False,
+    env_config=None,
+    evaluator=None,
+    eval_every_s: float = 60.0,
+    progress: bool = True,
+) -> dict:
     """Train a DDPG (or, ``config.td3``, TD3) agent on ``env`` until ``loop.total_transitions`` transitions.
 
     The first ``config.learning_starts`` transitions use uniformly random actions; after that each env step is
@@ -562,13 +573,26 @@ def train(env, config: DDPGConfig, out_dir: str | os.PathLike, loop: LoopConfig 
     Returns the run's summary (:meth:`Run.summary`).
     """
     if config.buffer_size < env.num_worlds:
-        raise ValueError(f"DDPGConfig.buffer_size={config.buffer_size} is less than one env step of "
-                         f"{env.num_worlds} worlds")
+        raise ValueError(
+            f"DDPGConfig.buffer_size={config.buffer_size} is less than one env step of {env.num_worlds} worlds"
+        )
     if config.cuda_graph and distributed.world_size() > 1:
-        raise ValueError("DDPGConfig.cuda_graph=True is not supported with several ranks (torch.distributed): the "
-                         "gradient all-reduce is not captured")
-    run = Run(out_dir, algorithm_name(config), config, loop, env, resume=resume, env_config=env_config,
-              evaluator=evaluator, eval_every_s=eval_every_s, progress=progress)
+        raise ValueError(
+            "DDPGConfig.cuda_graph=True is not supported with several ranks (torch.distributed): the "
+            "gradient all-reduce is not captured"
+        )
+    run = Run(
+        out_dir,
+        algorithm_name(config),
+        config,
+        loop,
+        env,
+        resume=resume,
+        env_config=env_config,
+        evaluator=evaluator,
+        eval_every_s=eval_every_s,
+        progress=progress,
+    )
     device = torch.device(env.device)
 
     torch.manual_seed(loop.seed)
@@ -580,8 +604,11 @@ def train(env, config: DDPGConfig, out_dir: str | os.PathLike, loop: LoopConfig 
     torch.manual_seed(run.seed)  # each rank and session explores differently
     buffer = ReplayBuffer(config.buffer_size, env.obs_dim, env.action_dim, device)
     collector = ReplayCollector(EnvRunner(env, run.log, run.seed), config, buffer, normalizer)
-    run.attach(state=lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()},
-               policy=lambda: NormalizedPolicy(agent.actor, normalizer), learner=agent.stats)
+    run.attach(
+        state=lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()},
+        policy=lambda: NormalizedPolicy(agent.actor, normalizer),
+        learner=agent.stats,
+    )
 
     with run:
         while run.running():

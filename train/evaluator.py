@@ -7,7 +7,6 @@ from collections.abc import Callable
 
 import torch
 from torch import Tensor
-
 from warpbiped.train.loop import reset_env
 
 MARGIN_STEPS = 2
@@ -53,7 +52,16 @@ class Evaluator:
             running &= ~ended
         success = ~running & (distance >= self.success_distance_m)
         episodes, successes, falls, total = torch.stack(
-            [torch.tensor(env.num_worlds, device=env.device).float(), success.sum().float(), fell.sum().float(),
-             distance.sum()]).tolist()
-        return {"episodes": int(episodes), "success_rate": successes / episodes, "distance_m": total / episodes,
-                "fall_rate": falls / episodes}
+            [
+                torch.tensor(env.num_worlds, device=env.device).float(),
+                success.sum().float(),
+                fell.sum().float(),
+                distance.sum(),
+            ]
+        ).tolist()
+        return {
+            "episodes": int(episodes),
+            "success_rate": successes / episodes,
+            "distance_m": total / episodes,
+            "fall_rate": falls / episodes,
+        }

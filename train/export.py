@@ -18,7 +18,6 @@ import warnings
 from pathlib import Path
 
 import torch
-
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import load_checkpoint
 
@@ -35,12 +34,18 @@ def action_scaling(env_config: dict | None) -> str:
         return "actions in [-1, 1] (the env's own scaling; the checkpoint holds no env config)"
     from warpbiped.robot import JOINT_NAMES, RobotConfig
 
-    limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(JOINT_NAMES, RobotConfig().torque_limits(),
-                                                                 strict=True))
-    base = (" added to the reference gait's joint PD torques (gait residual)" if env_config.get("gait") == "residual"
-            else "")
-    return (f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}; see env_config "
-            f"for the action mode")
+    limits = ", ".join(
+        f"{name} {limit:g}" for name, limit in zip(JOINT_NAMES, RobotConfig().torque_limits(), strict=True)
+    )
+    base = (
+        " added to the reference gait's joint PD torques (gait residual)"
+        if env_config.get("gait") == "residual"
+        else ""
+    )
+    return (
+        f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}; see env_config "
+        f"for the action mode"
+    )
 
 
 def metadata(checkpoint: str | os.PathLike) -> dict:
@@ -48,18 +53,21 @@ def metadata(checkpoint: str | os.PathLike) -> dict:
     state = load_checkpoint(checkpoint)
     env_config = state.get("env_config")
     if env_config is not None:
+        from warpbiped.train.algorithms import load_env_config
+
         from warpbiped.env import observation_names
         from warpbiped.robot import JOINT_NAMES
-        from warpbiped.train.algorithms import load_env_config
 
         obs_names, action_names = observation_names(load_env_config(checkpoint)), list(JOINT_NAMES)
     else:
         obs_names = [f"obs_{i}" for i in range(state["obs_dim"])]
         action_names = [f"action_{i}" for i in range(state["action_dim"])]
     if (len(obs_names), len(action_names)) != (state["obs_dim"], state["action_dim"]):
-        raise ValueError(f"checkpoint {checkpoint}: its env config names {len(obs_names)} observations and "
-                         f"{len(action_names)} actions, its networks take {state['obs_dim']} and give "
-                         f"{state['action_dim']}")
+        raise ValueError(
+            f"checkpoint {checkpoint}: its env config names {len(obs_names)} observations and "
+            f"{len(action_names)} actions, its networks take {state['obs_dim']} and give "
+            f"{state['action_dim']}"
+        )
     return {
         "algo": state["algo"],
         "env_step": state["env_step"],
@@ -103,28 +111,46 @@ def export(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict:
                 checked_with, actual = _export_torchscript(module, obs, info, temporary)
         difference = None if actual is None else (actual - expected).abs().max().item()
         if difference is not None and not difference <= TOLERANCE:
-            raise ValueError(f"the exported model's actions differ from the checkpoint's by {difference:.3g} "
-                             f"(> {TOLERANCE}): not written")
+            raise ValueError(
+                f"the exported model's actions differ from the checkpoint's by {difference:.3g} "
+                f"(> {TOLERANCE}): not written"
+            )
         os.replace(temporary, out)
     finally:
         temporary.unlink(missing_ok=True)
-    return {"out": str(out), "format": out.suffix[1:], "checked_with": checked_with, "max_abs_diff": difference,
-            **{key: info[key] for key in ("algo", "observation_names", "action_names", "action_scaling")}}
+    return {
+        "out": str(out),
+        "format": out.suffix[1:],
+        "checked_with": checked_with,
+        "max_abs_diff": difference,
+        **{key: info[key] for key in ("algo", "observation_names", "action_names", "action_scaling")},
+    }
 
 
 def _export_onnx(module, obs: torch.Tensor, info: dict, path: Path):
     try:
         import onnx
     except ImportError:
-        raise ValueError("ONNX export needs the onnx package (pip install onnx onnxruntime, or the extra "
-                         "warpbiped[export]); --out policy.pt writes TorchScript without it") from None
+        raise ValueError(
+            "ONNX export needs the onnx package (pip install onnx onnxruntime, or the extra "
+            "warpbiped[export]); --out policy.pt writes TorchScript without it"
+        ) from None
 
-    torch.onnx.export(module, (obs[:1],), str(path), dynamo=False, input_names=["obs"], output_names=["action"],
-                      dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}})
+    torch.onnx.export(
+        module,
+        (obs[:1],),
+        str(path),
+        dynamo=False,
+        input_names=["obs"],
+        output_names=["action"],
+        dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}},
+    )
     model = onnx.load(str(path))
-    model.doc_string = (f"warpbiped {info['algo']} policy. Input obs (batch, {len(info['observation_names'])}): "
-                        f"{', '.join(info['observation_names'])}. Output action (batch, {len(info['action_names'])}) "
-                        f"in [-1, 1]: {', '.join(info['action_names'])}. {info['action_scaling']}.")
+    model.doc_string = (
+        f"warpbiped {info['algo']} policy. Input obs (batch, {len(info['observation_names'])}): "
+        f"{', '.join(info['observation_names'])}. Output action (batch, {len(info['action_names'])}) "
+        f"in [-1, 1]: {', '.join(info['action_names'])}. {info['action_scaling']}."
+    )
     for key, value in info.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value if isinstance(value, str) else json.dumps(value)

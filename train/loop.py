@@ -25,7 +25,6 @@ from typing import NamedTuple
 import numpy as np
 import torch
 from torch import Tensor
-
 from warpbiped.train import distributed
 from warpbiped.train.checkpoint import check_compatible, list_checkpoints, load_checkpoint, save_best, save_checkpoint
 from warpbiped.train.config import (
@@ -109,8 +108,9 @@ class EnvRunner:
         check_step(self.env, next_obs, reward, terminated, truncated, info)
         done = terminated | truncated
         self.log.record_step(action, terminated, done, info)
-        step = Step(self.obs, action, reward.clone(), terminated.clone(), truncated.clone(),
-                    info["final_obs"].clone(), done)
+        step = Step(
+            self.obs, action, reward.clone(), terminated.clone(), truncated.clone(), info["final_obs"].clone(), done
+        )
         self.obs = next_obs.clone()  # BipedEnv overwrites the tensors it returned in place at the next step
         return step
 
@@ -145,9 +145,20 @@ class Run:
     Evaluation time is not training time: ``wall_s`` pauses during it.
     """
 
-    def __init__(self, out_dir: str | os.PathLike, algorithm: str, config, loop: LoopConfig, env, *,
-                 resume: bool = False, env_config=None, evaluator=None, eval_every_s: float = 60.0,
-                 progress: bool = True):
+    def __init__(
+        self,
+        out_dir: str | os.PathLike,
+        algorithm: str,
+        config,
+        loop: LoopConfig,
+        env,
+        *,
+        resume: bool = False,
+        env_config=None,
+        evaluator=None,
+        eval_every_s: float = 60.0,
+        progress: bool = True,
+    ):
         if not isinstance(loop, LoopConfig):
             raise TypeError(f"loop must be a LoopConfig, got {type(loop).__name__}")
         if not eval_every_s > 0:
@@ -157,8 +168,13 @@ class Run:
         self.rank, self.world_size = distributed.rank(), distributed.world_size()
         self.out_dir = Path(out_dir)
         self.checkpoint_dir = self.out_dir / "checkpoints"
-        self.identity = dict(algo=algorithm, config=as_dict(config), obs_dim=env.obs_dim, action_dim=env.action_dim,
-                             num_worlds=self.num_worlds)
+        self.identity = dict(
+            algo=algorithm,
+            config=as_dict(config),
+            obs_dim=env.obs_dim,
+            action_dim=env.action_dim,
+            num_worlds=self.num_worlds,
+        )
         self.record = run_record(algorithm, config, env_config, loop, self.num_worlds, self.world_size)
         self.saved, resumed_from = distributed.on_main(lambda: self._prepare(resume))
         self.resumed_from = None if resumed_from is None else Path(resumed_from)
@@ -192,16 +208,18 @@ class Run:
             if config_path.exists():
                 check_resume_record(config_path, self.record)
         elif found:
-            raise FileExistsError(f"{self.checkpoint_dir} already holds checkpoints: pass resume=True or use another "
-                                  f"out_dir")
+            raise FileExistsError(
+                f"{self.checkpoint_dir} already holds checkpoints: pass resume=True or use another out_dir"
+            )
         if saved is not None and self.record["env"] is None:
             self.record["env"] = saved.get("env_config")
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(config_path, self.record)
         return saved, None if resumed_from is None else str(resumed_from)
 
-    def attach(self, state: Callable[[], dict], policy: Callable[[], Callable[[Tensor], Tensor]],
-               learner: LearnerStats) -> None:
+    def attach(
+        self, state: Callable[[], dict], policy: Callable[[], Callable[[Tensor], Tensor]], learner: LearnerStats
+    ) -> None:
         """``state()``: the algorithm's part of a checkpoint; ``policy()``: the current deterministic policy (for
         evaluation); ``learner``: the learner's statistics for the metrics rows."""
         self._state, self._policy, self._learner = state, policy, learner
@@ -230,8 +248,9 @@ class Run:
                 over = torch.tensor(float(self.log.wall_s() >= self.loop.max_wall_s), device=self.env.device)
                 self._stop_for_time = bool(distributed.all_reduce_sum(over).item() > 0)
                 checkpoint_due = checkpoint_due or self._stop_for_time
-            if self.evaluator is not None and (self.log.wall_s() - self.last_eval_wall >= self.eval_every_s
-                                               or not self.running()):
+            if self.evaluator is not None and (
+                self.log.wall_s() - self.last_eval_wall >= self.eval_every_s or not self.running()
+            ):
                 self._evaluate()
         if checkpoint_due:
             self.newest = self._checkpoint()
@@ -249,8 +268,12 @@ class Run:
         result = self.evaluator.run(self._policy())
         self.log.paused_s += self.log.wall_s() - started
         self.last_eval_wall = self.log.wall_s()
-        row = {"env_step": self.env_step, "transitions": self.transitions, "wall_s": self.last_eval_wall,
-               **{f"eval/{name}": value for name, value in result.items()}}
+        row = {
+            "env_step": self.env_step,
+            "transitions": self.transitions,
+            "wall_s": self.last_eval_wall,
+            **{f"eval/{name}": value for name, value in result.items()},
+        }
         if not self.walked and result["success_rate"] >= self.evaluator.walking_success_rate:
             self.walked = True
             row["time_to_walk_s"], row["transitions_to_walk"] = self.last_eval_wall, self.transitions
@@ -280,8 +303,9 @@ class Run:
     def _checkpoint(self) -> Path | None:
         if not distributed.is_main():
             return None
-        return save_checkpoint(self.checkpoint_dir, self.env_step, self._checkpoint_state(),
-                               keep=self.loop.keep_checkpoints)
+        return save_checkpoint(
+            self.checkpoint_dir, self.env_step, self._checkpoint_state(), keep=self.loop.keep_checkpoints
+        )
 
     def __enter__(self) -> Run:
         if self._state is None:

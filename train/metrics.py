@@ -14,7 +14,6 @@ import torch
 from torch import Tensor
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
-
 from warpbiped.train import distributed
 
 
@@ -33,8 +32,9 @@ class LearnerStats:
     def record(self, values: dict[str, Tensor]) -> None:
         key = tuple(sorted(values))
         if key not in self._masks:
-            self._masks[key] = torch.tensor([name in values for name in self.names], dtype=torch.float64,
-                                            device=self.totals.device)
+            self._masks[key] = torch.tensor(
+                [name in values for name in self.names], dtype=torch.float64, device=self.totals.device
+            )
         zero = self.totals[0, 0].new_zeros(())
         stacked = torch.stack([values[name].double() if name in values else zero for name in self.names])
         self.totals[0].add_(stacked)
@@ -143,8 +143,10 @@ class MetricsLog:
         learner_means = {name: learner_sums[name] / count if count else None for name, count in learner_counts.items()}
         for name, value in learner_means.items():
             if value is not None and not math.isfinite(value):
-                raise FloatingPointError(f"the learner's {name} became {value} within env steps "
-                                         f"{self.window_env_step}..{env_step}: check the env's rewards for NaN/inf")
+                raise FloatingPointError(
+                    f"the learner's {name} became {value} within env steps "
+                    f"{self.window_env_step}..{env_step}: check the env's rewards for NaN/inf"
+                )
 
         def mean(name, count):
             return sums[name] / count if count else None
@@ -189,8 +191,12 @@ class MetricsLog:
             self.file.close()
 
 
-PROGRESS_FIELDS = {"steps/s": "env_steps_per_s", "return": "episode_return", "dist_m": "episode_distance_m",
-                   "falls": "fall_rate"}
+PROGRESS_FIELDS = {
+    "steps/s": "env_steps_per_s",
+    "return": "episode_return",
+    "dist_m": "episode_distance_m",
+    "falls": "fall_rate",
+}
 """Label -> row key of what the progress output shows."""
 
 
@@ -216,8 +222,12 @@ class Progress:
             self.bar.set_postfix({label: f"{value:.3g}" for label, value in shown.items()}, refresh=False)
             return
         text = " ".join(f"{label} {value:.4g}" for label, value in shown.items())
-        print(f"env_step {row['env_step']} transitions {row['transitions']} "
-              f"transitions/s {row['transitions_per_s']:.4g} {text}", file=sys.stderr, flush=True)
+        print(
+            f"env_step {row['env_step']} transitions {row['transitions']} "
+            f"transitions/s {row['transitions_per_s']:.4g} {text}",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def close(self) -> None:
         if self.bar is not None:

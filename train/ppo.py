@@ -22,7 +22,6 @@ from collections.abc import Callable
 
 import torch
 from torch import Tensor, nn
-
 from warpbiped.train import distributed
 from warpbiped.train.config import LoopConfig, dataclass_from_dict
 from warpbiped.train.loop import EnvRunner, Run
@@ -87,10 +86,14 @@ class PPOConfig:
             return isinstance(value, int) and not isinstance(value, bool) and value > 0
 
         rules = {
-            "actor_hidden_sizes": (len(self.actor_hidden_sizes) > 0 and all(map(positive_int, self.actor_hidden_sizes)),
-                                   "positive ints"),
-            "critic_hidden_sizes": (len(self.critic_hidden_sizes) > 0
-                                    and all(map(positive_int, self.critic_hidden_sizes)), "positive ints"),
+            "actor_hidden_sizes": (
+                len(self.actor_hidden_sizes) > 0 and all(map(positive_int, self.actor_hidden_sizes)),
+                "positive ints",
+            ),
+            "critic_hidden_sizes": (
+                len(self.critic_hidden_sizes) > 0 and all(map(positive_int, self.critic_hidden_sizes)),
+                "positive ints",
+            ),
             "activation": (self.activation in ACTIVATIONS, f"one of {sorted(ACTIVATIONS)}"),
             "init_noise_std": (self.init_noise_std > 0, "> 0"),
             "num_steps_per_env": (positive_int(self.num_steps_per_env), "a positive int"),
@@ -116,8 +119,9 @@ PRESETS: dict[str, Callable[[], PPOConfig]] = {
     # rsl_rl's defaults, for thousands of worlds on a GPU.
     "fast": PPOConfig,
     # Small networks and short rollouts for CPUs, toy tasks and tests.
-    "cpu": functools.partial(PPOConfig, actor_hidden_sizes=(64, 64), critic_hidden_sizes=(64, 64),
-                             num_steps_per_env=16, num_mini_batches=2),
+    "cpu": functools.partial(
+        PPOConfig, actor_hidden_sizes=(64, 64), critic_hidden_sizes=(64, 64), num_steps_per_env=16, num_mini_batches=2
+    ),
 }
 """Named hyperparameter sets: name -> factory returning a fresh :class:`PPOConfig`."""
 
@@ -235,18 +239,22 @@ class PPO:
         self.model = ActorCritic(obs_dim, action_dim, config).to(self.device)
         distributed.broadcast_modules(self.model)  # every rank starts from rank 0's networks
         self.learning_rate = config.learning_rate
-        self.optimizer = torch.optim.Adam(self.model.parameters(), lr=self.learning_rate,
-                                          fused=self.device.type == "cuda")
-        self.stats = LearnerStats(("surrogate_loss", "value_loss", "entropy", "kl", "learning_rate", "action_std"),
-                                  self.device)
+        self.optimizer = torch.optim.Adam(
+            self.model.parameters(), lr=self.learning_rate, fused=self.device.type == "cuda"
+        )
+        self.stats = LearnerStats(
+            ("surrogate_loss", "value_loss", "entropy", "kl", "learning_rate", "action_std"), self.device
+        )
         self.updates = 0
         """Mini-batch updates so far."""
 
     def update(self, rollout: Rollout) -> None:
         """``num_learning_epochs`` passes over the rollout in ``num_mini_batches`` shuffled mini-batches."""
         c = self.config
-        flat = {name: getattr(rollout, name).flatten(0, 1)
-                for name in ("obs", "action", "log_prob", "mean", "std", "value", "advantage", "returns")}
+        flat = {
+            name: getattr(rollout, name).flatten(0, 1)
+            for name in ("obs", "action", "log_prob", "mean", "std", "value", "advantage", "returns")
+        }
         advantage = flat["advantage"]
         flat["advantage"] = (advantage - advantage.mean()) / (advantage.std() + 1e-8)
         size = advantage.shape[0]
@@ -272,8 +280,9 @@ class PPO:
         log_prob = distribution.log_prob(b["action"]).sum(dim=-1)
         entropy = distribution.entropy().sum(dim=-1).mean()
         ratio = torch.exp(log_prob - b["log_prob"])
-        surrogate = torch.max(-b["advantage"] * ratio,
-                              -b["advantage"] * ratio.clamp(1.0 - c.clip_param, 1.0 + c.clip_param)).mean()
+        surrogate = torch.max(
+            -b["advantage"] * ratio, -b["advantage"] * ratio.clamp(1.0 - c.clip_param, 1.0 + c.clip_param)
+        ).mean()
         value = self.model.value(b["obs"])
         if c.use_clipped_value_loss:
             clipped = b["value"] + (value - b["value"]).clamp(-c.clip_param, c.clip_param)
@@ -288,14 +297,24 @@ class PPO:
         nn.utils.clip_grad_norm_(self.model.parameters(), c.max_grad_norm)
         self.optimizer.step()
         self.updates += 1
-        self.stats.record({"surrogate_loss": surrogate.detach(), "value_loss": value_loss.detach(),
-                           "entropy": entropy.detach(), "kl": kl,
-                           "learning_rate": torch.tensor(self.learning_rate, device=self.device),
-                           "action_std": self.model.actor.log_std.detach().exp().mean()})
+        self.stats.record(
+            {
+                "surrogate_loss": surrogate.detach(),
+                "value_loss": value_loss.detach(),
+                "entropy": entropy.detach(),
+                "kl": kl,
+                "learning_rate": torch.tensor(self.learning_rate, device=self.device),
+                "action_std": self.model.actor.log_std.detach().exp().mean(),
+            }
+        )
 
     def state_dict(self) -> dict:
-        return {"updates": self.updates, "learning_rate": self.learning_rate, "model": self.model.state_dict(),
-                "optimizer": self.optimizer.state_dict()}
+        return {
+            "updates": self.updates,
+            "learning_rate": self.learning_rate,
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.updates, self.learning_rate = state["updates"], state["learning_rate"]
@@ -343,17 +362,38 @@ class RolloutCollector:
 # ---------------------------------------------------------------------------------------------------------------
 # The training loop
 # ---------------------------------------------------------------------------------------------------------------
-def train(env, config: PPOConfig, out_dir: str | os.PathLike, loop: LoopConfig = LoopConfig(), *,
-          resume: bool = False, env_config=None, evaluator=None, eval_every_s: float = 60.0,
-          progress: bool = True) -> dict:
+def train(
+    env,
+    config: PPOConfig,
+    out_dir: str | os.PathLike,
+    loop: LoopConfig = LoopConfig(),
+    *,
+    resume: bool = False,
+    env_config=None,
+    evaluator=None,
+    eval_every_s: float = 60.0,
+    progress: bool = True,
+) -> dict:
     """Train PPO on ``env`` until ``loop.total_transitions`` transitions; see :func:`warpbiped.train.ddpg.train`
     for the arguments and :class:`~warpbiped.train.loop.Run` for the run folder. A run that reaches its end in
     the middle of a rollout stops there, without updating on the partial rollout."""
     if config.num_steps_per_env * env.num_worlds < config.num_mini_batches:
-        raise ValueError(f"PPOConfig.num_mini_batches={config.num_mini_batches} exceeds the rollout's "
-                         f"{config.num_steps_per_env * env.num_worlds} transitions")
-    run = Run(out_dir, "ppo", config, loop, env, resume=resume, env_config=env_config, evaluator=evaluator,
-              eval_every_s=eval_every_s, progress=progress)
+        raise ValueError(
+            f"PPOConfig.num_mini_batches={config.num_mini_batches} exceeds the rollout's "
+            f"{config.num_steps_per_env * env.num_worlds} transitions"
+        )
+    run = Run(
+        out_dir,
+        "ppo",
+        config,
+        loop,
+        env,
+        resume=resume,
+        env_config=env_config,
+        evaluator=evaluator,
+        eval_every_s=eval_every_s,
+        progress=progress,
+    )
     device = torch.device(env.device)
 
     torch.manual_seed(loop.seed)
@@ -364,8 +404,11 @@ def train(env, config: PPOConfig, out_dir: str | os.PathLike, loop: LoopConfig =
         normalizer.load_state_dict(run.saved["obs_normalizer"])
     torch.manual_seed(run.seed)  # each rank and session explores differently
     collector = RolloutCollector(EnvRunner(env, run.log, run.seed), config, normalizer, device)
-    run.attach(state=lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()},
-               policy=lambda: NormalizedPolicy(agent.model.actor, normalizer), learner=agent.stats)
+    run.attach(
+        state=lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()},
+        policy=lambda: NormalizedPolicy(agent.model.actor, normalizer),
+        learner=agent.stats,
+    )
 
     with run:
         while run.running():

@@ -139,14 +139,21 @@ class PlateRig:
         self.device = wp.get_device(device)
         margin = 3  # nodes of free soil around the plate
         config = TerrainConfig(
-            spacing=spacing, length=lx + travel + 2 * margin * spacing, width=ly + 2 * margin * spacing, origin=(0.0, 0.0)
+            spacing=spacing,
+            length=lx + travel + 2 * margin * spacing,
+            width=ly + 2 * margin * spacing,
+            origin=(0.0, 0.0),
         )
         # the plate covers nodes margin .. margin + n - 1 on each axis, its edges half a spacing beyond
         self.start_x = spacing * (margin + 0.5 * (round(lx / spacing) - 1))
         self.center_y = spacing * (margin + 0.5 * (round(ly / spacing) - 1))
         half = np.array([0.5 * lx, 0.5 * ly, 0.5 * PLATE_THICKNESS])
         shapes = ContactShapes.from_arrays(
-            body=[0], transform=[[0, 0, 0, 0, 0, 0, 1]], shape_type=[int(GeoType.BOX)], scale=[half], shape_ids=[[0]],
+            body=[0],
+            transform=[[0, 0, 0, 0, 0, 0, 1]],
+            shape_type=[int(GeoType.BOX)],
+            scale=[half],
+            shape_ids=[[0]],
             device=self.device,
         )
         self.terrain = Terrain(1, shapes, soil, config, self.device)
@@ -160,7 +167,9 @@ class PlateRig:
     def drive(self, x: float, bottom: float, velocity: tuple[float, float, float]):
         """Place the plate with its sole at height ``bottom`` [m] and centre at ``x`` [m]."""
         position = wp.vec3(x, self.center_y, bottom + 0.5 * PLATE_THICKNESS)
-        wp.launch(kernels.drive_plate, 1, inputs=[self.body_q, self.body_qd, position, wp.vec3(*velocity)], device=self.device)
+        wp.launch(
+            kernels.drive_plate, 1, inputs=[self.body_q, self.body_qd, position, wp.vec3(*velocity)], device=self.device
+        )
 
     def soil_step(self, dt: float):
         self.terrain.step(self.body_q, self.body_qd, self.body_com, self.body_f, dt)
@@ -219,7 +228,12 @@ def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, dev
         "analytic_k": soil.bekker_modulus(plate_width(lx, ly)),
         "fit_n": fit_n,
     }
-    series = {"time_s": dt * np.arange(1, steps + 1), "sinkage_m": sinkage, "pressure_pa": pressure, "analytic_pressure_pa": analytic}
+    series = {
+        "time_s": dt * np.arange(1, steps + 1),
+        "sinkage_m": sinkage,
+        "pressure_pa": pressure,
+        "analytic_pressure_pa": analytic,
+    }
     return BevameterResult(summary, series, ("sinkage_m", "pressure_pa", "analytic_pressure_pa"))
 
 
@@ -249,7 +263,12 @@ def load_test(
         "rel_error": _rel_error(sinkage[-1], analytic),
     }
     analytic_series = np.array([analytic_sinkage(soil, lx, ly, w / GRAVITY) for w in np.maximum(weights, 1e-9)])
-    series = {"time_s": dt * np.arange(1, steps + 1), "weight_n": weights, "sinkage_m": sinkage, "analytic_sinkage_m": analytic_series}
+    series = {
+        "time_s": dt * np.arange(1, steps + 1),
+        "weight_n": weights,
+        "sinkage_m": sinkage,
+        "analytic_sinkage_m": analytic_series,
+    }
     return BevameterResult(summary, series, ("weight_n", "sinkage_m", "analytic_sinkage_m"))
 
 
@@ -295,12 +314,28 @@ def shear_test(
         "rel_error": _rel_error(force[-1], analytic[-1]),
         "fit_janosi_m": _fit_janosi(soil, lx, ly, pressure, displacement, force),
     }
-    series = {"time_s": displacement / speed, "displacement_m": displacement, "shear_force_n": force, "analytic_shear_force_n": analytic}
+    series = {
+        "time_s": displacement / speed,
+        "displacement_m": displacement,
+        "shear_force_n": force,
+        "analytic_shear_force_n": analytic,
+    }
     return BevameterResult(summary, series, ("displacement_m", "shear_force_n", "analytic_shear_force_n"))
 
 
 def hold_test(
-    soil, lx, ly, pressure, lateral, ramp=2.0, push=0.5, hold=3.0, travel=0.3, spacing=0.01, dt=1e-3, device=None,
+    soil,
+    lx,
+    ly,
+    pressure,
+    lateral,
+    ramp=2.0,
+    push=0.5,
+    hold=3.0,
+    travel=0.3,
+    spacing=0.01,
+    dt=1e-3,
+    device=None,
     soil_name="custom",
 ) -> BevameterResult:
     """Load a free plate with the weight ``pressure`` [Pa] x A, then push it along x with the force

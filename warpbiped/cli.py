@@ -28,8 +28,12 @@ def _add_bevameter(sub):
     common.add_argument("--soil", default="soft", help="soil preset: soft (default), mid, lete_sand")
     for flag, (_, text) in SOIL_OVERRIDES.items():
         common.add_argument(f"--{flag}", type=float, help=f"override the preset's {text}")
-    common.add_argument("--bulldozing", action="store_true", default=None,
-                        help="displaced soil heaps up on the rim and flows to the repose angle")
+    common.add_argument(
+        "--bulldozing",
+        action="store_true",
+        default=None,
+        help="displaced soil heaps up on the rim and flows to the repose angle",
+    )
     common.add_argument("--plate", nargs=2, type=float, metavar=("LX", "LY"), required=True, help="plate size [m]")
     common.add_argument("--grid", type=float, default=0.01, help="node spacing [m] (default 0.01)")
     common.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
@@ -73,8 +77,17 @@ def _run_bevameter(args):
         result = bevameter.shear_test(soil, lx, ly, args.pressure, speed=args.speed, distance=args.distance, **common)
     else:
         result = bevameter.hold_test(
-            soil, lx, ly, args.pressure, args.lateral, ramp=args.ramp, push=args.push, hold=args.hold,
-            travel=args.travel, soil_name=args.soil, **common,
+            soil,
+            lx,
+            ly,
+            args.pressure,
+            args.lateral,
+            ramp=args.ramp,
+            push=args.push,
+            hold=args.hold,
+            travel=args.travel,
+            soil_name=args.soil,
+            **common,
         )
     if args.csv:
         result.write_csv(args.csv)
@@ -93,40 +106,73 @@ CUDA_TRAIN = {"num_worlds": 4096, "total_steps": 4096 * 15_000, "preset": "fast"
 def _add_train(sub):
     from warpbiped.train.algorithms import ALGORITHMS
 
-    parser = sub.add_parser("train", help="train a walking policy with DDPG, TD3 or PPO (short CPU run by default "
-                            "without CUDA)")
-    parser.add_argument("--algo", choices=sorted(ALGORITHMS),
-                        help="algorithm (default: the preset's DDPG variant: td3 for fast, ddpg for paper and cpu)")
-    parser.add_argument("--device", default=None, help="cuda:0 when present, else cpu (under torchrun: "
-                        "cuda:LOCAL_RANK)")
-    parser.add_argument("--num-worlds", type=int,
-                        help=f"parallel worlds per process (cpu {CPU_TRAIN['num_worlds']}, cuda "
-                        f"{CUDA_TRAIN['num_worlds']})")
+    parser = sub.add_parser(
+        "train", help="train a walking policy with DDPG, TD3 or PPO (short CPU run by default without CUDA)"
+    )
+    parser.add_argument(
+        "--algo",
+        choices=sorted(ALGORITHMS),
+        help="algorithm (default: the preset's DDPG variant: td3 for fast, ddpg for paper and cpu)",
+    )
+    parser.add_argument(
+        "--device", default=None, help="cuda:0 when present, else cpu (under torchrun: cuda:LOCAL_RANK)"
+    )
+    parser.add_argument(
+        "--num-worlds",
+        type=int,
+        help=f"parallel worlds per process (cpu {CPU_TRAIN['num_worlds']}, cuda {CUDA_TRAIN['num_worlds']})",
+    )
     parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
-    parser.add_argument("--gait", choices=["off", "track", "residual"],
-                        help="reference gait: residual (its joint PD is the base, the policy adds torques; the "
-                        "default), track (reward term only) or off (the study's setup; the default with --preset "
-                        "paper)")
-    parser.add_argument("--total-steps", type=int,
-                        help=f"transitions to collect over all processes, env steps x worlds (cpu "
-                        f"{CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})")
-    parser.add_argument("--preset", help="hyperparameters: paper, fast or cpu for ddpg/td3; fast or cpu for ppo "
-                        "(default cpu on the CPU, fast on CUDA)")
-    parser.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
-                        help="set any hyperparameter after the preset and the flags, e.g. algo.batch_size=1024, "
-                        "env.rewards.alive=1.0, train.checkpoint_every=1000 (sections: algo, env, train); repeatable")
+    parser.add_argument(
+        "--gait",
+        choices=["off", "track", "residual"],
+        help="reference gait: residual (its joint PD is the base, the policy adds torques; the "
+        "default), track (reward term only) or off (the study's setup; the default with --preset "
+        "paper)",
+    )
+    parser.add_argument(
+        "--total-steps",
+        type=int,
+        help=f"transitions to collect over all processes, env steps x worlds (cpu "
+        f"{CPU_TRAIN['total_steps']}, cuda {CUDA_TRAIN['total_steps']})",
+    )
+    parser.add_argument(
+        "--preset",
+        help="hyperparameters: paper, fast or cpu for ddpg/td3; fast or cpu for ppo "
+        "(default cpu on the CPU, fast on CUDA)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="set any hyperparameter after the preset and the flags, e.g. algo.batch_size=1024, "
+        "env.rewards.alive=1.0, train.checkpoint_every=1000 (sections: algo, env, train); repeatable",
+    )
     parser.add_argument("--out", default="runs/default", help="run folder: checkpoints, logs (default runs/default)")
     parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="seed of the networks (default 0); each process and resumed session explores with its "
-                        "own stream drawn from it and its rank")
-    parser.add_argument("--eval-worlds", type=int,
-                        help="evaluate during training on this many worlds of a separate env (default: no evaluation)")
-    parser.add_argument("--eval-every-s", type=float, default=60.0,
-                        help="seconds of training between evaluations (default 60)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the networks (default 0); each process and resumed session explores with its "
+        "own stream drawn from it and its rank",
+    )
+    parser.add_argument(
+        "--eval-worlds",
+        type=int,
+        help="evaluate during training on this many worlds of a separate env (default: no evaluation)",
+    )
+    parser.add_argument(
+        "--eval-every-s", type=float, default=60.0, help="seconds of training between evaluations (default 60)"
+    )
     parser.add_argument("--eval-seconds", type=float, default=30.0, help="evaluation episode length [s] (default 30)")
-    parser.add_argument("--eval-distance", type=float, default=25.0,
-                        help="distance an evaluation episode must walk to succeed [m] (default 25)")
+    parser.add_argument(
+        "--eval-distance",
+        type=float,
+        default=25.0,
+        help="distance an evaluation episode must walk to succeed [m] (default 25)",
+    )
     parser.set_defaults(func=_run_train)
 
 
@@ -184,43 +230,85 @@ def _train(args, device):
         eval_config = dataclasses.replace(env_config, episode_seconds=args.eval_seconds)
         evaluator = Evaluator(BipedEnv(args.eval_worlds, device, eval_config), args.eval_seconds, args.eval_distance)
     env = BipedEnv(num_worlds, device, env_config)
-    summary = module.train(env, sections["algo"], args.out, sections["train"], resume=args.resume,
-                           env_config=env_config, evaluator=evaluator, eval_every_s=args.eval_every_s)
+    summary = module.train(
+        env,
+        sections["algo"],
+        args.out,
+        sections["train"],
+        resume=args.resume,
+        env_config=env_config,
+        evaluator=evaluator,
+        eval_every_s=args.eval_every_s,
+    )
     if distributed.is_main():
         print(json.dumps(summary))
 
 
 def _add_eval(sub):
     parser = sub.add_parser("eval", help="run randomised episodes of a walking controller, write metrics and plots")
-    parser.add_argument("--controller", choices=["reference", "policy"], default="reference",
-                        help="reference: the gait's joint PD; policy: a trained checkpoint")
+    parser.add_argument(
+        "--controller",
+        choices=["reference", "policy"],
+        default="reference",
+        help="reference: the gait's joint PD; policy: a trained checkpoint",
+    )
     parser.add_argument("--checkpoint", help="checkpoint file of a trained policy (--controller policy)")
-    parser.add_argument("--soil", nargs="+", default=["soft"],
-                        help="one or more soils, a row each: soft (default), mid, lete_sand, rigid, random")
+    parser.add_argument(
+        "--soil",
+        nargs="+",
+        default=["soft"],
+        help="one or more soils, a row each: soft (default), mid, lete_sand, rigid, random",
+    )
     parser.add_argument("--episodes", type=int, default=4, help="episodes per soil, one per world (default 4)")
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the reset noise, phases, pushes, soils (default 0)")
-    parser.add_argument("--reset-noise", type=float, default=0.05, metavar="RAD",
-                        help="uniform noise on the joint angles at reset, +-RAD (default 0.05)")
-    parser.add_argument("--reset-rate-noise", type=float, metavar="RAD_S",
-                        help="uniform noise on the joint rates at reset, +-RAD_S [rad/s] (default 10 x --reset-noise)")
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the reset noise, phases, pushes, soils (default 0)"
+    )
+    parser.add_argument(
+        "--reset-noise",
+        type=float,
+        default=0.05,
+        metavar="RAD",
+        help="uniform noise on the joint angles at reset, +-RAD (default 0.05)",
+    )
+    parser.add_argument(
+        "--reset-rate-noise",
+        type=float,
+        metavar="RAD_S",
+        help="uniform noise on the joint rates at reset, +-RAD_S [rad/s] (default 10 x --reset-noise)",
+    )
     parser.add_argument("--fixed-phase", action="store_true", help="start every gait clock at 0 (default: random)")
-    parser.add_argument("--push", type=int, default=0, metavar="N", help="random horizontal pushes per episode (default 0)")
+    parser.add_argument(
+        "--push", type=int, default=0, metavar="N", help="random horizontal pushes per episode (default 0)"
+    )
     parser.add_argument("--push-force", type=float, default=50.0, help="push magnitude [N] (default 50)")
     parser.add_argument("--push-duration", type=float, default=0.2, help="push duration [s] (default 0.2)")
     parser.add_argument("--push-earliest", type=float, default=1.0, help="no push before this time [s] (default 1)")
-    parser.add_argument("--success-distance", type=float, default=25.0,
-                        help="distance [m] an episode must walk to count as a success (default 25)")
+    parser.add_argument(
+        "--success-distance",
+        type=float,
+        default=25.0,
+        help="distance [m] an episode must walk to count as a success (default 25)",
+    )
     parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
     parser.add_argument("--out", default="out/eval", help="folder for metrics.json, episodes.csv and SOIL/*.png")
     parser.add_argument("--usd", help="also write the run to this USD file (.usdc or .usd streamed, .usda; one soil)")
-    parser.add_argument("--worlds", type=_world_list, default=(0,), help="worlds to write to --usd, e.g. 0,3 (default 0)")
-    parser.add_argument("--fps", type=float, help="--usd frames per second, a whole fraction of the 50 Hz control rate (default 50)")
+    parser.add_argument(
+        "--worlds", type=_world_list, default=(0,), help="worlds to write to --usd, e.g. 0,3 (default 0)"
+    )
+    parser.add_argument(
+        "--fps", type=float, help="--usd frames per second, a whole fraction of the 50 Hz control rate (default 50)"
+    )
     parser.add_argument("--video", help="also write a video of world 0 to this file (.gif, or .mp4 with ffmpeg)")
-    parser.add_argument("--video-fps", type=float, default=25.0,
-                        help="--video frames per second, a whole fraction of the 50 Hz control rate (default 25)")
-    parser.add_argument("--video-view", default="side",
-                        help="--video picture: side (default) or side+3d (adds a 3/4 view)")
+    parser.add_argument(
+        "--video-fps",
+        type=float,
+        default=25.0,
+        help="--video frames per second, a whole fraction of the 50 Hz control rate (default 25)",
+    )
+    parser.add_argument(
+        "--video-view", default="side", help="--video picture: side (default) or side+3d (adds a 3/4 view)"
+    )
     parser.set_defaults(func=_run_eval)
 
 
@@ -270,8 +358,15 @@ def _run_eval(args):
         policy = load_policy(args.checkpoint, device)
     rate_noise = 10.0 * args.reset_noise if args.reset_rate_noise is None else args.reset_rate_noise
     pushes = PushConfig(args.push, args.push_force, args.push_duration, args.push_earliest)
-    base = dataclasses.replace(base, episode_seconds=args.seconds, seed=args.seed, reset_noise_rad=args.reset_noise,
-                               reset_noise_rad_s=rate_noise, random_phase=not args.fixed_phase, pushes=pushes)
+    base = dataclasses.replace(
+        base,
+        episode_seconds=args.seconds,
+        seed=args.seed,
+        reset_noise_rad=args.reset_noise,
+        reset_noise_rad_s=rate_noise,
+        random_phase=not args.fixed_phase,
+        pushes=pushes,
+    )
     configs = {soil: dataclasses.replace(base, soil=soil) for soil in args.soil}  # all validated before any run
     results, rows = {}, []
     for soil, config in configs.items():
@@ -286,15 +381,26 @@ def _run_eval(args):
         ):
             frame_callbacks = [r.record_frame for r in (recorder, film) if r is not None]
             results[soil], soil_rows = evaluate(
-                env, policy, args.seconds, f"{args.out}/{soil}", title, _call_each(frame_callbacks),
+                env,
+                policy,
+                args.seconds,
+                f"{args.out}/{soil}",
+                title,
+                _call_each(frame_callbacks),
                 args.success_distance,
             )
         rows += soil_rows
     settings = {
-        "controller": args.controller, "checkpoint": args.checkpoint, "episodes": args.episodes,
-        "seconds": args.seconds, "seed": args.seed, "reset_noise_rad": args.reset_noise,
-        "reset_noise_rad_s": rate_noise, "random_phase": not args.fixed_phase,
-        "pushes": dataclasses.asdict(pushes), "success_distance_m": args.success_distance,
+        "controller": args.controller,
+        "checkpoint": args.checkpoint,
+        "episodes": args.episodes,
+        "seconds": args.seconds,
+        "seed": args.seed,
+        "reset_noise_rad": args.reset_noise,
+        "reset_noise_rad_s": rate_noise,
+        "random_phase": not args.fixed_phase,
+        "pushes": dataclasses.asdict(pushes),
+        "success_distance_m": args.success_distance,
     }
     write_report(args.out, settings, results, rows)
     print(format_table(results))
@@ -316,17 +422,25 @@ def _add_play(sub):
     from warpbiped.play import VIEWERS
 
     parser = sub.add_parser("play", help="run a controller in real time in one of Newton's viewers, soil shown")
-    parser.add_argument("--controller", choices=["reference", "policy"],
-                        help="policy (a trained checkpoint; the default with --checkpoint) or reference (the default)")
+    parser.add_argument(
+        "--controller",
+        choices=["reference", "policy"],
+        help="policy (a trained checkpoint; the default with --checkpoint) or reference (the default)",
+    )
     parser.add_argument("--checkpoint", help="checkpoint file of a trained policy")
     parser.add_argument("--worlds", type=int, default=4, help="worlds, side by side (default 4)")
     parser.add_argument("--soil", help="soft, mid, lete_sand or rigid (default: the checkpoint's; soft for reference)")
-    parser.add_argument("--viewer", choices=VIEWERS,
-                        help="gl (window), rerun, usd (file) or null (default: gl with a display, else rerun if "
-                        "installed, else usd)")
+    parser.add_argument(
+        "--viewer",
+        choices=VIEWERS,
+        help="gl (window), rerun, usd (file) or null (default: gl with a display, else rerun if installed, else usd)",
+    )
     parser.add_argument("--out", default="out/play.usd", help="file of --viewer usd (default out/play.usd)")
-    parser.add_argument("--seconds", type=float,
-                        help="simulated time to play [s] (default: until the viewer closes; 10 for usd and null)")
+    parser.add_argument(
+        "--seconds",
+        type=float,
+        help="simulated time to play [s] (default: until the viewer closes; 10 for usd and null)",
+    )
     parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
     parser.set_defaults(func=_run_play)
 
@@ -351,8 +465,11 @@ def _run_play(args):
 
 
 def _add_export(sub):
-    parser = sub.add_parser("export", help="write a checkpoint's policy as ONNX (.onnx) or TorchScript (.pt), "
-                            "checked against the checkpoint (prints one JSON line)")
+    parser = sub.add_parser(
+        "export",
+        help="write a checkpoint's policy as ONNX (.onnx) or TorchScript (.pt), "
+        "checked against the checkpoint (prints one JSON line)",
+    )
     parser.add_argument("--checkpoint", required=True, help="checkpoint file of a trained policy")
     parser.add_argument("--out", required=True, help="policy.onnx or policy.pt")
     parser.set_defaults(func=_run_export)

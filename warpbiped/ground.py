@@ -59,7 +59,9 @@ class GroundConfig:
         if not math.isfinite(self.height):
             raise ValueError(f"ground height={self.height!r} must be a finite number of metres")
         if not (math.isfinite(self.slope_deg) and abs(self.slope_deg) < MAX_SLOPE_DEG):
-            raise ValueError(f"ground slope_deg={self.slope_deg!r} must be within (-{MAX_SLOPE_DEG}, {MAX_SLOPE_DEG}) deg")
+            raise ValueError(
+                f"ground slope_deg={self.slope_deg!r} must be within (-{MAX_SLOPE_DEG}, {MAX_SLOPE_DEG}) deg"
+            )
         if not (math.isfinite(self.amplitude) and self.amplitude >= 0.0):
             raise ValueError(f"ground amplitude={self.amplitude!r} (roughness) must be >= 0 m")
         if not (math.isfinite(self.wavelength) and self.wavelength > 0.0):
@@ -115,7 +117,10 @@ class Ground:
     """
 
     def __init__(
-        self, num_worlds: int, grounds: GroundConfig | Sequence[GroundConfig] = GroundConfig(), device=None,
+        self,
+        num_worlds: int,
+        grounds: GroundConfig | Sequence[GroundConfig] = GroundConfig(),
+        device=None,
         shared: bool = False,
     ):
         self.num_worlds = num_worlds
@@ -139,14 +144,20 @@ class Ground:
 
     def level(self, world, x, y) -> np.ndarray:
         """z0 [m] at points ``(x, y)`` [m] of worlds ``world`` (numpy-broadcastable; copies to the host)."""
-        world, x, y = np.broadcast_arrays(np.asarray(world, dtype=np.int32), np.asarray(x, dtype=np.float32),
-                                          np.asarray(y, dtype=np.float32))
+        world, x, y = np.broadcast_arrays(
+            np.asarray(world, dtype=np.int32), np.asarray(x, dtype=np.float32), np.asarray(y, dtype=np.float32)
+        )
         if world.size == 0:
             return np.zeros(world.shape, dtype=np.float32)
         d = self.device
         xy = wp.array(np.stack([x.ravel(), y.ravel()], axis=1), dtype=wp.vec2, device=d)
         z = wp.zeros(world.size, dtype=float, device=d)
-        wp.launch(kernels.sample_ground, world.size, inputs=[self.shapes, wp.array(world.ravel(), dtype=int, device=d), xy, z], device=d)
+        wp.launch(
+            kernels.sample_ground,
+            world.size,
+            inputs=[self.shapes, wp.array(world.ravel(), dtype=int, device=d), xy, z],
+            device=d,
+        )
         return z.numpy().reshape(world.shape)
 
 

@@ -67,7 +67,9 @@ class TerrainConfig:
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"terrain {name}={value!r} must be a positive number of metres")
         if self.spacing > min(self.length, self.width):
-            raise ValueError(f"terrain spacing={self.spacing!r} is larger than the window {self.length} x {self.width} m")
+            raise ValueError(
+                f"terrain spacing={self.spacing!r} is larger than the window {self.length} x {self.width} m"
+            )
         if not 0.0 < self.behind_fraction < 1.0:
             raise ValueError(f"terrain behind_fraction={self.behind_fraction!r} must be in (0, 1)")
 
@@ -154,7 +156,9 @@ class ContactShapes:
         ).max(axis=0)
         primitives = scm.ShapeGeometry()
         primitives.body = wp.array(np.asarray(body, dtype=np.int32), dtype=int, device=device)
-        primitives.transform = wp.array(np.asarray(transform, dtype=np.float32).reshape(-1, 7), dtype=wp.transform, device=device)
+        primitives.transform = wp.array(
+            np.asarray(transform, dtype=np.float32).reshape(-1, 7), dtype=wp.transform, device=device
+        )
         primitives.type = wp.array(shape_type, dtype=int, device=device)
         primitives.scale = wp.array(scale, dtype=wp.vec3, device=device)
         geometry = primitives
@@ -321,8 +325,15 @@ class Terrain:
         wp.launch_tiled(
             scm.recycle_soil,
             dim=self.num_worlds,
-            inputs=[self.grid, self.ground.shapes, body_q, self.anchor_bodies, self._behind, MAX_WINDOW_SHIFT,
-                    self._next_start],
+            inputs=[
+                self.grid,
+                self.ground.shapes,
+                body_q,
+                self.anchor_bodies,
+                self._behind,
+                MAX_WINDOW_SHIFT,
+                self._next_start,
+            ],
             block_dim=WORLD_BLOCK_DIM,
             device=self.device,
         )
@@ -386,7 +397,9 @@ class Terrain:
         """World-frame x (nx,) and y (ny,) of the node lines of ``world``'s window in lattice order [m]."""
         h = self.config.spacing
         i, j = self.window_start()[world]
-        return self.config.origin[0] + h * (i + np.arange(self.nx)), self.config.origin[1] + h * (j + np.arange(self.ny))
+        return self.config.origin[0] + h * (i + np.arange(self.nx)), self.config.origin[1] + h * (
+            j + np.arange(self.ny)
+        )
 
     def loaded_mask(self) -> np.ndarray:
         """Nodes loaded in the last step, ``(world, nx, ny)`` bool (lattice order)."""

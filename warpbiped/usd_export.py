@@ -222,11 +222,15 @@ class _WorldExport:
         visible = (model.shape_flags.numpy() & int(ShapeFlags.VISIBLE)) != 0
         names, ops = set(), []
         for body in self.bodies:
-            xform = UsdGeom.Xform.Define(stage, self.prim.GetPath().AppendChild(_identifier(model.body_label[body], names)))
+            xform = UsdGeom.Xform.Define(
+                stage, self.prim.GetPath().AppendChild(_identifier(model.body_label[body], names))
+            )
             ops.append((xform.AddTranslateOp(UsdGeom.XformOp.PrecisionFloat), xform.AddOrientOp()))
             shape_names = set()
             for shape in np.flatnonzero((shape_body == body) & visible):
-                _define_shape(stage, xform.GetPath().AppendChild(_identifier(model.shape_label[shape], shape_names)), model, shape)
+                _define_shape(
+                    stage, xform.GetPath().AppendChild(_identifier(model.shape_label[shape], shape_names)), model, shape
+                )
         return ops
 
     def _window_tiles(self) -> range:
@@ -291,9 +295,13 @@ class _WorldExport:
     def _sample_tile(self, tile: _Tile, z: np.ndarray, frame: int) -> int:
         points = np.column_stack([tile.xy, z.ravel()]).astype(np.float32)
         sinkage = (tile.z0 - z).ravel()
-        colour = np.clip(np.rint(sinkage / self.sinkage_scale * (COLOR_LEVELS - 1)), 0, COLOR_LEVELS - 1).astype(np.int32)
+        colour = np.clip(np.rint(sinkage / self.sinkage_scale * (COLOR_LEVELS - 1)), 0, COLOR_LEVELS - 1).astype(
+            np.int32
+        )
         tile.mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(points), frame)
-        tile.mesh.GetExtentAttr().Set(Vt.Vec3fArray.FromNumpy(np.stack([points.min(axis=0), points.max(axis=0)])), frame)
+        tile.mesh.GetExtentAttr().Set(
+            Vt.Vec3fArray.FromNumpy(np.stack([points.min(axis=0), points.max(axis=0)])), frame
+        )
         tile.mesh.GetDisplayColorPrimvar().SetIndices(Vt.IntArray.FromNumpy(colour), frame)
         return points.nbytes + colour.nbytes
 
@@ -325,7 +333,9 @@ def _define_shape(stage: Usd.Stage, path: Sdf.Path, model, shape: int):
     """The Gprim of Newton shape ``shape`` at its body-frame transform."""
     geo_type = GeoType(int(model.shape_type.numpy()[shape]))
     if geo_type not in _GPRIMS:
-        raise ValueError(f"USD export supports {[t.name for t in _GPRIMS]} shapes, not {geo_type.name} ({model.shape_label[shape]})")
+        raise ValueError(
+            f"USD export supports {[t.name for t in _GPRIMS]} shapes, not {geo_type.name} ({model.shape_label[shape]})"
+        )
     gprim = _GPRIMS[geo_type].Define(stage, path)
     scale = model.shape_scale.numpy()[shape].astype(float)
     px, py, pz, qx, qy, qz, qw = model.shape_transform.numpy()[shape].astype(float)
@@ -351,8 +361,15 @@ class UsdRecorder:
     file's static part written) here, before any frame: a bad path raises ValueError naming it.
     """
 
-    def __init__(self, path: str | Path, env, worlds: Sequence[int] = (0,), fps: float | None = None,
-                 soil: SoilExport = SoilExport(), flush_bytes: float = 32 * 2**20):
+    def __init__(
+        self,
+        path: str | Path,
+        env,
+        worlds: Sequence[int] = (0,),
+        fps: float | None = None,
+        soil: SoilExport = SoilExport(),
+        flush_bytes: float = 32 * 2**20,
+    ):
         self.path = check_usd_path(path)
         self.env = env
         self.worlds = check_worlds(worlds, env.num_worlds)

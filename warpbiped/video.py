@@ -25,8 +25,9 @@ Picture: the side view (x to the right, z up, equal scales) shows each box's sec
 (feet in the colours of their force curves), the soil cut along the left foot's node row (filled) and the
 right foot's row (dashed line, its ruts), the camera centred on the pelvis with the ground under the pelvis
 at ``GROUND_SHARE`` of the height, and the recording time. ``view="side+3d"`` adds a 3/4 view (mplot3d) of
-the boxes over the soil surface, coloured from SAND to RUT by sinkage. The strip below plots both feet's force over the whole recording with a
-cursor at the frame's time. The file is written under a temporary name and renamed when complete.
+the boxes over the soil surface, coloured from SAND to RUT by sinkage. The strip below plots both feet's force
+over the whole recording with a cursor at the frame's time. The file is written under a temporary name and
+renamed when complete.
 """
 
 from __future__ import annotations
