@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import math
 import sys
 
 SOIL_OVERRIDES = {
@@ -62,6 +63,21 @@ def _add_bevameter(sub):
 
 
 def _run_bevameter(args):
+    positive = (
+        "plate",
+        "grid",
+        "dt",
+        "speed",
+        "depth",
+        "mass",
+        "ramp",
+        "pressure",
+        "distance",
+        "push",
+        "hold",
+        "travel",
+    )
+    check_numbers(args, [name for name in positive if hasattr(args, name)], ("lateral",) if args.test == "hold" else ())
     from warpbiped import bevameter
     from warpbiped.soil import soil_preset
 
@@ -176,14 +192,21 @@ def _add_train(sub):
     parser.set_defaults(func=_run_train)
 
 
+def check_numbers(args, positive=(), non_negative=()) -> None:
+    """The numeric flags named (as argparse attributes) that were given must be finite and positive, or
+    non-negative: a ValueError naming the first that is not (exit status 2, before anything is written)."""
+    for names, valid, rule in ((positive, lambda v: v > 0, "positive"), (non_negative, lambda v: v >= 0, ">= 0")):
+        for name in names:
+            values = getattr(args, name)
+            for value in values if isinstance(values, (list, tuple)) else [values]:
+                if value is not None and not (math.isfinite(value) and valid(value)):
+                    raise ValueError(f"--{name.replace('_', '-')}={value} is invalid: must be {rule}")
+
+
 def _check_train_args(args) -> None:
-    """Every numeric train flag given must be positive (the seed non-negative): ValueError naming it."""
-    for flag in ("num_worlds", "total_steps", "eval_worlds", "eval_every_s", "eval_seconds", "eval_distance"):
-        value = getattr(args, flag)
-        if value is not None and not value > 0:
-            raise ValueError(f"--{flag.replace('_', '-')}={value} is invalid: must be positive")
-    if args.seed < 0:
-        raise ValueError(f"--seed={args.seed} is invalid: must be >= 0")
+    """Every numeric train flag given must be positive (the seed non-negative)."""
+    positive = ("num_worlds", "total_steps", "eval_worlds", "eval_every_s", "eval_seconds", "eval_distance")
+    check_numbers(args, positive, ("seed",))
 
 
 def _run_train(args):
@@ -332,8 +355,11 @@ def _run_eval(args):
     from warpbiped.env import BipedEnv, EnvConfig, PushConfig
     from warpbiped.evaluate import evaluate, format_table, reference_env_config, write_report, zero_policy
 
-    if args.episodes < 1 or args.seconds <= 0:
-        raise ValueError(f"--episodes={args.episodes} and --seconds={args.seconds} must be positive")
+    check_numbers(
+        args,
+        ("episodes", "seconds", "push_duration", "success_distance", "fps", "video_fps"),
+        ("seed", "reset_noise", "reset_rate_noise", "push", "push_force", "push_earliest"),
+    )
     if (args.usd or args.video) and len(args.soil) > 1:
         raise ValueError(f"--usd and --video record one soil, got --soil {' '.join(args.soil)}")
     usd = None
@@ -448,8 +474,7 @@ def _add_play(sub):
 def _run_play(args):
     from warpbiped.play import build_controller, check_viewer, default_viewer, make_viewer, play
 
-    if args.worlds < 1 or (args.seconds is not None and not args.seconds > 0):
-        raise ValueError(f"--worlds={args.worlds} and --seconds={args.seconds} must be positive")
+    check_numbers(args, ("worlds", "seconds"))
     viewer = check_viewer(args.viewer or default_viewer())
     if viewer == "usd":  # checked before the env is built
         from warpbiped.usd_export import check_usd_path

@@ -26,8 +26,8 @@ from warpbiped.kernels import scm
 from warpbiped.soil import SoilParams, any_bulldozing, any_cohesive, repose_slopes, soil_array
 
 BLOCK_DIM = 32
-"""Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid);
-32 beat 64 and 128 in the SCM throughput benchmark, which leave more threads idle per window."""
+"""Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid, so
+larger blocks leave more threads idle per window)."""
 WORLD_BLOCK_DIM = 256
 """Threads per world of the reset and recycle kernels (one block per world)."""
 MAX_WINDOW_SHIFT = 16
