@@ -23,31 +23,13 @@ import time
 import newton
 import torch
 import warp as wp
+from timing import timed
 
 from warpbiped.env import SOLVERS, BipedEnv, EnvConfig
 from warpbiped.model import build_model
 
 ARTICULATION = "articulation"
 """The contact-free case: the solver alone."""
-
-
-def timed(step, repeats: int, device) -> float:
-    """Wall time [s] of ``repeats`` calls of ``step`` after one warm-up call (captured as a graph on CUDA)."""
-    step()
-    graph = None
-    if device.is_cuda:
-        with wp.ScopedCapture(device) as capture:
-            step()
-        graph = capture.graph
-    wp.synchronize_device(device)
-    began = time.perf_counter()
-    for _ in range(repeats):
-        if graph is None:
-            step()
-        else:
-            wp.capture_launch(graph)
-    wp.synchronize_device(device)
-    return time.perf_counter() - began
 
 
 def kernel_profile(step, device, top: int = 12) -> list[tuple[str, float]]:

@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
 import warp as wp
 from newton import GeoType
+from timing import timed
 
 import warpbiped  # noqa: F401  (Warp settings)
 from warpbiped.soil import soil_preset
@@ -82,20 +82,7 @@ def bench(
         wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
         step()
         wp.timing_print(wp.timing_end())
-    graph = None
-    if wp.get_device(device).is_cuda:
-        with wp.ScopedCapture(device) as capture:
-            step()
-        graph = capture.graph
-    wp.synchronize_device(device)
-    start = time.perf_counter()
-    for _ in range(steps):
-        if graph is None:
-            step()
-        else:
-            wp.capture_launch(graph)
-    wp.synchronize_device(device)
-    elapsed = time.perf_counter() - start
+    elapsed = timed(step, steps, device)
     loaded = int(terrain.loaded_mask().sum())  # nodes loaded in the last step, all worlds
     visited = terrain.window_nodes()  # candidate nodes of the last step, all worlds
     return {

@@ -23,10 +23,10 @@ from pathlib import Path
 
 import torch
 import warp as wp
-from warpbiped.train.algorithms import algorithm_module
-from warpbiped.train.config import LoopConfig, apply_overrides
 
 from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.train.algorithms import algorithm_module
+from warpbiped.train.config import LoopConfig, apply_overrides
 
 
 def device_name(device: str) -> str:

@@ -25,6 +25,7 @@ from typing import Any
 
 import warp as wp
 from newton import GeoType
+
 from warpbiped.kernels.ground import GroundShapes, ground_ceiling, ground_level
 
 # CUDA only: approximate division, square root and pow/exp (a few ulp; the CPU build is unaffected). The

@@ -2,11 +2,10 @@
 
 import json
 
-from warpbiped.train.algorithms import load_env_config
-
 from warpbiped.cli import main
 from warpbiped.env import observation_names
 from warpbiped.robot import JOINT_NAMES
+from warpbiped.train.algorithms import load_env_config
 
 
 def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_path, capsys):

@@ -10,6 +10,7 @@ import pytest
 import torch
 from torch import nn
 from toy_env import ReachEnv, evaluate, zero_policy
+
 from warpbiped.train.algorithms import load_env_config, load_policy
 from warpbiped.train.checkpoint import CheckpointError, list_checkpoints
 from warpbiped.train.config import LoopConfig

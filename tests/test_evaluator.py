@@ -7,6 +7,7 @@ import json
 import pytest
 import torch
 from toy_env import ReachEnv
+
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import BEST, list_checkpoints
 from warpbiped.train.config import LoopConfig

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 from toy_env import ReachEnv
-from warpbiped.train.algorithms import algorithm_module, load_policy
-from warpbiped.train.config import LoopConfig
 
 from warpbiped.cli import main
+from warpbiped.train.algorithms import algorithm_module, load_policy
+from warpbiped.train.config import LoopConfig
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch.jit.load
 

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import toy_train
+
 from warpbiped.train.checkpoint import (
     SLOW_WRITE_VARIABLE,
     list_checkpoints,

@@ -8,6 +8,7 @@ import json
 import pytest
 import torch
 from toy_env import ReachEnv, evaluate, zero_policy
+
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.config import LoopConfig
 from warpbiped.train.ppo import (

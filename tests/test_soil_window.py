@@ -9,10 +9,10 @@ import pytest
 import torch
 import warp as wp
 from newton import GeoType
-from warpbiped.kernels import bevameter as plate_kernels
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.ground import Ground, GroundConfig
+from warpbiped.kernels import bevameter as plate_kernels
 from warpbiped.soil import SOIL_PRESETS
 from warpbiped.terrain import MAX_WINDOW_SHIFT, ContactShapes, Terrain, TerrainConfig
 

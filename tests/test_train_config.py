@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+
 from warpbiped.train.config import (
     LoopConfig,
     apply_overrides,

@@ -20,6 +20,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).parent))
 
 from toy_env import ReachEnv  # noqa: E402
+
 from warpbiped.train import distributed  # noqa: E402
 from warpbiped.train.algorithms import algorithm_module  # noqa: E402
 from warpbiped.train.config import LoopConfig  # noqa: E402

@@ -31,6 +31,7 @@ def load_policy(checkpoint_path: str | os.PathLike, device):
     obs (..., obs_dim) -> action (..., action_dim) in [-1, 1], on ``device``, in eval mode, called without
     gradients and without exploration noise (a :class:`~warpbiped.train.networks.CheckedPolicy`)."""
     import torch
+
     from warpbiped.train.checkpoint import CheckpointError, load_checkpoint
     from warpbiped.train.networks import CheckedPolicy
 
@@ -49,10 +50,9 @@ def load_policy(checkpoint_path: str | os.PathLike, device):
 
 def load_env_config(checkpoint_path: str | os.PathLike):
     """The :class:`warpbiped.env.EnvConfig` a checkpoint's run was trained with (``train(..., env_config=...)``)."""
+    from warpbiped.env import EnvConfig  # here, not at the top: training itself does not need the simulator
     from warpbiped.train.checkpoint import CheckpointError, load_checkpoint
     from warpbiped.train.config import dataclass_from_dict
-
-    from warpbiped.env import EnvConfig  # here, not at the top: training itself does not need the simulator
 
     values = load_checkpoint(checkpoint_path).get("env_config")
     if values is None:

@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import torch
 from torch import Tensor, nn
+
 from warpbiped.train import distributed
 from warpbiped.train.algorithms import load_env_config, load_policy  # noqa: F401  (callers import them from here)
 from warpbiped.train.config import LoopConfig, dataclass_from_dict
@@ -598,17 +599,9 @@ def train(
     torch.manual_seed(loop.seed)
     agent = DDPG(env.obs_dim, env.action_dim, config, device)
     normalizer = ObsNormalizer(env.obs_dim, device, config.obs_norm)
-    if run.saved is not None:
-        agent.load_state_dict(run.saved["agent"])
-        normalizer.load_state_dict(run.saved["obs_normalizer"])
-    torch.manual_seed(run.seed)  # each rank and session explores differently
+    run.attach(agent, normalizer, actor=lambda: agent.actor, learner=agent.stats)
     buffer = ReplayBuffer(config.buffer_size, env.obs_dim, env.action_dim, device)
     collector = ReplayCollector(EnvRunner(env, run.log, run.seed), config, buffer, normalizer)
-    run.attach(
-        state=lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()},
-        policy=lambda: NormalizedPolicy(agent.actor, normalizer),
-        learner=agent.stats,
-    )
 
     with run:
         while run.running():

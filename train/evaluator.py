@@ -7,6 +7,7 @@ from collections.abc import Callable
 
 import torch
 from torch import Tensor
+
 from warpbiped.train.loop import reset_env
 
 MARGIN_STEPS = 2

@@ -18,6 +18,7 @@ import warnings
 from pathlib import Path
 
 import torch
+
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import load_checkpoint
 
@@ -53,10 +54,9 @@ def metadata(checkpoint: str | os.PathLike) -> dict:
     state = load_checkpoint(checkpoint)
     env_config = state.get("env_config")
     if env_config is not None:
-        from warpbiped.train.algorithms import load_env_config
-
         from warpbiped.env import observation_names
         from warpbiped.robot import JOINT_NAMES
+        from warpbiped.train.algorithms import load_env_config
 
         obs_names, action_names = observation_names(load_env_config(checkpoint)), list(JOINT_NAMES)
     else:

@@ -24,7 +24,8 @@ from typing import NamedTuple
 
 import numpy as np
 import torch
-from torch import Tensor
+from torch import Tensor, nn
+
 from warpbiped.train import distributed
 from warpbiped.train.checkpoint import check_compatible, list_checkpoints, load_checkpoint, save_best, save_checkpoint
 from warpbiped.train.config import (
@@ -36,6 +37,7 @@ from warpbiped.train.config import (
     write_json_atomic,
 )
 from warpbiped.train.metrics import LearnerStats, MetricsLog, Progress
+from warpbiped.train.networks import NormalizedPolicy, ObsNormalizer
 
 REQUIRED_INFO = ("final_obs", "reward_terms", "episode_return", "episode_length", "episode_distance_m")
 
@@ -217,12 +219,19 @@ class Run:
         write_json_atomic(config_path, self.record)
         return saved, None if resumed_from is None else str(resumed_from)
 
-    def attach(
-        self, state: Callable[[], dict], policy: Callable[[], Callable[[Tensor], Tensor]], learner: LearnerStats
-    ) -> None:
-        """``state()``: the algorithm's part of a checkpoint; ``policy()``: the current deterministic policy (for
-        evaluation); ``learner``: the learner's statistics for the metrics rows."""
-        self._state, self._policy, self._learner = state, policy, learner
+    def attach(self, agent, normalizer: ObsNormalizer, actor: Callable[[], nn.Module], learner: LearnerStats) -> None:
+        """Bind the algorithm's learner: a resumed run's checkpoint is loaded into ``agent`` (which has
+        ``state_dict``/``load_state_dict``) and ``normalizer``, and checkpoints save both; ``actor()`` after the
+        normaliser is the current deterministic policy (for evaluation); ``learner`` holds the learner's
+        statistics for the metrics rows. Then seeds torch with this rank's and session's seed, so that each
+        explores differently."""
+        if self.saved is not None:
+            agent.load_state_dict(self.saved["agent"])
+            normalizer.load_state_dict(self.saved["obs_normalizer"])
+        self._state = lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()}
+        self._policy = lambda: NormalizedPolicy(actor(), normalizer)
+        self._learner = learner
+        torch.manual_seed(self.seed)
 
     # ---------------------------------------------------------------------------------------------- the loop
     def running(self) -> bool:

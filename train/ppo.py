@@ -22,6 +22,7 @@ from collections.abc import Callable
 
 import torch
 from torch import Tensor, nn
+
 from warpbiped.train import distributed
 from warpbiped.train.config import LoopConfig, dataclass_from_dict
 from warpbiped.train.loop import EnvRunner, Run
@@ -399,16 +400,8 @@ def train(
     torch.manual_seed(loop.seed)
     agent = PPO(env.obs_dim, env.action_dim, config, device)
     normalizer = ObsNormalizer(env.obs_dim, device, config.obs_norm)
-    if run.saved is not None:
-        agent.load_state_dict(run.saved["agent"])
-        normalizer.load_state_dict(run.saved["obs_normalizer"])
-    torch.manual_seed(run.seed)  # each rank and session explores differently
+    run.attach(agent, normalizer, actor=lambda: agent.model.actor, learner=agent.stats)
     collector = RolloutCollector(EnvRunner(env, run.log, run.seed), config, normalizer, device)
-    run.attach(
-        state=lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()},
-        policy=lambda: NormalizedPolicy(agent.model.actor, normalizer),
-        learner=agent.stats,
-    )
 
     with run:
         while run.running():

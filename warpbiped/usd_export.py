@@ -59,13 +59,14 @@ The bodies here are written with pxr directly, reusing its box-as-scaled-Cube co
 from __future__ import annotations
 
 import dataclasses
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 from newton import GeoType, ShapeFlags
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
+
+from warpbiped.paths import check_output_file
 
 SUFFIXES = (".usd", ".usda", ".usdc")
 FOOT_FORCE_ATTRS = ("warpbiped:leftFootForce", "warpbiped:rightFootForce")
@@ -105,18 +106,7 @@ def check_usd_path(path: str | Path) -> Path:
         ValueError: naming the path, if its extension is not one of :data:`SUFFIXES`, it is a folder,
             or its folder cannot be created or written to (the OS error is the cause).
     """
-    path = Path(path)
-    if path.suffix not in SUFFIXES:
-        raise ValueError(f"USD file {path}: the extension must be one of {', '.join(SUFFIXES)}")
-    if path.is_dir():
-        raise ValueError(f"USD file {path} is a folder")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path.parent):
-            pass
-    except OSError as error:
-        raise ValueError(f"USD file {path}: cannot write to the folder {path.parent} ({error.strerror})") from error
-    return path
+    return check_output_file(path, "USD file", SUFFIXES)
 
 
 def check_worlds(worlds: Sequence[int], num_worlds: int) -> tuple[int, ...]:

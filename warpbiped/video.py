@@ -34,11 +34,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from warpbiped.paths import check_output_file
 from warpbiped.usd_export import RUT, SAND, SoilExport, frame_stride
 
 SUFFIXES = (".gif", ".mp4")
@@ -79,11 +79,7 @@ def check_video_path(path: str | Path) -> Path:
         ValueError: naming the path, if its extension is not one of :data:`SUFFIXES`, it is a folder, its
             folder cannot be written to, or it is an ``.mp4`` and matplotlib finds no ffmpeg binary.
     """
-    path = Path(path)
-    if path.suffix not in SUFFIXES:
-        raise ValueError(f"video file {path}: the extension must be one of {', '.join(SUFFIXES)}")
-    if path.is_dir():
-        raise ValueError(f"video file {path} is a folder")
+    path = check_output_file(path, "video file", SUFFIXES)
     if path.suffix == ".mp4":
         from matplotlib.animation import FFMpegWriter
 
@@ -92,12 +88,6 @@ def check_video_path(path: str | Path) -> Path:
                 f"video file {path}: writing .mp4 needs the ffmpeg program ({FFMpegWriter.bin_path()!r} is not on "
                 "the PATH; matplotlib's rcParams['animation.ffmpeg_path'] names it); write a .gif instead"
             )
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path.parent):
-            pass
-    except OSError as error:
-        raise ValueError(f"video file {path}: cannot write to the folder {path.parent} ({error.strerror})") from error
     return path
 
 
