@@ -48,7 +48,7 @@ def test_eval_writes_metrics_episodes_and_plots_per_soil(seeded_run):
             assert abs(float(row["push_forces_n"].split()[0])) == 50.0
     assert sum(r["pushes"] == "1" for r in rows) == soft["pushes"] + result["soils"]["rigid"]["pushes"] > 0
     for soil in ("soft", "rigid"):
-        for name in ("foot_forces.png", "sinkage.png", "snapshots.png"):
+        for name in ("foot_forces.png", "sinkage.png", "distances.png", "snapshots.png"):
             assert (out / soil / name).stat().st_size > 10_000
 
 

@@ -9,6 +9,7 @@ metrics (:func:`metrics`: distributions of distance and fall position, success r
 
 * ``foot_forces.png``: normal force on the left and on the right foot over time (world 0),
 * ``sinkage.png``: depth of each sole below the undeformed ground over time (world 0),
+* ``distances.png``: the episodes' distances, falls (at their x) apart from episodes that reached the limit,
 * ``snapshots.png``: the walker seen from the side over the deformed soil profile (world 0).
 
 :func:`write_report` writes ``metrics.json`` (the settings and each soil's metrics) and ``episodes.csv``.
@@ -208,6 +209,26 @@ def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
     return rows
 
 
+def plot_distances(rec: Recording, path: Path, title: str):
+    """Histogram of the episodes' distances, those that ended in a fall (at that x) stacked apart from those
+    that reached the time limit."""
+    import matplotlib.pyplot as plt
+
+    distance, _ = episode_distances(rec)
+    bins = np.linspace(min(0.0, distance.min()), max(distance.max(), 1e-3), 41)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.hist([distance[~rec.fell], distance[rec.fell]], bins=bins, stacked=True, color=["tab:green", "tab:red"],
+            label=[f"time limit ({(~rec.fell).sum()})", f"fell, at its x ({rec.fell.sum()})"])
+    ax.set_xlabel("distance walked [m]")
+    ax.set_ylabel("episodes")
+    ax.set_title(f"{title}: {len(distance)} episodes")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def plot(rec: Recording, out: Path, title: str):
     import matplotlib
 
@@ -231,6 +252,7 @@ def plot(rec: Recording, out: Path, title: str):
         fig.tight_layout()
         fig.savefig(out / name, dpi=120)
         plt.close(fig)
+    plot_distances(rec, out / "distances.png", title)
 
     shots = rec.snapshots
     if not shots:
