@@ -78,7 +78,7 @@ def test_eval_bad_input_exits_2(capsys):
     assert main(["eval", "--controller", "policy", "--episodes", "1", "--device", "cpu"]) == 2
     assert "--checkpoint" in capsys.readouterr().err
     assert main(SHORT + ["--reset-noise", "-0.1"]) == 2
-    assert "reset_noise_rad=-0.1" in capsys.readouterr().err
+    assert "--reset-noise=-0.1" in capsys.readouterr().err
     assert main(SHORT + ["--soil", "soft", "mud"]) == 2
     assert "mud" in capsys.readouterr().err
 
