@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from warpbiped.cli import main
-from warpbiped.evaluate import Recording, metrics
+from warpbiped.evaluate import Recording, metrics, slip_summary, stance_slips
 from warpbiped.robot import RobotConfig
 
 SHORT = ["eval", "--controller", "reference", "--episodes", "2", "--seconds", "0.4", "--device", "cpu"]
@@ -22,7 +22,19 @@ def episodes(out):
 def seeded_run(tmp_path_factory):
     """Two soils in one call, two randomised episodes each, one push (logged) per episode."""
     out = tmp_path_factory.mktemp("eval") / "seed3"
-    args = SHORT + ["--soil", "soft", "rigid", "--seed", "3", "--push", "1", "--push-earliest", "0.1", "--out", str(out)]
+    args = SHORT + [
+        "--soil",
+        "soft",
+        "rigid",
+        "--seed",
+        "3",
+        "--push",
+        "1",
+        "--push-earliest",
+        "0.1",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     return out, args
 
@@ -91,9 +103,17 @@ def test_metrics_arithmetic():
     power = np.full((4, 2), 10.0)
     pushes = np.array([[[1.5, 50.0, 0, 0]], [[1.5, -50.0, 0, 0]]])  # world 1 fell at 1 s, before its push
     rec = Recording(
-        time_s=dt * np.arange(1, 5), distance_m=distance, foot_force_n=np.ones((4, 2, 2)),
-        sole_depth_m=np.full((4, 2, 2), 0.05), power_w=power, alive=alive, fell=np.array([False, True]), snapshots=[],
-        pushes=pushes, gait_offset_s=np.zeros(2),
+        time_s=dt * np.arange(1, 5),
+        distance_m=distance,
+        foot_force_n=np.ones((4, 2, 2)),
+        sole_depth_m=np.full((4, 2, 2), 0.05),
+        foot_xy_m=np.zeros((4, 2, 2, 2)),
+        power_w=power,
+        alive=alive,
+        fell=np.array([False, True]),
+        snapshots=[],
+        pushes=pushes,
+        gait_offset_s=np.zeros(2),
     )
     m = metrics(rec, RobotConfig(), success_distance=0.35)
     d = m["distance_m"]
@@ -104,3 +124,29 @@ def test_metrics_arithmetic():
     assert m["mean_forward_speed_m_s"] == pytest.approx((0.4 / 2.0 + 0.3 / 1.0) / 2)
     weight = 17.5 * 9.81
     assert m["cost_of_transport"] == pytest.approx((20.0 + 10.0) / (weight * (0.4 + 0.3)))
+
+
+def test_stance_slips_measure_each_completed_stance():
+    """Two stances of the left foot (5 mm and 0 mm of slip), one unfinished stance of the right foot."""
+    steps, weight = 8, 100.0
+    force = np.zeros((steps, 1, 2))
+    force[1:4, 0, 0] = force[5:7, 0, 0] = 50.0  # left: stances at steps 1-3 and 5-6
+    force[6:, 0, 1] = 50.0  # right: still standing at the end
+    xy = np.zeros((steps, 1, 2, 2))
+    xy[2:, 0, 0, 0] = 0.002
+    xy[3:, 0, 0, 0] = 0.005
+    rec = Recording(
+        time_s=0.02 * np.arange(1, steps + 1),
+        distance_m=np.zeros((steps, 1)),
+        foot_force_n=force,
+        sole_depth_m=np.zeros((steps, 1, 2)),
+        foot_xy_m=xy,
+        power_w=np.zeros((steps, 1)),
+        alive=np.ones((steps, 1), bool),
+        fell=np.zeros(1, bool),
+        snapshots=[],
+        pushes=np.zeros((1, 0, 4)),
+        gait_offset_s=np.zeros(1),
+    )
+    np.testing.assert_allclose(stance_slips(rec, weight), [0.005, 0.0], atol=1e-9)
+    assert slip_summary(1e3 * stance_slips(rec, weight))["stances"] == 2

@@ -35,6 +35,9 @@ SNAPSHOTS = 8
 SUCCESS_DISTANCE = 25.0
 """Default distance [m] an episode must walk to count as a success."""
 
+STANCE_WEIGHT_SHARE = 0.2
+"""A foot is in stance while its soil normal force exceeds this share of the robot's weight."""
+
 SOIL_COLUMNS = ("k_phi", "k_c", "n", "cohesion", "friction_deg", "janosi", "elastic")
 """Soil parameters written per episode to ``episodes.csv`` (empty on rigid ground)."""
 
@@ -47,6 +50,8 @@ class Recording:
     distance_m: np.ndarray
     foot_force_n: np.ndarray
     sole_depth_m: np.ndarray
+    foot_xy_m: np.ndarray
+    """Horizontal position of each sole centre, ``(step, world, foot, 2)`` [m]."""
     power_w: np.ndarray
     alive: np.ndarray
     """True while the world's first episode runs, ``(step, world)``."""
@@ -64,8 +69,12 @@ def reference_env_config(config: EnvConfig) -> EnvConfig:
     return dataclasses.replace(config, action="residual", reference="gait")
 
 
-def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], seconds: float,
-           on_frame: Callable[[np.ndarray], None] | None = None) -> Recording:
+def record(
+    env: BipedEnv,
+    policy: Callable[[torch.Tensor], torch.Tensor],
+    seconds: float,
+    on_frame: Callable[[np.ndarray], None] | None = None,
+) -> Recording:
     """Run every world's first episode (at most ``seconds``) under ``policy``; see :class:`Recording`.
 
     ``on_frame(active)``, if given, is called after the reset and after every control step with the
@@ -83,7 +92,9 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
     fell = np.zeros(n, dtype=bool)
     if on_frame is not None:
         on_frame(alive.copy())
-    rows = {key: [] for key in ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "power_w", "alive")}
+    rows = {
+        key: [] for key in ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_xy_m", "power_w", "alive")
+    }
     snapshots = []
     for step in range(steps):
         obs, _, terminated, truncated, info = env.step(policy(obs))
@@ -101,6 +112,7 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
         feet = body_q[ix.foot_bodies]  # (world, foot, 7)
         ground = env.ground.level(np.arange(n)[:, None], feet[..., 0], feet[..., 1])  # under each sole centre
         rows["sole_depth_m"].append(np.maximum(ground - (feet[..., 2] - half_foot), 0.0))
+        rows["foot_xy_m"].append(feet[..., :2].copy())
         rows["power_w"].append(np.abs(torque * joint_qd).sum(axis=1))
         rows["alive"].append(alive.copy())
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
@@ -111,8 +123,13 @@ def record(env: BipedEnv, policy: Callable[[torch.Tensor], torch.Tensor], second
         if not alive.any():
             break
     chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
-    return Recording(**{k: np.array(v) for k, v in rows.items()}, fell=fell, snapshots=[snapshots[i] for i in chosen],
-                     pushes=pushes, gait_offset_s=gait_offset)
+    return Recording(
+        **{k: np.array(v) for k, v in rows.items()},
+        fell=fell,
+        snapshots=[snapshots[i] for i in chosen],
+        pushes=pushes,
+        gait_offset_s=gait_offset,
+    )
 
 
 def _snapshot(env: BipedEnv, time_s: float) -> dict:
@@ -137,7 +154,12 @@ def _snapshot(env: BipedEnv, time_s: float) -> dict:
     else:
         xs = foot[0] + np.linspace(-1.0, 1.0, 201)
         profile = (xs, env.ground.level(0, xs, foot[1]))
-    return {"time_s": time_s, "outlines": outlines, "profile": profile, "ground_z": float(env.ground.level(0, foot[0], foot[1]))}
+    return {
+        "time_s": time_s,
+        "outlines": outlines,
+        "profile": profile,
+        "ground_z": float(env.ground.level(0, foot[0], foot[1])),
+    }
 
 
 def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -151,6 +173,33 @@ def episode_distances(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
     steps_alive = rec.alive.sum(axis=0)
     distance = np.array([rec.distance_m[max(k - 1, 0), w] for w, k in enumerate(steps_alive)])
     return distance, steps_alive * rec.time_s[0]
+
+
+def stance_slips(rec: Recording, weight: float) -> np.ndarray:
+    """Horizontal distance [m] each sole centre moved during each of its completed stances (its normal force
+    above ``STANCE_WEIGHT_SHARE`` of ``weight`` [N]) in the worlds' first episodes, all stances of all worlds."""
+    loaded = (rec.foot_force_n > STANCE_WEIGHT_SHARE * weight) & rec.alive[..., None]  # (step, world, foot)
+    edges = np.diff(loaded.astype(np.int8), axis=0, prepend=0, append=0)  # +1 at a stance's first step, -1 after
+    slips = []
+    for world, foot in np.ndindex(loaded.shape[1:]):
+        starts = np.flatnonzero(edges[:, world, foot] == 1)
+        ends = np.flatnonzero(edges[:, world, foot] == -1)  # one past each stance's last step
+        complete = ends < loaded.shape[0]  # a stance still on at the end of the recording is not counted
+        path = rec.foot_xy_m[:, world, foot]
+        slips += [np.linalg.norm(path[e - 1] - path[s]) for s, e in zip(starts[complete], ends[complete])]
+    return np.array(slips)
+
+
+def slip_summary(slips_mm: np.ndarray) -> dict:
+    """Count, mean, median and 90th percentile of the stance slips [mm] (None without a stance)."""
+    if slips_mm.size == 0:
+        return {"stances": 0, "mean": None, "median": None, "p90": None}
+    return {
+        "stances": int(slips_mm.size),
+        "mean": float(slips_mm.mean()),
+        "median": float(np.median(slips_mm)),
+        "p90": float(np.percentile(slips_mm, 90)),
+    }
 
 
 def pushes_applied(rec: Recording, duration: np.ndarray) -> list[np.ndarray]:
@@ -173,13 +222,18 @@ def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCES
     return {
         "episodes": int(alive.shape[1]),
         "distance_m": {
-            "mean": float(distance.mean()), "std": float(distance.std()), "p10": float(np.percentile(distance, 10)),
-            "median": float(np.median(distance)), "min": float(distance.min()), "max": float(distance.max()),
+            "mean": float(distance.mean()),
+            "std": float(distance.std()),
+            "p10": float(np.percentile(distance, 10)),
+            "median": float(np.median(distance)),
+            "min": float(distance.min()),
+            "max": float(distance.max()),
         },
         "success_distance_m": success_distance,
         "success_rate": float((distance >= success_distance).mean()),
         "fall_rate": float(rec.fell.mean()),
         "fall_x_m": [float(x) for x in distance[rec.fell]],
+        "stance_slip_mm": slip_summary(1e3 * stance_slips(rec, robot.weight)),
         "mean_forward_speed_m_s": float((distance / duration).mean()),
         # all episodes' absolute joint work (sum |tau qd| dt) over weight x forward distance; None if none went forward
         "cost_of_transport": float(work.sum() / (robot.weight * moved)) if moved > 0 else None,
@@ -196,16 +250,22 @@ def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
     rows = []
     for w, world_pushes in enumerate(pushes_applied(rec, duration)):
         soil = env.soils[w] if env.soils is not None else None
-        rows.append({
-            "soil": env.config.soil, "world": w, "seed": env.config.seed,
-            "distance_m": float(distance[w]), "duration_s": float(duration[w]), "fell": bool(rec.fell[w]),
-            "fall_x_m": float(distance[w]) if rec.fell[w] else "",
-            "gait_offset_s": float(rec.gait_offset_s[w]),
-            "pushes": len(world_pushes),
-            "push_times_s": ";".join(f"{p[0]:.3f}" for p in world_pushes),
-            "push_forces_n": ";".join(f"{p[1]:.1f} {p[2]:.1f} {p[3]:.1f}" for p in world_pushes),
-            **{name: getattr(soil, name) if soil is not None else "" for name in SOIL_COLUMNS},
-        })
+        rows.append(
+            {
+                "soil": env.config.soil,
+                "world": w,
+                "seed": env.config.seed,
+                "distance_m": float(distance[w]),
+                "duration_s": float(duration[w]),
+                "fell": bool(rec.fell[w]),
+                "fall_x_m": float(distance[w]) if rec.fell[w] else "",
+                "gait_offset_s": float(rec.gait_offset_s[w]),
+                "pushes": len(world_pushes),
+                "push_times_s": ";".join(f"{p[0]:.3f}" for p in world_pushes),
+                "push_forces_n": ";".join(f"{p[1]:.1f} {p[2]:.1f} {p[3]:.1f}" for p in world_pushes),
+                **{name: getattr(soil, name) if soil is not None else "" for name in SOIL_COLUMNS},
+            }
+        )
     return rows
 
 
@@ -217,8 +277,13 @@ def plot_distances(rec: Recording, path: Path, title: str):
     distance, _ = episode_distances(rec)
     bins = np.linspace(min(0.0, distance.min()), max(distance.max(), 1e-3), 41)
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    ax.hist([distance[~rec.fell], distance[rec.fell]], bins=bins, stacked=True, color=["tab:green", "tab:red"],
-            label=[f"time limit ({(~rec.fell).sum()})", f"fell, at its x ({rec.fell.sum()})"])
+    ax.hist(
+        [distance[~rec.fell], distance[rec.fell]],
+        bins=bins,
+        stacked=True,
+        color=["tab:green", "tab:red"],
+        label=[f"time limit ({(~rec.fell).sum()})", f"fell, at its x ({rec.fell.sum()})"],
+    )
     ax.set_xlabel("distance walked [m]")
     ax.set_ylabel("episodes")
     ax.set_title(f"{title}: {len(distance)} episodes")
@@ -279,24 +344,48 @@ def plot(rec: Recording, out: Path, title: str):
 
 def format_table(results: dict[str, dict]) -> str:
     """One row per soil: the distance distribution, success and fall rates, speed, cost of transport, sinkage."""
-    header = ("soil", "episodes", "distance mean ± std [m]", "p10 / min [m]", "success", "fall rate", "speed [m/s]",
-              "CoT", "sinkage mean / peak [cm]", "peak force L / R [N]")
+    header = (
+        "soil",
+        "episodes",
+        "distance mean ± std [m]",
+        "p10 / min [m]",
+        "success",
+        "fall rate",
+        "speed [m/s]",
+        "CoT",
+        "sinkage mean / peak [cm]",
+        "peak force L / R [N]",
+    )
     rows = [header]
     for soil, r in results.items():
         d = r["distance_m"]
-        rows.append((
-            soil, f"{r['episodes']}", f"{d['mean']:.2f} ± {d['std']:.2f}", f"{d['p10']:.2f} / {d['min']:.2f}",
-            f"{r['success_rate']:.2f}", f"{r['fall_rate']:.2f}", f"{r['mean_forward_speed_m_s']:.3f}",
-            "-" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.2f}",
-            f"{100 * r['sinkage_m']['mean']:.1f} / {100 * r['sinkage_m']['peak']:.1f}",
-            f"{r['peak_foot_force_n']['left']:.0f} / {r['peak_foot_force_n']['right']:.0f}",
-        ))
+        rows.append(
+            (
+                soil,
+                f"{r['episodes']}",
+                f"{d['mean']:.2f} ± {d['std']:.2f}",
+                f"{d['p10']:.2f} / {d['min']:.2f}",
+                f"{r['success_rate']:.2f}",
+                f"{r['fall_rate']:.2f}",
+                f"{r['mean_forward_speed_m_s']:.3f}",
+                "-" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.2f}",
+                f"{100 * r['sinkage_m']['mean']:.1f} / {100 * r['sinkage_m']['peak']:.1f}",
+                f"{r['peak_foot_force_n']['left']:.0f} / {r['peak_foot_force_n']['right']:.0f}",
+            )
+        )
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
     return "\n".join("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows)
 
 
-def evaluate(env: BipedEnv, policy, seconds: float, out_dir: str | Path, title: str, on_frame=None,
-             success_distance: float = SUCCESS_DISTANCE) -> tuple[dict, list[dict]]:
+def evaluate(
+    env: BipedEnv,
+    policy,
+    seconds: float,
+    out_dir: str | Path,
+    title: str,
+    on_frame=None,
+    success_distance: float = SUCCESS_DISTANCE,
+) -> tuple[dict, list[dict]]:
     """Record, draw the plots into ``out_dir``; return the metrics and the :func:`episode_rows`.
 
     ``on_frame`` is passed to :func:`record`.
