@@ -45,6 +45,8 @@ class RobotTables:
     """First ``joint_q`` index of each world, ``(world + 1,)``."""
     dof_start: wp.array(dtype=int)
     """First ``joint_qd`` index of each world, ``(world + 1,)``."""
+    root_forward_dof: wp.array(dtype=int)
+    """``joint_qd`` index of the root's forward (x) velocity, ``(world,)``."""
     torque_limit: wp.array(dtype=float)
     """[N·m], ``(7,)``."""
     body_mass: wp.array(dtype=float)
@@ -105,6 +107,8 @@ class ControlBuffers:
     """Mean soil normal force on each foot over the control step [N], ``(world, 2)``."""
     effort: wp.array(dtype=float)
     """Mean over the control step's physics steps of mean_k (tau_k / tau_max,k)^2, ``(world,)``."""
+    foot_load: wp.array2d(dtype=float)
+    """Soil normal force on each foot in the last physics step [N], ``(world, 2)``."""
 
 
 @wp.struct
@@ -115,8 +119,39 @@ class GaitTable:
     """Joint angles [rad], ``(sample, 7)``."""
     qd: wp.array2d(dtype=float)
     """Joint rates [rad/s], ``(sample, 7)``."""
+    swing: wp.array2d(dtype=float)
+    """Each leg's swing phase in [0, 1) while it swings, -1 in stance, ``(sample, 2)``."""
     period: float
     """[s]"""
+
+
+@wp.struct
+class Balance:
+    """Feedback of the reference controller on the gait (all zero: the open-loop gait); see :func:`balance`."""
+
+    pitch_kp: float
+    """Stance-hip target offset per rad of pelvis pitch [rad/rad]."""
+    pitch_kd: float
+    """... per rad/s of pelvis pitch rate [rad s/rad]."""
+
+    placement_kv: float
+    """Swing-foot landing offset per m/s of centre-of-mass speed error [s]."""
+    world_frame: float
+    """Share of the pelvis pitch compensated by the swing leg and the torso."""
+    swing_lift: float
+    """Extra swing-foot lift per m of the stance sole's depth below the ground [m/m]."""
+    ground_height: float
+    """Undeformed ground level [m]."""
+    link_length: float
+    """Thigh (= shank) length [m]: a knee bend dk shortens the leg by l sin(knee / 2) dk."""
+    sole_offset: float
+    """Height of a foot body's origin above its sole [m]."""
+    rigid_ground: int
+    """1 on rigid ground: a foot is loaded when its sole is within ``FOOT_CONTACT_HEIGHT`` of the ground."""
+    speed: float
+    """The gait's walking speed [m/s]."""
+    leg_length: float
+    """Hip-to-ankle distance [m] that turns a foot offset into a hip angle."""
 
 
 @wp.struct
@@ -128,6 +163,7 @@ class JointControl:
     stand: wp.array(dtype=float)
     """Standing pose [rad], ``(7,)``."""
     gait: GaitTable
+    balance: Balance
     kp: wp.array(dtype=float)
     """PD stiffness [N·m/rad], ``(7,)``; zero: no PD."""
     kd: wp.array(dtype=float)
@@ -535,6 +571,77 @@ def gait_value(values: wp.array2d(dtype=float), gait: GaitTable, time: float, k:
 
 
 @wp.func
+def swing_progress(gait: GaitTable, time: float, leg: int) -> float:
+    """Leg's swing phase in [0, 1) at gait time ``time`` (nearest sample), -1 in stance."""
+    samples = gait.swing.shape[0]
+    u = time / gait.period
+    return gait.swing[int((u - wp.floor(u)) * float(samples) + 0.5) % samples, leg]
+
+
+@wp.func
+def pelvis_pitch(tables: RobotTables, state: RobotState, world: int) -> wp.vec2:
+    """(theta, omega): the pelvis pitch atan2(up_x, up_z) [rad] (+ leans forward) and its rate [rad/s]."""
+    pelvis = tables.pelvis[world]
+    up = wp.quat_rotate(wp.transform_get_rotation(state.body_q[pelvis]), wp.vec3(0.0, 0.0, 1.0))
+    return wp.vec2(wp.atan2(up[0], up[2]), wp.spatial_bottom(state.body_qd[pelvis])[1])
+
+
+@wp.func
+def balance_offsets(control: JointControl, tables: RobotTables, state: RobotState, world: int, time: float) -> vec7:
+    """Joint-angle offsets [rad] of the balance feedback, with the pelvis pitch theta and the centre-of-mass speed
+    error e = v_x - v_gait:
+
+    * torso: -c theta (c = ``world_frame``: the torso's target is upright in the world);
+    * swing leg, at swing phase u, w = (1 - cos(pi u)) / 2: hip - c theta - w k_v e / l, ankle - (that hip
+      offset) (Raibert's foot placement: the foot lands k_v e further forward, the sole level);
+    * swing leg: shortened by dl = k_z s (1 - cos(2 pi u)) / 2, s the other sole's depth below the ground,
+      k_z = ``swing_lift`` (it clears the rim of its rut): knee + dk, hip - dk / 2, ankle - dk / 2 with
+      dk = dl / (l sin(knee_ref / 2)) (two equal links: the ankle moves towards the hip, the sole stays level).
+    """
+    b = control.balance
+    theta = pelvis_pitch(tables, state, world)[0]
+    error = wp.spatial_bottom(centre_of_mass(tables, state, world))[0] - b.speed
+    offset = vec7()
+    offset[0] = -b.world_frame * theta
+    for leg in range(2):
+        u = swing_progress(control.gait, time, leg)
+        if u >= 0.0:
+            w = 0.5 * (1.0 - wp.cos(wp.pi * u))
+            hip = -b.world_frame * theta - w * b.placement_kv * error / b.leg_length
+            stance_sole = wp.transform_get_translation(state.body_q[tables.feet[world, 1 - leg]])[2] - b.sole_offset
+            lift = b.swing_lift * wp.max(b.ground_height - stance_sole, 0.0) * 0.5 * (1.0 - wp.cos(2.0 * wp.pi * u))
+            knee_ref = wp.max(reference_angle(control, time, 2 + 3 * leg), 0.3)
+            bend = lift / (b.link_length * wp.sin(0.5 * knee_ref))
+            offset[1 + 3 * leg] = hip - 0.5 * bend
+            offset[2 + 3 * leg] = bend
+            offset[3 + 3 * leg] = -(hip + 0.5 * bend)
+    return offset
+
+
+@wp.func
+def foot_loaded(control: JointControl, tables: RobotTables, state: RobotState, buffers: ControlBuffers, world: int,
+                foot: int) -> bool:
+    """The foot bears load: its soil normal force exceeds ``FOOT_LOADED_FORCE``, or on rigid ground its sole is
+    within ``FOOT_CONTACT_HEIGHT`` of the ground."""
+    b = control.balance
+    if b.rigid_ground != 0:
+        sole = wp.transform_get_translation(state.body_q[tables.feet[world, foot]])[2] - b.sole_offset
+        return sole - b.ground_height < FOOT_CONTACT_HEIGHT
+    return buffers.foot_load[world, foot] > FOOT_LOADED_FORCE
+
+
+@wp.func
+def stance_hip_torque(control: JointControl, tables: RobotTables, state: RobotState, world: int, tau: vec7,
+                      swing_leg: int) -> float:
+    """Torque [N m] of the stance hip in single support that servoes the pelvis upright: the pelvis gets
+    -kp theta - kd omega from the joints it carries, so tau_stance = kp theta + kd omega - tau_swing hip - tau_torso
+    (each joint's torque acts -tau on its parent, the pelvis)."""
+    b = control.balance
+    pitch = pelvis_pitch(tables, state, world)
+    return b.pitch_kp * pitch[0] + b.pitch_kd * pitch[1] - tau[1 + 3 * swing_leg] - tau[0]
+
+
+@wp.func
 def reference_angle(control: JointControl, time: float, k: int) -> float:
     """q_ref,k [rad] at gait time ``time``: 0, the standing pose, or the gait."""
     if control.reference == REFERENCE_GAIT:
@@ -565,23 +672,38 @@ def joint_torques(
     """
     world = wp.tid()
     time = episodes.time[world] + substep_time + episodes.gait_offset[world]
-    effort = float(0.0)
+    feedback = vec7()
+    swing_leg = int(-1)  # the leg in swing while the other stands alone (single support)
+    if control.reference == REFERENCE_GAIT:
+        feedback = balance_offsets(control, tables, state, world, time)
+        for leg in range(2):
+            if swing_progress(control.gait, time, leg) >= 0.0:
+                swing_leg = leg
+    tau = vec7()
     for k in range(NUM_JOINTS):
         c = tables.coords[world, k]
         d = tables.dofs[world, k]
         limit = tables.torque_limit[k]
         a = buffers.applied[world, k]
-        q_ref = reference_angle(control, time, k)
+        q_ref = reference_angle(control, time, k) + feedback[k]
         qd_ref = float(0.0)
         if control.reference == REFERENCE_GAIT:
             qd_ref = gait_value(control.gait.qd, control.gait, time, k)
         pd = control.kp[k] * (q_ref + control.angle_scale * a - state.joint_q[c])
         pd += control.kd[k] * (qd_ref - state.joint_qd[d])
-        tau = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)
-        joint_f[d] = tau
+        tau[k] = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)
         buffers.q_ref[world, k] = q_ref
         buffers.qd_ref[world, k] = qd_ref
-        effort += (tau / limit) * (tau / limit)
+    if swing_leg >= 0 and control.balance.pitch_kp > 0.0 and foot_loaded(control, tables, state, buffers, world,
+                                                                           1 - swing_leg):
+        k = 4 - 3 * swing_leg  # the stance hip
+        servo = stance_hip_torque(control, tables, state, world, tau, swing_leg)
+        limit = tables.torque_limit[k]
+        tau[k] = wp.clamp(servo + control.torque_scale * buffers.applied[world, k] * limit, -limit, limit)
+    effort = float(0.0)
+    for k in range(NUM_JOINTS):
+        joint_f[tables.dofs[world, k]] = tau[k]
+        effort += (tau[k] / tables.torque_limit[k]) * (tau[k] / tables.torque_limit[k])
     buffers.effort[world] += effort_weight * effort / float(NUM_JOINTS)
 
 
@@ -589,9 +711,12 @@ def joint_torques(
 def accumulate_foot_forces(
     body_f: wp.array(dtype=wp.spatial_vector), tables: RobotTables, weight: float, buffers: ControlBuffers
 ):
-    """foot_force[w, f] += weight * vertical soil force on foot f this physics step [N] (weight = 1 / substeps)."""
+    """foot_force[w, f] += weight * vertical soil force on foot f this physics step [N] (weight = 1 / substeps);
+    foot_load[w, f] = that force."""
     world, foot = wp.tid()
-    buffers.foot_force[world, foot] += weight * wp.spatial_top(body_f[tables.feet[world, foot]])[2]
+    force = wp.spatial_top(body_f[tables.feet[world, foot]])[2]
+    buffers.foot_force[world, foot] += weight * force
+    buffers.foot_load[world, foot] = force
 
 
 @wp.kernel
@@ -666,8 +791,9 @@ def reset_joints(
 
     1. the gait clock's start ``gait_offset`` (uniform in [0, period) with ``random_phase``, else 0);
     2. q <- q_initial, the actuated joints at the reference pose of that start (the gait at ``gait_offset``, the
-       standing pose, or q_initial) + uniform noise in +-``noise.angle`` [rad]; qd <- 0 + uniform noise in
-       +-``noise.rate`` [rad/s] on the actuated joints; actions <- 0;
+       standing pose, or q_initial) + uniform noise in +-``noise.angle`` [rad]; qd <- 0, with a gait its joint
+       rates and the walking speed forward, + uniform noise in +-``noise.rate`` [rad/s] on the actuated joints;
+       actions <- 0;
     3. the episode's pushes (see :class:`Pushes`).
     """
     world = wp.tid()
@@ -682,12 +808,17 @@ def reset_joints(
         joint_q[c] = initial_q[c]
     for d in range(tables.dof_start[world], tables.dof_start[world + 1]):
         joint_qd[d] = 0.0
+    if control.reference == REFERENCE_GAIT:
+        joint_qd[tables.root_forward_dof[world]] = control.balance.speed
     for k in range(NUM_JOINTS):
         c = tables.coords[world, k]
+        rate = float(0.0)
         if control.reference != REFERENCE_NONE:
             joint_q[c] = reference_angle(control, offset, k)
+        if control.reference == REFERENCE_GAIT:
+            rate = gait_value(control.gait.qd, control.gait, offset, k)
         joint_q[c] += noise.angle * (2.0 * wp.randf(rng) - 1.0)
-        joint_qd[tables.dofs[world, k]] = noise.rate * (2.0 * wp.randf(rng) - 1.0)
+        joint_qd[tables.dofs[world, k]] = rate + noise.rate * (2.0 * wp.randf(rng) - 1.0)
         buffers.applied[world, k] = 0.0
         buffers.previous[world, k] = 0.0
     for p in range(pushes.count):
@@ -739,7 +870,8 @@ def begin_episodes(
     episodes.return_so_far[world] = 0.0
     episodes.length[world] = 0
     episodes.count[world] = episodes.count[world] + 1
-    buffers.foot_force[world, 0] = 0.0
-    buffers.foot_force[world, 1] = 0.0
+    for foot in range(2):
+        buffers.foot_force[world, foot] = 0.0
+        buffers.foot_load[world, foot] = 0.0
     buffers.effort[world] = 0.0
     write_observation(measure(tables, rules, episodes, state, buffers, world), rules, world, obs)

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
+from warpbiped.gait import GaitReference
 from warpbiped.randomization import LOG_UNIFORM, SoilRanges, draw_soils
 from warpbiped.soil import SOIL_PRESETS
 from warpbiped.terrain import TerrainConfig
@@ -83,8 +84,9 @@ def test_reset_noise_and_phase_differ_per_world_and_repeat_per_seed():
     offsets = env.episodes.gait_offset.numpy().copy()  # (numpy() is a view on the CPU)
     assert offsets[0] != offsets[1] and (0 <= offsets).all() and (offsets < config.gait_config.period).all()
     assert not torch.equal(first[0], first[1])  # noise and phase differ per world
-    qd = first[:, 9:16]
-    assert (qd.abs() <= config.reset_noise_rad_s).all() and qd.abs().max() > 0
+    gait_rates = GaitReference(config.gait_config).velocities(torch.from_numpy(offsets).double()).float()
+    noise = first[:, 9:16] - gait_rates  # the episode starts on the gait, plus the rate noise
+    assert (noise.abs() <= config.reset_noise_rad_s + 0.01).all() and noise.abs().max() > 0.1
     env.reset()  # a second episode draws anew
     assert not np.array_equal(env.episodes.gait_offset.numpy(), offsets)
     env.reset(seed=4)  # the same seed restarts the same draws

@@ -163,3 +163,20 @@ def test_reference_runs_on_cuda_without_host_sync():
     assert q_ref.device.type == "cuda"
     assert torch.allclose(q_ref.cpu(), reference.positions(t.cpu()), atol=1e-5)
     assert torch.allclose(qd_ref.cpu(), reference.velocities(t.cpu()), atol=1e-3)
+
+
+def test_swing_progress_marks_each_swing_and_the_table_samples_one_period():
+    reference = GaitReference()
+    t = cycle_times()
+    u = reference.swing_progress(t)
+    _, z = reference.ankle_targets(t)
+    swinging = u >= 0.0
+    assert (swinging | (z == z.min())).all()  # a foot off the ground is in swing
+    assert ((u == -1.0) | ((0.0 <= u) & (u < 1.0))).all()
+    assert swinging.float().mean() == pytest.approx(GAIT.swing_duration / GAIT.period, abs=1e-3)
+    assert not swinging.all(dim=1).any()  # never both legs in swing
+    q, qd, swing = reference.table(100)
+    assert q.shape == qd.shape == (100, 7) and swing.shape == (100, 2)
+    sample_t = torch.arange(100, dtype=torch.float64) * (GAIT.period / 100)
+    assert torch.allclose(torch.from_numpy(q), reference.positions(sample_t))
+    assert torch.equal(torch.from_numpy(swing), reference.swing_progress(sample_t))

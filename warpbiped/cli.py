@@ -190,7 +190,7 @@ def _run_eval(args):
             policy = zero_policy(env)
         with UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder:
             results[soil], soil_rows = evaluate(
-                env, policy, args.seconds, f"{args.out}/{soil}", f"{args.controller}, {soil} soil",
+                env, policy, args.seconds, f"{args.out}/{soil}", f"{args.controller}, {soil}" + ("" if soil == "rigid" else " soil"),
                 recorder.record_frame if recorder else None, args.success_distance,
             )
         rows += soil_rows

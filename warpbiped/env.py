@@ -309,13 +309,22 @@ class BipedEnv:
                              "gait": kernels.REFERENCE_GAIT}[c.reference]
         control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (7,)
         table = kernels.GaitTable()
-        q = qd = np.zeros((1, 7))  # unused without a gait reference
+        q, qd, swing = np.zeros((1, 7)), np.zeros((1, 7)), np.zeros((1, 2))  # unused without a gait reference
         if c.reference == "gait":
-            q, qd = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
+            q, qd, swing = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
         table.q = wp.array(q, dtype=float, device=d)  # (sample, 7)
         table.qd = wp.array(qd, dtype=float, device=d)  # (sample, 7)
+        table.swing = wp.array(swing, dtype=float, device=d)  # (sample, 2)
         table.period = c.gait_config.period
         control.gait = table
+        g, b = c.gait_config, kernels.Balance()
+        b.pitch_kp, b.pitch_kd, b.placement_kv, b.world_frame = g.pitch_kp, g.pitch_kd, g.placement_kv, g.world_frame
+        b.swing_lift, b.ground_height = g.swing_lift, c.terrain.height
+        b.link_length = 0.5 * (self.robot.thigh_length + self.robot.shank_length)
+        b.sole_offset = self.robot.foot_size[2] / 2.0
+        b.rigid_ground = int(c.soil == RIGID)
+        b.speed, b.leg_length = g.speed, g.hip_height - self.robot.foot_size[2]
+        control.balance = b
         kp, kd = c.gait_config.gains() if c.action != "torque" else ([0.0] * 7, [0.0] * 7)
         control.kp = wp.array(kp, dtype=float, device=d)  # (7,)
         control.kd = wp.array(kd, dtype=float, device=d)  # (7,)
@@ -337,6 +346,7 @@ class BipedEnv:
         t.coords, t.dofs = table(ix.joint_coords), table(ix.joint_dofs)  # (world, 7)
         t.coord_start = table(np.arange(n + 1) * (self.model.joint_coord_count // n))  # (world + 1,)
         t.dof_start = table(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
+        t.root_forward_dof = table(ix.root_dofs[:, 0])  # (world,) planar (x, z, pitch) and free (v, omega): x first
         t.torque_limit = wp.array(self.robot.torque_limits(), dtype=float, device=d)  # (7,)
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
         t.sole_offset = self.robot.foot_size[2] / 2.0
@@ -384,6 +394,7 @@ class BipedEnv:
         b.q_ref, b.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
         b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
         b.effort = floats(n)  # (world,) mean squared normalised torque over a control step
+        b.foot_load = floats(n, 2)  # (world, foot) soil normal force of the last physics step [N]
         self.buffers = b
         self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
         self.terms = floats(n, len(REWARD_TERMS))  # (world, term)

@@ -2,7 +2,8 @@
 
 The env tracks it with a joint PD at the physics rate (``EnvConfig(reference="gait")`` with ``action="residual"``
 or ``"position"``, gains from :class:`GaitConfig`), reading it from a table sampled once over one period
-(:meth:`GaitReference.table`; the kernel is :func:`warpbiped.kernels.env.joint_torques`).
+(:meth:`GaitReference.table`), with the balance feedback of :class:`GaitConfig`'s ``Balance`` fields (the
+kernel is :func:`warpbiped.kernels.env.joint_torques`).
 
 Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JOINT_NAMES` order):
 
@@ -40,18 +41,24 @@ VELOCITY_STEP = 1e-3
 class GaitConfig:
     """One walking gait and the PD gains that track it (SI units; gains per joint class).
 
-    The defaults walk at 0.4 m/s with the hips 3 cm below straight-leg standing. The ankle limit binds
+    The defaults walk at 0.5 m/s with the hips 3 cm below straight-leg standing. The ankle limit binds
     first: keeping the sole flat a third into the swing, the foot lifted and still behind the hip, takes the
     ankle to −40° (limit ±45°), which caps the step height; the longest leg reach is 12 mm short of full stretch. ``kp`` holds a
     stance leg's gravity torques (≈ 15 N·m) within a few degrees; ``kd`` damps each joint's link inertia
     near critically.
+
+    The ``Balance`` fields are the reference controller's feedback on the gait
+    (:func:`warpbiped.kernels.env.balance_offsets`, :func:`~warpbiped.kernels.env.stance_hip_torque`): the
+    stance hip servoes the pelvis upright, the swing leg and torso targets are in the world frame, the swing
+    foot lands further forward the faster the robot goes (Raibert), and lifts higher the deeper the stance
+    foot sinks.
     """
 
     step_length: float = 0.4
     """Distance S [m] a swing ankle travels over the ground in one swing (the stride, the cycloid's length)."""
     step_height: float = 0.04
     """Height H [m] a swing ankle lifts at mid-swing."""
-    step_duration: float = 0.5
+    step_duration: float = 0.4
     """Duration T [s] of one step: a double support and one leg's swing; a gait cycle is two steps."""
     double_support: float = 0.2
     """Fraction [-] of each step with both feet on the ground."""
@@ -63,6 +70,19 @@ class GaitConfig:
     """Stiffness [N·m/rad] of the (torso, hip, knee, ankle) joints."""
     kd: tuple[float, float, float, float] = (6.0, 20.0, 12.0, 2.0)
     """Damping [N·m·s/rad] of the (torso, hip, knee, ankle) joints."""
+    pitch_kp: float = 300.0
+    """Balance: in single support the stance hip servoes the pelvis upright with this stiffness [N·m/rad]
+    (0: it tracks the gait like the other joints)."""
+    pitch_kd: float = 20.0
+    """Balance: ... and this damping [N·m·s/rad]."""
+    placement_kv: float = 0.3
+    """Balance: forward offset of the swing foot's landing point per m/s of centre-of-mass speed error [s]."""
+    swing_lift: float = 1.0
+    """Balance: extra lift of the swing foot at mid-swing per m of the stance sole's depth below the ground [m/m]
+    (on soil the swing foot starts in a rut as deep as the stance foot sinks)."""
+    world_frame: float = 1.0
+    """Balance: share of the pelvis pitch the swing leg and the torso compensate (1: their targets are in the
+    world frame, 0: relative to the pelvis)."""
 
     def __post_init__(self):
         for name in ("step_length", "step_height", "step_duration", "hip_height"):
@@ -196,8 +216,7 @@ class GaitReference:
         stance: ``x = E/2 − v (s − T_sw)``, ``z = −z0``; ``z0 = hip_height − foot thickness``.
         """
         g = self.gait
-        lift_off = g.double_support * g.step_duration
-        since_lift_off = torch.stack((t - lift_off, t - lift_off - g.step_duration), dim=-1).remainder(g.period)
+        since_lift_off = self._since_lift_off(t)
         swing_x, swing_z = cycloid(since_lift_off / g.swing_duration, g.step_length, g.step_height)
         ankle_depth = g.hip_height - self.robot.foot_size[2]
         half = g.stance_excursion / 2.0
@@ -208,16 +227,28 @@ class GaitReference:
         z = torch.where(swinging, swing_z, torch.zeros_like(swing_z)) - ankle_depth
         return x, z
 
+    def _since_lift_off(self, t: torch.Tensor) -> torch.Tensor:
+        """Time ``s`` [s] since each leg's last lift-off, ``(..., 2)`` [left, right], in [0, 2 T)."""
+        g = self.gait
+        lift_off = g.double_support * g.step_duration
+        return torch.stack((t - lift_off, t - lift_off - g.step_duration), dim=-1).remainder(g.period)
+
+    def swing_progress(self, t: torch.Tensor) -> torch.Tensor:
+        """Each leg's swing phase ``u = s / T_sw`` in [0, 1) while it swings, −1 in stance, ``(..., 2)``."""
+        u = self._since_lift_off(t) / self.gait.swing_duration
+        return torch.where(u < 1.0, u, torch.full_like(u, -1.0))
+
     def positions(self, t: torch.Tensor) -> torch.Tensor:
         """Reference joint angles ``(..., 7)`` [rad] at times ``t`` ``(...)`` [s]: level pelvis, feet flat."""
         x, z = self.ankle_targets(t)
         hip, knee, ankle = _leg_angles(x, z, self.robot.thigh_length, self.robot.shank_length, 0.0)
         return _joint_vector(torch.full_like(t, self.gait.torso_pitch), hip, knee, ankle)
 
-    def table(self, samples: int) -> tuple[np.ndarray, np.ndarray]:
-        """Joint angles and rates ``(samples, 7)`` at ``t_i = i · period / samples``: the env's device table."""
+    def table(self, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Joint angles and rates ``(samples, 7)`` and :meth:`swing_progress` ``(samples, 2)`` at
+        ``t_i = i · period / samples``: the env's device table."""
         t = torch.arange(samples, dtype=torch.float64) * (self.gait.period / samples)
-        return self.positions(t).numpy(), self.velocities(t).numpy()
+        return self.positions(t).numpy(), self.velocities(t).numpy(), self.swing_progress(t).numpy()
 
     def velocities(self, t: torch.Tensor) -> torch.Tensor:
         """Reference joint velocities ``(..., 7)`` [rad/s]: ``(q(t + h) − q(t − h)) / (2 h)``, ``h = VELOCITY_STEP``.
