@@ -769,7 +769,9 @@ def finish_control_step(
 
 
 @wp.kernel
-def episode_ends(terminated: wp.array(dtype=wp.bool), truncated: wp.array(dtype=wp.bool), ended: wp.array(dtype=wp.bool)):
+def episode_ends(
+    terminated: wp.array(dtype=wp.bool), truncated: wp.array(dtype=wp.bool), ended: wp.array(dtype=wp.bool)
+):
     world = wp.tid()
     ended[world] = terminated[world] or truncated[world]
 
@@ -835,7 +837,11 @@ def reset_joints(
 
 @wp.kernel
 def apply_pushes(
-    tables: RobotTables, pushes: Pushes, episodes: Episodes, substep_time: float, body_f: wp.array(dtype=wp.spatial_vector)
+    tables: RobotTables,
+    pushes: Pushes,
+    episodes: Episodes,
+    substep_time: float,
+    body_f: wp.array(dtype=wp.spatial_vector),
 ):
     """body_f[torso] += the force of every push active at t = time + substep_time (start <= t < start + duration)."""
     world = wp.tid()

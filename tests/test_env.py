@@ -150,7 +150,8 @@ def test_non_finite_world_is_reset_and_counted_alone():
     assert int(info["nonfinite_resets"]) == 1
     assert torch.isfinite(obs).all()
     assert not np.array_equal(env.state_0.joint_q.numpy().reshape(2, -1)[0], q_world0)  # world 0 went on
-    np.testing.assert_array_equal(env.state_0.joint_q.numpy().reshape(2, -1)[1], env.initial_q.numpy().reshape(2, -1)[1])
+    initial = env.initial_q.numpy().reshape(2, -1)
+    np.testing.assert_array_equal(env.state_0.joint_q.numpy().reshape(2, -1)[1], initial[1])
 
 
 def test_reward_terms_sum_to_reward_and_forward_term_tracks_motion():

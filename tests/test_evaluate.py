@@ -22,7 +22,8 @@ def episodes(out):
 def seeded_run(tmp_path_factory):
     """Two soils in one call, two randomised episodes each, one push (logged) per episode."""
     out = tmp_path_factory.mktemp("eval") / "seed3"
-    args = SHORT + ["--soil", "soft", "rigid", "--seed", "3", "--push", "1", "--push-earliest", "0.1", "--out", str(out)]
+    args = SHORT + ["--soil", "soft", "rigid", "--seed", "3", "--push", "1", "--push-earliest", "0.1"]
+    args += ["--out", str(out)]
     assert main(args) == 0
     return out, args
 

@@ -188,10 +188,11 @@ def _run_eval(args):
         env = BipedEnv(args.episodes, device, config)
         if args.controller == "reference":
             policy = zero_policy(env)
+        title = f"{args.controller}, {soil}" + ("" if soil == "rigid" else " soil")
         with UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder:
             results[soil], soil_rows = evaluate(
-                env, policy, args.seconds, f"{args.out}/{soil}", f"{args.controller}, {soil}" + ("" if soil == "rigid" else " soil"),
-                recorder.record_frame if recorder else None, args.success_distance,
+                env, policy, args.seconds, f"{args.out}/{soil}", title, recorder.record_frame if recorder else None,
+                args.success_distance,
             )
         rows += soil_rows
     settings = {

@@ -38,8 +38,8 @@ import warp as wp
 from warpbiped.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
-from warpbiped.robot import JOINT_NAMES, RobotConfig
 from warpbiped.randomization import SoilRanges, draw_soils
+from warpbiped.robot import JOINT_NAMES, RobotConfig
 from warpbiped.soil import RIGID, SoilParams, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
@@ -245,7 +245,9 @@ def robot_state(state: newton.State) -> kernels.RobotState:
 class BipedEnv:
     """``num_worlds`` bipeds stepping in parallel on ``device`` (see the module docstring)."""
 
-    def __init__(self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig = RobotConfig()):
+    def __init__(
+        self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig = RobotConfig()
+    ):
         if num_worlds < 1:
             raise ValueError(f"num_worlds={num_worlds} must be at least 1")
         self.config, self.robot, self.num_worlds = config, robot, num_worlds
@@ -429,7 +431,8 @@ class BipedEnv:
         s0.clear_forces()
         if self.terrain is not None:
             self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
-            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
+            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2),
+                      inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
         if self.pushes.count > 0:
             wp.launch(kernels.apply_pushes, self.num_worlds, inputs=[self.tables, self.pushes, self.episodes,
                       substep * self.config.physics_dt, s0.body_f], device=self.wp_device)
@@ -482,7 +485,9 @@ class BipedEnv:
     def step(self, actions: torch.Tensor):
         """Apply ``actions (world, 7)`` in [-1, 1] for one control step; see the module docstring."""
         if tuple(actions.shape) != (self.num_worlds, self.action_dim):
-            raise ValueError(f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}")
+            raise ValueError(
+                f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}"
+            )
         self.actions_t.copy_(actions)
         with self._ordered_streams():
             if self._graph is not None:
@@ -494,7 +499,8 @@ class BipedEnv:
                         self._control_step()
                     self._graph = capture.graph
         self.info["nonfinite_resets"] += wp.to_torch(self.nonfinite).sum()
-        return self.obs_t, wp.to_torch(self.reward), wp.to_torch(self.terminated), wp.to_torch(self.truncated), self.info
+        flags = wp.to_torch(self.terminated), wp.to_torch(self.truncated)
+        return self.obs_t, wp.to_torch(self.reward), *flags, self.info
 
     def reset(self, seed: int | None = None, mask: torch.Tensor | None = None):
         """Reset all worlds, or those where ``mask (world,)`` is True; returns ``(obs, info)``.

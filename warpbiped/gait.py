@@ -2,7 +2,7 @@
 
 The env tracks it with a joint PD at the physics rate (``EnvConfig(reference="gait")`` with ``action="residual"``
 or ``"position"``, gains from :class:`GaitConfig`), reading it from a table sampled once over one period
-(:meth:`GaitReference.table`), with the balance feedback of :class:`GaitConfig`'s ``Balance`` fields (the
+(:meth:`GaitReference.table`), with the balance feedback of the *Balance* fields of :class:`GaitConfig` (the
 kernel is :func:`warpbiped.kernels.env.joint_torques`).
 
 Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JOINT_NAMES` order):
@@ -43,11 +43,11 @@ class GaitConfig:
 
     The defaults walk at 0.5 m/s with the hips 3 cm below straight-leg standing. The ankle limit binds
     first: keeping the sole flat a third into the swing, the foot lifted and still behind the hip, takes the
-    ankle to −40° (limit ±45°), which caps the step height; the longest leg reach is 12 mm short of full stretch. ``kp`` holds a
-    stance leg's gravity torques (≈ 15 N·m) within a few degrees; ``kd`` damps each joint's link inertia
+    ankle to −40° (limit ±45°), which caps the step height; the longest leg reach is 12 mm short of full stretch.
+    ``kp`` holds a stance leg's gravity torques (≈ 15 N·m) within a few degrees; ``kd`` damps each joint's link inertia
     near critically.
 
-    The ``Balance`` fields are the reference controller's feedback on the gait
+    The fields marked *Balance* are the reference controller's feedback on the gait
     (:func:`warpbiped.kernels.env.balance_offsets`, :func:`~warpbiped.kernels.env.stance_hip_torque`): the
     stance hip servoes the pelvis upright, the swing leg and torso targets are in the world frame, the swing
     foot lands further forward the faster the robot goes (Raibert), and lifts higher the deeper the stance
