@@ -399,7 +399,7 @@ def _run_eval(args):
         env = BipedEnv(args.episodes, device, config)
         if args.controller == "reference":
             policy = zero_policy(env)
-        title = f"{args.controller}, {soil} soil"
+        title = f"{args.controller}, {soil}" + ("" if soil == "rigid" else " soil")
         film = VideoRecorder(args.video, env, args.video_fps, args.video_view, title=title) if args.video else None
         with (
             UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder,

@@ -39,8 +39,8 @@ from warpbiped.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
-from warpbiped.robot import JOINT_NAMES, RobotConfig
 from warpbiped.randomization import SoilRanges, draw_soils
+from warpbiped.robot import JOINT_NAMES, RobotConfig
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
 
@@ -282,7 +282,9 @@ def robot_state(state: newton.State) -> kernels.RobotState:
 class BipedEnv:
     """``num_worlds`` bipeds stepping in parallel on ``device`` (see the module docstring)."""
 
-    def __init__(self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig = RobotConfig()):
+    def __init__(
+        self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig = RobotConfig()
+    ):
         if num_worlds < 1:
             raise ValueError(f"num_worlds={num_worlds} must be at least 1")
         self.config, self.robot, self.num_worlds = config, robot, num_worlds
@@ -356,13 +358,22 @@ class BipedEnv:
                              "gait": kernels.REFERENCE_GAIT}[c.reference]
         control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (7,)
         table = kernels.GaitTable()
-        q = qd = np.zeros((1, 7))  # unused without a gait reference
+        q, qd, swing = np.zeros((1, 7)), np.zeros((1, 7)), np.zeros((1, 2))  # unused without a gait reference
         if c.reference == "gait":
-            q, qd = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
+            q, qd, swing = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
         table.q = wp.array(q, dtype=float, device=d)  # (sample, 7)
         table.qd = wp.array(qd, dtype=float, device=d)  # (sample, 7)
+        table.swing = wp.array(swing, dtype=float, device=d)  # (sample, 2)
         table.period = c.gait_config.period
         control.gait = table
+        g, b = c.gait_config, kernels.Balance()
+        b.pitch_kp, b.pitch_kd, b.placement_kv, b.world_frame = g.pitch_kp, g.pitch_kd, g.placement_kv, g.world_frame
+        b.swing_lift, b.ground = g.swing_lift, self.ground.shapes
+        b.link_length = 0.5 * (self.robot.thigh_length + self.robot.shank_length)
+        b.sole_offset = self.robot.foot_size[2] / 2.0
+        b.rigid_ground = int(c.soil == RIGID)
+        b.speed, b.leg_length = g.speed, g.hip_height - self.robot.foot_size[2]
+        control.balance = b
         kp, kd = c.gait_config.gains() if c.action != "torque" else ([0.0] * 7, [0.0] * 7)
         control.kp = wp.array(kp, dtype=float, device=d)  # (7,)
         control.kd = wp.array(kd, dtype=float, device=d)  # (7,)
@@ -384,6 +395,7 @@ class BipedEnv:
         t.coords, t.dofs = table(ix.joint_coords), table(ix.joint_dofs)  # (world, 7)
         t.coord_start = table(np.arange(n + 1) * (self.model.joint_coord_count // n))  # (world + 1,)
         t.dof_start = table(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
+        t.root_forward_dof = table(ix.root_dofs[:, 0])  # (world,) planar (x, z, pitch) and free (v, omega): x first
         t.torque_limit = wp.array(self.robot.torque_limits(), dtype=float, device=d)  # (7,)
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
         t.sole_offset = self.robot.foot_size[2] / 2.0
@@ -436,6 +448,7 @@ class BipedEnv:
         b.q_ref, b.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
         b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
         b.effort = floats(n)  # (world,) mean squared normalised torque over a control step
+        b.foot_load = floats(n, 2)  # (world, foot) soil normal force of the last physics step [N]
         self.buffers = b
         self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
         self.terms = floats(n, len(REWARD_TERMS))  # (world, term)
@@ -470,7 +483,8 @@ class BipedEnv:
         s0.clear_forces()
         if self.terrain is not None:
             self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
-            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2), inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
+            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2),
+                      inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
         if self.pushes.count > 0:
             wp.launch(kernels.apply_pushes, self.num_worlds, inputs=[self.tables, self.pushes, self.episodes,
                       substep * self.config.physics_dt, s0.body_f], device=self.wp_device)
@@ -529,7 +543,9 @@ class BipedEnv:
     def step(self, actions: torch.Tensor):
         """Apply ``actions (world, 7)`` in [-1, 1] for one control step; see the module docstring."""
         if tuple(actions.shape) != (self.num_worlds, self.action_dim):
-            raise ValueError(f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}")
+            raise ValueError(
+                f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}"
+            )
         self.actions_t.copy_(actions)
         with self._ordered_streams():
             if self._graph is not None:
@@ -541,7 +557,8 @@ class BipedEnv:
                         self._control_step()
                     self._graph = capture.graph
         self.info["nonfinite_resets"] += wp.to_torch(self.nonfinite).sum()
-        return self.obs_t, wp.to_torch(self.reward), wp.to_torch(self.terminated), wp.to_torch(self.truncated), self.info
+        flags = wp.to_torch(self.terminated), wp.to_torch(self.truncated)
+        return self.obs_t, wp.to_torch(self.reward), *flags, self.info
 
     def reset(self, seed: int | None = None, mask: torch.Tensor | None = None):
         """Reset all worlds, or those where ``mask (world,)`` is True; returns ``(obs, info)``.
