@@ -47,7 +47,12 @@ def kernel_profile(step, device, top: int = 12) -> list[tuple[str, float]]:
 
 def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile: bool) -> dict:
     config = EnvConfig(
-        soil=soil, solver=solver, gait="stand", episode_seconds=seconds + 1.0, reset_noise_rad=0.0, reset_noise_rad_s=0.0
+        soil=soil,
+        solver=solver,
+        gait="stand",
+        episode_seconds=seconds + 1.0,
+        reset_noise_rad=0.0,
+        reset_noise_rad_s=0.0,
     )
     env = BipedEnv(worlds, device, config)
     env.reset()

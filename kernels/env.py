@@ -421,18 +421,24 @@ class ObservationTerm:
 
 
 OBSERVATION_TERMS = (
-    ObservationTerm("com", observe_com_offset, "lateral and vertical centre-of-mass displacement since the "
-                    "episode's start [m]", ("y", "z")),
+    ObservationTerm(
+        "com",
+        observe_com_offset,
+        "lateral and vertical centre-of-mass displacement since the episode's start [m]",
+        ("y", "z"),
+    ),
     ObservationTerm("q", observe_q, "joint angles [rad]", JOINT_NAMES),
     ObservationTerm("qd", observe_qd, "joint rates [rad/s]", JOINT_NAMES),
     ObservationTerm("com_v", observe_com_velocity, "centre-of-mass velocity [m/s]", ("x", "y", "z")),
     ObservationTerm("prev_action", observe_action, "the last clamped action", JOINT_NAMES),
     ObservationTerm("torso_pitch", observe_torso_pitch, "torso pitch from vertical [rad], + leans forward"),
     ObservationTerm("torso_pitch_rate", observe_torso_pitch_rate, "torso pitch rate [rad/s]"),
-    ObservationTerm("foot_force", observe_foot_force, "soil normal force on each foot [body weights]",
-                    ("left", "right")),
-    ObservationTerm("gait_phase", observe_gait_phase, "sin and cos of the gait phase 2 pi (t + t_0) / period",
-                    ("sin", "cos")),
+    ObservationTerm(
+        "foot_force", observe_foot_force, "soil normal force on each foot [body weights]", ("left", "right")
+    ),
+    ObservationTerm(
+        "gait_phase", observe_gait_phase, "sin and cos of the gait phase 2 pi (t + t_0) / period", ("sin", "cos")
+    ),
 )
 """Every observation term; an observation set (:data:`warpbiped.env.OBSERVATION_SETS`) picks some, in order."""
 
@@ -622,8 +628,9 @@ def balance_offsets(control: JointControl, tables: RobotTables, state: RobotStat
 
 
 @wp.func
-def foot_loaded(control: JointControl, tables: RobotTables, state: RobotState, buffers: ControlBuffers, world: int,
-                foot: int) -> bool:
+def foot_loaded(
+    control: JointControl, tables: RobotTables, state: RobotState, buffers: ControlBuffers, world: int, foot: int
+) -> bool:
     """The foot bears load: its soil normal force exceeds ``FOOT_LOADED_FORCE``, or on rigid ground its sole is
     within ``FOOT_CONTACT_HEIGHT`` of the ground."""
     b = control.balance
@@ -634,8 +641,9 @@ def foot_loaded(control: JointControl, tables: RobotTables, state: RobotState, b
 
 
 @wp.func
-def stance_hip_torque(control: JointControl, tables: RobotTables, state: RobotState, world: int, tau: vec7,
-                      swing_leg: int) -> float:
+def stance_hip_torque(
+    control: JointControl, tables: RobotTables, state: RobotState, world: int, tau: vec7, swing_leg: int
+) -> float:
     """Torque [N m] of the stance hip in single support that servoes the pelvis upright: the pelvis gets
     -kp theta - kd omega from the joints it carries, so tau_stance = kp theta + kd omega - tau_swing hip - tau_torso
     (each joint's torque acts -tau on its parent, the pelvis)."""
@@ -697,8 +705,11 @@ def joint_torques(
         tau[k] = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)
         buffers.q_ref[world, k] = q_ref
         buffers.qd_ref[world, k] = qd_ref
-    if swing_leg >= 0 and control.balance.pitch_kp > 0.0 and foot_loaded(control, tables, state, buffers, world,
-                                                                           1 - swing_leg):
+    if (
+        swing_leg >= 0
+        and control.balance.pitch_kp > 0.0
+        and foot_loaded(control, tables, state, buffers, world, 1 - swing_leg)
+    ):
         k = 4 - 3 * swing_leg  # the stance hip
         servo = stance_hip_torque(control, tables, state, world, tau, swing_leg)
         limit = tables.torque_limit[k]

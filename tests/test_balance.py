@@ -63,11 +63,13 @@ def test_reference_controller_walks_on_rigid_ground():
 
 
 def test_balance_off_is_the_open_loop_gait():
-    gait = dataclasses.replace(GaitConfig(), pitch_kp=0.0, pitch_kd=0.0, placement_kv=0.0, swing_lift=0.0,
-                               world_frame=0.0)
+    gait = dataclasses.replace(
+        GaitConfig(), pitch_kp=0.0, pitch_kd=0.0, placement_kv=0.0, swing_lift=0.0, world_frame=0.0
+    )
     env = BipedEnv(1, "cpu", reference_env_config(EnvConfig(soil="rigid", gait_config=gait, **QUIET)))
     env.reset()
-    for step in range(1, 6):
+    steps = 5
+    for _ in range(steps):
         env.step(torch.zeros(1, 7))
-    last = torch.tensor([step * env.control_dt - env.config.physics_dt], dtype=torch.float64)
+    last = torch.tensor([steps * env.control_dt - env.config.physics_dt], dtype=torch.float64)
     np.testing.assert_allclose(env.buffers.q_ref.numpy()[0], GaitReference(gait).positions(last)[0].numpy(), atol=2e-4)

@@ -57,7 +57,7 @@ def test_standing_on_rigid_ground_does_not_sink():
 def test_zero_torques_fall_and_terminate():
     env = make_env(reset_noise_rad=0.2)
     env.reset()
-    for step in range(250):
+    for step in range(250):  # noqa: B007 (the step of the fall is read after the loop)
         _, _, terminated, truncated, info = env.step(torch.zeros(1, 7))
         if terminated[0]:
             break

@@ -9,7 +9,6 @@ import torch
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, observation_names
-from warpbiped.gait import GaitReference
 
 
 def make_env(num_worlds=1, **changes):

@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 from small import SMALL
-from warpbiped.kernels.env import OBSERVATION_TERMS
 
 from warpbiped.env import (
     REWARD_TERMS,
@@ -15,6 +14,7 @@ from warpbiped.env import (
     RewardWeights,
     observation_names,
 )
+from warpbiped.kernels.env import OBSERVATION_TERMS
 from warpbiped.robot import JOINT_NAMES, RobotConfig
 
 
@@ -81,8 +81,13 @@ def test_named_columns_hold_the_named_quantities():
 def test_study_observation_is_the_studys_26_values_in_order():
     names = observation_names(EnvConfig(observation="study"))
     joints = list(JOINT_NAMES)
-    assert names == (["com_y", "com_z"] + [f"q_{j}" for j in joints] + [f"qd_{j}" for j in joints]
-                     + ["com_v_x", "com_v_y", "com_v_z"] + [f"prev_action_{j}" for j in joints])
+    assert names == (
+        ["com_y", "com_z"]
+        + [f"q_{j}" for j in joints]
+        + [f"qd_{j}" for j in joints]
+        + ["com_v_x", "com_v_y", "com_v_z"]
+        + [f"prev_action_{j}" for j in joints]
+    )
     assert EnvConfig(observation="study").obs_dim == 26
     assert len({t.name for t in OBSERVATION_TERMS}) == len(OBSERVATION_TERMS)
 
@@ -107,7 +112,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
     com_prev = env.episodes.com_prev.numpy()[0].copy()
     _, reward, _, _, info = env.step(a2)
     m = host_measurements(env, 0)
-    loaded = (info["foot_force_n"][0].numpy() > 1.0)
+    loaded = info["foot_force_n"][0].numpy() > 1.0
     raw = {
         "forward": (m["com"][0] - com_prev[0]) / env.control_dt,
         "lateral": -abs(m["com"][1] - com_start[1]),

@@ -430,7 +430,10 @@ def _run_eval(args):
     }
     write_report(args.out, settings, results, rows)
     print(format_table(results))
-    print(f"wrote {args.out}/metrics.json, episodes.csv and per soil foot_forces.png, sinkage.png, distances.png, snapshots.png")
+    print(
+        f"wrote {args.out}/metrics.json, episodes.csv and per soil foot_forces.png, sinkage.png, distances.png,"
+        " snapshots.png"
+    )
     if usd:
         print(f"wrote {usd} ({recorder.frames} frames)")
     if args.video:

@@ -193,8 +193,9 @@ class EnvConfig:
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"env {name}={value!r} must be a noise amplitude >= 0")
         if self.pushes.count > 0 and self.pushes.earliest >= self.episode_seconds:
-            raise ValueError(f"pushes earliest={self.pushes.earliest} s leaves no time in episodes of "
-                             f"{self.episode_seconds} s")
+            raise ValueError(
+                f"pushes earliest={self.pushes.earliest} s leaves no time in episodes of {self.episode_seconds} s"
+            )
         for name, value, allowed in (
             ("solver", self.solver, SOLVERS),
             ("observation", self.observation, tuple(OBSERVATION_SETS)),
@@ -300,7 +301,9 @@ class BipedEnv:
         rigid = config.soil == RIGID
         # rigid: one shape for every world (Newton's static ground shape)
         self.ground = Ground(num_worlds, config.ground, self.wp_device, shared=rigid)
-        biped = build_model(num_worlds, self.wp_device, root=config.root, ground=self.ground if rigid else None, robot=robot)
+        biped = build_model(
+            num_worlds, self.wp_device, root=config.root, ground=self.ground if rigid else None, robot=robot
+        )
         self.model, self.indices = biped.model, biped.indices
         self.state_0, self.state_1 = self.model.state(), self.model.state()
         self.control = self.model.control()
@@ -316,7 +319,12 @@ class BipedEnv:
                 self.model, self.indices.shapes[0], stiffest, config.soil, config.physics_dt, config.terrain.spacing
             )
             self.terrain = Terrain(
-                num_worlds, shapes, self.soils, config.terrain, self.wp_device, ground=self.ground,
+                num_worlds,
+                shapes,
+                self.soils,
+                config.terrain,
+                self.wp_device,
+                ground=self.ground,
                 anchor_bodies=self.indices.pelvis_body,
             )
         self._make_buffers()
@@ -354,8 +362,11 @@ class BipedEnv:
     def _make_joint_control(self) -> kernels.JointControl:
         c, d = self.config, self.wp_device
         control = kernels.JointControl()
-        control.reference = {"none": kernels.REFERENCE_NONE, "stand": kernels.REFERENCE_STAND,
-                             "gait": kernels.REFERENCE_GAIT}[c.reference]
+        control.reference = {
+            "none": kernels.REFERENCE_NONE,
+            "stand": kernels.REFERENCE_STAND,
+            "gait": kernels.REFERENCE_GAIT,
+        }[c.reference]
         control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (7,)
         table = kernels.GaitTable()
         q, qd, swing = np.zeros((1, 7)), np.zeros((1, 7)), np.zeros((1, 2))  # unused without a gait reference
@@ -475,19 +486,36 @@ class BipedEnv:
     def _physics_step(self, substep: int):
         s0, s1 = self.state_0, self.state_1
         wp.launch(
-            kernels.joint_torques, self.num_worlds,
-            inputs=[self.buffers, self.tables, self.joint_control, self.episodes, substep * self.config.physics_dt,
-                    1.0 / self.config.substeps, robot_state(s0), self.control.joint_f],
+            kernels.joint_torques,
+            self.num_worlds,
+            inputs=[
+                self.buffers,
+                self.tables,
+                self.joint_control,
+                self.episodes,
+                substep * self.config.physics_dt,
+                1.0 / self.config.substeps,
+                robot_state(s0),
+                self.control.joint_f,
+            ],
             device=self.wp_device,
         )
         s0.clear_forces()
         if self.terrain is not None:
             self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
-            wp.launch(kernels.accumulate_foot_forces, (self.num_worlds, 2),
-                      inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers], device=self.wp_device)
+            wp.launch(
+                kernels.accumulate_foot_forces,
+                (self.num_worlds, 2),
+                inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers],
+                device=self.wp_device,
+            )
         if self.pushes.count > 0:
-            wp.launch(kernels.apply_pushes, self.num_worlds, inputs=[self.tables, self.pushes, self.episodes,
-                      substep * self.config.physics_dt, s0.body_f], device=self.wp_device)
+            wp.launch(
+                kernels.apply_pushes,
+                self.num_worlds,
+                inputs=[self.tables, self.pushes, self.episodes, substep * self.config.physics_dt, s0.body_f],
+                device=self.wp_device,
+            )
         if self.collision is not None:
             self.collision.collide(s0, self.contacts)
         self.solver.step(s0, s1, self.control, self.contacts, self.config.physics_dt)
@@ -498,20 +526,34 @@ class BipedEnv:
         d, n = self.wp_device, self.num_worlds
         s = self.state_0
         wp.launch(
-            kernels.reset_joints, n,
-            inputs=[self.ended, self.tables, self.joint_control, self.noise, self.pushes, self.episodes,
-                    self.initial_q, s.joint_q, s.joint_qd, self.buffers],
+            kernels.reset_joints,
+            n,
+            inputs=[
+                self.ended,
+                self.tables,
+                self.joint_control,
+                self.noise,
+                self.pushes,
+                self.episodes,
+                self.initial_q,
+                s.joint_q,
+                s.joint_qd,
+                self.buffers,
+            ],
             device=d,
         )
         wp.launch(
-            kernels.stand_on_ground, n,
-            inputs=[self.ended, self.ground.shapes, self._root_x, self._root_y, self._root_z, s.joint_q], device=d,
+            kernels.stand_on_ground,
+            n,
+            inputs=[self.ended, self.ground.shapes, self._root_x, self._root_y, self._root_z, s.joint_q],
+            device=d,
         )
         newton.eval_fk(self.model, s.joint_q, s.joint_qd, s, mask=self.ended)
         if self.terrain is not None:
             self.terrain.reset(self.ended, s.body_q)
         wp.launch(
-            kernels.begin_episodes, n,
+            kernels.begin_episodes,
+            n,
             inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.buffers, self.obs],
             device=d,
         )
@@ -531,7 +573,8 @@ class BipedEnv:
             self.state_0, self.state_1 = self.state_1, self.state_0
         s = self.state_0
         wp.launch(
-            kernels.finish_control_step, n,
+            kernels.finish_control_step,
+            n,
             inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.buffers],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
