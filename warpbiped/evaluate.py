@@ -159,6 +159,7 @@ def _snapshot(env: BipedEnv, time_s: float) -> dict:
         "outlines": outlines,
         "profile": profile,
         "ground_z": float(env.ground.level(0, foot[0], foot[1])),
+        "soil_window": env.terrain is not None,
     }
 
 
@@ -336,7 +337,8 @@ def plot(rec: Recording, out: Path, title: str):
         ax.set_title(f"t = {shot['time_s']:.1f} s", fontsize=9)
         ax.set_xlabel("x [m]", fontsize=8)
     np.atleast_1d(axes)[0].set_ylabel("z [m]")
-    fig.suptitle(f"{title}: side view over the deformed soil (world 0)")
+    ground = "the deformed soil" if shots[0]["soil_window"] else "the rigid ground"
+    fig.suptitle(f"{title}: side view over {ground} (world 0)")
     fig.tight_layout()
     fig.savefig(out / "snapshots.png", dpi=120)
     plt.close(fig)
