@@ -28,14 +28,7 @@ from warpbiped.train.loop import EnvRunner
 from warpbiped.train.metrics import MetricsLog
 from warpbiped.train.networks import ObsNormalizer
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny networks: one thread is as fast, and suffers less from other processes on a shared machine."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def fit(env, config, out_dir, total_transitions, *, resume=False, env_config=None, progress=False, **loop):
