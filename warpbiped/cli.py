@@ -22,11 +22,18 @@ SOIL_OVERRIDES = {
 }
 
 
+def _soil_names() -> str:
+    """The soil presets' names for a flag's help, the default first."""
+    from warpbiped.soil import SOIL_PRESETS
+
+    return ", ".join(name + (" (default)" if name == "soft" else "") for name in SOIL_PRESETS)
+
+
 def _add_bevameter(sub):
     parser = sub.add_parser("bevameter", help="virtual plate tests on the SCM soil (prints one JSON line)")
     tests = parser.add_subparsers(dest="test", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--soil", default="soft", help="soil preset: soft (default), mid, lete_sand")
+    common.add_argument("--soil", default="soft", help=f"soil preset: {_soil_names()}")
     for flag, (_, text) in SOIL_OVERRIDES.items():
         common.add_argument(f"--{flag}", type=float, help=f"override the preset's {text}")
     common.add_argument(
@@ -138,7 +145,7 @@ def _add_train(sub):
         type=int,
         help=f"parallel worlds per process (cpu {CPU_TRAIN['num_worlds']}, cuda {CUDA_TRAIN['num_worlds']})",
     )
-    parser.add_argument("--soil", default="soft", help="soft (default), mid, lete_sand or rigid")
+    parser.add_argument("--soil", default="soft", help=f"{_soil_names()}, rigid or random (drawn per world)")
     parser.add_argument(
         "--gait",
         choices=["off", "track", "residual"],
@@ -280,7 +287,7 @@ def _add_eval(sub):
         "--soil",
         nargs="+",
         default=["soft"],
-        help="one or more soils, a row each: soft (default), mid, lete_sand, rigid, random",
+        help=f"one or more soils, a row each: {_soil_names()}, rigid, random (drawn per world)",
     )
     parser.add_argument("--episodes", type=int, default=4, help="episodes per soil, one per world (default 4)")
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")

@@ -24,12 +24,12 @@ SOIL_STREAM = 0x5011
 class SoilRanges:
     """(low, high) of each :class:`~warpbiped.soil.SoilParams` field (same units); ``low == high`` fixes it.
 
-    The defaults hold the presets ``soft``, ``mid`` and ``lete_sand``: k_φ 0.2e6 … 5.301e6 Pa/mⁿ, k_c 0 and
+    The defaults hold every preset (:data:`~warpbiped.soil.SOIL_PRESETS`): k_φ 0.1e6 … 5.301e6 Pa/mⁿ, k_c 0 and
     1.02e5 Pa/m^(n−1), n 0.793 … 1.1, c 0 … 1.3e3 Pa, φ 30 … 31.1°, K 0.01 … 0.012 m, K_e 4e7 … 4e8 Pa/m.
     ``k_phi``, ``janosi`` and ``elastic`` are drawn log-uniformly, the others uniformly.
     """
 
-    k_phi: tuple[float, float] = (1.5e5, 6e6)
+    k_phi: tuple[float, float] = (0.8e5, 6e6)
     k_c: tuple[float, float] = (0.0, 1.2e5)
     n: tuple[float, float] = (0.75, 1.15)
     cohesion: tuple[float, float] = (0.0, 1.5e3)
