@@ -26,7 +26,10 @@ import torch
 
 def training_rate(launcher: list[str], args: list[str], out: Path) -> float:
     """Median transitions/s of the training rows after the first of one ``warpbiped train`` run."""
-    subprocess.run([*launcher, "train", *args, "--out", str(out)], check=True, stdout=subprocess.DEVNULL)
+    # run from the output's folder: `python -m` puts the working directory first on the import path, and the
+    # repository's root would shadow the installed package
+    out.mkdir(parents=True)
+    subprocess.run([*launcher, "train", *args, "--out", str(out)], check=True, stdout=subprocess.DEVNULL, cwd=out)
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     rates = [row["transitions_per_s"] for row in rows if row["row"] == "train"][1:]
     if not rates:

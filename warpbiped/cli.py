@@ -516,6 +516,44 @@ def _run_export(args):
     print(json.dumps(export(args.checkpoint, args.out)))
 
 
+def _add_curves(sub):
+    parser = sub.add_parser(
+        "curves", help="draw learning curves of training runs: each seed and the seeds' mean ± std per group"
+    )
+    parser.add_argument(
+        "--group",
+        nargs="+",
+        action="append",
+        required=True,
+        metavar=("LABEL", "RUN"),
+        help="a label and its runs (run folders or metrics.jsonl files); repeat for each group",
+    )
+    parser.add_argument("--key", default="eval/success_rate", help="evaluation column (default eval/success_rate)")
+    parser.add_argument("--title", default="", help="the plot's title")
+    parser.add_argument("--out", required=True, help="image file (.png, .svg or .pdf)")
+    parser.set_defaults(func=_run_curves)
+
+
+def _run_curves(args):
+    from pathlib import Path
+
+    from warpbiped.paths import check_output_file
+    from warpbiped.train.curves import plot_curves
+
+    groups = {}
+    for label, *runs in args.group:
+        if not runs:
+            raise ValueError(f"--group {label}: give a label and at least one run")
+        files = [Path(run) / "metrics.jsonl" if Path(run).is_dir() else Path(run) for run in runs]
+        missing = [str(f) for f in files if not f.is_file()]
+        if missing:
+            raise ValueError(f"--group {label}: no metrics file {', '.join(missing)}")
+        groups[label] = files
+    out = check_output_file(args.out, "plot", (".png", ".svg", ".pdf"))
+    plot_curves(groups, out, args.key, args.title)
+    print(f"wrote {out}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="warpbiped", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -523,6 +561,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_eval(sub)
     _add_play(sub)
     _add_export(sub)
+    _add_curves(sub)
     _add_bevameter(sub)
     return parser
 

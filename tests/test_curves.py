@@ -1,0 +1,48 @@
+"""Learning curves over seeds: evaluation rows held on a grid, the seeds' band, the CLI's plot and its errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from warpbiped.cli import main
+from warpbiped.train.curves import eval_curve, on_grid, seed_band
+
+
+def write_run(folder, evals):
+    folder.mkdir()
+    rows = [{"row": "train", "wall_s": 0.5, "transitions": 10}]
+    rows += [{"row": "eval", "wall_s": t, "eval/success_rate": v} for t, v in evals]
+    (folder / "metrics.jsonl").write_text("".join(json.dumps(row) + "\n" for row in rows))
+    return folder
+
+
+def test_curve_is_held_at_its_latest_evaluation(tmp_path):
+    wall, value = eval_curve(write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5), (5.0, 1.0)]) / "metrics.jsonl")
+    np.testing.assert_array_equal(wall, [1.0, 3.0, 5.0])
+    held = on_grid(wall, value, np.array([0.0, 1.0, 2.9, 3.0, 4.0, 6.0]))
+    np.testing.assert_array_equal(held, [np.nan, 0.0, 0.0, 0.5, 0.5, 1.0])
+
+
+def test_band_is_the_mean_and_std_over_the_runs_that_have_started():
+    curves = [(np.array([1.0, 2.0]), np.array([0.0, 1.0])), (np.array([2.0]), np.array([0.5]))]
+    mean, std = seed_band(curves, np.array([0.0, 1.5, 2.5]))
+    np.testing.assert_allclose(mean, [np.nan, 0.0, 0.75])
+    np.testing.assert_allclose(std, [np.nan, 0.0, 0.25])
+
+
+def test_cli_draws_groups_and_names_bad_runs(tmp_path, capsys):
+    a = write_run(tmp_path / "a", [(1.0, 0.0), (2.0, 1.0)])
+    b = write_run(tmp_path / "b", [(1.5, 0.5)])
+    out = tmp_path / "curves.png"
+    assert main(["curves", "--group", "PPO", str(a), str(b / "metrics.jsonl"), "--out", str(out)]) == 0
+    assert out.stat().st_size > 0
+    assert main(["curves", "--group", "TD3", str(tmp_path / "missing"), "--out", str(out)]) == 2
+    assert "missing" in capsys.readouterr().err
+    no_eval = tmp_path / "c"
+    no_eval.mkdir()
+    (no_eval / "metrics.jsonl").write_text(json.dumps({"row": "train", "wall_s": 1.0}) + "\n")
+    assert main(["curves", "--group", "x", str(no_eval), "--out", str(out)]) == 2
+    assert "no evaluation row" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["curves", "--out", str(out)])  # --group is required

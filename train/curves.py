@@ -1,0 +1,64 @@
+"""Learning curves over training seeds: each run's evaluation rows of ``metrics.jsonl`` on a common grid of
+training wall time, and their mean ± std band (``warpbiped curves`` draws them)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def eval_curve(metrics_file: str | Path, key: str = "eval/success_rate") -> tuple[np.ndarray, np.ndarray]:
+    """(wall_s, value) of the evaluation rows of one run's ``metrics.jsonl``, in order; raises ``ValueError``
+    naming the file when it holds no evaluation row with ``key``."""
+    rows = [json.loads(line) for line in Path(metrics_file).read_text().splitlines() if line.strip()]
+    points = [(row["wall_s"], row[key]) for row in rows if row.get("row") == "eval" and row.get(key) is not None]
+    if not points:
+        raise ValueError(f"{metrics_file}: no evaluation row with {key!r} (train with --eval-worlds)")
+    wall, value = np.array(points, dtype=float).T
+    return wall, value
+
+
+def on_grid(wall: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """The curve held at its latest evaluation at each grid time (NaN before the first; the last holds on)."""
+    index = np.searchsorted(wall, grid, side="right") - 1
+    return np.where(index >= 0, value[np.clip(index, 0, None)], np.nan)
+
+
+def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation over the runs at each grid time, ``(grid,)`` each; NaN where no run has a
+    value."""
+    stacked = np.stack([on_grid(wall, value, grid) for wall, value in curves])  # (run, grid)
+    counts = np.sum(~np.isnan(stacked), axis=0)
+    filled = np.where(np.isnan(stacked), 0.0, stacked)
+    mean = np.where(counts > 0, filled.sum(axis=0) / np.maximum(counts, 1), np.nan)
+    var = np.where(counts > 0, (np.where(np.isnan(stacked), 0.0, (stacked - mean) ** 2)).sum(axis=0), np.nan)
+    return mean, np.sqrt(var / np.maximum(counts, 1))
+
+
+def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/success_rate", title: str = "") -> None:
+    """One panel: per group (a label and its runs' ``metrics.jsonl``), each run thin and the seeds' mean ± std
+    band, against training wall time [s]."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for (label, files), color in zip(groups.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+        curves = [eval_curve(f, key) for f in files]
+        grid = np.linspace(0.0, max(wall[-1] for wall, _ in curves), 200)
+        mean, std = seed_band(curves, grid)
+        for wall, value in curves:
+            ax.step(wall, value, where="post", color=color, lw=0.7, alpha=0.5)
+        ax.plot(grid, mean, color=color, lw=2, label=f"{label} ({len(curves)} seeds)")
+        ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2, lw=0)
+    ax.set_xlabel("training wall time [s]")
+    ax.set_ylabel(key)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
