@@ -18,6 +18,7 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     assert checkpoints and summary["checkpoint"] == str(checkpoints[-1])
     assert (run / "metrics.jsonl").read_text().strip()
     assert any((run / "tensorboard").iterdir())
+    assert json.loads((run / "config.json").read_text())["algorithm"] == "ddpg"  # the cpu preset's default
 
     assert main(args) == 2  # a second fresh run refuses to overwrite the checkpoints
     assert "resume" in capsys.readouterr().err
@@ -51,6 +52,13 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     trained = load_env_config(checkpoints[-1])
     assert report["observation_names"] == observation_names(trained) and report["action_names"] == list(JOINT_NAMES)
     assert report["checked_with"] == "torchscript" and report["max_abs_diff"] <= 1e-5 and exported.stat().st_size > 0
+
+
+def test_fast_preset_trains_ppo_unless_an_algorithm_is_named(tmp_path, capsys):
+    base = ["train", "--device", "cpu", "--preset", "fast", "--num-worlds", "2", "--total-steps", "96"]
+    assert main([*base, "--out", str(tmp_path / "default")]) == 0
+    assert json.loads((tmp_path / "default" / "config.json").read_text())["algorithm"] == "ppo"
+    capsys.readouterr()
 
 
 def test_set_overrides_nested_hyperparameters_and_lands_in_config_json(tmp_path, capsys):

@@ -135,7 +135,7 @@ def _add_train(sub):
     parser.add_argument(
         "--algo",
         choices=sorted(ALGORITHMS),
-        help="algorithm (default: the preset's DDPG variant: td3 for fast, ddpg for paper and cpu)",
+        help="algorithm (default: ppo with the fast preset, the CUDA default; ddpg with paper and cpu)",
     )
     parser.add_argument(
         "--device", default=None, help="cuda:0 when present, else cpu (under torchrun: cuda:LOCAL_RANK)"
@@ -244,7 +244,8 @@ def _train(args, device):
     defaults = CUDA_TRAIN if device.startswith("cuda") else CPU_TRAIN
     preset = args.preset or defaults["preset"]
     num_worlds = args.num_worlds or defaults["num_worlds"]
-    module = algorithm_module(args.algo or "ddpg")
+    # PPO walks within a minute with the fast preset, where TD3 does not yet (README, Results)
+    module = algorithm_module(args.algo or ("ppo" if preset == "fast" else "ddpg"))
     gait = args.gait or ("off" if preset == "paper" else "residual")  # paper: the study's setup
     sections = {
         "algo": module.configure(args.algo, preset, num_worlds),
