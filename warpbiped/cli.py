@@ -244,7 +244,7 @@ def _train(args, device):
     defaults = CUDA_TRAIN if device.startswith("cuda") else CPU_TRAIN
     preset = args.preset or defaults["preset"]
     num_worlds = args.num_worlds or defaults["num_worlds"]
-    # PPO walks within a minute with the fast preset, where TD3 does not yet (README, Results)
+    # each preset's default algorithm: PPO for fast, DDPG for paper (the study's) and cpu
     module = algorithm_module(args.algo or ("ppo" if preset == "fast" else "ddpg"))
     gait = args.gait or ("off" if preset == "paper" else "residual")  # paper: the study's setup
     sections = {
