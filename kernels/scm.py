@@ -783,9 +783,11 @@ def load_nodes(
     :class:`NoBulldozing` or the :class:`Bulldozing` state that records the soil each node pushes out.
     """
     world, k, lane = wp.tid()
+    win = block_window(windows, world, k)
+    if window_nodes(win) == 0:
+        return  # the whole block: nothing under the shape, no wrench to add
     step = step_counter[0]
     soil = soils[world]
-    win = block_window(windows, world, k)
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node_index, node, z_hit, slot = probe_window_node(patches, grid, windows, geometry, win, local, step)

@@ -136,6 +136,7 @@ def test_worlds_replicate(planar):
         ("root_dofs", "dof"),
         ("shapes", "shape"),
         ("foot_shapes", "shape"),
+        ("soil_shapes", "shape"),
     ]:
         table = getattr(idx, name)
         assert table.shape[0] == 2
@@ -148,6 +149,9 @@ def test_worlds_replicate(planar):
         assert model.body_label[idx.pelvis_body[w]].endswith("/pelvis")
         assert model.body_label[idx.torso_body[w]].endswith("/torso")
         assert [model.body_label[b].rsplit("/", 1)[-1] for b in idx.foot_bodies[w]] == ["left_foot", "right_foot"]
+        soil_bodies = model.shape_body.numpy()[idx.soil_shapes[w]]
+        names = [model.body_label[b].rsplit("/", 1)[-1] for b in soil_bodies]
+        assert names == ["left_foot", "right_foot", "left_shank", "right_shank"]  # the feet first
         np.testing.assert_array_equal(model.shape_body.numpy()[idx.foot_shapes[w]], idx.foot_bodies[w])
         joints = [qd_start.index(d) for d in idx.joint_dofs[w]]
         assert [model.joint_label[j].rsplit("/", 1)[-1] for j in joints] == list(JOINT_NAMES)

@@ -313,10 +313,15 @@ class BipedEnv:
         self.soils = self._soils(num_worlds)
         if not rigid:
             check_window(config.terrain, robot)
-            shapes = ContactShapes.from_model(self.model, self.indices.shapes)
+            shapes = ContactShapes.from_model(self.model, self.indices.soil_shapes)
             stiffest = max(self.soils, key=lambda soil: soil.elastic)  # the explicit step's limit
             check_soil_step(
-                self.model, self.indices.shapes[0], stiffest, config.soil, config.physics_dt, config.terrain.spacing
+                self.model,
+                self.indices.soil_shapes[0],
+                stiffest,
+                config.soil,
+                config.physics_dt,
+                config.terrain.spacing,
             )
             self.terrain = Terrain(
                 num_worlds,

@@ -32,6 +32,7 @@ ASSET_NAME = "biped7.usda"
 PELVIS = "pelvis"
 TORSO = "torso"
 FEET = ("left_foot", "right_foot")
+SHANKS = ("left_shank", "right_shank")
 ROOTS = ("planar", "free")
 GRAVITY_VECTOR = (0.0, 0.0, -GRAVITY)
 """[m/s²]"""
@@ -82,6 +83,10 @@ class BipedIndices:
     """Collision shape indices of all the robot's bodies, shape ``(n_shapes,)``."""
     foot_shapes: np.ndarray = _index_field("shape")
     """Collision shape indices of the left and right foot, shape ``(2,)``."""
+    soil_shapes: np.ndarray = _index_field("shape")
+    """Collision shapes that meet the SCM soil, shape ``(4,)``: the feet, then the shanks (which reach into deep
+    ruts). The bodies above them leave the ground only by falling, which ends the episode. The feet come first:
+    a node under two windows belongs to the first, so each foot's block settles its own footprint."""
 
     def replicated(self, num_worlds: int, world: newton.ModelBuilder) -> BipedIndices:
         """The indices of ``num_worlds`` copies of the builder ``world``, each field shaped ``(world, ...)``."""
@@ -227,6 +232,7 @@ def add_biped(
         root_dofs=np.array(root_dofs),
         shapes=np.array(shapes),
         foot_shapes=np.array([next(s for s in shapes if builder.shape_body[s] == b) for b in foot_bodies]),
+        soil_shapes=np.array([s for name in FEET + SHANKS for s in shapes if builder.shape_body[s] == bodies[name]]),
     )
 
 
