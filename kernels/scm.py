@@ -114,7 +114,7 @@ class ContactPatches:
 class NoPatches:
     """What :func:`load_nodes` takes in place of :class:`ContactPatches` when every soil has k_c = 0: b drops
     out of the law, and the kernel probes the nodes itself (a separate type, so that this kernel compiles
-    without the patch code). :func:`probe_nodes` passes one too, to probe."""
+    without the patch code). :func:`seed_patch_labels` passes one too, to probe."""
 
 
 @wp.struct
@@ -530,7 +530,7 @@ def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Win
 
 
 @wp.func
-def probe_node(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, node_index: wp.vec4i, step: int):
+def cast_contact(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, node_index: wp.vec4i, step: int):
     """Cast the ray of the node ``node_index`` (i, j, slot_i, slot_j); mark the node loaded in ``step`` if it is.
 
     sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure K_e (s - s_p) is positive,
@@ -659,7 +659,7 @@ def bekker_modulus(patches: ContactPatches, soil: SoilModel, world: int, node_in
 
 
 @wp.func
-def probe_owned_node(
+def contact_this_step(
     patches: NoPatches,
     grid: SoilGrid,
     windows: ShapeWindows,
@@ -668,12 +668,12 @@ def probe_owned_node(
     node_index: wp.vec4i,
     step: int,
 ):
-    """Probe the owned node here (see :func:`probe_node`): (node, z_hit, slot hit)."""
-    return probe_node(grid, windows, geometry, win, node_index, step)
+    """The owned node's contact in this step, cast here (see :func:`cast_contact`): (node, z_hit, slot hit)."""
+    return cast_contact(grid, windows, geometry, win, node_index, step)
 
 
 @wp.func
-def probe_owned_node(
+def contact_this_step(
     patches: ContactPatches,
     grid: SoilGrid,
     windows: ShapeWindows,
@@ -682,8 +682,8 @@ def probe_owned_node(
     node_index: wp.vec4i,
     step: int,
 ):
-    """The owned node was probed before (:func:`probe_nodes`): if it is loaded, cast its ray again for the
-    hit. Returns (node, z_hit, slot hit)."""
+    """The owned node's contact in this step, cast before (:func:`seed_patch_labels`): if it is loaded, cast its
+    ray again for the hit. Returns (node, z_hit, slot hit)."""
     node = grid.node[win.world, node_index[2], node_index[3]]
     z_hit = float(0.0)
     slot = int(-1)
@@ -693,7 +693,7 @@ def probe_owned_node(
 
 
 @wp.func
-def probe_window_node(
+def prepare_window_node(
     patches: Any, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, local: int, step: int
 ):
     """Node ``local`` (< :func:`window_nodes`) of the window, ready for the soil law: (node index (i, j,
@@ -704,7 +704,7 @@ def probe_window_node(
     slot = int(-1)
     owned = owned_node(grid, windows, win, local)
     if owned[2] >= 0:
-        node, z_hit, slot = probe_owned_node(patches, grid, windows, geometry, win, owned, step)
+        node, z_hit, slot = contact_this_step(patches, grid, windows, geometry, win, owned, step)
     return owned, node, z_hit, slot
 
 
@@ -779,7 +779,7 @@ def load_nodes(
     the window's own body summed over the block first.
 
     ``patches`` is :class:`NoPatches` (every soil has k_c = 0: the nodes are probed here) or the
-    :class:`ContactPatches` summed after :func:`probe_nodes` (k_c / b enters the law); ``bulldozing`` is
+    :class:`ContactPatches` summed after :func:`seed_patch_labels` (k_c / b enters the law); ``bulldozing`` is
     :class:`NoBulldozing` or the :class:`Bulldozing` state that records the soil each node pushes out.
     """
     world, k, lane = wp.tid()
@@ -790,7 +790,7 @@ def load_nodes(
     soil = soils[world]
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(win), wp.block_dim()):
-        node_index, node, z_hit, slot = probe_window_node(patches, grid, windows, geometry, win, local, step)
+        node_index, node, z_hit, slot = prepare_window_node(patches, grid, windows, geometry, win, local, step)
         block_sum += settle_node(
             patches, bulldozing, grid, windows, soil, body_f, win, node_index, node, z_hit, slot, dt
         )
@@ -798,7 +798,7 @@ def load_nodes(
 
 
 @wp.kernel
-def probe_nodes(
+def seed_patch_labels(
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: Any,
@@ -811,7 +811,7 @@ def probe_nodes(
     ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
-        node_index, node, z_hit, slot = probe_window_node(
+        node_index, node, z_hit, slot = prepare_window_node(
             NoPatches(), grid, windows, geometry, win, local, step_counter[0]
         )
         if slot >= 0:

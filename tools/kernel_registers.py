@@ -65,7 +65,7 @@ def main():
     wp.init()
     overloads = {}
     for geometry in (scm.ShapeGeometry, scm.MeshGeometry):
-        overloads[f"probe_nodes[{geometry.key}]"] = wp.overload(scm.probe_nodes, {"geometry": geometry})
+        overloads[f"seed_patch_labels[{geometry.key}]"] = wp.overload(scm.seed_patch_labels, {"geometry": geometry})
         for patches in (scm.NoPatches, scm.ContactPatches):
             for dozing in (scm.NoBulldozing, scm.Bulldozing):
                 kernel = wp.overload(scm.load_nodes, {"geometry": geometry, "patches": patches, "bulldozing": dozing})

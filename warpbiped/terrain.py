@@ -300,7 +300,7 @@ class Terrain:
             launch_windows(scm.propagate_labels, [g, w, patches, self.step_counter, self.labels_changed])
 
         if self.cohesive:
-            launch_windows(scm.probe_nodes, [g, w, geo, patches, self.step_counter])
+            launch_windows(scm.seed_patch_labels, [g, w, geo, patches, self.step_counter])
             self.labels_changed.fill_(1)
             wp.capture_while(self.labels_changed, label_sweep)
             launch_windows(scm.clear_patches, [g, w, patches, self.step_counter])
