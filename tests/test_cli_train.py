@@ -8,6 +8,12 @@ from warpbiped.robot import JOINT_NAMES
 from warpbiped.train.algorithms import load_env_config
 
 
+def eval_policy(checkpoint, out, episodes: int, seconds: float) -> int:
+    """`warpbiped eval --controller policy` of ``checkpoint`` on the CPU; its exit status."""
+    args = ["--checkpoint", str(checkpoint), "--episodes", str(episodes), "--seconds", str(seconds)]
+    return main(["eval", "--controller", "policy", *args, "--device", "cpu", "--out", str(out)])
+
+
 def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_path, capsys):
     run = tmp_path / "run"
     args = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "120", "--out", str(run)]
@@ -24,26 +30,7 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     assert "resume" in capsys.readouterr().err
 
     out = tmp_path / "eval"
-    assert (
-        main(
-            [
-                "eval",
-                "--controller",
-                "policy",
-                "--checkpoint",
-                str(checkpoints[-1]),
-                "--episodes",
-                "2",
-                "--seconds",
-                "0.5",
-                "--device",
-                "cpu",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert eval_policy(checkpoints[-1], out, episodes=2, seconds=0.5) == 0
     assert json.loads((out / "metrics.json").read_text())["soils"]["soft"]["episodes"] == 2
 
     exported = tmp_path / "policy.pt"
@@ -108,26 +95,7 @@ def test_set_overrides_nested_hyperparameters_and_lands_in_config_json(tmp_path,
 
     checkpoint = sorted((run / "checkpoints").glob("checkpoint_*.pt"))[-1]
     out = tmp_path / "eval"
-    assert (
-        main(
-            [
-                "eval",
-                "--controller",
-                "policy",
-                "--checkpoint",
-                str(checkpoint),
-                "--episodes",
-                "1",
-                "--seconds",
-                "0.2",
-                "--device",
-                "cpu",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert eval_policy(checkpoint, out, episodes=1, seconds=0.2) == 0
     assert json.loads((out / "metrics.json").read_text())["episodes"] == 1
 
 
