@@ -15,13 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import torch
+from timing import device_name, steady_training_rate
 
 
 def training_rate(launcher: list[str], args: list[str], out: Path) -> float:
@@ -30,11 +30,10 @@ def training_rate(launcher: list[str], args: list[str], out: Path) -> float:
     # repository's root would shadow the installed package
     out.mkdir(parents=True)
     subprocess.run([*launcher, "train", *args, "--out", str(out)], check=True, stdout=subprocess.DEVNULL, cwd=out)
-    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    rates = [row["transitions_per_s"] for row in rows if row["row"] == "train"][1:]
-    if not rates:
+    rate = steady_training_rate(out / "metrics.jsonl")
+    if rate is None:
         raise SystemExit(f"{out}: fewer than two metrics rows; train longer (--seconds) or log more often")
-    return statistics.median(rates)
+    return rate
 
 
 def main() -> None:
@@ -62,11 +61,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         single = training_rate(plain, train_args, Path(tmp) / "single")
         distributed = training_rate(launched, train_args, Path(tmp) / "torchrun")
-    device = torch.cuda.get_device_name(torch.device(args.device)) if args.device.startswith("cuda") else "cpu"
     print(
         json.dumps(
             {
-                "device": device,
+                "device": device_name(args.device),
                 "train_args": train_args,
                 "single_transitions_per_s": single,
                 "torchrun_1_transitions_per_s": distributed,

@@ -16,21 +16,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import tempfile
 import time
 from pathlib import Path
 
 import torch
 import warp as wp
+from timing import device_name, steady_training_rate
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.train.algorithms import algorithm_module
 from warpbiped.train.config import LoopConfig, apply_overrides
-
-
-def device_name(device: str) -> str:
-    return torch.cuda.get_device_name(torch.device(device)) if device.startswith("cuda") else "cpu"
 
 
 def env_only(env: BipedEnv, seconds: float) -> float:
@@ -59,9 +55,8 @@ def training(
     sections = apply_overrides(sections, overrides)
     with tempfile.TemporaryDirectory() as out:
         summary = module.train(env, sections["algo"], out, sections["train"], env_config=env_config, progress=False)
-        rows = [json.loads(line) for line in (Path(out) / "metrics.jsonl").read_text().splitlines()]
-    rates = [row["transitions_per_s"] for row in rows if row["row"] == "train"][1:]
-    return (statistics.median(rates) if rates else summary["transitions_per_s"]), summary
+        rate = steady_training_rate(Path(out) / "metrics.jsonl")
+    return (summary["transitions_per_s"] if rate is None else rate), summary
 
 
 def main() -> None:
