@@ -31,10 +31,9 @@ def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> 
     value."""
     stacked = np.stack([on_grid(wall, value, grid) for wall, value in curves])  # (run, grid)
     counts = np.sum(~np.isnan(stacked), axis=0)
-    filled = np.where(np.isnan(stacked), 0.0, stacked)
-    mean = np.where(counts > 0, filled.sum(axis=0) / np.maximum(counts, 1), np.nan)
-    var = np.where(counts > 0, (np.where(np.isnan(stacked), 0.0, (stacked - mean) ** 2)).sum(axis=0), np.nan)
-    return mean, np.sqrt(var / np.maximum(counts, 1))
+    runs = np.where(counts > 0, counts, np.nan)  # NaN where no run has started: the quotients below are NaN there
+    mean = np.nansum(stacked, axis=0) / runs
+    return mean, np.sqrt(np.nansum((stacked - mean) ** 2, axis=0) / runs)
 
 
 def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/success_rate", title: str = "") -> None:
