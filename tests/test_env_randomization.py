@@ -9,22 +9,25 @@ from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
 from warpbiped.gait import GaitReference
-from warpbiped.randomization import LOG_UNIFORM, SoilRanges, draw_soils
+from warpbiped.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, static_sinkage
+from warpbiped.robot import RobotConfig
 from warpbiped.soil import SOIL_PRESETS
+
+LOAD = SoleLoad.of_robot(RobotConfig())
 
 
 def test_default_ranges_hold_the_presets():
     ranges = SoilRanges()
     for soil in SOIL_PRESETS.values():
-        for field in dataclasses.fields(ranges):
+        for field in parameter_fields(ranges):
             low, high = getattr(ranges, field.name)
             assert low <= getattr(soil, field.name) <= high, field.name
 
 
 def test_soil_draws_lie_in_their_ranges_differ_per_world_and_repeat_per_seed():
-    ranges = SoilRanges(k_phi=(1e5, 1e7), n=(0.8, 1.0))
-    soils = draw_soils(ranges, 400, seed=5)
-    for field in dataclasses.fields(ranges):
+    ranges = SoilRanges(k_phi=(1e5, 1e7), n=(0.8, 1.0), spread="parameters")
+    soils = draw_soils(ranges, 400, seed=5, load=LOAD)
+    for field in parameter_fields(ranges):
         values = np.array([getattr(s, field.name) for s in soils])
         low, high = getattr(ranges, field.name)
         assert (values >= low).all() and (values <= high).all(), field.name
@@ -33,10 +36,43 @@ def test_soil_draws_lie_in_their_ranges_differ_per_world_and_repeat_per_seed():
             # log-uniform: half the draws below the geometric mean; uniform: below the arithmetic one
             middle = np.sqrt(low * high) if field.name in LOG_UNIFORM else (low + high) / 2
             assert 0.4 < (values < middle).mean() < 0.6, field.name
-    assert draw_soils(ranges, 400, seed=5) == soils and draw_soils(ranges, 400, seed=6) != soils
+    assert draw_soils(ranges, 400, seed=5, load=LOAD) == soils and draw_soils(ranges, 400, seed=6, load=LOAD) != soils
+
+
+def sinkages(soils):
+    return np.array([static_sinkage(s.k_phi, s.k_c, s.n, LOAD) for s in soils])
+
+
+def test_static_sinkage_is_bekkers():
+    soil = SOIL_PRESETS["lete_sand"]
+    z = static_sinkage(soil.k_phi, soil.k_c, soil.n, LOAD)
+    assert (soil.k_c / LOAD.width + soil.k_phi) * z**soil.n == pytest.approx(LOAD.pressure, rel=1e-12)
+    robot = RobotConfig()
+    assert LOAD.pressure * robot.foot_size[0] * robot.foot_size[1] == pytest.approx(robot.weight)
+
+
+def test_sinkage_spread_draws_evenly_in_log_sinkage_within_the_box():
+    ranges = SoilRanges()
+    by_parameters = sinkages(draw_soils(dataclasses.replace(ranges, spread="parameters"), 2000, 3, LOAD))
+    soils = draw_soils(ranges, 2000, seed=3, load=LOAD)
+    for field in parameter_fields(ranges):
+        values = np.array([getattr(s, field.name) for s in soils])
+        low, high = getattr(ranges, field.name)
+        assert (values >= low).all() and (values <= high).all(), field.name
+    log_z = np.log(sinkages(soils))
+    thirds = np.histogram(log_z, bins=3)[0] / len(log_z)
+    assert (np.abs(thirds - 1 / 3) < 0.05).all(), thirds
+    # soils at least as soft as the study's are common, not a corner of the box
+    soft = SOIL_PRESETS["soft"]
+    log_soft = np.log(static_sinkage(soft.k_phi, soft.k_c, soft.n, LOAD))
+    assert (log_z >= log_soft).mean() > 10 * (np.log(by_parameters) >= log_soft).mean() > 0
+    assert len({s.k_phi for s in soils}) > 0.8 * len(soils)  # mostly distinct soils
+    assert draw_soils(ranges, 2000, seed=3, load=LOAD) == soils and draw_soils(ranges, 2000, 4, LOAD) != soils
 
 
 def test_bad_ranges_and_noise_raise():
+    with pytest.raises(ValueError, match="soil_ranges spread='even'"):
+        SoilRanges(spread="even")
     with pytest.raises(ValueError, match=r"soil_ranges n=\(1.2, 0.8\)"):
         SoilRanges(n=(1.2, 0.8))
     with pytest.raises(ValueError, match="soil_ranges k_phi.*log-uniformly"):
@@ -59,7 +95,7 @@ def test_bad_ranges_and_noise_raise():
 
 def test_random_soil_gives_each_world_its_own_soil():
     env = BipedEnv(3, "cpu", EnvConfig(soil="random", terrain=SMALL, seed=2))
-    assert env.soils == draw_soils(SoilRanges(), 3, seed=2)
+    assert env.soils == draw_soils(SoilRanges(), 3, seed=2, load=LOAD)
     assert env.terrain.cohesive  # some world has k_c > 0: the patch path runs
     k_phi = np.array([s.k_phi for s in env.soils], dtype=np.float32)
     np.testing.assert_array_equal(env.terrain.soils.numpy()["k_phi"], k_phi)

@@ -39,7 +39,7 @@ from warpbiped.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
 from warpbiped.model import build_model
-from warpbiped.randomization import SoilRanges, draw_soils
+from warpbiped.randomization import SoilRanges, SoleLoad, draw_soils
 from warpbiped.robot import JOINT_NAMES, RobotConfig
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
@@ -361,7 +361,7 @@ class BipedEnv:
         if c.soil == RIGID:
             return None
         if c.soil == RANDOM_SOIL:
-            return draw_soils(c.soil_ranges, num_worlds, c.seed)
+            return draw_soils(c.soil_ranges, num_worlds, c.seed, SoleLoad.of_robot(self.robot))
         return [soil_preset(c.soil)] * num_worlds
 
     def _make_joint_control(self) -> kernels.JointControl:
