@@ -70,6 +70,17 @@ def test_bad_assignments_name_the_key_or_value(assignment, message):
         apply_overrides({"algo": DDPGConfig(), "train": LoopConfig(), "env": Outer()}, [assignment])
 
 
+def test_assignments_are_validated_together_in_any_order():
+    from warpbiped.env import EnvConfig
+
+    sets = ["env.action=position", "env.reference=stand"]  # position actions alone need a reference
+    for order in (sets, sets[::-1]):
+        env = apply_overrides({"env": EnvConfig(gait="off")}, order)["env"]
+        assert (env.action, env.reference) == ("position", "stand")
+    with pytest.raises(ValueError, match="env action='position' needs a reference"):
+        apply_overrides({"env": EnvConfig(gait="off")}, sets[:1])
+
+
 def test_round_trip_and_differences():
     config = Outer(sizes=(5,), inner=Inner(flag=True))
     values = {"name": "a", "sizes": [5], "limit": None, "inner": {"weight": 1.0, "flag": True}}

@@ -9,6 +9,7 @@ A run has three sections of hyperparameters, each a frozen dataclass: ``algo`` (
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import os
@@ -103,7 +104,8 @@ def parse_value(text: str, annotation, key: str):
 
 
 def replace_field(config, path: list[str], text: str, key: str):
-    """A copy of the (frozen, nested) dataclass ``config`` with the field at ``path`` set from ``text``."""
+    """A copy of the (frozen, nested) dataclass ``config`` with the field at ``path`` set from ``text``, not yet
+    validated (the dataclasses' own checks run once all assignments are in: :func:`apply_overrides`)."""
     name = path[0]
     hints = get_type_hints(type(config))
     known = [field.name for field in dataclasses.fields(config)]
@@ -122,16 +124,19 @@ def replace_field(config, path: list[str], text: str, key: str):
         raise ValueError(f"unknown key {key!r}: {type(config).__name__}.{name} has no fields")
     else:
         value = parse_value(text, annotation, key)
-    return dataclasses.replace(config, **{name: value})
+    changed = copy.copy(config)
+    object.__setattr__(changed, name, value)
+    return changed
 
 
 def apply_overrides(sections: dict[str, object], assignments: list[str]) -> dict[str, object]:
     """Apply ``section.field[.field...]=value`` assignments to ``sections`` (name -> frozen dataclass).
 
-    Returns the new sections (the dataclasses re-validate themselves). Raises ValueError naming the bad key
-    or value: an unknown section or field, a value of the wrong type, or one the dataclass rejects.
+    Returns the new sections, rebuilt once all assignments are in, so that the dataclasses validate the
+    combination in any order (``env.action=position`` with ``env.reference=stand``). Raises ValueError naming
+    the bad key or value: an unknown section or field, a value of the wrong type, or one the dataclass rejects.
     """
-    sections = dict(sections)
+    sections, touched = dict(sections), set()
     for assignment in assignments:
         key, equals, text = assignment.partition("=")
         key = key.strip()
@@ -141,6 +146,9 @@ def apply_overrides(sections: dict[str, object], assignments: list[str]) -> dict
         if path[0] not in sections:
             raise ValueError(f"--set {assignment!r}: unknown section {path[0]!r} (sections: {sorted(sections)})")
         sections[path[0]] = replace_field(sections[path[0]], path[1:], text.strip(), key)
+        touched.add(path[0])
+    for name in touched:
+        sections[name] = dataclass_from_dict(type(sections[name]), as_dict(sections[name]))
     return sections
 
 
