@@ -9,7 +9,7 @@ from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
 from warpbiped.gait import GaitReference
-from warpbiped.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, static_sinkage
+from warpbiped.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields
 from warpbiped.robot import RobotConfig
 from warpbiped.soil import SOIL_PRESETS
 
@@ -40,12 +40,12 @@ def test_soil_draws_lie_in_their_ranges_differ_per_world_and_repeat_per_seed():
 
 
 def sinkages(soils):
-    return np.array([static_sinkage(s.k_phi, s.k_c, s.n, LOAD) for s in soils])
+    return np.array([LOAD.sinkage(s.k_phi, s.k_c, s.n) for s in soils])
 
 
 def test_static_sinkage_is_bekkers():
     soil = SOIL_PRESETS["lete_sand"]
-    z = static_sinkage(soil.k_phi, soil.k_c, soil.n, LOAD)
+    z = LOAD.sinkage(soil.k_phi, soil.k_c, soil.n)
     assert (soil.k_c / LOAD.width + soil.k_phi) * z**soil.n == pytest.approx(LOAD.pressure, rel=1e-12)
     robot = RobotConfig()
     assert LOAD.pressure * robot.foot_size[0] * robot.foot_size[1] == pytest.approx(robot.weight)
@@ -64,7 +64,7 @@ def test_sinkage_spread_draws_evenly_in_log_sinkage_within_the_box():
     assert (np.abs(thirds - 1 / 3) < 0.05).all(), thirds
     # soils at least as soft as the study's are common, not a corner of the box
     soft = SOIL_PRESETS["soft"]
-    log_soft = np.log(static_sinkage(soft.k_phi, soft.k_c, soft.n, LOAD))
+    log_soft = np.log(LOAD.sinkage(soft.k_phi, soft.k_c, soft.n))
     assert (log_z >= log_soft).mean() > 10 * (np.log(by_parameters) >= log_soft).mean() > 0
     assert len({s.k_phi for s in soils}) > 0.8 * len(soils)  # mostly distinct soils
     assert draw_soils(ranges, 2000, seed=3, load=LOAD) == soils and draw_soils(ranges, 2000, 4, LOAD) != soils

@@ -25,16 +25,11 @@ from newton import GeoType
 
 from warpbiped.kernels import bevameter as kernels
 from warpbiped.robot import GRAVITY
-from warpbiped.soil import SoilParams, check_stability
+from warpbiped.soil import SoilParams, check_stability, plate_width
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
 PLATE_THICKNESS = 0.02
 """Plate thickness [m]."""
-
-
-def plate_width(lx: float, ly: float) -> float:
-    """Bekker's b = 2 A / L of an lx x ly plate: lx ly / (lx + ly) [m]."""
-    return lx * ly / (lx + ly)
 
 
 def analytic_pressure(soil: SoilParams, lx: float, ly: float, sinkage: np.ndarray, speed: float) -> np.ndarray:
@@ -44,8 +39,7 @@ def analytic_pressure(soil: SoilParams, lx: float, ly: float, sinkage: np.ndarra
 
 def analytic_sinkage(soil: SoilParams, lx: float, ly: float, mass: float) -> float:
     """Plate loaded quasi-statically by m g: s = (m g / (A (k_c / b + k_phi)))^(1/n) [m]."""
-    pressure = mass * GRAVITY / (lx * ly)
-    return (pressure / soil.bekker_modulus(plate_width(lx, ly))) ** (1.0 / soil.n)
+    return soil.static_sinkage(mass * GRAVITY / (lx * ly), plate_width(lx, ly))
 
 
 def analytic_shear_force(soil: SoilParams, lx: float, ly: float, pressure: float, displacement, janosi=None):
@@ -282,7 +276,7 @@ def shear_test(
     if pressure <= 0.0:
         raise ValueError(f"normal pressure={pressure!r} Pa must be positive")
     rig = PlateRig(soil, lx, ly, spacing, distance, device)
-    depth = (pressure / soil.bekker_modulus(plate_width(lx, ly))) ** (1.0 / soil.n)
+    depth = soil.static_sinkage(pressure, plate_width(lx, ly))
     push_speed = 0.01
     push_steps = int(math.ceil(depth / (push_speed * dt)))
     drag_steps = int(math.ceil(distance / (speed * dt)))

@@ -5,7 +5,7 @@
 
 Drawn independently, the parameters make soft soil rare: a sole sinks deep only where k_φ is low, k_c near 0
 and n high at once, a corner of the box. The default spread (``sinkage``) therefore draws the worlds evenly in
-the logarithm of their static sinkage under the robot's sole (:func:`static_sinkage`), from the firmest soil of
+the logarithm of their static sinkage under the robot's sole (:meth:`SoleLoad.sinkage`), from the firmest soil of
 the box to the softest.
 """
 
@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from warpbiped.soil import SoilParams
+from warpbiped.soil import SoilParams, plate_width, static_sinkage
 
 LOG_UNIFORM = ("k_phi", "janosi", "elastic")
 """Parameters drawn log-uniformly (scale-like moduli); the others are drawn uniformly."""
@@ -38,13 +38,17 @@ class SoleLoad:
     pressure: float
     """Mean sole pressure p [Pa] (the robot's weight on one sole)."""
     width: float
-    """Bekker's plate width b [m] (the sole's smaller side)."""
+    """Bekker's plate width b [m] (:func:`~warpbiped.soil.plate_width` of the sole)."""
 
     @classmethod
     def of_robot(cls, robot) -> SoleLoad:
-        """The robot's whole weight on one sole: p = M g / (l_x l_y), b = min(l_x, l_y)."""
+        """The robot's whole weight on one sole: p = M g / (l_x l_y), b = l_x l_y / (l_x + l_y)."""
         length, width = robot.foot_size[0], robot.foot_size[1]
-        return cls(pressure=robot.weight / (length * width), width=min(length, width))
+        return cls(pressure=robot.weight / (length * width), width=plate_width(length, width))
+
+    def sinkage(self, k_phi, k_c, n):
+        """The static sinkage [m] of this load on soils (k_φ, k_c, n): :func:`~warpbiped.soil.static_sinkage`."""
+        return static_sinkage(self.pressure, k_phi, k_c, n, self.width)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,7 +70,7 @@ class SoilRanges:
     damping: tuple[float, float] = (3e4, 3e4)
     spread: str = "sinkage"
     """How the worlds spread over the box: ``sinkage`` evenly in log z_s, the static sinkage of the robot's sole
-    (:func:`static_sinkage` under :meth:`SoleLoad.of_robot`), so soils as soft as ``soft`` are as common as
+    (:meth:`SoleLoad.sinkage` of :meth:`SoleLoad.of_robot`), so soils as soft as ``soft`` are as common as
     firm ones; ``parameters``: each parameter drawn on its own (log-uniform or uniform)."""
 
     def __post_init__(self):
@@ -90,11 +94,6 @@ def parameter_fields(ranges: SoilRanges) -> list[dataclasses.Field]:
     return [field for field in dataclasses.fields(ranges) if field.name != "spread"]
 
 
-def static_sinkage(k_phi, k_c, n, load: SoleLoad):
-    """Bekker's static sinkage [m] of a sole: p = (k_c / b + k_φ) z^n, so z_s = (p / (k_c / b + k_φ))^(1/n)."""
-    return (load.pressure / (k_c / load.width + k_phi)) ** (1.0 / n)
-
-
 def draw_box(ranges: SoilRanges, count: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """``count`` soils, each parameter drawn on its own in its range: name -> values, shape ``(count,)``."""
     columns = {}
@@ -111,7 +110,7 @@ def draw_soils(ranges: SoilRanges, num_worlds: int, seed: int, load: SoleLoad) -
     """One soil per world from the box of ``ranges``, spread as ``ranges.spread`` says; reproducible per ``seed``.
 
     ``sinkage``: :data:`CANDIDATES_PER_WORLD` soils per world are drawn from the box; each world draws a target
-    uniform in [min, max] of the candidates' log z_s (:func:`static_sinkage` under ``load``) and takes the
+    uniform in [min, max] of the candidates' log z_s (:meth:`SoleLoad.sinkage` of ``load``) and takes the
     candidate nearest to it.
     """
     rng = np.random.default_rng((seed, SOIL_STREAM))
@@ -119,7 +118,7 @@ def draw_soils(ranges: SoilRanges, num_worlds: int, seed: int, load: SoleLoad) -
         columns = draw_box(ranges, num_worlds, rng)
     else:
         candidates = draw_box(ranges, CANDIDATES_PER_WORLD * num_worlds, rng)
-        log_sinkage = np.log(static_sinkage(candidates["k_phi"], candidates["k_c"], candidates["n"], load))
+        log_sinkage = np.log(load.sinkage(candidates["k_phi"], candidates["k_c"], candidates["n"]))
         order = np.argsort(log_sinkage)
         targets = rng.uniform(log_sinkage[order[0]], log_sinkage[order[-1]], num_worlds)
         above = np.clip(np.searchsorted(log_sinkage[order], targets), 1, len(order) - 1)

@@ -93,9 +93,24 @@ class SoilParams:
         """k = k_c / b + k_φ [Pa/m^n] for a contact patch of width ``b`` [m]."""
         return self.k_c / width_m + self.k_phi
 
+    def static_sinkage(self, pressure: float, width_m: float) -> float:
+        """The sinkage [m] of a patch of width ``b`` [m] carrying ``pressure`` [Pa]: :func:`static_sinkage`."""
+        return static_sinkage(pressure, self.k_phi, self.k_c, self.n, width_m)
+
     def replace(self, **changes) -> SoilParams:
         """A copy with the given fields changed (``None`` values are ignored), validated again."""
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+
+def plate_width(lx: float, ly: float) -> float:
+    """Bekker's b = 2 A / L of an lx x ly plate, as of the SCM's contact patches: lx ly / (lx + ly) [m]."""
+    return lx * ly / (lx + ly)
+
+
+def static_sinkage(pressure, k_phi, k_c, n, width):
+    """Bekker's static sinkage [m] of a patch of width b carrying p: p = (k_c / b + k_φ) z^n, so
+    z = (p / (k_c / b + k_φ))^(1/n). Takes floats or numpy arrays (one soil per entry)."""
+    return (pressure / (k_c / width + k_phi)) ** (1.0 / n)
 
 
 SOIL_PRESETS: dict[str, SoilParams] = {
