@@ -121,7 +121,7 @@ SOIL_PRESETS: dict[str, SoilParams] = {
     "lete_sand": SoilParams(
         k_phi=5.301e6, k_c=1.02e5, n=0.793, cohesion=1.3e3, friction_deg=31.1, janosi=0.012, elastic=4e8
     ),
-    # The soft soil with half its frictional modulus: sinks deeper, and lies outside the randomised soils' range.
+    # The soft soil with half its frictional modulus: its sole sinks about twice as deep as on soft.
     "soft_half_kphi": SoilParams(k_phi=1e5),
 }
 """Deformable soils by name. ``"rigid"`` (:data:`RIGID`) is the non-deformable ground, not an SCM soil."""
