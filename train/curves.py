@@ -51,7 +51,7 @@ def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/succe
         mean, std = seed_band(curves, grid)
         for wall, value in curves:
             ax.step(wall, value, where="post", color=color, lw=0.7, alpha=0.5)
-        ax.plot(grid, mean, color=color, lw=2, label=f"{label} ({len(curves)} seeds)")
+        ax.plot(grid, mean, color=color, lw=2, label=f"{label} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
         ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2, lw=0)
     ax.set_xlabel("training wall time [s]")
     ax.set_ylabel(key)
