@@ -9,7 +9,7 @@ from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
 from warpbiped.gait import GaitReference
-from warpbiped.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields
+from warpbiped.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, sinkage_range
 from warpbiped.robot import RobotConfig
 from warpbiped.soil import SOIL_PRESETS
 
@@ -66,8 +66,20 @@ def test_sinkage_spread_draws_evenly_in_log_sinkage_within_the_box():
     soft = SOIL_PRESETS["soft"]
     log_soft = np.log(LOAD.sinkage(soft.k_phi, soft.k_c, soft.n))
     assert (log_z >= log_soft).mean() > 10 * (np.log(by_parameters) >= log_soft).mean() > 0
-    assert len({s.k_phi for s in soils}) > 0.8 * len(soils)  # mostly distinct soils
+    assert len({s.k_phi for s in soils}) == len(soils)  # a soil of its own per world
     assert draw_soils(ranges, 2000, seed=3, load=LOAD) == soils and draw_soils(ranges, 2000, 4, LOAD) != soils
+
+
+def test_sinkage_range_is_the_box_extremes_and_few_worlds_span_it():
+    ranges = SoilRanges()
+    grid = np.meshgrid(*(np.linspace(*getattr(ranges, name), 41) for name in ("k_phi", "k_c", "n")))
+    dense = LOAD.sinkage(*grid)
+    low, high = sinkage_range(ranges, LOAD)
+    assert low == pytest.approx(dense.min(), rel=1e-12) and high == pytest.approx(dense.max(), rel=1e-12)
+    # the targets do not depend on the world count: 64 worlds reach both ends of the log range
+    log_z = np.log(sinkages(draw_soils(ranges, 64, seed=1, load=LOAD)))
+    span = np.log(high) - np.log(low)
+    assert log_z.min() - np.log(low) < 0.1 * span and np.log(high) - log_z.max() < 0.1 * span
 
 
 def test_bad_ranges_and_noise_raise():

@@ -6,7 +6,7 @@
 Drawn independently, the parameters make soft soil rare: a sole sinks deep only where k_φ is low, k_c near 0
 and n high at once, a corner of the box. The default spread (``sinkage``) therefore draws the worlds evenly in
 the logarithm of their static sinkage under the robot's sole (:meth:`SoleLoad.sinkage`), from the firmest soil of
-the box to the softest.
+the box to the softest, and solves for (n, k_c, k_φ) that sink that deep (:func:`draw_even_sinkage`).
 """
 
 from __future__ import annotations
@@ -26,9 +26,6 @@ SOIL_STREAM = 0x5011
 
 SPREADS = ("sinkage", "parameters")
 """How :func:`draw_soils` spreads the worlds over the box (see ``SoilRanges.spread``)."""
-
-CANDIDATES_PER_WORLD = 32
-"""Soils drawn from the box per world, among which the ``sinkage`` spread picks one per world."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +47,10 @@ class SoleLoad:
         """The static sinkage [m] of this load on soils (k_φ, k_c, n): :func:`~warpbiped.soil.static_sinkage`."""
         return static_sinkage(self.pressure, k_phi, k_c, n, self.width)
 
+    def modulus(self, sinkage, n):
+        """The Bekker modulus k = k_c / b + k_φ [Pa/mⁿ] under which this load sinks ``sinkage`` [m]: p / zⁿ."""
+        return self.pressure / sinkage**n
+
 
 @dataclasses.dataclass(frozen=True)
 class SoilRanges:
@@ -70,8 +71,8 @@ class SoilRanges:
     damping: tuple[float, float] = (3e4, 3e4)
     spread: str = "sinkage"
     """How the worlds spread over the box: ``sinkage`` evenly in log z_s, the static sinkage of the robot's sole
-    (:meth:`SoleLoad.sinkage` of :meth:`SoleLoad.of_robot`), so soils as soft as ``soft`` are as common as
-    firm ones; ``parameters``: each parameter drawn on its own (log-uniform or uniform)."""
+    (:meth:`SoleLoad.sinkage` of :meth:`SoleLoad.of_robot`), from the box's firmest soil to its softest
+    (:func:`draw_even_sinkage`); ``parameters``: each parameter drawn on its own (log-uniform or uniform)."""
 
     def __post_init__(self):
         if self.spread not in SPREADS:
@@ -106,23 +107,49 @@ def draw_box(ranges: SoilRanges, count: int, rng: np.random.Generator) -> dict[s
     return columns
 
 
-def draw_soils(ranges: SoilRanges, num_worlds: int, seed: int, load: SoleLoad) -> list[SoilParams]:
-    """One soil per world from the box of ``ranges``, spread as ``ranges.spread`` says; reproducible per ``seed``.
+def sinkage_range(ranges: SoilRanges, load: SoleLoad) -> tuple[float, float]:
+    """(least, greatest) static sinkage [m] of ``load`` over the box: z = (p / (k_c / b + k_φ))^(1/n) is monotone
+    in k_φ, in k_c and, at fixed k, in n, so both lie at corners of (k_φ, k_c, n)."""
+    corners = np.array(np.meshgrid(ranges.k_phi, ranges.k_c, ranges.n)).reshape(3, -1)
+    z = load.sinkage(*corners)
+    return float(z.min()), float(z.max())
 
-    ``sinkage``: :data:`CANDIDATES_PER_WORLD` soils per world are drawn from the box; each world draws a target
-    uniform in [min, max] of the candidates' log z_s (:meth:`SoleLoad.sinkage` of ``load``) and takes the
-    candidate nearest to it.
+
+def draw_even_sinkage(ranges: SoilRanges, count: int, rng: np.random.Generator, load: SoleLoad) -> dict:
+    """``count`` soils of the box, even in log static sinkage: name -> values, shape ``(count,)``.
+
+    Each soil draws a target z with log z uniform over :func:`sinkage_range`, then n uniform among the exponents
+    for which the box holds a modulus k = p / zⁿ (k_φ,low + k_c,low / b ≤ k ≤ k_φ,high + k_c,high / b), then k_c
+    uniform among the values that leave k_φ = k − k_c / b in its range, and that k_φ. The other parameters are
+    drawn as in :func:`draw_box`.
     """
+    columns = draw_box(ranges, count, rng)
+    low, high = sinkage_range(ranges, load)
+    z = np.exp(rng.uniform(math.log(low), math.log(high), count))
+    b = load.width
+    k_least = ranges.k_phi[0] + ranges.k_c[0] / b
+    k_most = ranges.k_phi[1] + ranges.k_c[1] / b
+    # k = p / z^n lies in [k_least, k_most] where n log z lies in [log(p / k_most), log(p / k_least)]
+    log_z = np.log(z)
+    log_z = np.where(np.abs(log_z) > 1e-12, log_z, 1e-12)  # z = 1 m: any n of the box
+    ends = np.stack([np.log(load.pressure / k_most) / log_z, np.log(load.pressure / k_least) / log_z])
+    n_low = np.clip(ends.min(axis=0), *ranges.n)
+    n_high = np.clip(ends.max(axis=0), *ranges.n)
+    n = rng.uniform(n_low, n_high)
+    k = load.modulus(z, n)
+    k_c_low = np.clip(b * (k - ranges.k_phi[1]), *ranges.k_c)
+    k_c_high = np.clip(b * (k - ranges.k_phi[0]), *ranges.k_c)
+    k_c = rng.uniform(k_c_low, k_c_high)
+    columns.update(n=n, k_c=k_c, k_phi=np.clip(k - k_c / b, *ranges.k_phi))
+    return columns
+
+
+def draw_soils(ranges: SoilRanges, num_worlds: int, seed: int, load: SoleLoad) -> list[SoilParams]:
+    """One soil per world from the box of ``ranges``, spread as ``ranges.spread`` says (:func:`draw_box` or
+    :func:`draw_even_sinkage` under ``load``); reproducible per ``seed``."""
     rng = np.random.default_rng((seed, SOIL_STREAM))
     if ranges.spread == "parameters":
         columns = draw_box(ranges, num_worlds, rng)
     else:
-        candidates = draw_box(ranges, CANDIDATES_PER_WORLD * num_worlds, rng)
-        log_sinkage = np.log(load.sinkage(candidates["k_phi"], candidates["k_c"], candidates["n"]))
-        order = np.argsort(log_sinkage)
-        targets = rng.uniform(log_sinkage[order[0]], log_sinkage[order[-1]], num_worlds)
-        above = np.clip(np.searchsorted(log_sinkage[order], targets), 1, len(order) - 1)
-        below_nearer = targets - log_sinkage[order[above - 1]] < log_sinkage[order[above]] - targets
-        picks = order[np.where(below_nearer, above - 1, above)]
-        columns = {name: values[picks] for name, values in candidates.items()}
+        columns = draw_even_sinkage(ranges, num_worlds, rng, load)
     return [SoilParams(**{name: float(values[w]) for name, values in columns.items()}) for w in range(num_worlds)]

@@ -1,0 +1,53 @@
+"""Where a policy stops walking as the soil softens: ``soft`` with its k_φ scaled from 1 down to 0.5.
+
+Each row is ``--episodes`` randomised episodes (reset noise, gait phase; the eval defaults) on one soil: the
+``soft`` preset with k_φ × scale, made as a ``soil="random"`` box of zero width. It prints the Bekker static
+sinkage of the robot's sole on that soil, the share of episodes walking at least ``--success-distance`` (10 m in
+the default 10 s), the mean distance and the share of episodes that fall.
+
+    python docs/results/soft_end_sweep.py --checkpoint docs/results/ppo_residual_random_sinkage_kphi2e6.pt
+"""
+
+import argparse
+import dataclasses
+
+from warpbiped.env import BipedEnv
+from warpbiped.evaluate import metrics, record
+from warpbiped.randomization import SoilRanges, SoleLoad, parameter_fields
+from warpbiped.soil import soil_preset
+from warpbiped.train.algorithms import load_env_config, load_policy
+
+
+def fixed_box(soil) -> SoilRanges:
+    """The zero-width box that holds only ``soil``."""
+    return SoilRanges(**{f.name: (getattr(soil, f.name),) * 2 for f in parameter_fields(SoilRanges())})
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", required=True)
+    parser.add_argument("--scales", type=float, nargs="+", default=[1.0, 0.85, 0.7, 0.6, 0.5])
+    parser.add_argument("--episodes", type=int, default=8)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--success-distance", type=float, default=10.0)
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args()
+    base = dataclasses.replace(load_env_config(args.checkpoint), episode_seconds=args.seconds, seed=2)
+    policy = load_policy(args.checkpoint, args.device)
+    soft = soil_preset("soft")
+    print("k_phi scale  k_phi [Pa/m^n]  static sinkage [cm]  success  distance [m]  falls")
+    for scale in args.scales:
+        soil = dataclasses.replace(soft, k_phi=scale * soft.k_phi)
+        env = BipedEnv(
+            args.episodes, args.device, dataclasses.replace(base, soil="random", soil_ranges=fixed_box(soil))
+        )
+        sinkage = SoleLoad.of_robot(env.robot).sinkage(soil.k_phi, soil.k_c, soil.n)
+        result = metrics(record(env, policy, args.seconds), env.robot, args.success_distance)
+        print(
+            f"{scale:11.2f}  {soil.k_phi:14.3g}  {100 * sinkage:19.1f}  {result['success_rate']:7.2f}  "
+            f"{result['distance_m']['mean']:12.2f}  {result['fall_rate']:5.2f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
