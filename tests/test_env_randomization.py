@@ -82,6 +82,14 @@ def test_sinkage_range_is_the_box_extremes_and_few_worlds_span_it():
     assert log_z.min() - np.log(low) < 0.1 * span and np.log(high) - log_z.max() < 0.1 * span
 
 
+def test_a_box_of_zero_width_gives_its_one_soil_to_every_world():
+    soil = dataclasses.replace(SOIL_PRESETS["soft"], k_phi=1.2e5)
+    ranges = SoilRanges.only(soil)
+    for drawn in draw_soils(ranges, 5, seed=0, load=LOAD):
+        for field in parameter_fields(ranges):
+            assert getattr(drawn, field.name) == pytest.approx(getattr(soil, field.name), rel=1e-9), field.name
+
+
 def test_bad_ranges_and_noise_raise():
     with pytest.raises(ValueError, match="soil_ranges spread='even'"):
         SoilRanges(spread="even")

@@ -1,9 +1,10 @@
 """Where a policy stops walking as the soil softens: ``soft`` with its k_φ scaled from 1 down to 0.5.
 
-Each row is ``--episodes`` randomised episodes (reset noise, gait phase; the eval defaults) on one soil: the
-``soft`` preset with k_φ × scale, made as a ``soil="random"`` box of zero width. It prints the Bekker static
-sinkage of the robot's sole on that soil, the share of episodes walking at least ``--success-distance`` (10 m in
-the default 10 s), the mean distance and the share of episodes that fall.
+Each row is ``--episodes`` episodes on one soil, randomised as in the checkpoint's training (reset noise, gait
+phase; seed 2): the ``soft`` preset with k_φ × scale, given to every world by ``soil="random"`` over
+``SoilRanges.only`` of it. It prints the Bekker static sinkage of the robot's sole on that soil, the share of
+episodes walking at least ``--success-distance`` (10 m in the default 10 s), the mean distance and the share of
+episodes that fall.
 
     python docs/results/soft_end_sweep.py --checkpoint docs/results/ppo_residual_random_sinkage_kphi2e6.pt
 """
@@ -13,14 +14,9 @@ import dataclasses
 
 from warpbiped.env import BipedEnv
 from warpbiped.evaluate import metrics, record
-from warpbiped.randomization import SoilRanges, SoleLoad, parameter_fields
+from warpbiped.randomization import SoilRanges, SoleLoad
 from warpbiped.soil import soil_preset
 from warpbiped.train.algorithms import load_env_config, load_policy
-
-
-def fixed_box(soil) -> SoilRanges:
-    """The zero-width box that holds only ``soil``."""
-    return SoilRanges(**{f.name: (getattr(soil, f.name),) * 2 for f in parameter_fields(SoilRanges())})
 
 
 def main():
@@ -39,7 +35,7 @@ def main():
     for scale in args.scales:
         soil = dataclasses.replace(soft, k_phi=scale * soft.k_phi)
         env = BipedEnv(
-            args.episodes, args.device, dataclasses.replace(base, soil="random", soil_ranges=fixed_box(soil))
+            args.episodes, args.device, dataclasses.replace(base, soil="random", soil_ranges=SoilRanges.only(soil))
         )
         sinkage = SoleLoad.of_robot(env.robot).sinkage(soil.k_phi, soil.k_c, soil.n)
         result = metrics(record(env, policy, args.seconds), env.robot, args.success_distance)
