@@ -3,6 +3,7 @@ training wall time, and their mean ± std band (``warpbiped curves`` draws them)
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -44,8 +45,9 @@ def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/succe
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for (label, files), color in zip(groups.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+    fig, ax = plt.subplots(figsize=(10, 4))
+    colors = itertools.cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
+    for (label, files), color in zip(groups.items(), colors):
         curves = [eval_curve(f, key) for f in files]
         grid = np.linspace(0.0, max(wall[-1] for wall, _ in curves), 200)
         mean, std = seed_band(curves, grid)
@@ -55,9 +57,9 @@ def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/succe
         ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2, lw=0)
     ax.set_xlabel("training wall time [s]")
     ax.set_ylabel(key)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the panel, off the curves
     fig.tight_layout()
-    fig.savefig(out, dpi=120)
+    fig.savefig(out, dpi=120, bbox_inches="tight")  # the legend and a long title included
     plt.close(fig)

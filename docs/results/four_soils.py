@@ -22,6 +22,8 @@ POLICIES = {
     "TD3, random: each parameter drawn": "td3_random_soil_policy_four_soils.json",
     "PPO, random: sinkage spread": "ppo_random_sinkage_policy_four_soils.json",
     "PPO, random: sinkage spread, k_phi <= 2e6": "ppo_random_sinkage_kphi2e6_policy_four_soils.json",
+    "PPO, random: sinkage spread, k_phi 5e4...2e6, seed 0": "ppo_random_kphi5e4_seed0_policy_four_soils.json",
+    "PPO, random: sinkage spread, k_phi 5e4...2e6, seed 1": "ppo_random_kphi5e4_seed1_policy_four_soils.json",
 }
 """Bar label -> eval result file."""
 

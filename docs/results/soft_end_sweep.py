@@ -6,7 +6,7 @@ phase; seed 2): the ``soft`` preset with k_φ × scale, given to every world by 
 episodes walking at least ``--success-distance`` (10 m in the default 10 s), the mean distance and the share of
 episodes that fall.
 
-    python docs/results/soft_end_sweep.py --checkpoint docs/results/ppo_residual_random_sinkage_kphi2e6.pt
+    python docs/results/soft_end_sweep.py --checkpoint docs/results/ppo_residual_random_kphi5e4_seed1.pt
 """
 
 import argparse
