@@ -46,3 +46,16 @@ def test_cli_draws_groups_and_names_bad_runs(tmp_path, capsys):
     assert "no evaluation row" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["curves", "--out", str(out)])  # --group is required
+
+
+def test_plot_draws_every_group_beyond_the_colour_cycle(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    from warpbiped.train.curves import plot_curves
+
+    saved = []
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *args, **kwargs: saved.append(fig))
+    groups = {f"g{i}": [write_run(tmp_path / f"r{i}", [(1.0, i / 12)]) / "metrics.jsonl"] for i in range(12)}
+    plot_curves(groups, tmp_path / "curves.png")
+    labels = [text.get_text() for text in saved[0].axes[0].get_legend().get_texts()]
+    assert labels == [f"g{i} (1 seed)" for i in range(12)]
