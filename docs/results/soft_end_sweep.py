@@ -3,8 +3,9 @@
 Each row is ``--episodes`` episodes on one soil, randomised as in the checkpoint's training (reset noise, gait
 phase; seed 2): the ``soft`` preset with k_φ × scale, given to every world by ``soil="random"`` over
 ``SoilRanges.only`` of it. It prints the Bekker static sinkage of the robot's sole on that soil, the share of
-episodes walking at least ``--success-distance`` (10 m in the default 10 s), the mean distance and the share of
-episodes that fall.
+episodes walking at least ``--success-distance`` (10 m in the default 10 s), the mean distance, the share of
+episodes that fall, and the soles' measured depth below the undeformed ground (mean and peak over the steps before
+a fall).
 
     python docs/results/soft_end_sweep.py --checkpoint docs/results/ppo_residual_random_kphi5e4_seed1.pt
 """
@@ -31,7 +32,7 @@ def main():
     base = dataclasses.replace(load_env_config(args.checkpoint), episode_seconds=args.seconds, seed=2)
     policy = load_policy(args.checkpoint, args.device)
     soft = soil_preset("soft")
-    print("k_phi scale  k_phi [Pa/m^n]  static sinkage [cm]  success  distance [m]  falls")
+    print("k_phi scale  k_phi [Pa/m^n]  static sinkage [cm]  success  distance [m]  falls  sole depth mean / peak [cm]")
     for scale in args.scales:
         soil = dataclasses.replace(soft, k_phi=scale * soft.k_phi)
         env = BipedEnv(
@@ -41,7 +42,8 @@ def main():
         result = metrics(record(env, policy, args.seconds), env.robot, args.success_distance)
         print(
             f"{scale:11.2f}  {soil.k_phi:14.3g}  {100 * sinkage:19.1f}  {result['success_rate']:7.2f}  "
-            f"{result['distance_m']['mean']:12.2f}  {result['fall_rate']:5.2f}"
+            f"{result['distance_m']['mean']:12.2f}  {result['fall_rate']:5.2f}  "
+            f"{100 * result['sinkage_m']['mean']:.1f} / {100 * result['sinkage_m']['peak']:.1f}"
         )
 
 
