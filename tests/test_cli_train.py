@@ -110,4 +110,6 @@ def test_bad_numeric_train_flags_exit_2_and_write_nothing(tmp_path, capsys):
     ]:
         assert main(["train", "--device", "cpu", "--out", str(tmp_path / "run"), flag, value]) == 2
         assert flag in capsys.readouterr().err
+    assert main(["train", "--device", "cpu", "--out", str(tmp_path / "run"), "--soil", "soft:n=x"]) == 2
+    assert "n='x'" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()

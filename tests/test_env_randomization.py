@@ -82,14 +82,6 @@ def test_sinkage_range_is_the_box_extremes_and_few_worlds_span_it():
     assert log_z.min() - np.log(low) < 0.1 * span and np.log(high) - log_z.max() < 0.1 * span
 
 
-def test_a_box_of_zero_width_gives_its_one_soil_to_every_world():
-    soil = dataclasses.replace(SOIL_PRESETS["soft"], k_phi=1.2e5)
-    ranges = SoilRanges.only(soil)
-    for drawn in draw_soils(ranges, 5, seed=0, load=LOAD):
-        for field in parameter_fields(ranges):
-            assert getattr(drawn, field.name) == pytest.approx(getattr(soil, field.name), rel=1e-9), field.name
-
-
 def test_bad_ranges_and_noise_raise():
     with pytest.raises(ValueError, match="soil_ranges spread='even'"):
         SoilRanges(spread="even")
@@ -119,6 +111,14 @@ def test_random_soil_gives_each_world_its_own_soil():
     assert env.terrain.cohesive  # some world has k_c > 0: the patch path runs
     k_phi = np.array([s.k_phi for s in env.soils], dtype=np.float32)
     np.testing.assert_array_equal(env.terrain.soils.numpy()["k_phi"], k_phi)
+
+
+def test_a_changed_preset_gives_every_world_that_soil():
+    env = BipedEnv(2, "cpu", EnvConfig(soil="soft:k_phi=1.2e5,n=1.0", terrain=SMALL))
+    assert env.soils == [SOIL_PRESETS["soft"].replace(k_phi=1.2e5, n=1.0)] * 2
+    np.testing.assert_array_equal(env.terrain.soils.numpy()["n"], np.float32([1.0, 1.0]))
+    with pytest.raises(ValueError, match="'kphi=1'"):
+        EnvConfig(soil="soft:kphi=1")
 
 
 def run_obs(config, steps, num_worlds=2):

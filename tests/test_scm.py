@@ -1,13 +1,14 @@
 """SCM kernel tests on the CPU, each against numbers computed here from the spec's formulas."""
 
 import math
+import re
 
 import numpy as np
 import pytest
 import warp as wp
 from newton import GeoType
 
-from warpbiped.soil import SOIL_PRESETS, SoilParams
+from warpbiped.soil import SOIL_PRESETS, SoilParams, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
 DT = 1e-3
@@ -409,6 +410,29 @@ def test_rays_that_start_inside_a_shape_miss_it_alike_for_boxes_and_meshes():
 def test_invalid_soil_values_raise_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         SOIL_PRESETS["soft"].replace(**{field: value})
+
+
+def test_a_soil_spec_changes_the_named_fields_of_its_preset():
+    assert soil_preset("soft:k_phi=1e5,n=1.0") == SOIL_PRESETS["soft"].replace(k_phi=1e5, n=1.0)
+    assert soil_preset("mid:bulldozing=true").bulldozing and not soil_preset("mid:bulldozing=False").bulldozing
+    assert soil_preset("lete_sand") is SOIL_PRESETS["lete_sand"]
+
+
+@pytest.mark.parametrize(
+    "spec,named",
+    [
+        ("sofft:k_phi=1e5", "'sofft'"),  # unknown preset
+        ("soft:kphi=1e5", "'kphi=1e5'"),  # unknown field
+        ("soft:k_phi", "'k_phi'"),  # no value
+        ("soft:", "''"),  # nothing changed after the colon
+        ("soft:k_phi=soft", "k_phi='soft'"),  # not a number
+        ("soft:bulldozing=yes", "bulldozing='yes'"),  # not a flag value
+        ("soft:k_phi=-1", "k_phi=-1.0"),  # out of the field's range
+    ],
+)
+def test_bad_soil_specs_raise_naming_the_bad_part(spec, named):
+    with pytest.raises(ValueError, match=re.escape(named)):
+        soil_preset(spec)
 
 
 def test_zero_total_modulus_raises():

@@ -33,7 +33,9 @@ def _add_bevameter(sub):
     parser = sub.add_parser("bevameter", help="virtual plate tests on the SCM soil (prints one JSON line)")
     tests = parser.add_subparsers(dest="test", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--soil", default="soft", help=f"soil preset: {_soil_names()}")
+    common.add_argument(
+        "--soil", default="soft", help=f"soil preset: {_soil_names()}, or PRESET:FIELD=VALUE,... (e.g. soft:n=1.0)"
+    )
     for flag, (_, text) in SOIL_OVERRIDES.items():
         common.add_argument(f"--{flag}", type=float, help=f"override the preset's {text}")
     common.add_argument(
@@ -145,7 +147,12 @@ def _add_train(sub):
         type=int,
         help=f"parallel worlds per process (cpu {CPU_TRAIN['num_worlds']}, cuda {CUDA_TRAIN['num_worlds']})",
     )
-    parser.add_argument("--soil", default="soft", help=f"{_soil_names()}, rigid or random (drawn per world)")
+    parser.add_argument(
+        "--soil",
+        default="soft",
+        help=f"{_soil_names()}, PRESET:FIELD=VALUE,... (a preset changed, e.g. soft:k_phi=1e5), rigid or random "
+        "(drawn per world)",
+    )
     parser.add_argument(
         "--gait",
         choices=["off", "track", "residual"],
@@ -288,7 +295,8 @@ def _add_eval(sub):
         "--soil",
         nargs="+",
         default=["soft"],
-        help=f"one or more soils, a row each: {_soil_names()}, rigid, random (drawn per world)",
+        help=f"one or more soils, a row each: {_soil_names()}, PRESET:FIELD=VALUE,... (a preset changed, e.g. "
+        "soft:k_phi=1e5,n=1.0), rigid, random (drawn per world)",
     )
     parser.add_argument("--episodes", type=int, default=4, help="episodes per soil, one per world (default 4)")
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")

@@ -122,8 +122,9 @@ class EnvConfig:
     """The task: soil, solver, rates, observation, reward and episode rules (SI units)."""
 
     soil: str = "soft"
-    """Soil preset (``soft``, ``mid``, ``lete_sand``), ``rigid`` (Newton's rigid ground, no SCM) or ``random``
-    (one soil per world drawn from ``soil_ranges`` with ``seed`` at construction)."""
+    """Soil preset (``soft``, ``mid``, ``lete_sand``, ``soft_half_kphi``), a preset with some fields changed
+    (``soft:k_phi=1e5,n=1.0``: :func:`~warpbiped.soil.soil_preset`), ``rigid`` (Newton's rigid ground, no SCM) or
+    ``random`` (one soil per world drawn from ``soil_ranges`` with ``seed`` at construction)."""
     soil_ranges: SoilRanges = SoilRanges()
     """Ranges of the ``random`` soil's parameters."""
     root: str = "planar"
@@ -184,7 +185,7 @@ class EnvConfig:
             object.__setattr__(self, "action", GAIT_MODES[gait][0])
             object.__setattr__(self, "reference", GAIT_MODES[gait][1])
         if self.soil not in (RIGID, RANDOM_SOIL):
-            soil_preset(self.soil)  # raises on an unknown name
+            soil_preset(self.soil)  # raises on an unknown name, field or value
         object.__setattr__(self, "ground", ground_config(self.ground))
         if self.soil == RIGID and not isinstance(self.ground, GroundConfig):
             raise ValueError(f"rigid ground takes one ground shape for every world, got {len(self.ground)}")

@@ -74,11 +74,6 @@ class SoilRanges:
     (:meth:`SoleLoad.sinkage` of :meth:`SoleLoad.of_robot`), from the box's firmest soil to its softest
     (:func:`draw_even_sinkage`); ``parameters``: each parameter drawn on its own (log-uniform or uniform)."""
 
-    @classmethod
-    def only(cls, soil: SoilParams) -> SoilRanges:
-        """The box of zero width that holds ``soil`` alone: every world of ``soil="random"`` gets ``soil``."""
-        return cls(**{f.name: (getattr(soil, f.name),) * 2 for f in parameter_fields(cls)})
-
     def __post_init__(self):
         if self.spread not in SPREADS:
             raise ValueError(f"soil_ranges spread={self.spread!r}; choose one of {SPREADS}")

@@ -173,12 +173,35 @@ def check_stability(
 
 
 def soil_preset(name: str) -> SoilParams:
-    """The SCM soil called ``name``; raises ``ValueError`` listing the known names."""
-    try:
-        return SOIL_PRESETS[name]
-    except KeyError:
+    """The SCM soil called ``name``: a preset of :data:`SOIL_PRESETS`, or ``PRESET:FIELD=VALUE,...``, the preset
+    with those :class:`SoilParams` fields changed (``soft:k_phi=1e5,n=1.0``; ``bulldozing=true``). Raises
+    ``ValueError`` naming an unknown preset or field, or a bad value."""
+    preset, colon, changes = name.partition(":")
+    if preset not in SOIL_PRESETS:
         known = ", ".join([*SOIL_PRESETS, RIGID])
-        raise ValueError(f"unknown soil {name!r}; known soils: {known} ('rigid' has no SCM parameters)") from None
+        raise ValueError(f"unknown soil {preset!r}; known soils: {known} ('rigid' has no SCM parameters)")
+    if not colon:
+        return SOIL_PRESETS[preset]
+    fields = {field.name: field for field in dataclasses.fields(SoilParams)}
+    values = {}
+    for change in changes.split(","):
+        key, equals, text = change.partition("=")
+        if key not in fields or not equals:
+            raise ValueError(f"soil {name!r}: {change!r} is not FIELD=VALUE with FIELD one of {', '.join(fields)}")
+        values[key] = _soil_value(name, key, text, fields[key].type == "bool")
+    return dataclasses.replace(SOIL_PRESETS[preset], **values)
+
+
+def _soil_value(name: str, key: str, text: str, boolean: bool) -> float | bool:
+    """The value of ``key=text`` in the soil spec ``name``: true/false for a flag, else a float."""
+    if boolean:
+        if text.lower() not in ("true", "false"):
+            raise ValueError(f"soil {name!r}: {key}={text!r} must be true or false")
+        return text.lower() == "true"
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"soil {name!r}: {key}={text!r} is not a number") from None
 
 
 def soil_array(soils: SoilParams | Sequence[SoilParams], num_worlds: int, device=None) -> wp.array:

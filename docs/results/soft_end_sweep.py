@@ -1,11 +1,10 @@
 """Where a policy stops walking as the soil softens: ``soft`` with its k_φ scaled from 1 down to 0.5.
 
-Each row is ``--episodes`` episodes on one soil, randomised as in the checkpoint's training (reset noise, gait
-phase; seed 2): the ``soft`` preset with k_φ × scale, given to every world by ``soil="random"`` over
-``SoilRanges.only`` of it. It prints the Bekker static sinkage of the robot's sole on that soil, the share of
-episodes walking at least ``--success-distance`` (10 m in the default 10 s), the mean distance, the share of
-episodes that fall, and the soles' measured depth below the undeformed ground (mean and peak over the steps before
-a fall).
+Each row is ``--episodes`` episodes, randomised as in the checkpoint's training (reset noise, gait phase; seed 2),
+on the soil ``soft:k_phi=...``: the ``soft`` preset with k_φ × scale. It prints the Bekker static sinkage of the
+robot's sole on that soil, the share of episodes walking at least ``--success-distance`` (10 m in the default 10 s),
+the mean distance, the share of episodes that fall, and the soles' measured depth below the undeformed ground (mean
+and peak over the steps before a fall).
 
     python docs/results/soft_end_sweep.py --checkpoint docs/results/ppo_residual_random_kphi5e4_seed1.pt
 """
@@ -15,7 +14,7 @@ import dataclasses
 
 from warpbiped.env import BipedEnv
 from warpbiped.evaluate import metrics, record
-from warpbiped.randomization import SoilRanges, SoleLoad
+from warpbiped.randomization import SoleLoad
 from warpbiped.soil import soil_preset
 from warpbiped.train.algorithms import load_env_config, load_policy
 
@@ -34,10 +33,9 @@ def main():
     soft = soil_preset("soft")
     print("k_phi scale  k_phi [Pa/m^n]  static sinkage [cm]  success  distance [m]  falls  sole depth mean / peak [cm]")
     for scale in args.scales:
-        soil = dataclasses.replace(soft, k_phi=scale * soft.k_phi)
-        env = BipedEnv(
-            args.episodes, args.device, dataclasses.replace(base, soil="random", soil_ranges=SoilRanges.only(soil))
-        )
+        name = f"soft:k_phi={scale * soft.k_phi:g}"
+        soil = soil_preset(name)
+        env = BipedEnv(args.episodes, args.device, dataclasses.replace(base, soil=name))
         sinkage = SoleLoad.of_robot(env.robot).sinkage(soil.k_phi, soil.k_c, soil.n)
         result = metrics(record(env, policy, args.seconds), env.robot, args.success_distance)
         print(
