@@ -27,19 +27,35 @@ def on_grid(wall: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarray
     return np.where(index >= 0, value[np.clip(index, 0, None)], np.nan)
 
 
+def stack_runs(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> np.ndarray:
+    """Every run held on the grid (:func:`on_grid`), shape ``(run, grid)``."""
+    return np.stack([on_grid(wall, value, grid) for wall, value in curves])
+
+
 def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean and standard deviation over the runs at each grid time, ``(grid,)`` each; NaN where no run has a
     value."""
-    stacked = np.stack([on_grid(wall, value, grid) for wall, value in curves])  # (run, grid)
+    stacked = stack_runs(curves, grid)
     counts = np.sum(~np.isnan(stacked), axis=0)
     runs = np.where(counts > 0, counts, np.nan)  # NaN where no run has started: the quotients below are NaN there
     mean = np.nansum(stacked, axis=0) / runs
     return mean, np.sqrt(np.nansum((stacked - mean) ** 2, axis=0) / runs)
 
 
+def band_limits(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest and highest run at each grid time, ``(grid,)`` each (NaN where no run has a value): the band
+    mean ± std is clipped to them, so that it never claims a value no run reached (a success rate below 0)."""
+    stacked = stack_runs(curves, grid)
+    started = ~np.isnan(stacked).all(axis=0)
+    lowest, highest = np.full(grid.shape, np.nan), np.full(grid.shape, np.nan)
+    lowest[started] = np.nanmin(stacked[:, started], axis=0)
+    highest[started] = np.nanmax(stacked[:, started], axis=0)
+    return lowest, highest
+
+
 def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/success_rate", title: str = "") -> None:
     """One panel: per group (a label and its runs' ``metrics.jsonl``), each run thin and the seeds' mean ± std
-    band, against training wall time [s]."""
+    band (clipped to the runs' extremes, :func:`band_limits`), against training wall time [s]."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,10 +67,11 @@ def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/succe
         curves = [eval_curve(f, key) for f in files]
         grid = np.linspace(0.0, max(wall[-1] for wall, _ in curves), 200)
         mean, std = seed_band(curves, grid)
+        lowest, highest = band_limits(curves, grid)
         for wall, value in curves:
             ax.step(wall, value, where="post", color=color, lw=0.7, alpha=0.5)
         ax.plot(grid, mean, color=color, lw=2, label=f"{label} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
-        ax.fill_between(grid, mean - std, mean + std, color=color, alpha=0.2, lw=0)
+        ax.fill_between(grid, np.fmax(mean - std, lowest), np.fmin(mean + std, highest), color=color, alpha=0.2, lw=0)
     ax.set_xlabel("training wall time [s]")
     ax.set_ylabel(key)
     ax.set_title(title, fontsize=10)
