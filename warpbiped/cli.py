@@ -22,20 +22,18 @@ SOIL_OVERRIDES = {
 }
 
 
-def _soil_names() -> str:
-    """The soil presets' names for a flag's help, the default first."""
+def _soil_help() -> str:
+    """The soils every ``--soil`` takes, for its help: the presets' names and the changed-preset form."""
     from warpbiped.soil import SOIL_PRESETS
 
-    return ", ".join(name + (" (default)" if name == "soft" else "") for name in SOIL_PRESETS)
+    return ", ".join(SOIL_PRESETS) + ", PRESET:FIELD=VALUE,... (a preset changed, e.g. soft:k_phi=1e5,n=1.0)"
 
 
 def _add_bevameter(sub):
     parser = sub.add_parser("bevameter", help="virtual plate tests on the SCM soil (prints one JSON line)")
     tests = parser.add_subparsers(dest="test", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument(
-        "--soil", default="soft", help=f"soil preset: {_soil_names()}, or PRESET:FIELD=VALUE,... (e.g. soft:n=1.0)"
-    )
+    common.add_argument("--soil", default="soft", help=f"{_soil_help()} (default soft)")
     for flag, (_, text) in SOIL_OVERRIDES.items():
         common.add_argument(f"--{flag}", type=float, help=f"override the preset's {text}")
     common.add_argument(
@@ -150,8 +148,7 @@ def _add_train(sub):
     parser.add_argument(
         "--soil",
         default="soft",
-        help=f"{_soil_names()}, PRESET:FIELD=VALUE,... (a preset changed, e.g. soft:k_phi=1e5), rigid or random "
-        "(drawn per world)",
+        help=f"{_soil_help()}, rigid or random (drawn per world; default soft)",
     )
     parser.add_argument(
         "--gait",
@@ -295,8 +292,7 @@ def _add_eval(sub):
         "--soil",
         nargs="+",
         default=["soft"],
-        help=f"one or more soils, a row each: {_soil_names()}, PRESET:FIELD=VALUE,... (a preset changed, e.g. "
-        "soft:k_phi=1e5,n=1.0), rigid, random (drawn per world)",
+        help=f"one or more soils, a row each: {_soil_help()}, rigid, random (drawn per world; default soft)",
     )
     parser.add_argument("--episodes", type=int, default=4, help="episodes per soil, one per world (default 4)")
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")
@@ -474,7 +470,9 @@ def _add_play(sub):
     )
     parser.add_argument("--checkpoint", help="checkpoint file of a trained policy")
     parser.add_argument("--worlds", type=int, default=4, help="worlds, side by side (default 4)")
-    parser.add_argument("--soil", help="soft, mid, lete_sand or rigid (default: the checkpoint's; soft for reference)")
+    parser.add_argument(
+        "--soil", help=f"{_soil_help()}, rigid or random (default: the checkpoint's; soft for reference)"
+    )
     parser.add_argument(
         "--viewer",
         choices=VIEWERS,
