@@ -311,6 +311,8 @@ def test_bad_input_raises(tmp_path):
         DDPGConfig(gamma=1.5)
     with pytest.raises(ValueError, match="DDPGConfig.noise="):
         DDPGConfig(noise="pink")
+    with pytest.raises(ValueError, match=r"DDPGConfig.action_l2=-1.0 is invalid"):
+        DDPGConfig(action_l2=-1.0)
     with pytest.raises(ValueError, match="total_transitions"):
         fit(ReachEnv(4), small_config(), tmp_path / "steps", total_transitions=0, progress=False)
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
@@ -435,3 +437,29 @@ def test_format_1_checkpoints_still_give_their_policy(tmp_path):
     assert torch.equal(load_policy(old_path, "cpu")(obs), load_policy(summary["checkpoint"], "cpu")(obs))
     with pytest.raises(CheckpointError, match="algo"):
         fit(ReachEnv(4), small_config(td3=True), tmp_path / "old", total_transitions=4 * 10, resume=True)
+
+
+@pytest.mark.parametrize("action_l2", [0.0, 1.0])
+def test_action_l2_pulls_saturated_actions_towards_zero(action_l2):
+    """With a critic blind to the action (dQ/da = 0), the actor's only gradient is the penalty's 2 λ a: λ = 1
+    shrinks the saturated actions, λ = 0 leaves the actor where it is."""
+    from warpbiped.train.ddpg import DDPG, Transition
+
+    device = torch.device("cpu")
+    torch.manual_seed(0)
+    agent = DDPG(2, 1, small_config(action_l2=action_l2, actor_lr=1e-2), device)
+    with torch.no_grad():
+        agent.actor.net[-1].bias.fill_(2.0)  # μ(s) ≈ tanh(2) = 0.96
+        agent.critic.members[0].head[0].weight[:, -1] = 0.0  # the action's column of the critic's second layer
+    buffer = ReplayBuffer(256, 2, 1, device)
+    obs = torch.randn(256, 2)
+    buffer.add(Transition(obs, torch.zeros(256, 1), torch.zeros(256), torch.full((256,), 0.9), obs))
+    normalizer = ObsNormalizer(2, device, False)
+    before = agent.actor(obs).abs().mean().item()
+    for _ in range(20):
+        agent.update(buffer, normalizer)
+    after = agent.actor(obs).abs().mean().item()
+    if action_l2 > 0:
+        assert after < before - 0.05
+    else:
+        assert after == pytest.approx(before, abs=1e-6)

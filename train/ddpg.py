@@ -92,6 +92,9 @@ class DDPGConfig:
     """TD3 target policy smoothing: that noise is clipped to ±this (TD3 paper: 0.5)."""
     td3_policy_delay: int = 2
     """TD3: critic updates per actor and target update (TD3 paper: 2)."""
+    action_l2: float = 0.0
+    """Option: weight λ of an action penalty in the actor's loss, −Q(s, μ(s)) + λ mean(μ(s)²) over the batch and the
+    action's components; it keeps tanh off its saturated ±1 (OpenAI Baselines' HER DDPG: λ = 1)."""
     obs_norm: bool = False
     """Option: normalise observations by their running mean and variance (saved in checkpoints)."""
     cuda_graph: bool = False
@@ -131,6 +134,7 @@ class DDPGConfig:
             "td3_policy_noise": (self.td3_policy_noise >= 0, ">= 0"),
             "td3_noise_clip": (self.td3_noise_clip >= 0, ">= 0"),
             "td3_policy_delay": (positive_int(self.td3_policy_delay), "a positive int"),
+            "action_l2": (self.action_l2 >= 0, ">= 0"),
         }
         for name, (valid, rule) in rules.items():
             if not valid:
@@ -476,7 +480,9 @@ class DDPG:
 
         if with_actor:
             with self.autocast():
-                actor_loss = -self.critic.members[0](batch.obs, self.actor(batch.obs)).float().mean()
+                action = self.actor(batch.obs)
+                actor_loss = -self.critic.members[0](batch.obs, action).float().mean()
+                actor_loss = actor_loss + self.config.action_l2 * action.float().square().mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward(inputs=list(self.actor.parameters()))
             distributed.average_gradients(self.actor.parameters())
