@@ -94,7 +94,8 @@ class DDPGConfig:
     """TD3: critic updates per actor and target update (TD3 paper: 2)."""
     action_l2: float = 0.0
     """Option: weight λ of an action penalty in the actor's loss, −Q(s, μ(s)) + λ mean(μ(s)²) over the batch and the
-    action's components; it keeps tanh off its saturated ±1 (OpenAI Baselines' HER DDPG: λ = 1)."""
+    action's components, which pulls μ(s) towards 0, away from the saturated ±1 of the tanh (OpenAI Baselines' HER
+    DDPG: λ = 1)."""
     obs_norm: bool = False
     """Option: normalise observations by their running mean and variance (saved in checkpoints)."""
     cuda_graph: bool = False
