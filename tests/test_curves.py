@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from warpbiped.cli import main
-from warpbiped.train.curves import band_limits, eval_curve, on_grid, seed_band
+from warpbiped.train.curves import band_limits, eval_curve, on_grid, seed_band, stack_runs
 
 
 def write_run(folder, evals):
@@ -26,14 +26,14 @@ def test_curve_is_held_at_its_latest_evaluation(tmp_path):
 
 def test_band_is_the_mean_and_std_over_the_runs_that_have_started():
     curves = [(np.array([1.0, 2.0]), np.array([0.0, 1.0])), (np.array([2.0]), np.array([0.5]))]
-    mean, std = seed_band(curves, np.array([0.0, 1.5, 2.5]))
+    mean, std = seed_band(stack_runs(curves, np.array([0.0, 1.5, 2.5])))
     np.testing.assert_allclose(mean, [np.nan, 0.0, 0.75])
     np.testing.assert_allclose(std, [np.nan, 0.0, 0.25])
 
 
 def test_band_limits_are_the_lowest_and_highest_run_once_any_has_started():
     curves = [(np.array([1.0, 2.0]), np.array([0.0, 1.0])), (np.array([2.0]), np.array([0.5]))]
-    lowest, highest = band_limits(curves, np.array([0.0, 1.5, 2.5]))
+    lowest, highest = band_limits(stack_runs(curves, np.array([0.0, 1.5, 2.5])))
     np.testing.assert_array_equal(lowest, [np.nan, 0.0, 0.5])
     np.testing.assert_array_equal(highest, [np.nan, 0.0, 1.0])
 

@@ -32,22 +32,21 @@ def stack_runs(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) ->
     return np.stack([on_grid(wall, value, grid) for wall, value in curves])
 
 
-def seed_band(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and standard deviation over the runs at each grid time, ``(grid,)`` each; NaN where no run has a
-    value."""
-    stacked = stack_runs(curves, grid)
+def seed_band(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard deviation over the runs of ``stacked`` (:func:`stack_runs`) at each grid time, ``(grid,)``
+    each; NaN where no run has a value."""
     counts = np.sum(~np.isnan(stacked), axis=0)
     runs = np.where(counts > 0, counts, np.nan)  # NaN where no run has started: the quotients below are NaN there
     mean = np.nansum(stacked, axis=0) / runs
     return mean, np.sqrt(np.nansum((stacked - mean) ** 2, axis=0) / runs)
 
 
-def band_limits(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The lowest and highest run at each grid time, ``(grid,)`` each (NaN where no run has a value): the band
-    mean ± std is clipped to them, so that it never claims a value no run reached (a success rate below 0)."""
-    stacked = stack_runs(curves, grid)
+def band_limits(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest and highest of the runs of ``stacked`` (:func:`stack_runs`) at each grid time, ``(grid,)`` each
+    (NaN where no run has a value): the band mean ± std is clipped to them, so that it never claims a value no run
+    reached (a success rate below 0)."""
     started = ~np.isnan(stacked).all(axis=0)
-    lowest, highest = np.full(grid.shape, np.nan), np.full(grid.shape, np.nan)
+    lowest, highest = np.full(stacked.shape[1], np.nan), np.full(stacked.shape[1], np.nan)
     lowest[started] = np.nanmin(stacked[:, started], axis=0)
     highest[started] = np.nanmax(stacked[:, started], axis=0)
     return lowest, highest
@@ -66,8 +65,9 @@ def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/succe
     for (label, files), color in zip(groups.items(), colors):
         curves = [eval_curve(f, key) for f in files]
         grid = np.linspace(0.0, max(wall[-1] for wall, _ in curves), 200)
-        mean, std = seed_band(curves, grid)
-        lowest, highest = band_limits(curves, grid)
+        stacked = stack_runs(curves, grid)
+        mean, std = seed_band(stacked)
+        lowest, highest = band_limits(stacked)
         for wall, value in curves:
             ax.step(wall, value, where="post", color=color, lw=0.7, alpha=0.5)
         ax.plot(grid, mean, color=color, lw=2, label=f"{label} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
