@@ -483,7 +483,8 @@ class DDPG:
             with self.autocast():
                 action = self.actor(batch.obs)
                 actor_loss = -self.critic.members[0](batch.obs, action).float().mean()
-                actor_loss = actor_loss + self.config.action_l2 * action.float().square().mean()
+                if self.config.action_l2 > 0:  # the penalty's reduction only where it has a weight
+                    actor_loss = actor_loss + self.config.action_l2 * action.float().square().mean()
             self.actor_optimizer.zero_grad(set_to_none=True)
             actor_loss.backward(inputs=list(self.actor.parameters()))
             distributed.average_gradients(self.actor.parameters())
