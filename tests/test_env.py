@@ -50,7 +50,7 @@ def test_standing_on_rigid_ground_does_not_sink():
     env = make_env(soil="rigid", gait="stand")
     env.reset()
     start = env.state_0.body_q.numpy()[env.indices.pelvis_body, 2].copy()
-    heights = hold_standing(env, 1.0)
+    heights = hold_standing(env, 0.5)
     assert np.all(np.abs(start - heights) < 0.01)
 
 

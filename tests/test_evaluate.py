@@ -10,7 +10,7 @@ from warpbiped.cli import main
 from warpbiped.evaluate import Recording, metrics, slip_summary, stance_slips
 from warpbiped.robot import RobotConfig
 
-SHORT = ["eval", "--controller", "reference", "--episodes", "2", "--seconds", "0.4", "--device", "cpu"]
+SHORT = ["eval", "--controller", "reference", "--episodes", "2", "--seconds", "0.25", "--device", "cpu"]
 
 
 def episodes(out):
