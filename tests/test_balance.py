@@ -55,11 +55,12 @@ def test_reference_controller_walks_on_rigid_ground():
     config = reference_env_config(EnvConfig(soil="rigid", episode_seconds=4.0, seed=2))
     env = BipedEnv(1, "cpu", config)
     env.reset()
-    for _ in range(75):  # 1.5 s from a random phase with reset noise
+    steps = 75  # 1.5 s from a random phase with reset noise
+    for _ in range(steps):
         _, _, terminated, _, _ = env.step(torch.zeros(1, 7))
         assert not terminated[0]
     distance = env.episodes.com_prev.numpy()[0, 0] - env.episodes.com_start.numpy()[0, 0]
-    assert distance > 0.6 * 1.5 * config.gait_config.speed
+    assert distance > 0.6 * steps * env.control_dt * config.gait_config.speed
 
 
 def test_balance_off_is_the_open_loop_gait():
