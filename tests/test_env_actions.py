@@ -35,7 +35,9 @@ def test_position_mode_with_zero_actions_holds_the_standing_pose():
     q = run(make_env(action="position", reference="stand"), np.zeros(7), 50)
     assert np.abs(q).max() < 0.05  # 1 s on soft soil: every joint within 3 degrees of the pose
     # zero position offsets make the same torques as the residual PD with zero residual torques
-    np.testing.assert_array_equal(q[:15], run(make_env(action="residual", reference="stand"), np.zeros(7), 15))
+    matched = 15  # control steps compared one by one
+    residual_q = run(make_env(action="residual", reference="stand"), np.zeros(7), matched)
+    np.testing.assert_array_equal(q[:matched], residual_q)
 
 
 def test_position_action_offsets_the_joint_target_by_the_action_scale():
