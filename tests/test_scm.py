@@ -415,6 +415,7 @@ def test_invalid_soil_values_raise_naming_the_field(field, value):
 def test_a_soil_spec_changes_the_named_fields_of_its_preset():
     assert soil_preset("soft:k_phi=1e5,n=1.0") == SOIL_PRESETS["soft"].replace(k_phi=1e5, n=1.0)
     assert soil_preset("mid:bulldozing=true").bulldozing and not soil_preset("mid:bulldozing=False").bulldozing
+    assert soil_preset("mid:bulldozing=on").bulldozing and not soil_preset("mid:bulldozing=0").bulldozing  # as --set
     assert soil_preset("lete_sand") is SOIL_PRESETS["lete_sand"]
 
 
@@ -426,7 +427,7 @@ def test_a_soil_spec_changes_the_named_fields_of_its_preset():
         ("soft:k_phi", "'k_phi'"),  # no value
         ("soft:", "''"),  # nothing changed after the colon
         ("soft:k_phi=soft", "k_phi='soft'"),  # not a number
-        ("soft:bulldozing=yes", "bulldozing='yes'"),  # not a flag value
+        ("soft:bulldozing=maybe", "bulldozing='maybe'"),  # not a flag value
         ("soft:k_phi=-1", "k_phi=-1.0"),  # out of the field's range
     ],
 )

@@ -15,11 +15,11 @@ import json
 import os
 import platform
 import subprocess
-import types
-import typing
 from importlib import metadata
 from pathlib import Path
 from typing import get_type_hints
+
+from warpbiped.values import parse_value
 
 CONFIG_FILE = "config.json"
 """The run folder's record of its hyperparameters, package versions and git commit."""
@@ -60,49 +60,6 @@ class LoopConfig:
 # ---------------------------------------------------------------------------------------------------------------
 # section.field=value overrides
 # ---------------------------------------------------------------------------------------------------------------
-TRUE, FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
-
-
-def parse_value(text: str, annotation, key: str):
-    """``text`` as a value of type ``annotation`` (int, float, bool, str, ``tuple[X, ...]``, ``X | None``).
-
-    ``key`` names the field in the error: ValueError("env.seed='x' is not an int").
-    """
-    origin, args = typing.get_origin(annotation), typing.get_args(annotation)
-    if origin in (typing.Union, types.UnionType):
-        if text.strip().lower() == "none" and type(None) in args:
-            return None
-        (annotation,) = [arg for arg in args if arg is not type(None)]
-        return parse_value(text, annotation, key)
-    if origin is tuple:
-        items = [item.strip() for item in text.strip().strip("()[]").split(",") if item.strip()]
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(parse_value(item, args[0], key) for item in items)
-        if len(items) != len(args):
-            raise ValueError(f"{key}={text!r} needs {len(args)} comma-separated values")
-        return tuple(parse_value(item, arg, key) for item, arg in zip(items, args))
-    if annotation is bool:
-        if text.strip().lower() in TRUE + FALSE:
-            return text.strip().lower() in TRUE
-        raise ValueError(f"{key}={text!r} is not a bool (true/false)")
-    if annotation is int:
-        try:
-            number = float(text)
-        except ValueError:
-            raise ValueError(f"{key}={text!r} is not an int") from None
-        if not number.is_integer():
-            raise ValueError(f"{key}={text!r} is not an int")
-        return int(number)
-    if annotation is float:
-        try:
-            return float(text)
-        except ValueError:
-            raise ValueError(f"{key}={text!r} is not a float") from None
-    if annotation is str:
-        return text
-    raise ValueError(f"{key} has a type ({annotation}) that cannot be set from the command line")
-
-
 def replace_field(config, path: list[str], text: str, key: str):
     """A copy of the (frozen, nested) dataclass ``config`` with the field at ``path`` set from ``text``, not yet
     validated (the dataclasses' own checks run once all assignments are in: :func:`apply_overrides`)."""

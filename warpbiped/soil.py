@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 import warnings
 from collections.abc import Sequence
 
@@ -15,6 +16,7 @@ import numpy as np
 import warp as wp
 
 from warpbiped.kernels.scm import SoilModel
+from warpbiped.values import parse_value
 
 RIGID = "rigid"
 """Name of the non-deformable ground: no SCM, Newton's own rigid contact."""
@@ -182,26 +184,14 @@ def soil_preset(name: str) -> SoilParams:
         raise ValueError(f"unknown soil {preset!r}; known soils: {known} ('rigid' has no SCM parameters)")
     if not colon:
         return SOIL_PRESETS[preset]
-    fields = {field.name: field for field in dataclasses.fields(SoilParams)}
+    fields = typing.get_type_hints(SoilParams)
     values = {}
     for change in changes.split(","):
         key, equals, text = change.partition("=")
         if key not in fields or not equals:
             raise ValueError(f"soil {name!r}: {change!r} is not FIELD=VALUE with FIELD one of {', '.join(fields)}")
-        values[key] = _soil_value(name, key, text, fields[key].type == "bool")
+        values[key] = parse_value(text, fields[key], key=f"soil {name!r}: {key}")
     return dataclasses.replace(SOIL_PRESETS[preset], **values)
-
-
-def _soil_value(name: str, key: str, text: str, boolean: bool) -> float | bool:
-    """The value of ``key=text`` in the soil spec ``name``: true/false for a flag, else a float."""
-    if boolean:
-        if text.lower() not in ("true", "false"):
-            raise ValueError(f"soil {name!r}: {key}={text!r} must be true or false")
-        return text.lower() == "true"
-    try:
-        return float(text)
-    except ValueError:
-        raise ValueError(f"soil {name!r}: {key}={text!r} is not a number") from None
 
 
 def soil_array(soils: SoilParams | Sequence[SoilParams], num_worlds: int, device=None) -> wp.array:
