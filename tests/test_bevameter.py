@@ -1,13 +1,15 @@
 """The virtual bevameter command against the classic plate-test formulas, on every soil preset."""
 
 import csv
+import dataclasses
 import json
 import math
 
 import pytest
 
-from warpbiped.cli import main
-from warpbiped.soil import SOIL_PRESETS
+from warpbiped.cli import SOIL_OVERRIDES, main
+from warpbiped.soil import SOIL_PRESETS, SoilParams
+from warpbiped.values import field_docs
 
 
 def run(capsys, *args):
@@ -91,3 +93,16 @@ def test_hold_above_the_limit_slides(capsys):
     out = run(capsys, "hold", "--soil", "soft", "--plate", "0.09", "0.06", "--pressure", "2e4", "--lateral", "1.1")
     assert out["analytic_slip_m"] is None and out["janosi_slip_m"] is None
     assert out["reached_travel"] and out["creep_rate_m_per_s"] > 0.05
+
+
+def test_every_soil_field_has_a_documented_bevameter_flag(capsys):
+    """The bevameter's flags cover every SoilParams field, and each flag's help is that field's docstring."""
+    names = {f.name for f in dataclasses.fields(SoilParams)}
+    docs = field_docs(SoilParams)
+    assert set(docs) == names  # every field documented where it is declared
+    assert set(SOIL_OVERRIDES.values()) | {"bulldozing"} == names
+    with pytest.raises(SystemExit):
+        main(["bevameter", "sinkage", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    for field in names:
+        assert docs[field] in help_text, field

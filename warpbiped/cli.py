@@ -10,16 +10,17 @@ import math
 import sys
 
 SOIL_OVERRIDES = {
-    "kphi": ("k_phi", "frictional modulus k_phi [Pa/m^n]"),
-    "kc": ("k_c", "cohesive modulus k_c [Pa/m^(n-1)]"),
-    "n": ("n", "sinkage exponent n"),
-    "cohesion": ("cohesion", "cohesion c [Pa]"),
-    "friction": ("friction_deg", "friction angle phi [deg]"),
-    "janosi": ("janosi", "Janosi shear modulus K [m]"),
-    "elastic": ("elastic", "elastic stiffness K_e [Pa/m]"),
-    "damping": ("damping", "damping R [Pa s/m]"),
-    "repose": ("repose_deg", "repose angle of bulldozed soil [deg]"),
+    "kphi": "k_phi",
+    "kc": "k_c",
+    "n": "n",
+    "cohesion": "cohesion",
+    "friction": "friction_deg",
+    "janosi": "janosi",
+    "elastic": "elastic",
+    "damping": "damping",
+    "repose": "repose_deg",
 }
+"""The bevameter's short flags for the SoilParams fields they override (``--kphi 1e5`` sets ``k_phi``)."""
 
 
 def _soil_help() -> str:
@@ -30,18 +31,17 @@ def _soil_help() -> str:
 
 
 def _add_bevameter(sub):
+    from warpbiped.soil import SoilParams
+    from warpbiped.values import field_docs
+
     parser = sub.add_parser("bevameter", help="virtual plate tests on the SCM soil (prints one JSON line)")
     tests = parser.add_subparsers(dest="test", required=True)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--soil", default="soft", help=f"{_soil_help()} (default soft)")
-    for flag, (_, text) in SOIL_OVERRIDES.items():
-        common.add_argument(f"--{flag}", type=float, help=f"override the preset's {text}")
-    common.add_argument(
-        "--bulldozing",
-        action="store_true",
-        default=None,
-        help="displaced soil heaps up on the rim and flows to the repose angle",
-    )
+    docs = field_docs(SoilParams)
+    for flag, field in SOIL_OVERRIDES.items():
+        common.add_argument(f"--{flag}", type=float, help=f"override the preset's {field}: {docs[field]}")
+    common.add_argument("--bulldozing", action="store_true", default=None, help=docs["bulldozing"])
     common.add_argument("--plate", nargs=2, type=float, metavar=("LX", "LY"), required=True, help="plate size [m]")
     common.add_argument("--grid", type=float, default=0.01, help="node spacing [m] (default 0.01)")
     common.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
@@ -88,7 +88,7 @@ def _run_bevameter(args):
     from warpbiped import bevameter
     from warpbiped.soil import soil_preset
 
-    overrides = {field: getattr(args, flag) for flag, (field, _) in SOIL_OVERRIDES.items()}
+    overrides = {field: getattr(args, flag) for flag, field in SOIL_OVERRIDES.items()}
     soil = soil_preset(args.soil).replace(bulldozing=args.bulldozing, **overrides)
     lx, ly = args.plate
     common = dict(spacing=args.grid, dt=args.dt, device=args.device)

@@ -2,11 +2,15 @@
 
 The run overrides ``--set section.field=value`` (:mod:`warpbiped.train.config`) and the soil specs
 ``PRESET:FIELD=VALUE`` (:func:`warpbiped.soil.soil_preset`) both read their values with :func:`parse_value`, so a
-flag takes the same words (true/false, yes/no, on/off, 1/0) everywhere.
+flag takes the same words (true/false, yes/no, on/off, 1/0) everywhere. :func:`field_docs` gives the command-line
+help of a field from the docstring written under it, so that a flag's help is not a second copy of it.
 """
 
 from __future__ import annotations
 
+import ast
+import inspect
+import textwrap
 import types
 import typing
 
@@ -51,3 +55,20 @@ def parse_value(text: str, annotation, key: str):
     if annotation is str:
         return text
     raise ValueError(f"{key} has a type ({annotation}) that cannot be set from the command line")
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """Each field's attribute docstring (the string literal right below ``name: type = default`` in the class body
+    of ``cls``), whitespace collapsed to single spaces; fields without one are left out."""
+    (node,) = ast.parse(textwrap.dedent(inspect.getsource(cls))).body
+    docs = {}
+    for statement, below in zip(node.body, node.body[1:]):
+        if (
+            isinstance(statement, ast.AnnAssign)
+            and isinstance(statement.target, ast.Name)
+            and isinstance(below, ast.Expr)
+            and isinstance(below.value, ast.Constant)
+            and isinstance(below.value.value, str)
+        ):
+            docs[statement.target.id] = " ".join(below.value.value.split())
+    return docs
