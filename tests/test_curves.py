@@ -12,7 +12,7 @@ from warpbiped.train.curves import band_limits, eval_curve, on_grid, seed_band, 
 def write_run(folder, evals):
     folder.mkdir()
     rows = [{"row": "train", "wall_s": 0.5, "transitions": 10}]
-    rows += [{"row": "eval", "wall_s": t, "eval/success_rate": v} for t, v in evals]
+    rows += [{"row": "eval", "wall_s": t, "env_step": 100 * t, "eval/success_rate": v} for t, v in evals]
     (folder / "metrics.jsonl").write_text("".join(json.dumps(row) + "\n" for row in rows))
     return folder
 
@@ -22,6 +22,12 @@ def test_curve_is_held_at_its_latest_evaluation(tmp_path):
     np.testing.assert_array_equal(wall, [1.0, 3.0, 5.0])
     held = on_grid(wall, value, np.array([0.0, 1.0, 2.9, 3.0, 4.0, 6.0]))
     np.testing.assert_array_equal(held, [np.nan, 0.0, 0.0, 0.5, 0.5, 1.0])
+
+
+def test_curve_against_env_steps_reads_their_column(tmp_path):
+    steps, value = eval_curve(write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5)]) / "metrics.jsonl", x="env_step")
+    np.testing.assert_array_equal(steps, [100.0, 300.0])
+    np.testing.assert_array_equal(value, [0.0, 0.5])
 
 
 def test_band_is_the_mean_and_std_over_the_runs_that_have_started():
@@ -44,6 +50,11 @@ def test_cli_draws_groups_and_names_bad_runs(tmp_path, capsys):
     out = tmp_path / "curves.png"
     assert main(["curves", "--group", "PPO", str(a), str(b / "metrics.jsonl"), "--out", str(out)]) == 0
     assert out.stat().st_size > 0
+    out.unlink()
+    assert main(["curves", "--group", "PPO", str(a), "--x", "env_steps", "--out", str(out)]) == 2
+    assert "--x='env_steps'" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["curves", "--group", "PPO", str(a), "--x", "env_step", "--out", str(out)]) == 0
     assert main(["curves", "--group", "TD3", str(tmp_path / "missing"), "--out", str(out)]) == 2
     assert "missing" in capsys.readouterr().err
     no_eval = tmp_path / "c"

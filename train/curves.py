@@ -1,5 +1,5 @@
 """Learning curves over training seeds: each run's evaluation rows of ``metrics.jsonl`` on a common grid of
-training wall time, and their mean ± std band (``warpbiped curves`` draws them)."""
+training wall time or of env steps (:data:`X_AXES`), and their mean ± std band (``warpbiped curves`` draws them)."""
 
 from __future__ import annotations
 
@@ -9,27 +9,36 @@ from pathlib import Path
 
 import numpy as np
 
+X_AXES = {"wall_s": "training wall time [s]", "env_step": "env steps per world"}
+"""The columns of ``metrics.jsonl`` a curve can be drawn against, with their axis labels: wall time compares runs
+of one card run alone; env steps (each a transition per world and, off-policy, ``updates_per_step`` updates)
+compare runs that shared a card or ran on different ones."""
 
-def eval_curve(metrics_file: str | Path, key: str = "eval/success_rate") -> tuple[np.ndarray, np.ndarray]:
-    """(wall_s, value) of the evaluation rows of one run's ``metrics.jsonl``, in order; raises ``ValueError``
-    naming the file when it holds no evaluation row with ``key``."""
+
+def eval_curve(
+    metrics_file: str | Path, key: str = "eval/success_rate", x: str = "wall_s"
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x, value) of the evaluation rows of one run's ``metrics.jsonl``, in order, ``x`` one of :data:`X_AXES`;
+    raises ``ValueError`` naming the file when it holds no evaluation row with ``key``."""
+    if x not in X_AXES:
+        raise ValueError(f"--x={x!r}: the x axis is one of {', '.join(X_AXES)}")
     rows = [json.loads(line) for line in Path(metrics_file).read_text().splitlines() if line.strip()]
-    points = [(row["wall_s"], row[key]) for row in rows if row.get("row") == "eval" and row.get(key) is not None]
+    points = [(row[x], row[key]) for row in rows if row.get("row") == "eval" and row.get(key) is not None]
     if not points:
         raise ValueError(f"{metrics_file}: no evaluation row with {key!r} (train with --eval-worlds)")
-    wall, value = np.array(points, dtype=float).T
-    return wall, value
+    position, value = np.array(points, dtype=float).T
+    return position, value
 
 
-def on_grid(wall: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """The curve held at its latest evaluation at each grid time (NaN before the first; the last holds on)."""
-    index = np.searchsorted(wall, grid, side="right") - 1
+def on_grid(position: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """The curve held at its latest evaluation at each grid point (NaN before the first; the last holds on)."""
+    index = np.searchsorted(position, grid, side="right") - 1
     return np.where(index >= 0, value[np.clip(index, 0, None)], np.nan)
 
 
 def stack_runs(curves: list[tuple[np.ndarray, np.ndarray]], grid: np.ndarray) -> np.ndarray:
     """Every run held on the grid (:func:`on_grid`), shape ``(run, grid)``."""
-    return np.stack([on_grid(wall, value, grid) for wall, value in curves])
+    return np.stack([on_grid(position, value, grid) for position, value in curves])
 
 
 def seed_band(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,9 +61,11 @@ def band_limits(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lowest, highest
 
 
-def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/success_rate", title: str = "") -> None:
+def plot_curves(
+    groups: dict[str, list[Path]], out: Path, key: str = "eval/success_rate", title: str = "", x: str = "wall_s"
+) -> None:
     """One panel: per group (a label and its runs' ``metrics.jsonl``), each run thin and the seeds' mean ± std
-    band (clipped to the runs' extremes, :func:`band_limits`), against training wall time [s]."""
+    band (clipped to the runs' extremes, :func:`band_limits`), against ``x`` (:data:`X_AXES`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,16 +74,16 @@ def plot_curves(groups: dict[str, list[Path]], out: Path, key: str = "eval/succe
     fig, ax = plt.subplots(figsize=(10, 4))
     colors = itertools.cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
     for (label, files), color in zip(groups.items(), colors):
-        curves = [eval_curve(f, key) for f in files]
-        grid = np.linspace(0.0, max(wall[-1] for wall, _ in curves), 200)
+        curves = [eval_curve(f, key, x) for f in files]
+        grid = np.linspace(0.0, max(position[-1] for position, _ in curves), 200)
         stacked = stack_runs(curves, grid)
         mean, std = seed_band(stacked)
         lowest, highest = band_limits(stacked)
-        for wall, value in curves:
-            ax.step(wall, value, where="post", color=color, lw=0.7, alpha=0.5)
+        for position, value in curves:
+            ax.step(position, value, where="post", color=color, lw=0.7, alpha=0.5)
         ax.plot(grid, mean, color=color, lw=2, label=f"{label} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
         ax.fill_between(grid, np.fmax(mean - std, lowest), np.fmin(mean + std, highest), color=color, alpha=0.2, lw=0)
-    ax.set_xlabel("training wall time [s]")
+    ax.set_xlabel(X_AXES[x])
     ax.set_ylabel(key)
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)

@@ -536,6 +536,7 @@ def _add_curves(sub):
         help="a label and its runs (run folders or metrics.jsonl files); repeat for each group",
     )
     parser.add_argument("--key", default="eval/success_rate", help="evaluation column (default eval/success_rate)")
+    parser.add_argument("--x", default="wall_s", help="the x axis: wall_s (training wall time, default) or env_step")
     parser.add_argument("--title", default="", help="the plot's title")
     parser.add_argument("--out", required=True, help="image file (.png, .svg or .pdf)")
     parser.set_defaults(func=_run_curves)
@@ -557,7 +558,7 @@ def _run_curves(args):
             raise ValueError(f"--group {label}: no metrics file {', '.join(missing)}")
         groups[label] = files
     out = check_output_file(args.out, "plot", (".png", ".svg", ".pdf"))
-    plot_curves(groups, out, args.key, args.title)
+    plot_curves(groups, out, args.key, args.title, args.x)
     print(f"wrote {out}")
 
 
