@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 X_AXES = {"wall_s": "training wall time [s]", "env_step": "env steps per world"}
-"""The columns of ``metrics.jsonl`` a curve can be drawn against, with their axis labels: wall time compares runs
-of one card run alone; env steps (each a transition per world and, off-policy, ``updates_per_step`` updates)
-compare runs that shared a card or ran on different ones."""
+"""The columns of ``metrics.jsonl`` a curve can be drawn against, with their axis labels. Wall time compares runs
+that each had the same kind of card to themselves; env steps (each one transition per world and, off-policy,
+``updates_per_step`` updates) compare runs that shared a card or ran on different kinds."""
 
 
 def eval_curve(
