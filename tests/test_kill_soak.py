@@ -37,10 +37,16 @@ def logged_steps(run: Path) -> list[int]:
     return [json.loads(line)["env_step"] for line in path.read_text().splitlines() if line.endswith("}")]
 
 
+def writing(run: Path) -> bool:
+    """Whether a checkpoint write is under way: its temporary file exists."""
+    folder = run / "checkpoints"
+    return folder.is_dir() and any(path.name.endswith(".tmp") for path in folder.iterdir())
+
+
 def test_kill_soak(tmp_path, monkeypatch):
-    """≥ 10 SIGKILLs, each at a random moment after the session wrote its first metrics row; after each, every
-    checkpoint file loads and at most one checkpoint interval is lost; at the end the resumed run completes with
-    every metrics row exactly once and no temporary file left."""
+    """≥ 10 SIGKILLs after the session wrote its first metrics row, every third in the middle of a checkpoint write
+    and the others at a random moment; after each, every checkpoint file loads and at most one checkpoint interval
+    is lost; at the end the resumed run completes with every metrics row exactly once and no temporary file left."""
     rng = random.Random(0)
     run = tmp_path / "run"
     monkeypatch.setenv(SLOW_WRITE_VARIABLE, "0.02")  # the forked sessions inherit it
@@ -75,17 +81,21 @@ def test_kill_soak(tmp_path, monkeypatch):
 
         while not started() and session.is_alive() and time.monotonic() < deadline:
             time.sleep(0.005)  # wait until this session writes its first row: training is running
-        time.sleep(rng.uniform(0.0, 0.3))
+        if kills % 3 == 0:
+            while not writing(run) and session.is_alive() and time.monotonic() < deadline:
+                time.sleep(0.001)  # the write sleeps SLOW_WRITE_VARIABLE seconds before its rename
+        else:
+            time.sleep(rng.uniform(0.0, 0.3))
         os.kill(session.pid, signal.SIGKILL)
         session.join()
         assert session.exitcode == -signal.SIGKILL, f"the session ended by itself ({session.exitcode}) before the kill"
         kills += 1
-        mid_write += any(path.name.endswith(".tmp") for path in (run / "checkpoints").iterdir())
+        mid_write += writing(run)
         for path in list_checkpoints(run / "checkpoints"):
             load_checkpoint(path)  # never a partial checkpoint under a checkpoint's name
         assert max(logged_steps(run)) - newest_step(run) <= CHECKPOINT_EVERY  # at most one interval lost
         assert newest_step(run) >= resumed_from
-    assert mid_write >= 1
+    assert mid_write >= 2  # of the 4 kills aimed at a write
 
     final = context.Process(target=toy_train.main, args=([*arguments, "--resume"],))
     final.start()
