@@ -102,5 +102,5 @@ def test_kill_soak(tmp_path, monkeypatch):
     final.join(timeout=120)
     assert final.exitcode == 0
     assert newest_step(run) == TOTAL_STEPS
-    assert not [path for path in (run / "checkpoints").iterdir() if path.name.endswith(".tmp")]
+    assert not writing(run)
     assert logged_steps(run) == list(range(LOG_EVERY, TOTAL_STEPS + 1, LOG_EVERY))

@@ -524,6 +524,8 @@ def _run_export(args):
 
 
 def _add_curves(sub):
+    from warpbiped.train.curves import X_AXES
+
     parser = sub.add_parser(
         "curves", help="draw learning curves of training runs: each seed and the seeds' mean ± std per group"
     )
@@ -536,7 +538,8 @@ def _add_curves(sub):
         help="a label and its runs (run folders or metrics.jsonl files); repeat for each group",
     )
     parser.add_argument("--key", default="eval/success_rate", help="evaluation column (default eval/success_rate)")
-    parser.add_argument("--x", default="wall_s", help="the x axis: wall_s (training wall time, default) or env_step")
+    axes = ", ".join(f"{name} ({label})" for name, label in X_AXES.items())
+    parser.add_argument("--x", default="wall_s", help=f"the x axis: {axes}; default wall_s")
     parser.add_argument("--title", default="", help="the plot's title")
     parser.add_argument("--out", required=True, help="image file (.png, .svg or .pdf)")
     parser.set_defaults(func=_run_curves)
