@@ -2,13 +2,25 @@
 
 import csv
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from warpbiped.cli import main
-from warpbiped.evaluate import Recording, metrics, slip_summary, stance_slips
-from warpbiped.robot import RobotConfig
+from warpbiped.evaluate import (
+    STANCE_WEIGHT_SHARE,
+    Recording,
+    episode_gait,
+    episode_rows,
+    feet_loaded,
+    format_table,
+    metrics,
+    slip_summary,
+    stance_slips,
+    write_report,
+)
+from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 
 SHORT = ["eval", "--controller", "reference", "--episodes", "2", "--seconds", "0.25", "--device", "cpu"]
 
@@ -84,58 +96,160 @@ def test_eval_bad_input_exits_2(capsys):
     assert "mud" in capsys.readouterr().err
 
 
+def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
+    """A Recording of ``steps`` control steps of ``dt`` in ``worlds`` worlds: all alive, nothing loaded, nothing
+    moving, then ``fields``."""
+    joints = len(JOINT_NAMES)
+    values = dict(
+        time_s=dt * np.arange(1, steps + 1),
+        distance_m=np.zeros((steps, worlds)),
+        foot_force_n=np.zeros((steps, worlds, 2)),
+        sole_depth_m=np.zeros((steps, worlds, 2)),
+        foot_loaded=np.zeros((steps, worlds, 2), bool),
+        foot_xy_m=np.zeros((steps, worlds, 2, 2)),
+        joint_power_w=np.zeros((steps, worlds, joints)),
+        joint_speed_peak_rad_s=np.zeros((steps, worlds, joints)),
+        envelope_share=np.zeros((steps, worlds)),
+        alive=np.ones((steps, worlds), bool),
+        fell=np.zeros(worlds, bool),
+        nonfinite=np.zeros(worlds, bool),
+        omega_0_rad_s=np.array(ActuatorConfig().no_load_speeds()),
+        snapshots=[],
+        pushes=np.zeros((worlds, 0, 4)),
+        gait_offset_s=np.zeros(worlds),
+    )
+    return Recording(**(values | fields))
+
+
+def strict_json(value) -> dict:
+    """``value`` through strict JSON (no NaN, no Infinity) and back."""
+    return json.loads(json.dumps(value, allow_nan=False))
+
+
 def test_metrics_arithmetic():
     """Two worlds, 4 steps of 0.5 s: world 1 falls after 2 steps; hand-computed numbers."""
-    dt = 0.5
     alive = np.array([[1, 1], [1, 1], [1, 0], [1, 0]], dtype=bool)
     distance = np.array([[0.1, 0.2], [0.2, 0.3], [0.3, 0.0], [0.4, 0.0]])
-    power = np.full((4, 2), 10.0)
+    power = np.zeros((4, 2, 7))
+    power[..., 2] = 10.0  # the left knee's 10 W
     pushes = np.array([[[1.5, 50.0, 0, 0]], [[1.5, -50.0, 0, 0]]])  # world 1 fell at 1 s, before its push
-    rec = Recording(
-        time_s=dt * np.arange(1, 5),
+    rec = synthetic(
+        4,
+        2,
         distance_m=distance,
         foot_force_n=np.ones((4, 2, 2)),
         sole_depth_m=np.full((4, 2, 2), 0.05),
-        foot_xy_m=np.zeros((4, 2, 2, 2)),
-        power_w=power,
+        joint_power_w=power,
         alive=alive,
         fell=np.array([False, True]),
-        snapshots=[],
         pushes=pushes,
-        gait_offset_s=np.zeros(2),
     )
     m = metrics(rec, RobotConfig(), success_distance=0.35)
     d = m["distance_m"]
     assert (d["mean"], d["median"], d["min"], d["max"]) == pytest.approx((0.35, 0.35, 0.3, 0.4))
     assert d["std"] == pytest.approx(0.05) and d["p10"] == pytest.approx(0.3 + 0.1 * 0.1)
     assert m["success_rate"] == 0.5 and m["fall_rate"] == 0.5 and m["fall_x_m"] == pytest.approx([0.3])
-    assert m["pushes"] == 1
+    assert m["pushes"] == 1 and m["nonfinite_resets"] == 0
     assert m["mean_forward_speed_m_s"] == pytest.approx((0.4 / 2.0 + 0.3 / 1.0) / 2)
     weight = 17.5 * 9.81
     assert m["cost_of_transport"] == pytest.approx((20.0 + 10.0) / (weight * (0.4 + 0.3)))
+    gait = m["gait"]  # per episode: 10 W at 0.2 m/s and at 0.3 m/s
+    assert gait["cost_of_transport"]["mean"] == pytest.approx((10 / (weight * 0.2) + 10 / (weight * 0.3)) / 2)
+    assert gait["joints"]["left_knee"]["power_mean_w"]["median"] == 10.0
+    assert gait["joints"]["right_knee"]["power_peak_w"]["max"] == 0.0
+
+
+def test_feet_loaded_by_soil_force_or_on_rigid_ground_by_sole_height():
+    weight = 100.0  # stance above 20 N on soil; below 5 mm of sole height on rigid ground
+    force = np.array([19.0, 21.0, 0.0])
+    height = np.array([0.0, 0.01, 0.004])
+    np.testing.assert_array_equal(feet_loaded(force, height, weight, rigid=False), [False, True, False])
+    np.testing.assert_array_equal(feet_loaded(force, height, weight, rigid=True), [True, False, True])
+    assert STANCE_WEIGHT_SHARE == 0.2
+
+
+def test_gait_measures_of_a_known_walk():
+    """One world, 10 steps of 0.1 s, 1 m: left stance steps 0-3, flight 4-5, right stance 6-9; the left knee
+    reaches k rad/s at step k, the hip's power alternates 0 / 20 W, 30 % of the torques on the envelope."""
+    steps, dt, weight = 10, 0.1, 100.0
+    force = np.zeros((steps, 1, 2))
+    force[:4, 0, 0] = force[6:, 0, 1] = 50.0
+    speed = np.zeros((steps, 1, 7))
+    speed[:, 0, 2] = np.arange(steps)
+    power = np.zeros((steps, 1, 7))
+    power[1::2, 0, 1] = 20.0
+    rec = synthetic(
+        steps,
+        1,
+        dt,
+        distance_m=np.linspace(0.1, 1.0, steps)[:, None],
+        foot_force_n=force,
+        foot_loaded=feet_loaded(force, np.zeros_like(force), weight, rigid=False),
+        joint_power_w=power,
+        joint_speed_peak_rad_s=speed,
+        envelope_share=np.full((steps, 1), 0.3),
+    )
+    robot = RobotConfig()
+    gait = episode_gait(rec, robot)
+    assert gait.speed_m_s[0] == pytest.approx(1.0)
+    assert gait.froude[0] == pytest.approx(1.0 / (9.81 * 0.48)) and robot.standing_hip_height == pytest.approx(0.48)
+    assert gait.flight_share[0] == pytest.approx(0.2)
+    np.testing.assert_allclose(gait.duty_factor[0], [0.4, 0.4])
+    knee_omega_0 = ActuatorConfig().no_load_speeds()[2]
+    assert gait.joint_speed_peak_rad_s[0, 2] == 9.0 and gait.joint_speed_p95_rad_s[0, 2] == pytest.approx(8.55)
+    assert gait.speed_peak_share[0] == pytest.approx(9.0 / knee_omega_0)
+    assert gait.speed_p95_share[0] == pytest.approx(8.55 / knee_omega_0)
+    assert (gait.power_mean_w[0], gait.power_peak_w[0]) == pytest.approx((10.0, 20.0))
+    assert gait.cost_of_transport[0] == pytest.approx(10.0 / (robot.weight * 1.0))
+    assert gait.envelope_share[0] == pytest.approx(0.3)
+    assert gait.stance_slip_median_mm[0] == 0.0  # the left stance, unmoved (the right one is still on at the end)
+    block = metrics(rec, robot)["gait"]
+    assert block["flight_share"] == {"episodes": 1, "mean": 0.2, "p10": 0.2, "median": 0.2, "p90": 0.2, "max": 0.2}
+    assert block["joints"]["left_knee"]["omega_0_rad_s"] == knee_omega_0
+
+
+def test_a_zero_length_episode_and_a_standing_one_write_no_nan(tmp_path):
+    """World 0 stands still for 4 steps; world 1's state turns non-finite at its first step (NaN readings)."""
+    rec = synthetic(4, 2, sole_depth_m=np.full((4, 2, 2), 0.01))
+    rec.alive[:, 1] = False
+    rec.fell[1] = rec.nonfinite[1] = True
+    for readings in (rec.joint_power_w, rec.joint_speed_peak_rad_s, rec.envelope_share, rec.foot_force_n):
+        readings[0, 1] = np.nan
+    m = strict_json(metrics(rec, RobotConfig()))
+    assert m["nonfinite_resets"] == 1 and m["distance_m"]["max"] == 0.0 and m["fall_rate"] == 0.5
+    gait = m["gait"]
+    assert gait["speed_m_s"] == {"episodes": 1, "mean": 0.0, "p10": 0.0, "median": 0.0, "p90": 0.0, "max": 0.0}
+    assert gait["cost_of_transport"]["episodes"] == 0 and gait["cost_of_transport"]["median"] is None
+    assert gait["flight_share"]["episodes"] == 1 and gait["joints"]["torso"]["power_mean_w"]["episodes"] == 1
+    assert m["cost_of_transport"] is None and m["mean_forward_speed_m_s"] == 0.0
+    env = SimpleNamespace(robot=RobotConfig(), soils=None, config=SimpleNamespace(soil="rigid", seed=0))
+    rows = episode_rows(rec, env)
+    assert rows[1]["nonfinite"] is True and rows[1]["duration_s"] == 0.0
+    assert rows[1]["speed_m_s"] == rows[1]["flight_share"] == rows[1]["left_knee_speed_peak_rad_s"] == ""
+    assert rows[0]["froude"] == 0.0 and rows[0]["cost_of_transport"] == ""
+    write_report(tmp_path, {"seed": 0}, {"rigid": metrics(rec, RobotConfig())}, rows)
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} in metrics.json")
+
+    json.loads((tmp_path / "metrics.json").read_text(), parse_constant=refuse)
+    text = (tmp_path / "episodes.csv").read_text().lower()
+    assert "nan" not in text and "inf" not in text
+    table = format_table({"rigid": m})
+    assert "nan" not in table.lower() and "gait (medians)" in table
 
 
 def test_stance_slips_measure_each_completed_stance():
     """Two stances of the left foot (5 mm and 0 mm of slip), one unfinished stance of the right foot."""
-    steps, weight = 8, 100.0
-    force = np.zeros((steps, 1, 2))
-    force[1:4, 0, 0] = force[5:7, 0, 0] = 50.0  # left: stances at steps 1-3 and 5-6
-    force[6:, 0, 1] = 50.0  # right: still standing at the end
+    steps = 8
+    loaded = np.zeros((steps, 1, 2), bool)
+    loaded[1:4, 0, 0] = loaded[5:7, 0, 0] = True  # left: stances at steps 1-3 and 5-6
+    loaded[6:, 0, 1] = True  # right: still standing at the end
     xy = np.zeros((steps, 1, 2, 2))
     xy[2:, 0, 0, 0] = 0.002
     xy[3:, 0, 0, 0] = 0.005
-    rec = Recording(
-        time_s=0.02 * np.arange(1, steps + 1),
-        distance_m=np.zeros((steps, 1)),
-        foot_force_n=force,
-        sole_depth_m=np.zeros((steps, 1, 2)),
-        foot_xy_m=xy,
-        power_w=np.zeros((steps, 1)),
-        alive=np.ones((steps, 1), bool),
-        fell=np.zeros(1, bool),
-        snapshots=[],
-        pushes=np.zeros((1, 0, 4)),
-        gait_offset_s=np.zeros(1),
-    )
-    np.testing.assert_allclose(stance_slips(rec, weight), [0.005, 0.0], atol=1e-9)
-    assert slip_summary(1e3 * stance_slips(rec, weight))["stances"] == 2
+    rec = synthetic(steps, 1, 0.02, foot_loaded=loaded, foot_xy_m=xy)
+    (slips,) = stance_slips(rec)
+    np.testing.assert_allclose(slips, [0.005, 0.0], atol=1e-9)
+    assert slip_summary(1e3 * slips)["stances"] == 2
+    assert episode_gait(rec, RobotConfig()).stance_slip_median_mm[0] == pytest.approx(2.5)

@@ -1,18 +1,21 @@
 """Evaluation of a walking controller: randomised episodes, one per world, their distribution, and plots.
 
 :func:`evaluate` runs N episodes (one per world) of at most S seconds of one env and records every control
-step: the centre-of-mass distance, both feet's soil normal force and sole depth, the joint power, the pushes,
-and side-view snapshots of world 0. The episodes differ by the env's randomisation (reset noise, initial gait
-phase, pushes, soils: :class:`~warpbiped.env.EnvConfig`) and repeat under the same seed. It returns the
-metrics (:func:`metrics`: distributions of distance and fall position, success rate) with one row per episode
-(:func:`episode_rows`), and draws into its folder:
+step: the centre-of-mass distance, both feet's soil normal force, sole depth and stance, each joint's power and
+peak speed, the share of torques on the actuator envelope, the pushes, and side-view snapshots of world 0. The
+episodes differ by the env's randomisation (reset noise, initial gait phase, pushes, soils:
+:class:`~warpbiped.env.EnvConfig`) and repeat under the same seed. It returns the metrics (:func:`metrics`:
+distributions of distance and fall position, success rate, the gait measures of :class:`EpisodeGait`) with one
+row per episode (:func:`episode_rows`), and draws into its folder:
 
 * ``foot_forces.png``: normal force on the left and on the right foot over time (world 0),
 * ``sinkage.png``: depth of each sole below the undeformed ground over time (world 0),
 * ``distances.png``: the episodes' distances, falls (at their x) apart from episodes that reached the limit,
 * ``snapshots.png``: the walker seen from the side over the deformed soil profile (world 0).
 
-:func:`write_report` writes ``metrics.json`` (the settings and each soil's metrics) and ``episodes.csv``.
+:func:`write_report` writes ``metrics.json`` (the settings and each soil's metrics) and ``episodes.csv``. An
+undefined number (a speed of an episode without a step, a cost of transport without forward motion) is ``null`` in
+the JSON and empty in the CSV, never NaN.
 """
 
 from __future__ import annotations
@@ -27,7 +30,9 @@ import numpy as np
 import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.robot import RobotConfig
+from warpbiped.kernels.env import FOOT_CONTACT_HEIGHT
+from warpbiped.robot import GRAVITY, JOINT_NAMES, RobotConfig
+from warpbiped.soil import RIGID
 
 SNAPSHOTS = 8
 """Side-view snapshots in ``snapshots.png``, evenly spread over world 0's first episode."""
@@ -36,27 +41,47 @@ SUCCESS_DISTANCE = 25.0
 """Default distance [m] an episode must walk to count as a success."""
 
 STANCE_WEIGHT_SHARE = 0.2
-"""A foot is in stance while its soil normal force exceeds this share of the robot's weight."""
+"""A foot is in stance while its soil normal force exceeds this share of the robot's weight (on rigid ground, which
+has no soil forces, while its sole is within the env's ``FOOT_CONTACT_HEIGHT`` of the ground): the stances of
+:func:`stance_slips`, the flight share and the duty factor."""
 
 SOIL_COLUMNS = ("k_phi", "k_c", "n", "cohesion", "friction_deg", "janosi", "elastic")
 """Soil parameters written per episode to ``episodes.csv`` (empty on rigid ground)."""
 
+FEET = ("left", "right")
+
 
 @dataclasses.dataclass
 class Recording:
-    """Per control step, per world (arrays ``(step, world, ...)``), until each world's first episode ends."""
+    """Per control step, per world (arrays ``(step, world, ...)``), until each world's first episode ends.
+
+    ``alive`` is a prefix in every world: its episode's steps are the first ``alive[:, w].sum()``.
+    """
 
     time_s: np.ndarray
     distance_m: np.ndarray
     foot_force_n: np.ndarray
     sole_depth_m: np.ndarray
+    foot_loaded: np.ndarray
+    """Whether each foot is in stance (:func:`feet_loaded`), ``(step, world, foot)``."""
     foot_xy_m: np.ndarray
     """Horizontal position of each sole centre, ``(step, world, foot, 2)`` [m]."""
-    power_w: np.ndarray
+    joint_power_w: np.ndarray
+    """Mean |tau_k qd_k| of each joint over the control step's physics steps, ``(step, world, joint)`` [W]."""
+    joint_speed_peak_rad_s: np.ndarray
+    """Largest |qd_k| of each joint over the control step's physics steps, ``(step, world, joint)`` [rad/s]."""
+    envelope_share: np.ndarray
+    """Share of the control step's (physics step, joint) torques on the actuator envelope, ``(step, world)``."""
     alive: np.ndarray
-    """True while the world's first episode runs, ``(step, world)``."""
+    """True while the world's first episode runs, ``(step, world)``; False at the step its state turned
+    non-finite."""
     fell: np.ndarray
-    """Whether each world's episode ended in a fall, ``(world,)``."""
+    """Whether each world's episode ended in a fall (a non-finite state included), ``(world,)``."""
+    nonfinite: np.ndarray
+    """Whether each world's episode ended because its state turned non-finite, ``(world,)``."""
+    omega_0_rad_s: np.ndarray
+    """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (the actuator's ``omega_0``, also under the
+    ``ideal`` model, which does not apply it)."""
     snapshots: list[dict]
     pushes: np.ndarray
     """Each world's pushes, ``(world, push, 4)``: start time [s] and force (x, y, z) [N]."""
@@ -69,6 +94,15 @@ def reference_env_config(config: EnvConfig) -> EnvConfig:
     return dataclasses.replace(config, action="residual", reference="gait")
 
 
+def feet_loaded(foot_force_n: np.ndarray, sole_height_m: np.ndarray, weight: float, rigid: bool) -> np.ndarray:
+    """Which feet are in stance, shaped like ``foot_force_n``: soil normal force [N] above
+    ``STANCE_WEIGHT_SHARE`` of ``weight`` [N]; on ``rigid`` ground (no soil forces) the sole's height above the
+    ground level ``sole_height_m`` [m] below ``FOOT_CONTACT_HEIGHT`` (the env's rule)."""
+    if rigid:
+        return sole_height_m < FOOT_CONTACT_HEIGHT
+    return foot_force_n > STANCE_WEIGHT_SHARE * weight
+
+
 def record(
     env: BipedEnv,
     policy: Callable[[torch.Tensor], torch.Tensor],
@@ -77,44 +111,54 @@ def record(
 ) -> Recording:
     """Run every world's first episode (at most ``seconds``) under ``policy``; see :class:`Recording`.
 
-    ``on_frame(active)``, if given, is called after the reset and after every control step with the
-    worlds still in their first episode, ``(world,)`` bool (e.g. :meth:`UsdRecorder.record_frame
-    <warpbiped.usd_export.UsdRecorder.record_frame>`).
+    A world whose state turns non-finite ends its episode at the last finite step: its distance is the one
+    before, and the step's readings are masked out. ``on_frame(active)``, if given, is called after the reset
+    and after every control step with the worlds still in their first episode, ``(world,)`` bool (e.g.
+    :meth:`UsdRecorder.record_frame <warpbiped.usd_export.UsdRecorder.record_frame>`).
     """
     n = env.num_worlds
     steps = int(round(seconds / env.control_dt))
+    if steps < 1:
+        raise ValueError(f"seconds={seconds!r} is shorter than one control step ({env.control_dt} s)")
     ix = env.indices
     half_foot = env.robot.foot_size[2] / 2.0
+    rigid = env.config.soil == RIGID
     obs, info = env.reset()
     pushes = env.push_schedule()
     gait_offset = env.episodes.gait_offset.numpy().copy()
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
+    nonfinite = np.zeros(n, dtype=bool)
+    distance = np.zeros(n)  # (world,) [m]
     if on_frame is not None:
         on_frame(alive.copy())
-    rows = {
-        key: [] for key in ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_xy_m", "power_w", "alive")
-    }
+    readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "foot_xy_m")
+    readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "alive")
+    rows = {key: [] for key in readings}
     snapshots = []
     for step in range(steps):
         obs, _, terminated, truncated, info = env.step(policy(obs))
         ended = (terminated | truncated).cpu().numpy()
+        blown_up = alive & info["nonfinite"].cpu().numpy()
+        nonfinite |= blown_up
         fell |= alive & terminated.cpu().numpy()
         body_q = env.state_0.body_q.numpy()
-        torque = env.control.joint_f.numpy()[ix.joint_dofs]
-        joint_qd = env.state_0.joint_qd.numpy()[ix.joint_dofs]
         # an ended world's distance is in info; a running one's from the env's centre-of-mass bookkeeping
         com = env.episodes.com_prev.numpy()[:, 0] - env.episodes.com_start.numpy()[:, 0]
-        distance = np.where(ended, info["episode_distance_m"].cpu().numpy(), com)
-        rows["time_s"].append((step + 1) * env.control_dt)
-        rows["distance_m"].append(distance)
-        rows["foot_force_n"].append(info["foot_force_n"].cpu().numpy().copy())
+        distance = np.where(blown_up, distance, np.where(ended, info["episode_distance_m"].cpu().numpy(), com))
         feet = body_q[ix.foot_bodies]  # (world, foot, 7)
         ground = env.ground.level(np.arange(n)[:, None], feet[..., 0], feet[..., 1])  # under each sole centre
-        rows["sole_depth_m"].append(np.maximum(ground - (feet[..., 2] - half_foot), 0.0))
+        sole_height = feet[..., 2] - half_foot - ground  # (world, foot) [m]
+        force = info["foot_force_n"].cpu().numpy().copy()  # (world, foot) [N]
+        rows["time_s"].append((step + 1) * env.control_dt)
+        rows["distance_m"].append(distance)
+        rows["foot_force_n"].append(force)
+        rows["sole_depth_m"].append(np.maximum(-sole_height, 0.0))
+        rows["foot_loaded"].append(feet_loaded(force, sole_height, env.robot.weight, rigid))
         rows["foot_xy_m"].append(feet[..., :2].copy())
-        rows["power_w"].append(np.abs(torque * joint_qd).sum(axis=1))
-        rows["alive"].append(alive.copy())
+        for key in ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share"):
+            rows[key].append(info[key].cpu().numpy().copy())
+        rows["alive"].append(alive & ~blown_up)
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
             snapshots.append(_snapshot(env, (step + 1) * env.control_dt))
         if on_frame is not None:
@@ -123,9 +167,12 @@ def record(
         if not alive.any():
             break
     chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
+    motor = dataclasses.replace(env.actuator, model="dc_motor")  # its omega_0 also where the model is ideal
     return Recording(
         **{k: np.array(v) for k, v in rows.items()},
         fell=fell,
+        nonfinite=nonfinite,
+        omega_0_rad_s=np.array(motor.no_load_speeds()),
         snapshots=[snapshots[i] for i in chosen],
         pushes=pushes,
         gait_offset_s=gait_offset,
@@ -176,19 +223,19 @@ def episode_distances(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
     return distance, steps_alive * rec.time_s[0]
 
 
-def stance_slips(rec: Recording, weight: float) -> np.ndarray:
-    """Horizontal distance [m] each sole centre moved during each of its completed stances (its normal force
-    above ``STANCE_WEIGHT_SHARE`` of ``weight`` [N]) in the worlds' first episodes, all stances of all worlds."""
-    loaded = (rec.foot_force_n > STANCE_WEIGHT_SHARE * weight) & rec.alive[..., None]  # (step, world, foot)
+def stance_slips(rec: Recording) -> list[np.ndarray]:
+    """Per world, the horizontal distance [m] its sole centres moved during each of their completed stances
+    (``rec.foot_loaded``) in its first episode."""
+    loaded = rec.foot_loaded & rec.alive[..., None]  # (step, world, foot)
     edges = np.diff(loaded.astype(np.int8), axis=0, prepend=0, append=0)  # +1 at a stance's first step, -1 after
-    slips = []
+    slips = [[] for _ in range(loaded.shape[1])]
     for world, foot in np.ndindex(loaded.shape[1:]):
         starts = np.flatnonzero(edges[:, world, foot] == 1)
         ends = np.flatnonzero(edges[:, world, foot] == -1)  # one past each stance's last step
         complete = ends < loaded.shape[0]  # a stance still on at the end of the recording is not counted
         path = rec.foot_xy_m[:, world, foot]
-        slips += [np.linalg.norm(path[e - 1] - path[s]) for s, e in zip(starts[complete], ends[complete])]
-    return np.array(slips)
+        slips[world] += [np.linalg.norm(path[e - 1] - path[s]) for s, e in zip(starts[complete], ends[complete])]
+    return [np.array(world_slips) for world_slips in slips]
 
 
 def slip_summary(slips_mm: np.ndarray) -> dict:
@@ -208,15 +255,178 @@ def pushes_applied(rec: Recording, duration: np.ndarray) -> list[np.ndarray]:
     return [world_pushes[world_pushes[:, 0] < duration[w]] for w, world_pushes in enumerate(rec.pushes)]
 
 
+def _measure(per: str | None = None):
+    """A field of :class:`EpisodeGait`, shaped ``(world,)``, or ``(world, per)`` with ``per`` "foot" or "joint"."""
+    return dataclasses.field(metadata={"per": per})
+
+
+@dataclasses.dataclass
+class EpisodeGait:
+    """The gait measures of each episode (world), ``(world,)`` or as marked ``(world, foot)`` / ``(world, joint)``;
+    NaN where an episode has none (no step, no forward speed, no completed stance): :func:`distribution` and
+    :func:`episode_rows` write those as null / empty. Means and maxima are over the episode's control steps."""
+
+    speed_m_s: np.ndarray = _measure()
+    """Forward speed: distance / duration [m/s]."""
+    froude: np.ndarray = _measure()
+    """Froude number v^2 / (g l), l = ``RobotConfig.standing_hip_height`` (thigh + shank + sole, 0.48 m)."""
+    flight_share: np.ndarray = _measure()
+    """Share of the control steps with neither foot in stance."""
+    duty_factor: np.ndarray = _measure("foot")
+    """Share of the control steps with the foot in stance."""
+    joint_speed_peak_rad_s: np.ndarray = _measure("joint")
+    """Largest |qd_k| [rad/s]."""
+    joint_speed_p95_rad_s: np.ndarray = _measure("joint")
+    """95th percentile over the control steps of the step's largest |qd_k| [rad/s]."""
+    joint_speed_peak_share: np.ndarray = _measure("joint")
+    """Largest |qd_k| / omega_0,k."""
+    speed_peak_share: np.ndarray = _measure()
+    """max_k of the largest |qd_k| / omega_0,k: the joint closest to (or past) its no-load speed."""
+    speed_p95_share: np.ndarray = _measure()
+    """95th percentile over the control steps of max_k |qd_k| / omega_0,k."""
+    joint_power_mean_w: np.ndarray = _measure("joint")
+    """Mean |tau_k qd_k| [W]."""
+    joint_power_peak_w: np.ndarray = _measure("joint")
+    """Largest control-step mean of |tau_k qd_k| [W]."""
+    power_mean_w: np.ndarray = _measure()
+    """Mean of the total mechanical power P = sum_k |tau_k qd_k| [W]."""
+    power_peak_w: np.ndarray = _measure()
+    """Largest control-step mean of P [W]."""
+    cost_of_transport: np.ndarray = _measure()
+    """Mean P / (m g v), v the forward speed (NaN unless v > 0)."""
+    envelope_share: np.ndarray = _measure()
+    """Share of the (physics step, joint) torques on the actuator envelope."""
+    sinkage_mean_m: np.ndarray = _measure()
+    """Mean depth of both soles below the undeformed ground [m]."""
+    sinkage_peak_m: np.ndarray = _measure()
+    """Largest depth of either sole below the undeformed ground [m]."""
+    stance_slip_median_mm: np.ndarray = _measure()
+    """Median slip of the completed stances of both feet (:func:`stance_slips`) [mm]."""
+
+
+def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
+    """numerator / denominator where the denominator is > 0, else NaN."""
+    numerator, denominator = np.broadcast_arrays(numerator, denominator)
+    return np.divide(numerator, denominator, out=np.full(numerator.shape, np.nan), where=denominator > 0)
+
+
+def _over_episode(values: np.ndarray, alive: np.ndarray, reduce: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """``reduce(values[:k, w])`` (over axis 0) of every world's ``k`` episode steps, ``(world, ...)``; NaN for an
+    episode without a step."""
+    out = np.full(values.shape[1:], np.nan)
+    for world, steps in enumerate(alive.sum(axis=0)):
+        if steps:
+            out[world] = reduce(values[:steps, world])
+    return out
+
+
+def _mean(x):
+    return x.mean(axis=0)
+
+
+def _peak(x):
+    return x.max(axis=0)
+
+
+def _p95(x):
+    return np.percentile(x, 95, axis=0)
+
+
+def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
+    """The :class:`EpisodeGait` of every episode of a :class:`Recording` of ``robot``."""
+    alive = rec.alive
+    distance, duration = episode_distances(rec)
+    speed = _ratio(distance, duration)
+    power = rec.joint_power_w.sum(axis=-1)  # (step, world) [W]
+    speed_share = rec.joint_speed_peak_rad_s / rec.omega_0_rad_s  # (step, world, joint)
+    joint_peak = _over_episode(rec.joint_speed_peak_rad_s, alive, _peak)
+    power_mean = _over_episode(power, alive, _mean)
+    slips = stance_slips(rec)
+    return EpisodeGait(
+        speed_m_s=speed,
+        froude=speed**2 / (GRAVITY * robot.standing_hip_height),
+        flight_share=_over_episode(~rec.foot_loaded.any(axis=-1), alive, _mean),
+        duty_factor=_over_episode(rec.foot_loaded, alive, _mean),
+        joint_speed_peak_rad_s=joint_peak,
+        joint_speed_p95_rad_s=_over_episode(rec.joint_speed_peak_rad_s, alive, _p95),
+        joint_speed_peak_share=joint_peak / rec.omega_0_rad_s,
+        speed_peak_share=_over_episode(speed_share.max(axis=-1), alive, _peak),
+        speed_p95_share=_over_episode(speed_share.max(axis=-1), alive, _p95),
+        joint_power_mean_w=_over_episode(rec.joint_power_w, alive, _mean),
+        joint_power_peak_w=_over_episode(rec.joint_power_w, alive, _peak),
+        power_mean_w=power_mean,
+        power_peak_w=_over_episode(power, alive, _peak),
+        cost_of_transport=_ratio(power_mean, robot.weight * speed),
+        envelope_share=_over_episode(rec.envelope_share, alive, _mean),
+        sinkage_mean_m=_over_episode(rec.sole_depth_m.mean(axis=-1), alive, _mean),
+        sinkage_peak_m=_over_episode(rec.sole_depth_m.max(axis=-1), alive, _peak),
+        stance_slip_median_mm=np.array([1e3 * np.median(s) if s.size else np.nan for s in slips]),
+    )
+
+
+def distribution(values: np.ndarray) -> dict:
+    """Over the episodes where ``values (world,)`` is defined (finite): their count and the mean, p10, median, p90
+    and max (each None where no episode is)."""
+    defined = values[np.isfinite(values)]
+    if defined.size == 0:
+        return {"episodes": 0, **dict.fromkeys(("mean", "p10", "median", "p90", "max"))}
+    return {
+        "episodes": int(defined.size),
+        "mean": float(defined.mean()),
+        "p10": float(np.percentile(defined, 10)),
+        "median": float(np.median(defined)),
+        "p90": float(np.percentile(defined, 90)),
+        "max": float(defined.max()),
+    }
+
+
+def _gait_fields(per: str | None):
+    return [f for f in dataclasses.fields(EpisodeGait) if f.metadata.get("per") == per]
+
+
+def gait_summary(gait: EpisodeGait, omega_0_rad_s: np.ndarray, robot: RobotConfig) -> dict:
+    """The ``gait`` block of :func:`metrics`: each measure's :func:`distribution` over the episodes, the feet's
+    under ``duty_factor``, the joints' under ``joints`` (with their omega_0)."""
+    joints = {
+        name: {"omega_0_rad_s": float(omega_0_rad_s[k])}
+        | {f.name.removeprefix("joint_"): distribution(getattr(gait, f.name)[:, k]) for f in _gait_fields("joint")}
+        for k, name in enumerate(JOINT_NAMES)
+    }
+    feet = {
+        f.name: {foot: distribution(getattr(gait, f.name)[:, i]) for i, foot in enumerate(FEET)}
+        for f in _gait_fields("foot")
+    }
+    return {
+        "leg_length_m": robot.standing_hip_height,
+        "stance_weight_share": STANCE_WEIGHT_SHARE,
+        **{f.name: distribution(getattr(gait, f.name)) for f in _gait_fields(None)},
+        **feet,
+        "joints": joints,
+    }
+
+
+def gait_columns(gait: EpisodeGait, world: int) -> dict:
+    """The ``episodes.csv`` columns of one episode's gait: ``measure``, ``measure_left`` / ``_right`` per foot,
+    ``JOINT_measure`` per joint (``joint_`` dropped); empty where undefined."""
+    columns = {f.name: getattr(gait, f.name)[world] for f in _gait_fields(None)}
+    for f in _gait_fields("foot"):
+        columns |= {f"{f.name}_{foot}": getattr(gait, f.name)[world, i] for i, foot in enumerate(FEET)}
+    for f in _gait_fields("joint"):
+        short = f.name.removeprefix("joint_")
+        columns |= {f"{name}_{short}": getattr(gait, f.name)[world, k] for k, name in enumerate(JOINT_NAMES)}
+    return {name: float(value) if np.isfinite(value) else "" for name, value in columns.items()}
+
+
 def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCESS_DISTANCE) -> dict:
     """The evaluation's numbers, from a :class:`Recording` (the masks drop steps after a world's end).
 
     Success: an episode walked at least ``success_distance`` [m]. ``fall_x_m``: the forward distance at
-    which each fall happened.
+    which each fall happened. ``nonfinite_resets``: episodes that ended because their state turned non-finite.
     """
     alive = rec.alive
     distance, duration = episode_distances(rec)
-    work = (rec.power_w * alive).sum(axis=0) * rec.time_s[0]
+    gait = episode_gait(rec, robot)
+    work = np.where(alive, rec.joint_power_w.sum(axis=-1), 0.0).sum(axis=0) * rec.time_s[0]
     moved = np.maximum(distance, 0.0).sum()
     force = np.where(alive[..., None], rec.foot_force_n, 0.0)
     depth = rec.sole_depth_m[alive]
@@ -234,20 +444,23 @@ def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCES
         "success_rate": float((distance >= success_distance).mean()),
         "fall_rate": float(rec.fell.mean()),
         "fall_x_m": [float(x) for x in distance[rec.fell]],
-        "stance_slip_mm": slip_summary(1e3 * stance_slips(rec, robot.weight)),
-        "mean_forward_speed_m_s": float((distance / duration).mean()),
+        "nonfinite_resets": int(rec.nonfinite.sum()),
+        "stance_slip_mm": slip_summary(1e3 * np.concatenate(stance_slips(rec))),
+        "mean_forward_speed_m_s": distribution(gait.speed_m_s)["mean"],
         # all episodes' absolute joint work (sum |tau qd| dt) over weight x forward distance; None if none went forward
         "cost_of_transport": float(work.sum() / (robot.weight * moved)) if moved > 0 else None,
-        "sinkage_m": {"mean": float(depth.mean()), "peak": float(depth.max())},
+        "sinkage_m": {"mean": float(depth.mean()), "peak": float(depth.max())} if depth.size else None,
         "peak_foot_force_n": {"left": float(force[..., 0].max()), "right": float(force[..., 1].max())},
         "duration_s": {"mean": float(duration.mean()), "min": float(duration.min())},
         "pushes": sum(len(p) for p in pushes_applied(rec, duration)),
+        "gait": gait_summary(gait, rec.omega_0_rad_s, robot),
     }
 
 
 def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
     """One row per episode (world) of ``episodes.csv``."""
     distance, duration = episode_distances(rec)
+    gait = episode_gait(rec, env.robot)
     rows = []
     for w, world_pushes in enumerate(pushes_applied(rec, duration)):
         soil = env.soils[w] if env.soils is not None else None
@@ -260,10 +473,12 @@ def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
                 "duration_s": float(duration[w]),
                 "fell": bool(rec.fell[w]),
                 "fall_x_m": float(distance[w]) if rec.fell[w] else "",
+                "nonfinite": bool(rec.nonfinite[w]),
                 "gait_offset_s": float(rec.gait_offset_s[w]),
                 "pushes": len(world_pushes),
                 "push_times_s": ";".join(f"{p[0]:.3f}" for p in world_pushes),
                 "push_forces_n": ";".join(f"{p[1]:.1f} {p[2]:.1f} {p[3]:.1f}" for p in world_pushes),
+                **gait_columns(gait, w),
                 **{name: getattr(soil, name) if soil is not None else "" for name in SOIL_COLUMNS},
             }
         )
@@ -344,8 +559,26 @@ def plot(rec: Recording, out: Path, title: str):
     plt.close(fig)
 
 
+def _cell(value: float | None, spec: str, scale: float = 1.0) -> str:
+    """``value`` × ``scale`` formatted with ``spec``, or "-" for None."""
+    return "-" if value is None else format(scale * value, spec)
+
+
+def _pair(first: float | None, second: float | None, spec: str, scale: float = 1.0) -> str:
+    """ "first / second", each as :func:`_cell` formats it."""
+    return f"{_cell(first, spec, scale)} / {_cell(second, spec, scale)}"
+
+
+def _table(header: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
+    """``header`` and ``rows`` in left-aligned columns."""
+    rows = [header, *rows]
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    return "\n".join("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows)
+
+
 def format_table(results: dict[str, dict]) -> str:
-    """One row per soil: the distance distribution, success and fall rates, speed, cost of transport, sinkage."""
+    """One row per soil: the distance distribution, success and fall rates, speed, cost of transport, sinkage;
+    then :func:`format_gait_table`."""
     header = (
         "soil",
         "episodes",
@@ -353,14 +586,15 @@ def format_table(results: dict[str, dict]) -> str:
         "p10 / min [m]",
         "success",
         "fall rate",
+        "non-finite",
         "speed [m/s]",
         "CoT",
         "sinkage mean / peak [cm]",
         "peak force L / R [N]",
     )
-    rows = [header]
+    rows = []
     for soil, r in results.items():
-        d = r["distance_m"]
+        d, sinkage = r["distance_m"], r["sinkage_m"] or {"mean": None, "peak": None}
         rows.append(
             (
                 soil,
@@ -369,14 +603,53 @@ def format_table(results: dict[str, dict]) -> str:
                 f"{d['p10']:.2f} / {d['min']:.2f}",
                 f"{r['success_rate']:.2f}",
                 f"{r['fall_rate']:.2f}",
-                f"{r['mean_forward_speed_m_s']:.3f}",
-                "-" if r["cost_of_transport"] is None else f"{r['cost_of_transport']:.2f}",
-                f"{100 * r['sinkage_m']['mean']:.1f} / {100 * r['sinkage_m']['peak']:.1f}",
+                f"{r['nonfinite_resets']}",
+                _cell(r["mean_forward_speed_m_s"], ".3f"),
+                _cell(r["cost_of_transport"], ".2f"),
+                _pair(sinkage["mean"], sinkage["peak"], ".1f", 100),
                 f"{r['peak_foot_force_n']['left']:.0f} / {r['peak_foot_force_n']['right']:.0f}",
             )
         )
-    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
-    return "\n".join("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip() for row in rows)
+    return _table(header, rows) + "\n\n" + format_gait_table(results)
+
+
+def format_gait_table(results: dict[str, dict]) -> str:
+    """One row per soil of the gait measures' medians over the episodes (peak joint speed: median / max, and the
+    joint with the highest median)."""
+    header = (
+        "gait (medians)",
+        "speed [m/s]",
+        "Fr",
+        "flight",
+        "duty L / R",
+        "peak |qd|/ω0 median / max (joint)",
+        "p95 |qd|/ω0",
+        "power mean / peak [W]",
+        "CoT",
+        "on envelope",
+    )
+    rows = []
+    for soil, r in results.items():
+        g = r["gait"]
+        joint_medians = {name: j["speed_peak_share"]["median"] for name, j in g["joints"].items()}
+        defined = [name for name, median in joint_medians.items() if median is not None]
+        fastest = f" ({max(defined, key=joint_medians.get)})" if defined else ""
+        peak = g["speed_peak_share"]
+        rows.append(
+            (
+                soil,
+                _cell(g["speed_m_s"]["median"], ".3f"),
+                _cell(g["froude"]["median"], ".3f"),
+                _cell(g["flight_share"]["median"], ".2f"),
+                _pair(g["duty_factor"]["left"]["median"], g["duty_factor"]["right"]["median"], ".2f"),
+                _pair(peak["median"], peak["max"], ".2f") + fastest,
+                _cell(g["speed_p95_share"]["median"], ".2f"),
+                _pair(g["power_mean_w"]["median"], g["power_peak_w"]["median"], ".0f"),
+                _cell(g["cost_of_transport"]["median"], ".2f"),
+                _cell(g["envelope_share"]["median"], ".3f"),
+            )
+        )
+    return _table(header, rows)
 
 
 def evaluate(
@@ -404,7 +677,7 @@ def write_report(out_dir: str | Path, settings: dict, results: dict[str, dict], 
     """``metrics.json`` (``settings`` and ``{"soils": results}``) and ``episodes.csv`` (``rows``) in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps({**settings, "soils": results}, indent=2))
+    (out / "metrics.json").write_text(json.dumps({**settings, "soils": results}, indent=2, allow_nan=False))
     with open(out / "episodes.csv", "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
