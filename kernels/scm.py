@@ -60,6 +60,10 @@ class SoilModel:
     janosi: float
     elastic: float
     damping: float
+    unit_weight: float
+    """γ [N/m^3] of the passive earth pressure."""
+    passive_coefficient: float
+    """Rankine's K_p = tan^2(45 deg + phi / 2) [-]."""
 
 
 @wp.struct

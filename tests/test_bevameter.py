@@ -106,3 +106,21 @@ def test_every_soil_field_has_a_documented_bevameter_flag(capsys):
     help_text = " ".join(capsys.readouterr().out.split())
     for field in names:
         assert docs[field] in help_text, field
+
+
+@pytest.mark.parametrize("soil", ["soft", "lete_sand"])
+def test_drag_meets_the_rankine_force(capsys, soil):
+    """An upright plate 10 cm wide buried 10 cm, dragged 2 mm along its normal: F = w (K_p gamma h^2 / 2 +
+    2 c sqrt(K_p) h) on its leading face (c = 0 and c > 0); the SCM's shear on its bottom edge adds to the drag."""
+    out = run(capsys, "drag", "--soil", soil, "--plate", "0.15", "0.1", "--depth", "0.1", "--distance", "0.002")
+    s = SOIL_PRESETS[soil]
+    k_p = math.tan(math.radians(45 + s.friction_deg / 2)) ** 2
+    expected = 0.1 * (k_p * s.unit_weight * 0.1**2 / 2 + 2 * s.cohesion * math.sqrt(k_p) * 0.1)
+    assert out["analytic_earth_force_n"] == pytest.approx(expected, rel=1e-9)
+    assert out["rel_error"] < 0.02
+    assert out["drag_force_n"] > out["earth_force_n"] > 0
+
+
+def test_drag_deeper_than_the_plate_is_a_clear_error(capsys):
+    assert main(["bevameter", "drag", "--plate", "0.1", "0.1", "--depth", "0.2"]) == 2
+    assert "depth=0.2" in capsys.readouterr().err

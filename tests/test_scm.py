@@ -13,7 +13,8 @@ from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
 
 DT = 1e-3
 SPACING = 0.01
-CONFIG = TerrainConfig(spacing=SPACING, length=0.6, width=0.3, origin=(0.0, 0.0))
+CONFIG = TerrainConfig(spacing=SPACING, length=0.6, width=0.3, origin=(0.0, 0.0), earth_pressure=False)
+"""The node law alone: no earth pressure on the boxes' side faces (tests/test_earth_pressure.py)."""
 COHESIVE = SoilParams(k_phi=0.2e6, k_c=2e4, n=1.1)
 
 

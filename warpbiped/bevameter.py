@@ -6,7 +6,12 @@ A rigid box plate (``lx`` x ``ly`` [m], 2 cm thick) on one world of soil:
 * :func:`load_test` ramps a weight onto it slowly and records where it settles;
 * :func:`shear_test` settles it under a normal pressure and drags it along x, recording the shear force;
 * :func:`hold_test` loads a free plate with a weight, then pushes it along x with a fraction of its shear limit
-  and records whether it holds (the Janosi slip) or slides.
+  and records whether it holds (the Janosi slip) or slides;
+* :func:`drag_test` stands the plate up, buried to a depth, and drags it along its normal, recording the passive
+  earth pressure on its leading face (Rankine).
+
+The sunk plate of the shear and hold tests meets the earth pressure on its buried leading face too; their
+formulas are those of the sole alone, so they run without it unless asked (``earth_pressure``).
 
 Each returns a :class:`BevameterResult`: a JSON-ready summary (measured, analytic and relative error) and
 the time series. The analytic formulas are the functions ``analytic_*`` below.
@@ -52,6 +57,13 @@ def analytic_shear_force(soil: SoilParams, lx: float, ly: float, pressure: float
     d = np.asarray(displacement, dtype=float)
     decay = 1.0 - np.exp(-d / k)
     return shear_strength(soil, pressure) * ly * ((lx - d) * decay + d - k * decay)
+
+
+def analytic_earth_force(soil: SoilParams, width: float, depth: float) -> float:
+    """Rankine's passive force [N] on a vertical face of ``width`` [m] buried ``depth`` [m]:
+    F = w (K_p gamma h^2 / 2 + 2 c sqrt(K_p) h), K_p = tan^2(45 deg + phi / 2)."""
+    k_p = soil.passive_coefficient
+    return width * (0.5 * k_p * soil.unit_weight * depth**2 + 2.0 * soil.cohesion * math.sqrt(k_p) * depth)
 
 
 def shear_strength(soil: SoilParams, pressure: float) -> float:
@@ -126,27 +138,44 @@ class BevameterResult:
 
 
 class PlateRig:
-    """One rigid plate (body 0) over one world of soil, centred so its edges fall between nodes."""
+    """One rigid plate (body 0) over one world of soil, centred so its edges fall between nodes.
 
-    def __init__(self, soil: SoilParams, lx: float, ly: float, spacing: float, travel: float, device=None):
+    The plate lies flat (``lx`` along x, ``ly`` along y, :data:`PLATE_THICKNESS` thick), or, ``upright``, stands
+    on an ``ly`` edge: ``lx`` tall, ``ly`` wide along y, the thickness along x. ``earth_pressure`` sets
+    :attr:`~warpbiped.terrain.TerrainConfig.earth_pressure`.
+    """
+
+    def __init__(
+        self,
+        soil: SoilParams,
+        lx: float,
+        ly: float,
+        spacing: float,
+        travel: float,
+        device=None,
+        earth_pressure: bool = True,
+        upright: bool = False,
+    ):
         self.soil, self.lx, self.ly = soil, lx, ly
         self.device = wp.get_device(device)
+        self.half = 0.5 * np.array([PLATE_THICKNESS, ly, lx] if upright else [lx, ly, PLATE_THICKNESS])
+        length_x = 2.0 * self.half[0]  # footprint along x
         margin = 3  # nodes of free soil around the plate
         config = TerrainConfig(
             spacing=spacing,
-            length=lx + travel + 2 * margin * spacing,
+            length=length_x + travel + 2 * margin * spacing,
             width=ly + 2 * margin * spacing,
             origin=(0.0, 0.0),
+            earth_pressure=earth_pressure,
         )
         # the plate covers nodes margin .. margin + n - 1 on each axis, its edges half a spacing beyond
-        self.start_x = spacing * (margin + 0.5 * (round(lx / spacing) - 1))
+        self.start_x = spacing * (margin + 0.5 * (round(length_x / spacing) - 1))
         self.center_y = spacing * (margin + 0.5 * (round(ly / spacing) - 1))
-        half = np.array([0.5 * lx, 0.5 * ly, 0.5 * PLATE_THICKNESS])
         shapes = ContactShapes.from_arrays(
             body=[0],
             transform=[[0, 0, 0, 0, 0, 0, 1]],
             shape_type=[int(GeoType.BOX)],
-            scale=[half],
+            scale=[self.half],
             shape_ids=[[0]],
             device=self.device,
         )
@@ -160,7 +189,7 @@ class PlateRig:
 
     def drive(self, x: float, bottom: float, velocity: tuple[float, float, float]):
         """Place the plate with its sole at height ``bottom`` [m] and centre at ``x`` [m]."""
-        position = wp.vec3(x, self.center_y, bottom + 0.5 * PLATE_THICKNESS)
+        position = wp.vec3(x, self.center_y, bottom + self.half[2])
         wp.launch(
             kernels.drive_plate, 1, inputs=[self.body_q, self.body_qd, position, wp.vec3(*velocity)], device=self.device
         )
@@ -168,9 +197,15 @@ class PlateRig:
     def soil_step(self, dt: float):
         self.terrain.step(self.body_q, self.body_qd, self.body_com, self.body_f, dt)
 
-    def record(self, row: int, history: wp.array):
-        """history[row] = (centre x, z [m], soil force F_x, F_y, F_z [N]), history shaped ``(step, 5)``."""
-        wp.launch(kernels.record_plate, 1, inputs=[self.body_q, self.body_f, row, history], device=self.device)
+    def add_earth_pressure(self, body_f: wp.array, dt: float):
+        """Add the earth pressure on the plate in the last step into ``body_f`` (``(1,)``)."""
+        self.terrain.add_earth_pressure(body_f, dt)
+
+    def record(self, row: int, history: wp.array, body_f: wp.array | None = None):
+        """history[row] = (centre x, z [m], soil force F_x, F_y, F_z [N]) of ``body_f`` (the rig's by default),
+        which is cleared; history shaped ``(step, 5)``."""
+        body_f = self.body_f if body_f is None else body_f
+        wp.launch(kernels.record_plate, 1, inputs=[self.body_q, body_f, row, history], device=self.device)
 
     def history(self, steps: int) -> wp.array:
         return wp.zeros((steps, 5), dtype=float, device=self.device)  # (step, [x, z, F_x, F_y, F_z])
@@ -182,7 +217,7 @@ class PlateRig:
 
     def sinkage_of(self, history: np.ndarray) -> np.ndarray:
         """Sinkage [m] of the sole below the undeformed level, from recorded centre heights."""
-        return self.surface - (history[:, 1] - 0.5 * PLATE_THICKNESS)
+        return self.surface - (history[:, 1] - self.half[2])
 
 
 def _rel_error(measured: float, analytic: float) -> float:
@@ -267,15 +302,16 @@ def load_test(
 
 
 def shear_test(
-    soil, lx, ly, pressure, speed=0.01, distance=None, spacing=0.01, dt=1e-3, device=None
+    soil, lx, ly, pressure, speed=0.01, distance=None, spacing=0.01, dt=1e-3, device=None, earth_pressure=False
 ) -> BevameterResult:
-    """Sink the plate until it carries ``pressure`` [Pa], then drag it ``distance`` [m] along x at ``speed``."""
+    """Sink the plate until it carries ``pressure`` [Pa], then drag it ``distance`` [m] along x at ``speed``
+    (with the earth pressure on its leading face when ``earth_pressure``; the formula is the sole's alone)."""
     distance = lx if distance is None else distance
     if not 0.0 < distance <= lx:
         raise ValueError(f"shear distance={distance!r} m must be in (0, lx={lx}]")
     if pressure <= 0.0:
         raise ValueError(f"normal pressure={pressure!r} Pa must be positive")
-    rig = PlateRig(soil, lx, ly, spacing, distance, device)
+    rig = PlateRig(soil, lx, ly, spacing, distance, device, earth_pressure)
     depth = soil.static_sinkage(pressure, plate_width(lx, ly))
     push_speed = 0.01
     push_steps = int(math.ceil(depth / (push_speed * dt)))
@@ -331,9 +367,11 @@ def hold_test(
     dt=1e-3,
     device=None,
     soil_name="custom",
+    earth_pressure=False,
 ) -> BevameterResult:
     """Load a free plate with the weight ``pressure`` [Pa] x A, then push it along x with the force
-    F = ``lateral`` x tau_max A (tau_max = c + sigma tan phi at that pressure).
+    F = ``lateral`` x tau_max A (tau_max = c + sigma tan phi at that pressure); with the earth pressure on its
+    leading face when ``earth_pressure`` (the analytic slip is the sole's alone).
 
     The plate has the mass m = pressure A / g and is free in x and z (semi-implicit Euler at ``dt``). Its weight
     is ramped on over ``ramp`` [s] and settles 1 s, as in :func:`load_test`; then F is ramped on over ``push``
@@ -355,7 +393,7 @@ def hold_test(
     check_stability(soil, mass, area, dt, spacing, "plate", soil_name)
     limit = shear_strength(soil, pressure) * area
     force = lateral * limit
-    rig = PlateRig(soil, lx, ly, spacing, travel, device)
+    rig = PlateRig(soil, lx, ly, spacing, travel, device, earth_pressure)
     rig.drive(rig.start_x, rig.surface, (0.0, 0.0, 0.0))
     weight = mass * GRAVITY
     load_steps = int(math.ceil((ramp + 1.0) / dt))
@@ -404,6 +442,55 @@ def hold_test(
         "analytic_slip_m": np.where(time > load_steps * dt + push, np.nan if analytic is None else analytic, np.nan),
     }
     return BevameterResult(summary, series, ("time_s", "slip_m", "analytic_slip_m"))
+
+
+def drag_test(soil, lx, ly, depth, speed=0.01, distance=0.01, spacing=0.01, dt=1e-3, device=None) -> BevameterResult:
+    """Stand the plate up (``lx`` tall, ``ly`` wide, its face normal along x), bury it to ``depth`` [m] and drag it
+    ``distance`` [m] along x at ``speed`` [m/s]; the earth pressure on its leading face against Rankine's
+    :func:`analytic_earth_force` of a face ``ly`` wide buried ``depth`` (the soil ahead is undeformed).
+
+    The plate is placed at its depth in one step and moves kinematically, so the force is mobilised fully for
+    speed >= 1 mm/s. Measured alone: the rig's terrain runs without earth pressure, which is added into an
+    array of its own after each step (:meth:`~warpbiped.terrain.Terrain.add_earth_pressure`); ``drag_force_n``
+    adds the SCM's shear on the buried bottom edge to it.
+    """
+    if not 0.0 < depth <= lx:
+        raise ValueError(f"drag depth={depth!r} m must be in (0, lx={lx}]: the plate is lx tall")
+    if not (speed > 0.0 and distance > 0.0):
+        raise ValueError(f"drag speed={speed!r} m/s and distance={distance!r} m must be positive")
+    rig = PlateRig(soil, lx, ly, spacing, distance, device, earth_pressure=False, upright=True)
+    bottom = rig.surface - depth
+    steps = int(math.ceil(distance / (speed * dt)))
+    earth_f = wp.zeros(1, dtype=wp.spatial_vector, device=rig.device)  # (body,)
+    history, earth = rig.history(steps), rig.history(steps)
+    for k in range(steps):
+        rig.drive(rig.start_x + speed * dt * k, bottom, (speed, 0.0, 0.0))
+        rig.soil_step(dt)
+        rig.add_earth_pressure(earth_f, dt)
+        rig.record(k, history)
+        rig.record(k, earth, earth_f)
+    h, e = history.numpy(), earth.numpy()
+    displacement = speed * dt * np.arange(steps)
+    force = -e[:, 2]
+    drag = -(h[:, 2] + e[:, 2])
+    analytic = analytic_earth_force(soil, ly, depth)
+    summary = {
+        "test": "drag",
+        "depth_m": depth,
+        "displacement_m": float(displacement[-1]),
+        "earth_force_n": float(force[-1]),
+        "analytic_earth_force_n": analytic,
+        "rel_error": _rel_error(force[-1], analytic),
+        "drag_force_n": float(drag[-1]),
+    }
+    series = {
+        "time_s": dt * np.arange(1, steps + 1),
+        "displacement_m": displacement,
+        "earth_force_n": force,
+        "analytic_earth_force_n": np.full(steps, analytic),
+        "drag_force_n": drag,
+    }
+    return BevameterResult(summary, series, ("displacement_m", "earth_force_n", "analytic_earth_force_n"))
 
 
 def _fit_janosi(soil, lx, ly, pressure, displacement, force) -> float:

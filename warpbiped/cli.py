@@ -19,6 +19,7 @@ SOIL_OVERRIDES = {
     "elastic": "elastic",
     "damping": "damping",
     "repose": "repose_deg",
+    "gamma": "unit_weight",
 }
 """The bevameter's short flags for the SoilParams fields they override (``--kphi 1e5`` sets ``k_phi``)."""
 
@@ -55,10 +56,12 @@ def _add_bevameter(sub):
     p = tests.add_parser("load", parents=[common], help="ramp a weight slowly onto a free plate")
     p.add_argument("--mass", type=float, required=True, help="mass whose weight loads the plate [kg]")
     p.add_argument("--ramp", type=float, default=2.0, help="ramp time [s] (default 2)")
+    earth_help = "add the passive earth pressure on the sunk plate's leading face (the formula is the sole's alone)"
     p = tests.add_parser("shear", parents=[common], help="drag the plate under a normal pressure")
     p.add_argument("--pressure", type=float, required=True, help="normal pressure [Pa]")
     p.add_argument("--speed", type=float, default=0.01, help="drag speed [m/s] (default 0.01)")
     p.add_argument("--distance", type=float, help="drag distance [m], at most LX (default LX)")
+    p.add_argument("--earth-pressure", action="store_true", help=earth_help)
     p = tests.add_parser("hold", parents=[common], help="load a free plate, push it sideways (a fraction of its limit)")
     p.add_argument("--pressure", type=float, required=True, help="normal pressure of the plate's weight [Pa]")
     p.add_argument("--lateral", type=float, required=True, help="push along x, a fraction of the shear limit tau_max A")
@@ -66,6 +69,13 @@ def _add_bevameter(sub):
     p.add_argument("--push", type=float, default=0.5, help="push ramp time [s] (default 0.5)")
     p.add_argument("--hold", type=float, default=3.0, help="time the full push is held [s] (default 3)")
     p.add_argument("--travel", type=float, default=0.3, help="stop when the plate has slid this far [m] (default 0.3)")
+    p.add_argument("--earth-pressure", action="store_true", help=earth_help)
+    p = tests.add_parser(
+        "drag", parents=[common], help="drag an upright plate (LX tall, LY wide) buried to a depth along its normal"
+    )
+    p.add_argument("--depth", type=float, required=True, help="depth of the plate's bottom edge [m], at most LX")
+    p.add_argument("--speed", type=float, default=0.01, help="drag speed [m/s] (default 0.01)")
+    p.add_argument("--distance", type=float, default=0.01, help="drag distance [m] (default 0.01)")
     parser.set_defaults(func=_run_bevameter)
 
 
@@ -97,7 +107,18 @@ def _run_bevameter(args):
     elif args.test == "load":
         result = bevameter.load_test(soil, lx, ly, args.mass, ramp=args.ramp, soil_name=args.soil, **common)
     elif args.test == "shear":
-        result = bevameter.shear_test(soil, lx, ly, args.pressure, speed=args.speed, distance=args.distance, **common)
+        result = bevameter.shear_test(
+            soil,
+            lx,
+            ly,
+            args.pressure,
+            speed=args.speed,
+            distance=args.distance,
+            earth_pressure=args.earth_pressure,
+            **common,
+        )
+    elif args.test == "drag":
+        result = bevameter.drag_test(soil, lx, ly, args.depth, speed=args.speed, distance=args.distance, **common)
     else:
         result = bevameter.hold_test(
             soil,
@@ -110,6 +131,7 @@ def _run_bevameter(args):
             hold=args.hold,
             travel=args.travel,
             soil_name=args.soil,
+            earth_pressure=args.earth_pressure,
             **common,
         )
     if args.csv:

@@ -29,6 +29,8 @@ class SoilParams:
     Pressure under a plate of width ``b`` loaded past yield: ``sigma = (k_c / b + k_phi) * s**n``.
     Shear limit: ``tau_max = cohesion + sigma * tan(friction_deg)``, reached as
     ``tau = tau_max * (1 - exp(-j / janosi))`` over the shear displacement ``j``.
+    Passive earth pressure on a buried face pushed into the soil (Rankine), at depth ``z`` below the surface:
+    ``sigma_p = K_p * unit_weight * z + 2 * cohesion * sqrt(K_p)`` with ``K_p = tan^2(45 deg + friction_deg / 2)``.
     """
 
     k_phi: float = 0.2e6
@@ -53,6 +55,10 @@ class SoilParams:
     repose angle, volume conserved (off: SCM's compaction only)."""
     repose_deg: float = 40.0
     """Repose (flow) angle [deg] of bulldozed soil, in (0, 90) (Chrono's erosion angle)."""
+    unit_weight: float = 14e3
+    """Unit weight γ [N/m^3] (weight of soil per volume) of the passive earth pressure K_p γ z on buried faces;
+    14 kN/m^3 is a loose dry soil (Das, Principles of Geotechnical Engineering: loose uniform sand 14.5 kN/m^3,
+    dense 18 kN/m^3)."""
 
     def __post_init__(self):
         checks = {
@@ -65,6 +71,7 @@ class SoilParams:
             "elastic": self.elastic > 0.0,
             "damping": self.damping >= 0.0,
             "repose_deg": 0.0 < self.repose_deg < 90.0,
+            "unit_weight": self.unit_weight >= 0.0,
         }
         valid_ranges = {
             "k_phi": ">= 0",
@@ -76,6 +83,7 @@ class SoilParams:
             "elastic": "> 0",
             "damping": ">= 0",
             "repose_deg": "in (0, 90)",
+            "unit_weight": ">= 0",
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -99,6 +107,11 @@ class SoilParams:
         """The sinkage [m] of a patch of width ``b`` [m] carrying ``pressure`` [Pa]: :func:`static_sinkage`."""
         return static_sinkage(pressure, self.k_phi, self.k_c, self.n, width_m)
 
+    @property
+    def passive_coefficient(self) -> float:
+        """Rankine's passive earth pressure coefficient K_p = tan^2(45 deg + phi / 2) [-] (3 at phi = 30 deg)."""
+        return math.tan(math.radians(45.0 + 0.5 * self.friction_deg)) ** 2
+
     def replace(self, **changes) -> SoilParams:
         """A copy with the given fields changed (``None`` values are ignored), validated again."""
         return dataclasses.replace(self, **{k: v for k, v in changes.items() if v is not None})
@@ -116,14 +129,23 @@ def static_sinkage(pressure, k_phi, k_c, n, width):
 
 
 SOIL_PRESETS: dict[str, SoilParams] = {
-    # The source study's soft soil.
+    # The source study's soft soil (a loose soil: unit weight 14 kN/m^3, the default).
     "soft": SoilParams(),
-    "mid": SoilParams(k_phi=2e6, elastic=2e8),
-    # Wong's LETE sand.
+    # A firmer dry sand: 15 kN/m^3, a typical dry sand between Das's loose and dense uniform sands.
+    "mid": SoilParams(k_phi=2e6, elastic=2e8, unit_weight=15e3),
+    # Wong's LETE sand; 16 kN/m^3 taken for a medium-dense dry sand (Das: 14.5 loose, 18 dense uniform sand).
     "lete_sand": SoilParams(
-        k_phi=5.301e6, k_c=1.02e5, n=0.793, cohesion=1.3e3, friction_deg=31.1, janosi=0.012, elastic=4e8
+        k_phi=5.301e6,
+        k_c=1.02e5,
+        n=0.793,
+        cohesion=1.3e3,
+        friction_deg=31.1,
+        janosi=0.012,
+        elastic=4e8,
+        unit_weight=16e3,
     ),
-    # The soft soil with half its frictional modulus: its sole sinks about twice as deep as on soft.
+    # The soft soil with half its frictional modulus: its sole sinks about twice as deep as on soft (the same
+    # loose soil, 14 kN/m^3).
     "soft_half_kphi": SoilParams(k_phi=1e5),
 }
 """Deformable soils by name. ``"rigid"`` (:data:`RIGID`) is the non-deformable ground, not an SCM soil."""
@@ -214,6 +236,8 @@ def soil_array(soils: SoilParams | Sequence[SoilParams], num_worlds: int, device
         model.janosi = soil.janosi
         model.elastic = soil.elastic
         model.damping = soil.damping
+        model.unit_weight = soil.unit_weight
+        model.passive_coefficient = soil.passive_coefficient
         values.append(model)
     return wp.array(values, dtype=SoilModel, device=device)
 

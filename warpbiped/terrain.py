@@ -2,7 +2,9 @@
 
 The kernels are in :mod:`warpbiped.kernels.scm`. One :meth:`Terrain.step` adds each shape's soil wrench
 (force, torque about the body's centre of mass, world frame) into ``body_f`` — Newton's ``state.body_f``
-convention — using only device-side data, so it can be captured in a CUDA graph.
+convention — using only device-side data, so it can be captured in a CUDA graph. With
+``TerrainConfig.earth_pressure`` it adds the passive earth pressure on the buried side faces of the box shapes
+too (:mod:`warpbiped.kernels.earth_pressure`).
 
 Each world's soil is a fixed-size window of nodes on an unbounded lattice, stored as a ring buffer (see
 :mod:`warpbiped.kernels.scm`). :meth:`Terrain.follow` moves every window towards its anchor body (the env's
@@ -22,7 +24,7 @@ import warp as wp
 from newton import GeoType
 
 from warpbiped.ground import Ground, GroundConfig
-from warpbiped.kernels import scm
+from warpbiped.kernels import earth_pressure, scm
 from warpbiped.soil import SoilParams, any_bulldozing, any_cohesive, repose_slopes, soil_array
 
 BLOCK_DIM = 32
@@ -60,6 +62,9 @@ class TerrainConfig:
     lies ahead. Across y the window is centred on the anchor."""
     origin: tuple[float, float] = (-1.0, -0.3)
     """World-frame (x, y) of lattice node (0, 0) [m], where each window starts until it is moved."""
+    earth_pressure: bool = True
+    """Passive earth pressure (Rankine, K_p γ z + 2 c sqrt(K_p)) on the buried side faces of the box shapes that
+    move into the soil, mobilised smoothly with the speed (off: the SCM's vertical rays only)."""
 
     def __post_init__(self):
         for name in ("spacing", "length", "width"):
@@ -72,6 +77,8 @@ class TerrainConfig:
             )
         if not 0.0 < self.behind_fraction < 1.0:
             raise ValueError(f"terrain behind_fraction={self.behind_fraction!r} must be in (0, 1)")
+        if not isinstance(self.earth_pressure, bool):
+            raise ValueError(f"terrain earth_pressure={self.earth_pressure!r} must be True or False")
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -139,14 +146,26 @@ class ContactShapes:
     """Global shape index of each SCM shape, ``(world, shape)``."""
     radius: np.ndarray
     """Bounding radius [m] of each SCM shape slot, ``(shape,)`` (largest over the worlds)."""
+    body_inv_mass: wp.array
+    """Inverse mass 1 / m [1/kg] of each body, ``(body,)`` (Newton's ``Model.body_inv_mass``); 0 for a body
+    whose motion is prescribed. It bounds the mobilisation of the earth pressure."""
 
     @classmethod
-    def from_arrays(cls, body, transform, shape_type, scale, shape_ids, vertices=None, source=None, device=None):
+    def from_arrays(
+        cls, body, transform, shape_type, scale, shape_ids, vertices=None, source=None, device=None, body_inv_mass=None
+    ):
         """From per-shape numpy data: ``body (N,)``, ``transform (N, 7)``, ``shape_type (N,)``, ``scale (N, 3)``.
 
         ``vertices`` maps a mesh shape's id to its vertices and ``source`` holds each shape's ``wp.Mesh``
-        id (0 for primitives).
+        id (0 for primitives). ``body_inv_mass (body,)`` holds each body's 1 / m [1/kg] (0 for a body whose
+        motion is prescribed); None: every body's motion is prescribed (kinematic plates).
         """
+        bodies = int(np.max(body)) + 1
+        inv_mass = np.zeros(bodies) if body_inv_mass is None else np.asarray(body_inv_mass, dtype=float)
+        if inv_mass.ndim != 1 or len(inv_mass) < bodies or not np.all(np.isfinite(inv_mass) & (inv_mass >= 0.0)):
+            raise ValueError(
+                f"body_inv_mass={body_inv_mass!r} must hold a finite 1 / m >= 0 [1/kg] for each of {bodies} bodies"
+            )
         shape_ids = np.atleast_2d(np.asarray(shape_ids, dtype=np.int32))
         scale = np.asarray(scale, dtype=np.float32).reshape(-1, 3)
         shape_type = np.asarray(shape_type, dtype=np.int32)
@@ -169,7 +188,13 @@ class ContactShapes:
             meshes.shapes = primitives
             meshes.source = wp.array(np.asarray(source, dtype=np.uint64), dtype=wp.uint64, device=device)
             geometry = meshes
-        return cls(primitives=primitives, geometry=geometry, shape_ids=shape_ids, radius=radius)
+        return cls(
+            primitives=primitives,
+            geometry=geometry,
+            shape_ids=shape_ids,
+            radius=radius,
+            body_inv_mass=wp.array(inv_mass.astype(np.float32), dtype=float, device=device),  # (body,)
+        )
 
     @classmethod
     def from_model(cls, model, shape_ids: np.ndarray):
@@ -187,6 +212,7 @@ class ContactShapes:
             vertices=vertices,
             source=model.shape_source_ptr.numpy(),
             device=model.device,
+            body_inv_mass=model.body_inv_mass.numpy(),
         )
 
 
@@ -279,7 +305,9 @@ class Terrain:
         """Advance the soil by one physics step of ``dt`` [s]; add the soil wrenches into ``body_f``.
 
         ``body_q``/``body_qd``/``body_f`` are per-body (Newton's state arrays), ``body_com`` the body-frame
-        centres of mass. ``body_f`` is accumulated into, not cleared.
+        centres of mass. ``body_f`` is accumulated into, not cleared. With ``config.earth_pressure`` the passive
+        earth pressure (:meth:`add_earth_pressure`) follows the SCM nodes' wrenches; without it its kernel is not
+        launched.
         """
         d = self.device
         g, w, geo, patches = self.grid, self.windows, self.shapes.geometry, self.patches
@@ -315,6 +343,20 @@ class Terrain:
             for _ in range(EROSION_SWEEPS):
                 for axis, parity in ((0, 0), (0, 1), (1, 0), (1, 1)):
                     launch_windows(scm.erode_edges, [g, wide, dozing, self.step_counter, axis, parity])
+        if self.config.earth_pressure:  # after the soil moved: the levels in front of the faces are this step's
+            self.add_earth_pressure(body_f, dt)
+
+    def add_earth_pressure(self, body_f: wp.array, dt: float):
+        """Add the passive earth pressure on the buried side faces of the box shapes, posed and moving as in the
+        last :meth:`step`, into ``body_f`` (per body; force at the centre of mass and torque, world frame):
+        :func:`~warpbiped.kernels.earth_pressure.passive_earth_pressure`, one thread per (world, shape).
+        :meth:`step` calls it when ``config.earth_pressure``; called after a step without it, it gives the earth
+        pressure alone (the bevameter's drag test)."""
+        w = self.windows
+        inputs = [w, self.shapes.primitives, self.grid, self.ground.shapes, self.soils, self.shapes.body_inv_mass]
+        wp.launch(
+            earth_pressure.passive_earth_pressure, dim=w.shape.shape, inputs=[*inputs, body_f, dt], device=self.device
+        )
 
     def follow(self, body_q: wp.array):
         """Move each world's window towards its anchor body (at most ``MAX_WINDOW_SHIFT`` nodes per axis),
