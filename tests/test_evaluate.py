@@ -30,6 +30,11 @@ def episodes(out):
         return list(csv.DictReader(file))
 
 
+def refuse(constant):
+    """``parse_constant`` of a strict JSON read: NaN and Infinity fail."""
+    raise AssertionError(f"{constant} in metrics.json")
+
+
 @pytest.fixture(scope="module")
 def seeded_run(tmp_path_factory):
     """Two soils in one call, two randomised episodes each, one push (logged) per episode."""
@@ -52,7 +57,15 @@ def test_eval_writes_metrics_episodes_and_plots_per_soil(seeded_run):
     assert soft["sinkage_m"]["peak"] > 0.03  # soft soil: the soles sink centimetres
     assert soft["peak_foot_force_n"]["left"] > 0.3 * RobotConfig().total_mass * 9.81
     assert result["soils"]["rigid"]["sinkage_m"]["peak"] < 0.01
+    for soil in ("soft", "rigid"):  # the reference walks: feet in stance (soil force / rigid contact), joints busy
+        gait = result["soils"][soil]["gait"]
+        assert gait["duty_factor"]["left"]["median"] > 0.2 and 0.0 <= gait["flight_share"]["max"] < 0.5
+        assert gait["power_mean_w"]["median"] > 1.0 and 0.0 <= gait["envelope_share"]["max"] <= 1.0
+        assert gait["joints"]["left_knee"]["speed_peak_share"]["median"] > 0.0
+    assert result["soils"]["rigid"]["nonfinite_resets"] == 0
+    json.loads((out / "metrics.json").read_text(), parse_constant=refuse)
     rows = episodes(out)
+    assert {"speed_m_s", "froude", "duty_factor_left", "left_knee_speed_peak_rad_s", "nonfinite"} <= set(rows[0])
     assert [(r["soil"], r["world"]) for r in rows] == [("soft", "0"), ("soft", "1"), ("rigid", "0"), ("rigid", "1")]
     assert float(rows[0]["k_phi"]) == 0.2e6 and rows[2]["k_phi"] == ""
     for row in rows:  # one push of 50 N along +-x, logged with its start time, once it began
@@ -228,10 +241,6 @@ def test_a_zero_length_episode_and_a_standing_one_write_no_nan(tmp_path):
     assert rows[1]["speed_m_s"] == rows[1]["flight_share"] == rows[1]["left_knee_speed_peak_rad_s"] == ""
     assert rows[0]["froude"] == 0.0 and rows[0]["cost_of_transport"] == ""
     write_report(tmp_path, {"seed": 0}, {"rigid": metrics(rec, RobotConfig())}, rows)
-
-    def refuse(constant):
-        raise AssertionError(f"{constant} in metrics.json")
-
     json.loads((tmp_path / "metrics.json").read_text(), parse_constant=refuse)
     text = (tmp_path / "episodes.csv").read_text().lower()
     assert "nan" not in text and "inf" not in text

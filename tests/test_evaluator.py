@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 import torch
@@ -12,6 +13,7 @@ from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import BEST, list_checkpoints
 from warpbiped.train.config import LoopConfig
 from warpbiped.train.evaluator import Evaluator
+from warpbiped.train.metrics import GaitLog, LearnerStats, MetricsLog
 from warpbiped.train.ppo import PRESETS, train
 
 
@@ -51,3 +53,74 @@ def test_training_with_evaluation_keeps_the_best_checkpoint_and_logs_time_to_wal
     assert best_state["env_step"] == best["env_step"] and best_state["algo"] == "ppo"
     assert BEST not in [path.name for path in list_checkpoints(tmp_path / "checkpoints")]
     load_policy(tmp_path / "checkpoints" / BEST, "cpu")
+
+
+def test_evaluator_counts_blown_up_worlds_without_a_nan_distance():
+    """Worlds 0-1 get NaN actions (their x and distance turn NaN, they run to the time limit), 2-3 stand still,
+    4-7 run past 2 m (falls)."""
+    env = ReachEnv(8)
+    evaluator = Evaluator(env, seconds=5.0, success_distance_m=1.0)
+
+    def policy(obs):
+        world = torch.arange(8)[:, None]
+        return torch.where(world < 2, float("nan"), torch.where(world < 4, 0.0, 1.0)).expand(obs.shape[0], 1)
+
+    result = evaluator.run(policy)
+    assert result["nonfinite_resets"] == 2 and result["fall_rate"] == 0.5 and result["success_rate"] == 0.5
+    assert math.isfinite(result["distance_m"]) and 0.5 * 2.0 < result["distance_m"] < 0.5 * 3.1
+
+
+def gait_info(force, power, speed, envelope, nonfinite, done, distance):
+    """A BipedEnv-like info dict of 2 worlds (per joint: power and peak speed at joint ``k`` of each world)."""
+    joint_power = torch.tensor(power, dtype=torch.float32)[:, None].expand(2, 7)
+    peak = torch.zeros(2, 7)
+    for world, (k, value) in enumerate(speed):
+        peak[world, k] = value
+    return {
+        "foot_force_n": torch.tensor(force),
+        "joint_power_w": joint_power,
+        "joint_speed_peak_rad_s": peak,
+        "envelope_share": torch.tensor(envelope),
+        "nonfinite": torch.tensor(nonfinite),
+        "episode_return": torch.tensor([1.0, 2.0]),
+        "episode_length": torch.tensor([4, 4]),
+        "episode_distance_m": torch.tensor(distance),
+        "reward_terms": {},
+    }, torch.tensor(done)
+
+
+@pytest.mark.parametrize("stance_force_n", [100.0, None])
+def test_training_rows_sum_the_gait_on_the_device_and_stay_finite(tmp_path, stance_force_n):
+    """Two worlds, two env steps; world 1's state turns non-finite at the second (NaN readings, NaN distance)."""
+    omega_0 = torch.full((7,), 10.0)
+    omega_0[1] = 16.0
+    log = MetricsLog(tmp_path, 2, 0, 0, 0.0, GaitLog(0.5, stance_force_n, omega_0))
+    nan = float("nan")
+    steps = [
+        gait_info([[0.0, 0.0], [150.0, 0.0]], [1.0, 2.0], [(2, 5.0), (0, 3.0)], [0.1, 0.3], [False, False],
+                  [False, False], [0.0, 0.0]),
+        gait_info([[0.0, 0.0], [nan, nan]], [3.0, nan], [(1, 8.0), (1, nan)], [0.5, nan], [False, True],
+                  [True, True], [2.0, nan]),
+    ]  # fmt: skip
+    for info, done in steps:
+        log.record_step(torch.zeros(2, 7), done & info["nonfinite"], done, info)
+    row = log.write(2, 4, LearnerStats((), torch.device("cpu")))
+    log.close()
+    assert row["episodes"] == 2 and row["fall_rate"] == 0.5 and row["nonfinite_resets"] == 1
+    assert row["episode_distance_m"] == 2.0 and row["episode_speed_m_s"] == 2.0 / (4 * 0.5)
+    assert row["power_mean_w"] == pytest.approx(7 * (1 + 2 + 3) / 3) and row["envelope_share"] == pytest.approx(0.3)
+    assert row["joint_speed_peak_rad_s"] == 8.0 and row["joint_speed_peak_share"] == 8.0 / 16.0
+    assert row["flight_share"] == (pytest.approx(2 / 3) if stance_force_n else None)
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} in metrics.jsonl")
+
+    (written,) = [json.loads(line, parse_constant=refuse) for line in (tmp_path / "metrics.jsonl").open()]
+    assert written["power_mean_w"] == row["power_mean_w"]
+
+
+def test_a_non_finite_row_value_raises(tmp_path):
+    log = MetricsLog(tmp_path, 2, 0, 0, 0.0)
+    with pytest.raises(FloatingPointError, match="eval/distance_m"):
+        log.write_eval({"env_step": 1, "transitions": 2, "eval/distance_m": float("nan")})
+    log.close()

@@ -24,7 +24,9 @@ class Evaluator:
     An episode succeeds if it walks at least ``success_distance_m`` (``info["episode_distance_m"]`` when it
     ends). The env's episodes must end within ``seconds`` (its time limit at most that): the evaluation runs
     ``seconds`` and ``MARGIN_STEPS`` more control steps (for a time limit reached a step late by rounding), and an
-    episode still running then counts as a failure with distance 0.
+    episode still running then counts as a failure with distance 0. An episode whose state turned non-finite
+    (``info["nonfinite"]`` where the env reports it, or a non-finite distance) counts as a fall with distance 0
+    and in ``nonfinite_resets``.
     """
 
     walking_success_rate = WALKING_SUCCESS_RATE
@@ -39,25 +41,30 @@ class Evaluator:
 
     @torch.no_grad()
     def run(self, policy: Callable[[Tensor], Tensor]) -> dict:
-        """Returns episodes, success_rate, distance_m (mean), fall_rate."""
+        """Returns episodes, success_rate, distance_m (mean), fall_rate, nonfinite_resets."""
         env = self.env
         obs = reset_env(env, self.seed)
         running = torch.ones(env.num_worlds, dtype=torch.bool, device=env.device)
         distance = torch.zeros(env.num_worlds, device=env.device)
         fell = torch.zeros_like(running)
+        blown_up = torch.zeros_like(running)
         for _ in range(self.steps):
             obs, _, terminated, truncated, info = env.step(policy(obs))
             ended = running & (terminated | truncated)
-            distance = torch.where(ended, info["episode_distance_m"].float(), distance)
+            final = info["episode_distance_m"].float()
+            nonfinite = ~torch.isfinite(final) | info.get("nonfinite", torch.zeros_like(ended))
+            distance = torch.where(ended & ~nonfinite, final, distance)
             fell |= ended & terminated
+            blown_up |= ended & nonfinite
             running &= ~ended
         success = ~running & (distance >= self.success_distance_m)
-        episodes, successes, falls, total = torch.stack(
+        episodes, successes, falls, total, resets = torch.stack(
             [
                 torch.tensor(env.num_worlds, device=env.device).float(),
                 success.sum().float(),
                 fell.sum().float(),
                 distance.sum(),
+                blown_up.sum().float(),
             ]
         ).tolist()
         return {
@@ -65,4 +72,5 @@ class Evaluator:
             "success_rate": successes / episodes,
             "distance_m": total / episodes,
             "fall_rate": falls / episodes,
+            "nonfinite_resets": int(resets),
         }

@@ -17,7 +17,12 @@ the next step: the runner copies what it keeps.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import NamedTuple
@@ -27,7 +32,14 @@ import torch
 from torch import Tensor, nn
 
 from warpbiped.train import distributed
-from warpbiped.train.checkpoint import check_compatible, list_checkpoints, load_checkpoint, save_best, save_checkpoint
+from warpbiped.train.checkpoint import (
+    FOLDER,
+    check_compatible,
+    list_checkpoints,
+    load_newest_readable,
+    save_best,
+    save_checkpoint,
+)
 from warpbiped.train.config import (
     CONFIG_FILE,
     LoopConfig,
@@ -36,10 +48,26 @@ from warpbiped.train.config import (
     run_record,
     write_json_atomic,
 )
-from warpbiped.train.metrics import LearnerStats, MetricsLog, Progress
+from warpbiped.train.metrics import (
+    METRICS_FILE,
+    TENSORBOARD_FOLDER,
+    LearnerStats,
+    MetricsLog,
+    Progress,
+    gait_log,
+)
 from warpbiped.train.networks import NormalizedPolicy, ObsNormalizer
 
 REQUIRED_INFO = ("final_obs", "reward_terms", "episode_return", "episode_length", "episode_distance_m")
+
+STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+"""Signals that stop a run as Ctrl-C does: a checkpoint is written and the run returns (``interrupted``)."""
+
+UNREADABLE = ".unreadable"
+"""Suffix a resume gives the newer checkpoints that it passed over because they could not be read."""
+
+EARLIER_RUN = (CONFIG_FILE, METRICS_FILE, TENSORBOARD_FOLDER, FOLDER)
+"""What a run writes into its folder; a fresh run moves these aside where they hold no checkpoint to resume."""
 
 
 def check_step(env, obs, reward, terminated, truncated, info) -> None:
@@ -76,6 +104,53 @@ def session_seed(seed: int, rank: int, env_step: int) -> int:
     """Seed of one rank's exploration (torch RNG and env resets) in a session that starts at ``env_step``: every
     rank and every resumed session draws a different stream."""
     return int(np.random.SeedSequence([seed, rank, env_step]).generate_state(1)[0] & 0x7FFF_FFFF)
+
+
+class StopSignals:
+    """Installed (by the main thread; elsewhere a no-op), each of :data:`STOP_SIGNALS` that is not ignored
+    (``nohup`` ignores SIGHUP, a shell's background job SIGINT) raises KeyboardInterrupt, as Ctrl-C does, and
+    ``received`` names the first one that came. Inside ``with held():`` a signal waits until the block ends (a
+    metrics row or checkpoint is written whole); after :meth:`hold` signals are only recorded."""
+
+    def __init__(self):
+        self.received: str | None = None
+        self._holding, self._pending = 0, False
+        self._previous: dict[int, object] = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for name in STOP_SIGNALS:
+            number = getattr(signal, name, None)
+            if number is not None and signal.getsignal(number) is not signal.SIG_IGN:
+                self._previous[number] = signal.signal(number, self._receive)
+
+    def restore(self) -> None:
+        for number, handler in self._previous.items():
+            signal.signal(number, handler)
+        self._previous.clear()
+
+    def _receive(self, number: int, frame) -> None:
+        self.received = self.received or signal.Signals(number).name
+        if self._holding:
+            self._pending = True
+        else:
+            raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def held(self):
+        self._holding += 1
+        try:
+            yield
+        finally:
+            self._holding -= 1
+        if self._pending and not self._holding:
+            self._pending = False
+            raise KeyboardInterrupt
+
+    def hold(self) -> None:
+        """From now on a signal is only recorded."""
+        self._holding += 1
 
 
 class Step(NamedTuple):
@@ -136,10 +211,18 @@ class Run:
     ``transitions`` counts over all ranks, so a checkpoint resumes on any number of ranks.
 
     Checkpoints (``out_dir/checkpoints``, see :mod:`warpbiped.train.checkpoint`) every ``checkpoint_every`` env
-    steps, at the end, and when the run is interrupted (KeyboardInterrupt: the run then ends normally with
-    ``interrupted``); they hold ``algo``, the algorithm's state (networks, optimisers, normaliser), the counters,
-    the config (a dict) and the env config. Per-rank state (replay buffer, rollout, exploration noise, RNG) is not
-    saved: a resumed run resets the env (episodes restart), re-seeds its exploration and refills its buffer.
+    steps, at the first metrics row after ``checkpoint_every_s`` seconds without one, at the end, and when the run
+    is interrupted (KeyboardInterrupt, or one of :data:`STOP_SIGNALS` inside ``with run:``, see
+    :class:`StopSignals`: the run then ends normally with ``interrupted`` and ``signal``); they hold ``algo``, the
+    algorithm's state (networks, optimisers, normaliser), the counters, the config (a dict) and the env config,
+    and never a NaN (the write refuses one, on every path, the interrupt of several ranks included). Per-rank
+    state (replay buffer, rollout, exploration noise, RNG) is not saved: a resumed run resets the env (episodes
+    restart), re-seeds its exploration and refills its buffer.
+
+    Resuming takes the newest checkpoint that reads; a newer one that does not is renamed with the suffix
+    :data:`UNREADABLE` (no longer read nor rotated) and named on stderr. A fresh
+    run into a folder that holds files of an earlier run (:data:`EARLIER_RUN`) but no checkpoint moves them into
+    ``out_dir/earlier_<n>`` first, saying so; with a checkpoint it refuses.
 
     With an ``evaluator`` (rank 0; see :class:`warpbiped.train.evaluator.Evaluator`) the deterministic policy is
     evaluated at the first log row after every ``eval_every_s`` seconds of training and at the end; each result
@@ -169,7 +252,7 @@ class Run:
         self.num_worlds = env.num_worlds
         self.rank, self.world_size = distributed.rank(), distributed.world_size()
         self.out_dir = Path(out_dir)
-        self.checkpoint_dir = self.out_dir / "checkpoints"
+        self.checkpoint_dir = self.out_dir / FOLDER
         self.identity = dict(
             algo=algorithm,
             config=as_dict(config),
@@ -186,10 +269,13 @@ class Run:
         self.episodes, self.best = saved.get("episodes", 0), saved.get("best_eval")
         self.walked = saved.get("walked", False)
         self.seed = session_seed(loop.seed, self.rank, self.env_step)
-        self.log = MetricsLog(self.out_dir, self.num_worlds, self.env_step, self.transitions, saved.get("wall_s", 0.0))
+        wall_s, gait = saved.get("wall_s", 0.0), gait_log(env)
+        self.log = MetricsLog(self.out_dir, self.num_worlds, self.env_step, self.transitions, wall_s, gait)
         self.progress = Progress(progress, loop.total_transitions, self.transitions)
         self.latest: dict = {}
         self.newest, self.interrupted = self.resumed_from, False
+        self.signals = StopSignals()
+        self._checkpointed_step, self._checkpoint_clock = self.env_step if self.saved else None, time.monotonic()
         self.session_start_wall, self.session_transitions = self.log.wall_s(), self.transitions
         self.last_eval_wall = self.log.wall_s()
         self._stop_for_time = False
@@ -197,27 +283,45 @@ class Run:
         self._policy = self._learner = None
 
     def _prepare(self, resume: bool) -> tuple[dict | None, str | None]:
-        """Rank 0: validate the resume (checkpoint, then config.json), then write config.json."""
-        found = list_checkpoints(self.checkpoint_dir)
+        """Rank 0: validate the resume (checkpoint, then config.json) or set an earlier run aside, then write
+        config.json."""
         config_path = self.out_dir / CONFIG_FILE
         saved = resumed_from = None
         if resume:
-            if not found:
-                raise FileNotFoundError(f"resume=True but {self.checkpoint_dir} holds no checkpoint")
-            resumed_from = found[-1]
-            saved = load_checkpoint(resumed_from)
+            if not list_checkpoints(self.checkpoint_dir):
+                raise FileNotFoundError(f"--resume: {self.checkpoint_dir} holds no checkpoint to resume from")
+            resumed_from, saved, passed_over = load_newest_readable(self.checkpoint_dir)
             check_compatible(resumed_from, saved, self.identity)
             if config_path.exists():
                 check_resume_record(config_path, self.record)
-        elif found:
+            for path, reason in passed_over:  # kept for a look, out of the rotation's way
+                kept = path.rename(path.with_name(path.name + UNREADABLE))
+                print(f"--resume: {reason}: resuming from {resumed_from} (kept as {kept.name})", file=sys.stderr)
+        elif list_checkpoints(self.checkpoint_dir):
             raise FileExistsError(
-                f"{self.checkpoint_dir} already holds checkpoints: pass resume=True or use another out_dir"
+                f"{self.checkpoint_dir} already holds checkpoints: continue that run with --resume or use another --out"
             )
+        else:
+            self._set_aside_earlier_run()
         if saved is not None and self.record["env"] is None:
             self.record["env"] = saved.get("env_config")
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(config_path, self.record)
         return saved, None if resumed_from is None else str(resumed_from)
+
+    def _set_aside_earlier_run(self) -> None:
+        """Move the :data:`EARLIER_RUN` files in ``out_dir`` into the first free ``out_dir/earlier_<n>``."""
+        present = [self.out_dir / name for name in EARLIER_RUN if (self.out_dir / name).exists()]
+        if not present:
+            return
+        number = 1
+        while (aside := self.out_dir / f"earlier_{number}").exists():
+            number += 1
+        aside.mkdir()
+        for path in present:
+            path.rename(aside / path.name)
+        names = ", ".join(path.name for path in present)
+        print(f"{self.out_dir} held {names} of an earlier run without a checkpoint: moved to {aside}", file=sys.stderr)
 
     def attach(self, agent, normalizer: ObsNormalizer, actor: Callable[[], nn.Module], learner: LearnerStats) -> None:
         """Bind the algorithm's learner: a resumed run's checkpoint is loaded into ``agent`` (which has
@@ -253,6 +357,8 @@ class Run:
         checkpoint_due = self.env_step % self.loop.checkpoint_every == 0 or not self.running()
         if self.env_step % self.loop.log_every == 0 or checkpoint_due:
             self._log_row()
+            every_s = self.loop.checkpoint_every_s
+            checkpoint_due |= every_s is not None and time.monotonic() - self._checkpoint_clock >= every_s
             if self.loop.max_wall_s is not None:
                 over = torch.tensor(float(self.log.wall_s() >= self.loop.max_wall_s), device=self.env.device)
                 self._stop_for_time = bool(distributed.all_reduce_sum(over).item() > 0)
@@ -262,14 +368,15 @@ class Run:
             ):
                 self._evaluate()
         if checkpoint_due:
-            self.newest = self._checkpoint()
+            self._checkpoint()
 
     def _log_row(self) -> None:
-        row = self.log.write(self.env_step, self.transitions, self._learner)
-        if row is None:
-            return
-        self.episodes += row["episodes"]
-        self.latest.update({name: value for name, value in row.items() if value is not None})
+        with self.signals.held():
+            row = self.log.write(self.env_step, self.transitions, self._learner)
+            if row is None:
+                return
+            self.episodes += row["episodes"]
+            self.latest.update({name: value for name, value in row.items() if value is not None})
         self.progress.show(row)
 
     def _evaluate(self) -> None:
@@ -286,11 +393,12 @@ class Run:
         if not self.walked and result["success_rate"] >= self.evaluator.walking_success_rate:
             self.walked = True
             row["time_to_walk_s"], row["transitions_to_walk"] = self.last_eval_wall, self.transitions
-        self.log.write_eval(row)
-        score = (result["success_rate"], result["distance_m"])
-        if better(score, self.best):
-            self.best = score
-            save_best(self.checkpoint_dir, self._checkpoint_state())
+        with self.signals.held():
+            self.log.write_eval(row)
+            score = (result["success_rate"], result["distance_m"])
+            if better(score, self.best):
+                self.best = score
+                save_best(self.checkpoint_dir, self._checkpoint_state())
 
     def algorithm_state(self) -> dict:
         """The algorithm's part of a checkpoint (networks, optimisers, normaliser), on every rank."""
@@ -309,32 +417,39 @@ class Run:
             **self._state(),
         }
 
-    def _checkpoint(self) -> Path | None:
-        if not distributed.is_main():
-            return None
-        return save_checkpoint(
-            self.checkpoint_dir, self.env_step, self._checkpoint_state(), keep=self.loop.keep_checkpoints
-        )
+    def _checkpoint(self) -> None:
+        """Rank 0 writes the checkpoint of this env step (``newest``); every rank restarts its checkpoint clock."""
+        with self.signals.held():
+            if distributed.is_main():
+                state, keep = self._checkpoint_state(), self.loop.keep_checkpoints
+                self.newest = save_checkpoint(self.checkpoint_dir, self.env_step, state, keep=keep)
+            self._checkpointed_step, self._checkpoint_clock = self.env_step, time.monotonic()
 
     def __enter__(self) -> Run:
         if self._state is None:
             raise RuntimeError("Run.attach must be called before the loop starts")
+        self.signals.install()
         return self
 
     def __exit__(self, kind, error, traceback) -> bool:
+        interrupted = kind is not None and issubclass(kind, KeyboardInterrupt)
         try:
-            if kind is KeyboardInterrupt:
+            self.signals.hold()  # a second signal now would cut the last row or checkpoint short
+            if interrupted:
                 self.interrupted = True
                 if self.world_size == 1:  # the row's reduction would wait for ranks that may be gone
                     self._log_row()
-                self.newest = self._checkpoint()
+                if self._checkpointed_step != self.env_step:
+                    self._checkpoint()
         finally:
+            self.signals.restore()
             self.progress.close()
             self.log.close()
-        return kind is KeyboardInterrupt
+        return interrupted
 
     def summary(self, updates: int) -> dict:
-        """A JSON-ready summary of the run: out_dir, checkpoint (newest), resumed_from, interrupted, env_steps,
+        """A JSON-ready summary of the run: out_dir, checkpoint (newest), resumed_from, interrupted, signal (the
+        name of the one that interrupted it; None: none, or a KeyboardInterrupt raised by code), env_steps,
         transitions, updates, episodes, the latest episode_return, episode_distance_m and fall_rate,
         transitions_per_s (this session), wall_s (the run's training time) and best_eval."""
         wall_s = self.log.wall_s()
@@ -344,6 +459,7 @@ class Run:
             "checkpoint": None if self.newest is None else str(self.newest),
             "resumed_from": None if self.resumed_from is None else str(self.resumed_from),
             "interrupted": self.interrupted,
+            "signal": self.signals.received,
             "env_steps": self.env_step,
             "transitions": self.transitions,
             "updates": updates,

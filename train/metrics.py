@@ -3,6 +3,7 @@ ranks and written by rank 0 to ``metrics.jsonl`` and TensorBoard, and the progre
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -16,6 +17,11 @@ from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
 from warpbiped.train import distributed
+
+METRICS_FILE = "metrics.jsonl"
+"""The run folder's metrics rows, one JSON object a line."""
+TENSORBOARD_FOLDER = "tensorboard"
+"""The run folder's TensorBoard event files."""
 
 
 class LearnerStats:
@@ -48,6 +54,43 @@ class LearnerStats:
         return totals
 
 
+@dataclasses.dataclass(frozen=True)
+class GaitLog:
+    """What the training rows' gait sums need of the env (a :class:`~warpbiped.env.BipedEnv`)."""
+
+    control_dt: float
+    """Control step [s]."""
+    stance_force_n: float | None
+    """A foot is in stance while its soil normal force exceeds this [N]
+    (:data:`~warpbiped.evaluate.STANCE_WEIGHT_SHARE` of the weight); None on rigid ground, which reports no soil
+    forces: no flight share."""
+    omega_0_rad_s: Tensor
+    """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (also under the ``ideal`` actuator)."""
+
+
+def gait_log(env) -> GaitLog | None:
+    """The :class:`GaitLog` of a :class:`~warpbiped.env.BipedEnv`; None for another env (the tests' toy env).
+
+    It does not import :mod:`warpbiped.env` (Newton takes seconds): where a BipedEnv exists, its module is loaded.
+    """
+    env_module = sys.modules.get("warpbiped.env")
+    if env_module is None or not isinstance(env, env_module.BipedEnv):
+        return None
+    from warpbiped.evaluate import STANCE_WEIGHT_SHARE
+    from warpbiped.soil import RIGID
+
+    motor = dataclasses.replace(env.config.actuator, model="dc_motor")  # its omega_0 also where the model is ideal
+    return GaitLog(
+        control_dt=env.control_dt,
+        stance_force_n=None if env.config.soil == RIGID else STANCE_WEIGHT_SHARE * env.robot.weight,
+        omega_0_rad_s=torch.tensor(motor.no_load_speeds(), device=env.device),
+    )
+
+
+GAIT_MAXIMA = ("joint_speed_peak_rad_s", "joint_speed_peak_share")
+"""The gait quantities of a training row that are maxima over its env steps and worlds, not means."""
+
+
 class MetricsLog:
     """Sums the collected quantities on the device between log points; ``write`` reduces them over ranks, syncs
     once, and rank 0 writes one row to TensorBoard (``out_dir/tensorboard``, step = transitions) and to
@@ -56,20 +99,38 @@ class MetricsLog:
     Training rows (``"row": "train"``): env_step, transitions, wall_s; over the env steps since the last row:
     episodes (that ended), episode_return, episode_length (env steps), episode_distance_m, fall_rate (share of
     the ended episodes that were terminated rather than truncated), reward/<term> (mean per transition), the
-    learner's means (see :class:`LearnerStats`), env_steps_per_s and transitions_per_s. Means over nothing are
-    null (not logged to TensorBoard). Evaluation rows (``"row": "eval"``) come from :meth:`write_eval`.
+    learner's means (see :class:`LearnerStats`), env_steps_per_s and transitions_per_s. ``episode_distance_m`` is
+    the mean over the ended episodes with a finite distance (a blown-up world's is NaN).
+
+    With a :class:`GaitLog` (a BipedEnv), also: nonfinite_resets (worlds whose state turned non-finite),
+    episode_speed_m_s (mean forward speed distance / duration of the ended episodes with a finite distance),
+    and over the (world, env step) samples of finite state: flight_share (share with both feet's mean soil normal
+    force at most ``stance_force_n``; not on rigid ground), power_mean_w (mean sum_k |tau_k qd_k| [W]),
+    envelope_share (mean share of torques on the actuator envelope), joint_speed_peak_rad_s and
+    joint_speed_peak_share (the largest |qd_k| [rad/s], and |qd_k| / omega_0,k, of any joint). Means over
+    nothing are null (not logged to TensorBoard). Evaluation rows (``"row": "eval"``) come from
+    :meth:`write_eval`.
     """
 
-    def __init__(self, out_dir: Path, num_worlds: int, env_step: int, transitions: int, wall_s: float):
-        self.num_worlds, self.world_size = num_worlds, distributed.world_size()
+    def __init__(
+        self,
+        out_dir: Path,
+        num_worlds: int,
+        env_step: int,
+        transitions: int,
+        wall_s: float,
+        gait: GaitLog | None = None,
+    ):
+        self.num_worlds, self.world_size, self.gait = num_worlds, distributed.world_size(), gait
         self.main = distributed.is_main()
-        self.path = out_dir / "metrics.jsonl"
+        self.path = out_dir / METRICS_FILE
         self.writer = self.file = None
         if self.main:
             out_dir.mkdir(parents=True, exist_ok=True)
             self._drop_rows_after(env_step)
             # A resumed run: TensorBoard hides the previous session's events after the checkpoint's row.
-            self.writer = SummaryWriter(out_dir / "tensorboard", purge_step=transitions + 1 if transitions else None)
+            purge = transitions + 1 if transitions else None
+            self.writer = SummaryWriter(out_dir / TENSORBOARD_FOLDER, purge_step=purge)
             self.file = open(self.path, "a")
         self.transitions, self.wall_before = transitions, wall_s
         self.started = time.perf_counter()
@@ -104,20 +165,46 @@ class MetricsLog:
 
     def _start_window(self, env_step: int) -> None:
         self.sums: dict[str, Tensor] = {}
+        self.maxima: dict[str, Tensor] = {}
         self.window_start, self.window_env_step = time.perf_counter(), env_step
         self.window_paused = self.paused_s
 
     def _add(self, name: str, value: Tensor) -> None:
         self.sums[name] = self.sums[name] + value if name in self.sums else value.double()
 
+    def _max(self, name: str, value: Tensor) -> None:
+        self.maxima[name] = torch.maximum(self.maxima[name], value) if name in self.maxima else value.double()
+
     def record_step(self, action: Tensor, terminated: Tensor, done: Tensor, info: dict) -> None:
         self._add("nonfinite_actions", (~torch.isfinite(action)).any(dim=1).sum())
         self._add("episodes", done.sum())
         self._add("falls", terminated.sum())
-        for name in ("episode_return", "episode_length", "episode_distance_m"):
+        for name in ("episode_return", "episode_length"):
             self._add(name, torch.where(done, info[name], 0).sum())
+        distance = info["episode_distance_m"]
+        measured = done & torch.isfinite(distance)  # (world,)
+        self._add("measured_episodes", measured.sum())
+        self._add("episode_distance_m", torch.where(measured, distance, 0).sum())
         for term, value in info["reward_terms"].items():
             self._add(f"reward/{term}", value.sum())
+        if self.gait is not None:
+            self._record_gait(measured, info)
+
+    def _record_gait(self, measured: Tensor, info: dict) -> None:
+        """The gait sums and maxima of one env step (see the class docstring)."""
+        g = self.gait
+        finite = ~info["nonfinite"]  # (world,)
+        self._add("nonfinite_resets", info["nonfinite"].sum())
+        duration = info["episode_length"].clamp(min=1) * g.control_dt  # (world,) [s]
+        self._add("episode_speed_m_s", torch.where(measured, info["episode_distance_m"] / duration, 0).sum())
+        self._add("power_mean_w", torch.where(finite, info["joint_power_w"].sum(dim=1), 0).sum())
+        self._add("envelope_share", torch.where(finite, info["envelope_share"], 0).sum())
+        if g.stance_force_n is not None:
+            flight = (info["foot_force_n"] <= g.stance_force_n).all(dim=1)
+            self._add("flight_share", (finite & flight).sum())
+        speed = torch.where(finite[:, None], info["joint_speed_peak_rad_s"], 0)  # (world, joint) [rad/s]
+        self._max("joint_speed_peak_rad_s", speed.max())
+        self._max("joint_speed_peak_share", (speed / g.omega_0_rad_s).max())
 
     def write(self, env_step: int, transitions: int, learner: LearnerStats) -> dict | None:
         """Write the row of the env steps since the last one (None if there were none); every rank returns it.
@@ -127,13 +214,17 @@ class MetricsLog:
         steps = env_step - self.window_env_step
         if steps == 0:
             return None
-        names = sorted(self.sums)
+        names, maxima_names = sorted(self.sums), sorted(self.maxima)
         learner_totals = learner.take()
         local = torch.cat([torch.stack([self.sums[name] for name in names]), learner_totals.reshape(-1)])
-        totals = distributed.all_reduce_sum(local).tolist()  # the one host sync
+        local_maxima = torch.stack([self.maxima[name] for name in maxima_names]) if maxima_names else local[:0]
+        if maxima_names:
+            distributed.all_reduce_max(local_maxima)
+        totals = torch.cat([distributed.all_reduce_sum(local), local_maxima]).tolist()  # the one host sync
         sums = dict(zip(names, totals[: len(names)]))
+        maxima = dict(zip(maxima_names, totals[len(totals) - len(maxima_names) :]))
         learner_sums = dict(zip(learner.names, totals[len(names) : len(names) + len(learner.names)]))
-        learner_counts = dict(zip(learner.names, totals[len(names) + len(learner.names) :]))
+        learner_counts = dict(zip(learner.names, totals[len(names) + len(learner.names) : len(local)]))
         elapsed = time.perf_counter() - self.window_start - (self.paused_s - self.window_paused)
         if sums["nonfinite_actions"] > 0:
             raise FloatingPointError(
@@ -160,13 +251,23 @@ class MetricsLog:
             "transitions": transitions,
             "wall_s": self.wall_s(),
             "episodes": int(episodes),
-            **{name: mean(name, episodes) for name in ("episode_return", "episode_length", "episode_distance_m")},
+            **{name: mean(name, episodes) for name in ("episode_return", "episode_length")},
+            "episode_distance_m": mean("episode_distance_m", sums["measured_episodes"]),
             "fall_rate": mean("falls", episodes),
             **{name: sums[name] / new_transitions for name in names if name.startswith("reward/")},
             **learner_means,
             "env_steps_per_s": steps / elapsed,
             "transitions_per_s": new_transitions / elapsed,
         }
+        if self.gait is not None:
+            finite_samples = new_transitions - sums["nonfinite_resets"]
+            row |= {
+                "nonfinite_resets": int(sums["nonfinite_resets"]),
+                "episode_speed_m_s": mean("episode_speed_m_s", sums["measured_episodes"]),
+                "flight_share": mean("flight_share", finite_samples) if "flight_share" in sums else None,
+                **{name: mean(name, finite_samples) for name in ("power_mean_w", "envelope_share")},
+                **{name: maxima[name] if finite_samples else None for name in GAIT_MAXIMA},
+            }
         self._emit(row)
         self.transitions = transitions
         self._start_window(env_step)
@@ -177,13 +278,17 @@ class MetricsLog:
         self._emit({"row": "eval", **row})
 
     def _emit(self, row: dict) -> None:
+        """Write ``row`` (rank 0); raises FloatingPointError if a value is NaN or infinite (a strict JSON row)."""
+        bad = [name for name, value in row.items() if isinstance(value, float) and not math.isfinite(value)]
+        if bad:
+            raise FloatingPointError(f"the {row['row']} row at env step {row['env_step']} has non-finite {bad}")
         if not self.main:
             return
         for name, value in row.items():
             scalar = isinstance(value, (int, float)) and not isinstance(value, bool)
             if scalar and name not in ("env_step", "transitions"):
                 self.writer.add_scalar(name, value, global_step=row["transitions"])
-        self.file.write(json.dumps(row) + "\n")
+        self.file.write(json.dumps(row, allow_nan=False) + "\n")
         self.file.flush()
 
     def close(self) -> None:

@@ -167,7 +167,7 @@ def record(
         if not alive.any():
             break
     chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
-    motor = dataclasses.replace(env.actuator, model="dc_motor")  # its omega_0 also where the model is ideal
+    motor = dataclasses.replace(env.config.actuator, model="dc_motor")  # its omega_0 also where the model is ideal
     return Recording(
         **{k: np.array(v) for k, v in rows.items()},
         fell=fell,
