@@ -228,7 +228,7 @@ def test_checkpoint_rotation_keeps_the_last_few(tmp_path):
     folder, newest_two = tmp_path / "checkpoints", ["checkpoint_000000000005.pt", "checkpoint_000000000006.pt"]
     assert [path.name for path in list_checkpoints(folder)] == newest_two
     assert sorted(path.name for path in folder.iterdir()) == newest_two  # no temporary files left
-    with pytest.raises(FileExistsError, match="resume=True"):
+    with pytest.raises(FileExistsError, match="--resume"):
         fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 6, progress=False)
 
 
@@ -236,19 +236,18 @@ def snapshot(folder):
     return {path: (path.stat().st_size, path.stat().st_mtime_ns) for path in sorted(folder.rglob("*"))}
 
 
-def test_corrupt_checkpoint_raises_and_deletes_nothing(tmp_path):
+def test_corrupt_checkpoints_raise_and_delete_nothing(tmp_path):
     fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 15, progress=False, checkpoint_every=5)
     checkpoints = list_checkpoints(tmp_path / "checkpoints")
     assert len(checkpoints) == 3
-    newest = checkpoints[-1]
-    newest.write_bytes(newest.read_bytes()[: newest.stat().st_size // 2])  # a truncated write
+    for checkpoint in checkpoints:  # truncated writes (a resume passes over one, see test_robustness.py)
+        checkpoint.write_bytes(checkpoint.read_bytes()[: checkpoint.stat().st_size // 2])
     before = snapshot(tmp_path)
-    with pytest.raises(CheckpointError, match=newest.name):
+    with pytest.raises(CheckpointError, match=checkpoints[-1].name):
         fit(ReachEnv(4), small_config(), tmp_path, total_transitions=4 * 20, progress=False, resume=True)
     assert snapshot(tmp_path) == before
     with pytest.raises(CheckpointError, match="corrupt"):
-        load_policy(newest, "cpu")
-    load_policy(checkpoints[-2], "cpu")  # the older ones are intact
+        load_policy(checkpoints[-1], "cpu")
 
 
 @pytest.mark.parametrize(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,3 +69,21 @@ def test_export_refuses_a_bad_out_path(checkpoints, tmp_path, capsys):
     assert ".onnx" in capsys.readouterr().err and not (tmp_path / "p.txt").exists()
     assert main(["export", "--checkpoint", str(tmp_path / "missing.pt"), "--out", str(tmp_path / "p.onnx")]) == 2
     assert not (tmp_path / "p.onnx").exists()
+
+
+def test_export_never_replaces_a_checkpoint(checkpoints, tmp_path, capsys):
+    """--out the checkpoint itself, or any file in a run's checkpoints/ folder, is refused; so is a path that
+    cannot be written (before: TorchScript's RuntimeError), all before anything is loaded or written."""
+    checkpoint = Path(checkpoints["ddpg"])
+    before = checkpoint.read_bytes()
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    for out, named in [
+        (checkpoint, "is the --checkpoint itself"),
+        (checkpoint.with_name("policy.pt"), "checkpoints/ folder"),
+        (a_file / "policy.pt", "cannot write"),
+    ]:
+        assert main(["export", "--checkpoint", str(checkpoint), "--out", str(out)]) == 2
+        assert named in capsys.readouterr().err
+    assert checkpoint.read_bytes() == before and not checkpoint.with_name("policy.pt").exists()
+    load_policy(checkpoint, "cpu")  # still a checkpoint

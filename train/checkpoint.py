@@ -7,8 +7,13 @@ over the final name with ``os.replace``, so a crash mid-write leaves the older c
 stale ``.checkpoint_*.pt.tmp`` file, which is never read. After each write only the newest ``keep`` are kept.
 ``best.pt`` (:func:`save_best`) is written the same way and never rotated.
 
-Loading never deletes, renames or rewrites anything: a checkpoint that cannot be read (e.g. a truncated file)
-or that does not fit the run (:func:`check_compatible`) raises :class:`CheckpointError` naming the file.
+No checkpoint holds a NaN or infinity: a state with one is refused (FloatingPointError naming the entry) before
+anything is written.
+
+Loading never deletes, renames or rewrites anything: a missing checkpoint raises FileNotFoundError, one that
+cannot be read (e.g. a truncated file) or that does not fit the run (:func:`check_compatible`) raises
+:class:`CheckpointError` naming the file. :func:`load_newest_readable` passes over unreadable ones to the newest
+that reads.
 """
 
 from __future__ import annotations
@@ -20,12 +25,17 @@ from pathlib import Path
 
 import torch
 
+from warpbiped.paths import fsync_folder
+
 FORMAT = 2
 """Version of the checkpoint layout, stored under the key ``"format"`` of every checkpoint."""
 
 READABLE_FORMATS = (1, 2)
 """Formats :func:`load_checkpoint` reads. Format 1 (DDPG/TD3 before the algorithm tag and the run counters) still
 gives its policy (:func:`warpbiped.train.algorithms.load_policy`) but cannot be resumed."""
+
+FOLDER = "checkpoints"
+"""The folder of a run's checkpoints, inside its run folder."""
 
 BEST = "best.pt"
 """File name of the best checkpoint (by evaluation during training) beside the newest ones."""
@@ -73,8 +83,34 @@ def save_best(folder: str | os.PathLike, state: dict) -> Path:
     return path
 
 
+def check_finite(state: dict) -> None:
+    """Raise FloatingPointError naming the entries of ``state`` (nested dicts and lists, dotted keys) whose
+    floating-point tensors hold a NaN or infinity; one host sync for all of them."""
+    tensors = dict(_floating_tensors(state))
+    if not tensors:
+        return
+    finite = torch.stack([torch.isfinite(tensor).all().cpu() for tensor in tensors.values()]).tolist()
+    bad = [name for name, ok in zip(tensors, finite) if not ok]
+    if bad:
+        raise FloatingPointError(f"not writing a checkpoint: NaN or inf in {', '.join(bad)}")
+
+
+def _floating_tensors(value, prefix: str = ""):
+    if isinstance(value, torch.Tensor):
+        if value.is_floating_point():
+            yield prefix.rstrip("."), value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from _floating_tensors(item, f"{prefix}{key}.")
+    elif isinstance(value, (list, tuple)):
+        for index, item in enumerate(value):
+            yield from _floating_tensors(item, f"{prefix}{index}.")
+
+
 def write_atomic(path: Path, state: dict) -> None:
-    """``torch.save`` ``state`` (with the format) to a temporary file, fsync it, rename it to ``path``."""
+    """``torch.save`` ``state`` (with the format) to a temporary file, fsync it, rename it to ``path``, once
+    :func:`check_finite` passes."""
+    check_finite(state)
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.parent / f".{path.name}.tmp"
     try:
@@ -87,24 +123,18 @@ def write_atomic(path: Path, state: dict) -> None:
         os.replace(temporary, path)
     finally:
         temporary.unlink(missing_ok=True)
-    _fsync_folder(path.parent)
-
-
-def _fsync_folder(folder: Path) -> None:
-    """Make the rename durable: fsync the folder entry (POSIX)."""
-    descriptor = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(descriptor)
-    finally:
-        os.close(descriptor)
+    fsync_folder(path.parent)
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:
     """Read a checkpoint onto the CPU (``weights_only``: tensors and plain Python data only).
 
-    Raises :class:`CheckpointError` naming ``path`` if it cannot be read or is not a checkpoint of this format.
+    Raises FileNotFoundError if ``path`` is not a file, :class:`CheckpointError` naming it if it cannot be read
+    or is not a checkpoint of this format.
     """
     path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} not found" + (" (it is a folder)" if path.is_dir() else ""))
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # a truncated or garbled file fails in zipfile, pickle or torch
@@ -116,6 +146,25 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
             f"checkpoint {path} is not a checkpoint of format {READABLE_FORMATS} (found format {found!r})"
         )
     return state
+
+
+def load_newest_readable(folder: str | os.PathLike) -> tuple[Path, dict, list[tuple[Path, str]]]:
+    """The newest checkpoint of ``folder`` that reads (:func:`load_checkpoint`), its dict, and each newer one with
+    why it could not be read (e.g. a file truncated by a full disk).
+
+    Raises FileNotFoundError if ``folder`` holds no checkpoint, :class:`CheckpointError` listing every file if
+    none reads.
+    """
+    found = list_checkpoints(folder)
+    if not found:
+        raise FileNotFoundError(f"{folder} holds no checkpoint")
+    passed_over = []
+    for path in reversed(found):
+        try:
+            return path, load_checkpoint(path), passed_over
+        except CheckpointError as error:
+            passed_over.append((path, str(error)))
+    raise CheckpointError(f"no checkpoint in {folder} reads: " + "; ".join(reason for _, reason in passed_over))
 
 
 def check_compatible(path: str | os.PathLike, state: dict, expected: dict) -> None:

@@ -12,13 +12,14 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
-import os
+import math
 import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import get_type_hints
 
+from warpbiped.paths import json_text, write_text_atomic
 from warpbiped.values import parse_value
 
 CONFIG_FILE = "config.json"
@@ -38,7 +39,10 @@ class LoopConfig:
     log_every: int = 100
     """Env steps between rows of metrics (and lines of plain progress output)."""
     checkpoint_every: int = 5000
-    """Env steps between checkpoints (one is also written at the end and on Ctrl-C)."""
+    """Env steps between checkpoints (one is also written at the end and on Ctrl-C, SIGTERM or SIGHUP)."""
+    checkpoint_every_s: float | None = 600.0
+    """Wall-clock seconds after which the next metrics row also writes a checkpoint (a slow run is never long
+    without one); None: by env steps only."""
     keep_checkpoints: int = 3
     """Newest checkpoints kept (older ones are deleted after each write; ``best.pt`` apart)."""
     seed: int = 0
@@ -51,10 +55,12 @@ class LoopConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name}={value!r} is invalid: must be a positive int")
-        if not isinstance(self.seed, int) or self.seed < 0:
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} is invalid: must be an int >= 0")
-        if self.max_wall_s is not None and not self.max_wall_s > 0:
-            raise ValueError(f"max_wall_s={self.max_wall_s!r} is invalid: must be > 0 (or None)")
+        for name in ("checkpoint_every_s", "max_wall_s"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}={value!r} is invalid: must be finite and > 0 (or None)")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -216,7 +222,6 @@ def _lookup(record: dict, dotted: str):
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
-    """Write ``data`` as JSON to ``path`` through a temporary file and a rename."""
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(temporary, path)
+    """Write ``data`` as strict JSON (:func:`~warpbiped.paths.json_text`) to ``path``, durably and atomically
+    (:func:`~warpbiped.paths.write_text_atomic`)."""
+    write_text_atomic(path, json_text(data, indent=2) + "\n")

@@ -7,20 +7,21 @@ front of the actor, actions clamped to [-1, 1]. Input ``obs`` (batch, obs_dim) f
 as ONNX metadata properties (and the graph's doc string), or as ``metadata.json`` beside a TorchScript module
 (``torch.jit.load(path, _extra_files={"metadata.json": ""})``). Before the file is put in place, the exported
 model and the checkpoint's policy are run on the same observations (ONNX: onnxruntime where installed, else
-skipped with a note; TorchScript: the loaded module) and must agree to ``TOLERANCE``.
+skipped with a note; TorchScript: the loaded module) and must agree to ``TOLERANCE``. The output path is checked
+before anything is loaded (:func:`check_export_path`): never the checkpoint itself nor a run's checkpoint folder.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from pathlib import Path
 
 import torch
 
+from warpbiped.paths import check_output_file, json_text
 from warpbiped.train.algorithms import load_policy
-from warpbiped.train.checkpoint import load_checkpoint
+from warpbiped.train.checkpoint import FOLDER, load_checkpoint
 
 TOLERANCE = 1e-5
 """Largest |exported − checkpoint| action allowed by the export check."""
@@ -88,14 +89,25 @@ def check_observations(obs_dim: int, policy) -> torch.Tensor:
     return noise
 
 
+def check_export_path(out: str | os.PathLike, checkpoint: str | os.PathLike) -> Path:
+    """``out`` as a Path once it can take the export of ``checkpoint``: a writable ``.onnx`` or ``.pt`` file
+    (:func:`~warpbiped.paths.check_output_file`) that is not the checkpoint and not in a run's checkpoint folder
+    (where the run's checkpoints rotate, and a ``--resume`` would read it); raises ValueError naming the flag."""
+    out = check_output_file(out, "--out", (".onnx", ".pt"))
+    if out.resolve() == Path(checkpoint).resolve():
+        raise ValueError(f"--out {out} is the --checkpoint itself: exporting would replace the checkpoint")
+    if out.resolve().parent.name == FOLDER:
+        raise ValueError(
+            f"--out {out} is inside a run's {FOLDER}/ folder, which holds only checkpoints: write it elsewhere, "
+            f"e.g. {out.resolve().parent.parent / out.name}"
+        )
+    return out
+
+
 def export(checkpoint: str | os.PathLike, out: str | os.PathLike) -> dict:
-    """Write the policy of ``checkpoint`` to ``out`` (``.onnx`` or ``.pt`` TorchScript), checked; returns a
-    JSON-ready report: out, format, the check's max_abs_diff and what ran it, and the names."""
-    out = Path(out)
-    if out.suffix not in (".onnx", ".pt"):
-        raise ValueError(f"--out {out}: the file must end in .onnx (ONNX) or .pt (TorchScript)")
-    if not out.parent.is_dir():
-        raise FileNotFoundError(f"--out {out}: the folder {out.parent} does not exist")
+    """Write the policy of ``checkpoint`` to ``out`` (``.onnx`` or ``.pt`` TorchScript, :func:`check_export_path`),
+    checked; returns a JSON-ready report: out, format, the check's max_abs_diff and what ran it, and the names."""
+    out = check_export_path(out, checkpoint)
     info = metadata(checkpoint)
     policy = load_policy(checkpoint, "cpu")
     module = policy.policy
@@ -153,7 +165,7 @@ def _export_onnx(module, obs: torch.Tensor, info: dict, path: Path):
     )
     for key, value in info.items():
         entry = model.metadata_props.add()
-        entry.key, entry.value = key, value if isinstance(value, str) else json.dumps(value)
+        entry.key, entry.value = key, value if isinstance(value, str) else json_text(value)
     onnx.save(model, str(path))
     try:
         import onnxruntime
@@ -166,7 +178,8 @@ def _export_onnx(module, obs: torch.Tensor, info: dict, path: Path):
 def _export_torchscript(module, obs: torch.Tensor, info: dict, path: Path):
     with torch.no_grad():
         traced = torch.jit.trace(module, (obs[:1],))
-    torch.jit.save(traced, str(path), _extra_files={"metadata.json": json.dumps(info)})
+    with open(path, "wb") as file:  # a bad path is an OSError here, not a RuntimeError of TorchScript's writer
+        torch.jit.save(traced, file, _extra_files={"metadata.json": json_text(info)})
     loaded = torch.jit.load(str(path))
     with torch.no_grad():
         return "torchscript", loaded(obs)

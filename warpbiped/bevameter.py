@@ -29,6 +29,7 @@ import warp as wp
 from newton import GeoType
 
 from warpbiped.kernels import bevameter as kernels
+from warpbiped.memory import check_fits
 from warpbiped.robot import GRAVITY
 from warpbiped.soil import SoilParams, check_stability, plate_width
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
@@ -178,6 +179,13 @@ class PlateRig:
             scale=[self.half],
             shape_ids=[[0]],
             device=self.device,
+        )
+        nx, ny = config.shape
+        check_fits(
+            config.bytes_per_world(cohesive=True),
+            self.device,
+            f"a soil grid of {nx} x {ny} nodes",
+            "use a coarser --grid or a smaller --plate",
         )
         self.terrain = Terrain(1, shapes, soil, config, self.device)
         self.surface = self.terrain.ground.configs[0].height

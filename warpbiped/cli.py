@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import json
 import math
+import signal
 import sys
+
+from warpbiped.paths import PLOT_SUFFIXES, check_output_file, check_output_folder, json_text
 
 SOIL_OVERRIDES = {
     "kphi": "k_phi",
@@ -100,6 +102,8 @@ def _run_bevameter(args):
 
     overrides = {field: getattr(args, flag) for flag, field in SOIL_OVERRIDES.items()}
     soil = soil_preset(args.soil).replace(bulldozing=args.bulldozing, **overrides)
+    csv = check_output_file(args.csv, "--csv", (".csv",)) if args.csv else None  # before any simulation
+    plot = check_output_file(args.plot, "--plot", PLOT_SUFFIXES) if args.plot else None
     lx, ly = args.plate
     common = dict(spacing=args.grid, dt=args.dt, device=args.device)
     if args.test == "sinkage":
@@ -134,12 +138,12 @@ def _run_bevameter(args):
             earth_pressure=args.earth_pressure,
             **common,
         )
-    if args.csv:
-        result.write_csv(args.csv)
-    if args.plot:
-        result.plot(args.plot, f"bevameter {args.test}: {args.soil} soil, {lx} x {ly} m plate")
+    if csv:
+        result.write_csv(csv)
+    if plot:
+        result.plot(plot, f"bevameter {args.test}: {args.soil} soil, {lx} x {ly} m plate")
     result.summary["soil"] = args.soil
-    print(json.dumps(result.summary))
+    print(json_text(result.summary))
 
 
 CPU_TRAIN = {"num_worlds": 16, "total_steps": 16 * 400, "preset": "cpu"}
@@ -242,7 +246,9 @@ def _check_train_args(args) -> None:
     check_numbers(args, positive, ("seed",))
 
 
-def _run_train(args):
+def _run_train(args) -> int:
+    """Train; the exit status: 0, or 128 + the signal's number for a run a signal stopped (it wrote a
+    checkpoint: 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)."""
     from warpbiped.train import distributed
 
     _check_train_args(args)
@@ -251,18 +257,25 @@ def _run_train(args):
     else:
         device = _default_device(args.device)
     try:
-        _train(args, device)
+        summary = _train(args, device)
     finally:
         if distributed.world_size() > 1:
             distributed.barrier()
             import torch.distributed
 
             torch.distributed.destroy_process_group()
+    if not summary["interrupted"]:
+        return 0
+    stopped_by = summary["signal"] or "SIGINT"  # a KeyboardInterrupt without a signal is Ctrl-C's
+    if distributed.is_main():
+        print(f"warpbiped: {stopped_by}: wrote {summary['checkpoint']}; continue with --resume", file=sys.stderr)
+    return 128 + signal.Signals[stopped_by]
 
 
-def _train(args, device):
-    """Build the configs (preset, flags, then --set), the env(s), and run the algorithm."""
+def _train(args, device) -> dict:
+    """Build the configs (preset, flags, then --set), the env(s), and run the algorithm; its summary."""
     from warpbiped.env import BipedEnv, EnvConfig
+    from warpbiped.memory import check_env_fits
     from warpbiped.train import distributed
     from warpbiped.train.algorithms import algorithm_module
     from warpbiped.train.config import LoopConfig, apply_overrides
@@ -280,11 +293,13 @@ def _train(args, device):
     }
     sections = apply_overrides(sections, args.set)
     env_config = sections["env"]
+    check_env_fits(env_config, num_worlds + (args.eval_worlds or 0), device, "--num-worlds (and --eval-worlds)")
     evaluator = None
     if args.eval_worlds and distributed.is_main():
         from warpbiped.train.evaluator import Evaluator
 
-        eval_config = dataclasses.replace(env_config, episode_seconds=args.eval_seconds)
+        with _naming_flags({"episode_seconds": "--eval-seconds"}):
+            eval_config = dataclasses.replace(env_config, episode_seconds=args.eval_seconds)
         evaluator = Evaluator(BipedEnv(args.eval_worlds, device, eval_config), args.eval_seconds, args.eval_distance)
     env = BipedEnv(num_worlds, device, env_config)
     summary = module.train(
@@ -298,7 +313,21 @@ def _train(args, device):
         eval_every_s=args.eval_every_s,
     )
     if distributed.is_main():
-        print(json.dumps(summary))
+        print(json_text(summary))
+    return summary
+
+
+@contextlib.contextmanager
+def _naming_flags(flags: dict[str, str]):
+    """A ValueError raised inside that names a config field (``field=value``) of ``flags`` (field -> the CLI flag
+    that set it) is raised again led by the flag, so that the message says what to change on the command line."""
+    try:
+        yield
+    except ValueError as error:
+        named = [flag for field, flag in flags.items() if f"{field}=" in str(error)]
+        if not named:
+            raise
+        raise ValueError(f"{', '.join(named)}: {error}") from error
 
 
 def _add_eval(sub):
@@ -306,8 +335,8 @@ def _add_eval(sub):
     parser.add_argument(
         "--controller",
         choices=["reference", "policy"],
-        default="reference",
-        help="reference: the gait's joint PD; policy: a trained checkpoint",
+        help="reference: the gait's joint PD (the default without --checkpoint); policy: a trained checkpoint "
+        "(the default with --checkpoint)",
     )
     parser.add_argument("--checkpoint", help="checkpoint file of a trained policy (--controller policy)")
     parser.add_argument(
@@ -383,11 +412,36 @@ def _default_device(device):
     return device or ("cuda:0" if wp.is_cuda_available() else "cpu")
 
 
+def _controller(args) -> str:
+    """``--controller``, by default policy with a ``--checkpoint`` and reference without; a checkpoint given to
+    the reference controller, or none to the policy, is refused."""
+    controller = args.controller or ("policy" if args.checkpoint else "reference")
+    if controller == "reference" and args.checkpoint:
+        raise ValueError(f"--checkpoint {args.checkpoint} is for --controller policy, not reference")
+    if controller == "policy" and not args.checkpoint:
+        raise ValueError("--controller policy needs --checkpoint FILE")
+    return controller
+
+
+EVAL_FLAGS = {
+    "episode_seconds": "--seconds",
+    "seed": "--seed",
+    "reset_noise_rad": "--reset-noise",
+    "reset_noise_rad_s": "--reset-rate-noise",
+    "count": "--push",
+    "force": "--push-force",
+    "duration": "--push-duration",
+    "earliest": "--push-earliest",
+}
+"""The EnvConfig (and PushConfig) field each ``warpbiped eval`` flag sets."""
+
+
 def _run_eval(args):
     import dataclasses
 
     from warpbiped.env import BipedEnv, EnvConfig, PushConfig
     from warpbiped.evaluate import evaluate, format_table, reference_env_config, write_report, zero_policy
+    from warpbiped.memory import check_env_fits
 
     check_numbers(
         args,
@@ -396,44 +450,47 @@ def _run_eval(args):
     )
     if (args.usd or args.video) and len(args.soil) > 1:
         raise ValueError(f"--usd and --video record one soil, got --soil {' '.join(args.soil)}")
-    usd = None
-    if args.usd:  # checked before the env is built, so that a bad path fails before any simulation
+    controller = _controller(args)
+    usd = None  # every output is checked before the env is built
+    if args.usd:
         from warpbiped.usd_export import UsdRecorder, check_usd_path, check_worlds
 
-        usd = check_usd_path(args.usd)
+        usd = check_usd_path(args.usd, "--usd")
         check_worlds(args.worlds, args.episodes)
     if args.video:  # like --usd: a bad path or view fails before the env is built
         from warpbiped.video import VideoRecorder, check_video
 
         check_video(args.video, args.video_view)
+    check_output_folder(args.out, "--out")
     device = _default_device(args.device)
-    if args.controller == "reference":
+    if controller == "reference":
         base = reference_env_config(EnvConfig())
     else:
         from warpbiped.train.algorithms import load_env_config, load_policy
 
-        if not args.checkpoint:
-            raise ValueError("--controller policy needs --checkpoint FILE")
         base = load_env_config(args.checkpoint)
         policy = load_policy(args.checkpoint, device)
     rate_noise = 10.0 * args.reset_noise if args.reset_rate_noise is None else args.reset_rate_noise
-    pushes = PushConfig(args.push, args.push_force, args.push_duration, args.push_earliest)
-    base = dataclasses.replace(
-        base,
-        episode_seconds=args.seconds,
-        seed=args.seed,
-        reset_noise_rad=args.reset_noise,
-        reset_noise_rad_s=rate_noise,
-        random_phase=not args.fixed_phase,
-        pushes=pushes,
-    )
+    with _naming_flags(EVAL_FLAGS):
+        pushes = PushConfig(args.push, args.push_force, args.push_duration, args.push_earliest)
+        base = dataclasses.replace(
+            base,
+            episode_seconds=args.seconds,
+            seed=args.seed,
+            reset_noise_rad=args.reset_noise,
+            reset_noise_rad_s=rate_noise,
+            random_phase=not args.fixed_phase,
+            pushes=pushes,
+        )
     configs = {soil: dataclasses.replace(base, soil=soil) for soil in args.soil}  # all validated before any run
+    for config in configs.values():
+        check_env_fits(config, args.episodes, device, "--episodes")
     results, rows = {}, []
     for soil, config in configs.items():
         env = BipedEnv(args.episodes, device, config)
-        if args.controller == "reference":
+        if controller == "reference":
             policy = zero_policy(env)
-        title = f"{args.controller}, {soil}" + ("" if soil == "rigid" else " soil")
+        title = f"{controller}, {soil}" + ("" if soil == "rigid" else " soil")
         film = VideoRecorder(args.video, env, args.video_fps, args.video_view, title=title) if args.video else None
         with (
             UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder,
@@ -451,7 +508,7 @@ def _run_eval(args):
             )
         rows += soil_rows
     settings = {
-        "controller": args.controller,
+        "controller": controller,
         "checkpoint": args.checkpoint,
         "episodes": args.episodes,
         "seconds": args.seconds,
@@ -518,10 +575,11 @@ def _run_play(args):
     if viewer == "usd":  # checked before the env is built
         from warpbiped.usd_export import check_usd_path
 
-        check_usd_path(args.out)
+        check_usd_path(args.out, "--out")
     seconds = 10.0 if args.seconds is None and viewer in ("usd", "null") else args.seconds
-    controller = args.controller or ("policy" if args.checkpoint else "reference")
-    env, policy = build_controller(controller, args.checkpoint, args.worlds, _default_device(args.device), args.soil)
+    controller = _controller(args)
+    device = _default_device(args.device)
+    env, policy = build_controller(controller, args.checkpoint, args.worlds, device, args.soil)
     steps = play(env, policy, make_viewer(viewer, args.out, fps=round(1.0 / env.control_dt)), seconds)
     print(f"played {steps * env.control_dt:.2f} s of {args.worlds} worlds ({controller}) in the {viewer} viewer")
     if viewer == "usd":
@@ -542,7 +600,7 @@ def _add_export(sub):
 def _run_export(args):
     from warpbiped.train.export import export
 
-    print(json.dumps(export(args.checkpoint, args.out)))
+    print(json_text(export(args.checkpoint, args.out)))
 
 
 def _add_curves(sub):
@@ -570,7 +628,6 @@ def _add_curves(sub):
 def _run_curves(args):
     from pathlib import Path
 
-    from warpbiped.paths import check_output_file
     from warpbiped.train.curves import plot_curves
 
     groups = {}
@@ -582,7 +639,7 @@ def _run_curves(args):
         if missing:
             raise ValueError(f"--group {label}: no metrics file {', '.join(missing)}")
         groups[label] = files
-    out = check_output_file(args.out, "plot", (".png", ".svg", ".pdf"))
+    out = check_output_file(args.out, "--out", PLOT_SUFFIXES)
     plot_curves(groups, out, args.key, args.title, args.x)
     print(f"wrote {out}")
 
@@ -599,14 +656,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None):
+EXPECTED_ERRORS = (ValueError, OSError, FloatingPointError, OverflowError, MemoryError)
+"""What bad input, missing or existing files, corrupt checkpoints, a run that blew up (NaN) and sizes too large
+raise: ``warpbiped: error: ...`` and exit status 2, no traceback."""
+
+
+def allocation_failure(error: BaseException) -> bool:
+    """Whether ``error`` is an allocator's refusal: torch's (CUDA out of memory, or the CPU allocator) or Warp's."""
+    text = str(error)
+    return isinstance(error, RuntimeError) and (
+        "out of memory" in text or "can't allocate memory" in text or text.startswith("Failed to allocate")
+    )
+
+
+def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        args.func(args)
-    except (ValueError, OSError) as error:  # bad input, missing or existing files, corrupt checkpoints
-        print(f"warpbiped: error: {error}", file=sys.stderr)
-        return 2
-    return 0
+        return args.func(args) or 0
+    except EXPECTED_ERRORS as error:
+        message = str(error) or type(error).__name__
+    except RuntimeError as error:
+        if not allocation_failure(error):
+            raise
+        message = f"out of memory ({error}): use fewer worlds or smaller buffers"
+    except KeyboardInterrupt:  # outside training, which checkpoints and returns on Ctrl-C itself
+        print("warpbiped: interrupted", file=sys.stderr)
+        return 128 + signal.SIGINT
+    print(f"warpbiped: error: {message}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

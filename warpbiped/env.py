@@ -193,6 +193,27 @@ class EnvConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"env {name}={value!r} must be a noise amplitude >= 0")
+        for name in ("physics_dt", "control_dt"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"env {name}={value!r} must be a finite time step > 0 [s]")
+        steps = self.control_dt / self.physics_dt
+        if not (steps >= 1 and abs(steps - round(steps)) < 1e-6):
+            raise ValueError(f"control_dt={self.control_dt} must be a whole multiple of physics_dt={self.physics_dt}")
+        if not (math.isfinite(self.episode_seconds) and self.episode_seconds >= self.control_dt):
+            raise ValueError(
+                f"env episode_seconds={self.episode_seconds!r} must be finite and at least one control step "
+                f"(control_dt={self.control_dt} s)"
+            )
+        if not (math.isfinite(self.fall_height) and self.fall_height > 0.0):
+            raise ValueError(f"env fall_height={self.fall_height!r} must be a finite height > 0 [m]")
+        if not (0.0 < self.fall_tilt_deg < 90.0):
+            raise ValueError(f"env fall_tilt_deg={self.fall_tilt_deg!r} must be in (0, 90) [deg]")
+        for name, weight in zip(REWARD_TERMS, self.rewards.values()):
+            if not math.isfinite(weight):
+                raise ValueError(f"env rewards.{name}={weight!r} must be finite")
+        if not (isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool) and self.seed >= 0):
+            raise ValueError(f"env seed={self.seed!r} must be a whole number >= 0")
         if self.pushes.count > 0 and self.pushes.earliest >= self.episode_seconds:
             raise ValueError(
                 f"pushes earliest={self.pushes.earliest} s leaves no time in episodes of {self.episode_seconds} s"
@@ -210,9 +231,6 @@ class EnvConfig:
             raise ValueError(f"env action={self.action!r} needs a reference (stand or gait), not reference='none'")
         if not (math.isfinite(self.action_scale) and self.action_scale > 0.0):
             raise ValueError(f"env action_scale={self.action_scale!r} must be a positive angle [rad]")
-        steps = self.control_dt / self.physics_dt
-        if not (self.physics_dt > 0 and steps >= 1 and abs(steps - round(steps)) < 1e-6):
-            raise ValueError(f"control_dt={self.control_dt} must be a whole multiple of physics_dt={self.physics_dt}")
 
     @property
     def substeps(self) -> int:

@@ -185,11 +185,14 @@ def build_controller(controller: str, checkpoint: str | None, num_worlds: int, d
 
     from warpbiped.env import BipedEnv, EnvConfig
     from warpbiped.evaluate import reference_env_config, zero_policy
+    from warpbiped.memory import check_env_fits
 
     if controller == "reference":
         if checkpoint:
             raise ValueError(f"--checkpoint {checkpoint} is for --controller policy, not reference")
-        env = BipedEnv(num_worlds, device, reference_env_config(EnvConfig(soil=soil or "soft")))
+        config = reference_env_config(EnvConfig(soil=soil or "soft"))
+        check_env_fits(config, num_worlds, device, "--worlds")
+        env = BipedEnv(num_worlds, device, config)
         return env, zero_policy(env)
     if controller != "policy":
         raise ValueError(f"controller {controller!r}; choose reference or policy")
@@ -198,5 +201,7 @@ def build_controller(controller: str, checkpoint: str | None, num_worlds: int, d
     from warpbiped.train.algorithms import load_env_config, load_policy
 
     config = load_env_config(checkpoint)
-    env = BipedEnv(num_worlds, device, dataclasses.replace(config, soil=soil) if soil else config)
+    config = dataclasses.replace(config, soil=soil) if soil else config
+    check_env_fits(config, num_worlds, device, "--worlds")
+    env = BipedEnv(num_worlds, device, config)
     return env, load_policy(checkpoint, env.device)

@@ -99,14 +99,15 @@ class SoilExport:
     """Sinkage [m] at which the colour reaches RUT."""
 
 
-def check_usd_path(path: str | Path) -> Path:
-    """``path`` as a Path once it names a writable USD file (its folder is created if missing).
+def check_usd_path(path: str | Path, what: str = "USD file") -> Path:
+    """``path`` as a Path once it names a writable USD file (its folder is created if missing); ``what`` names
+    it in errors (the CLI flag that gave it, e.g. ``--usd``).
 
     Raises:
-        ValueError: naming the path, if its extension is not one of :data:`SUFFIXES`, it is a folder,
-            or its folder cannot be created or written to (the OS error is the cause).
+        ValueError: naming the path, if its extension is not one of :data:`SUFFIXES`, it is a folder or a
+            read-only file, or its folder cannot be created or written to (the OS error is the cause).
     """
-    return check_output_file(path, "USD file", SUFFIXES)
+    return check_output_file(path, what, SUFFIXES)
 
 
 def check_worlds(worlds: Sequence[int], num_worlds: int) -> tuple[int, ...]:
