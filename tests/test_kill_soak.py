@@ -1,7 +1,8 @@
-"""Training survives SIGKILL at random moments, some in the middle of a checkpoint write (toy env, CPU).
+"""Training survives SIGKILL at random moments, some in the middle of a checkpoint write, and stops cleanly on
+SIGTERM, with a checkpoint of the step it reached (toy env, CPU).
 
 Each session is a process forked from a fork server that has imported the trainer once, so that a session
-starts in milliseconds; the kill is a real SIGKILL of that process.
+starts in milliseconds; the signal is a real SIGKILL or SIGTERM of that process.
 """
 
 from __future__ import annotations
@@ -44,9 +45,12 @@ def writing(run: Path) -> bool:
 
 
 def test_kill_soak(tmp_path, monkeypatch):
-    """≥ 10 SIGKILLs after the session wrote its first metrics row, every third in the middle of a checkpoint write
-    and the others at a random moment; after each, every checkpoint file loads and at most one checkpoint interval
-    is lost; at the end the resumed run completes with every metrics row exactly once and no temporary file left."""
+    """12 signals after the session wrote its first metrics row: SIGKILLs, every third one in the middle of a
+    checkpoint write and the others at a random moment; after each, every checkpoint file loads and at most one
+    checkpoint interval is lost. Every third signal is a SIGTERM instead (a job sent to the background, a
+    scheduler's stop), half of them in the middle of a checkpoint write: the session then ends by itself (exit 0)
+    with a checkpoint of the last step it logged, nothing lost, no temporary file left. At the end the resumed run
+    completes with every metrics row exactly once."""
     rng = random.Random(0)
     run = tmp_path / "run"
     monkeypatch.setenv(SLOW_WRITE_VARIABLE, "0.02")  # the forked sessions inherit it
@@ -64,7 +68,8 @@ def test_kill_soak(tmp_path, monkeypatch):
         str(LOG_EVERY),
     ]
     kills = mid_write = 0
-    while kills < 10:
+    stops = set()  # env steps at which a SIGTERM stopped a session: each leaves a row off the log_every grid
+    while kills < 12:
         resumed_from = newest_step(run)
         metrics = run / "metrics.jsonl"
         old_file = metrics.stat().st_ino if metrics.exists() else None  # a session rewrites it as it starts
@@ -81,21 +86,28 @@ def test_kill_soak(tmp_path, monkeypatch):
 
         while not started() and session.is_alive() and time.monotonic() < deadline:
             time.sleep(0.005)  # wait until this session writes its first row: training is running
-        if kills % 3 == 0:
+        terminate = kills % 3 == 2
+        if kills % 3 == 0 or kills % 6 == 5:
             while not writing(run) and session.is_alive() and time.monotonic() < deadline:
                 time.sleep(0.001)  # the write sleeps SLOW_WRITE_VARIABLE seconds before its rename
         else:
             time.sleep(rng.uniform(0.0, 0.3))
-        os.kill(session.pid, signal.SIGKILL)
-        session.join()
-        assert session.exitcode == -signal.SIGKILL, f"the session ended by itself ({session.exitcode}) before the kill"
+        os.kill(session.pid, signal.SIGTERM if terminate else signal.SIGKILL)
+        session.join(timeout=60)
         kills += 1
-        mid_write += writing(run)
         for path in list_checkpoints(run / "checkpoints"):
             load_checkpoint(path)  # never a partial checkpoint under a checkpoint's name
-        assert max(logged_steps(run)) - newest_step(run) <= CHECKPOINT_EVERY  # at most one interval lost
+        if terminate:
+            assert session.exitcode == 0, f"SIGTERM: the session ended with {session.exitcode}"
+            assert newest_step(run) == max(logged_steps(run)) > resumed_from  # nothing lost
+            assert not writing(run)
+            stops.add(newest_step(run))
+        else:
+            assert session.exitcode == -signal.SIGKILL, f"the session ended by itself ({session.exitcode})"
+            mid_write += writing(run)
+            assert max(logged_steps(run)) - newest_step(run) <= CHECKPOINT_EVERY  # at most one interval lost
         assert newest_step(run) >= resumed_from
-    assert mid_write >= 2  # of the 4 kills aimed at a write
+    assert mid_write >= 2  # of the 4 SIGKILLs aimed at a write
 
     final = context.Process(target=toy_train.main, args=([*arguments, "--resume"],))
     final.start()
@@ -103,4 +115,4 @@ def test_kill_soak(tmp_path, monkeypatch):
     assert final.exitcode == 0
     assert newest_step(run) == TOTAL_STEPS
     assert not writing(run)
-    assert logged_steps(run) == list(range(LOG_EVERY, TOTAL_STEPS + 1, LOG_EVERY))
+    assert logged_steps(run) == sorted(set(range(LOG_EVERY, TOTAL_STEPS + 1, LOG_EVERY)) | stops)
