@@ -70,6 +70,11 @@ def test_evaluator_counts_blown_up_worlds_without_a_nan_distance():
     assert math.isfinite(result["distance_m"]) and 0.5 * 2.0 < result["distance_m"] < 0.5 * 3.1
 
 
+def refuse(constant):
+    """``parse_constant`` of a strict JSON read: NaN and Infinity fail."""
+    raise AssertionError(f"{constant} in metrics.jsonl")
+
+
 def gait_info(force, power, speed, envelope, nonfinite, done, distance):
     """A BipedEnv-like info dict of 2 worlds (per joint: power and peak speed at joint ``k`` of each world)."""
     joint_power = torch.tensor(power, dtype=torch.float32)[:, None].expand(2, 7)
@@ -112,15 +117,12 @@ def test_training_rows_sum_the_gait_on_the_device_and_stay_finite(tmp_path, stan
     assert row["joint_speed_peak_rad_s"] == 8.0 and row["joint_speed_peak_share"] == 8.0 / 16.0
     assert row["flight_share"] == (pytest.approx(2 / 3) if stance_force_n else None)
 
-    def refuse(constant):
-        raise AssertionError(f"{constant} in metrics.jsonl")
-
     (written,) = [json.loads(line, parse_constant=refuse) for line in (tmp_path / "metrics.jsonl").open()]
     assert written["power_mean_w"] == row["power_mean_w"]
 
 
-def test_a_non_finite_row_value_raises(tmp_path):
+def test_a_non_finite_row_value_is_written_as_null(tmp_path):
     log = MetricsLog(tmp_path, 2, 0, 0, 0.0)
-    with pytest.raises(FloatingPointError, match="eval/distance_m"):
-        log.write_eval({"env_step": 1, "transitions": 2, "eval/distance_m": float("nan")})
+    log.write_eval({"env_step": 1, "transitions": 2, "eval/distance_m": float("inf")})
     log.close()
+    assert json.loads((tmp_path / "metrics.jsonl").read_text(), parse_constant=refuse)["eval/distance_m"] is None

@@ -16,6 +16,7 @@ from torch import Tensor
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
+from warpbiped.paths import finite_or_null, json_text
 from warpbiped.train import distributed
 
 METRICS_FILE = "metrics.jsonl"
@@ -278,17 +279,15 @@ class MetricsLog:
         self._emit({"row": "eval", **row})
 
     def _emit(self, row: dict) -> None:
-        """Write ``row`` (rank 0); raises FloatingPointError if a value is NaN or infinite (a strict JSON row)."""
-        bad = [name for name, value in row.items() if isinstance(value, float) and not math.isfinite(value)]
-        if bad:
-            raise FloatingPointError(f"the {row['row']} row at env step {row['env_step']} has non-finite {bad}")
+        """Write ``row`` (rank 0) as strict JSON (a non-finite value as null, not logged to TensorBoard)."""
         if not self.main:
             return
+        row = finite_or_null(row)
         for name, value in row.items():
             scalar = isinstance(value, (int, float)) and not isinstance(value, bool)
             if scalar and name not in ("env_step", "transitions"):
                 self.writer.add_scalar(name, value, global_step=row["transitions"])
-        self.file.write(json.dumps(row, allow_nan=False) + "\n")
+        self.file.write(json_text(row) + "\n")
         self.file.flush()
 
     def close(self) -> None:

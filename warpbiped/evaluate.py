@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.kernels.env import FOOT_CONTACT_HEIGHT
+from warpbiped.paths import json_text
 from warpbiped.robot import GRAVITY, JOINT_NAMES, RobotConfig
 from warpbiped.soil import RIGID
 
@@ -677,7 +677,7 @@ def write_report(out_dir: str | Path, settings: dict, results: dict[str, dict], 
     """``metrics.json`` (``settings`` and ``{"soils": results}``) and ``episodes.csv`` (``rows``) in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps({**settings, "soils": results}, indent=2, allow_nan=False))
+    (out / "metrics.json").write_text(json_text({**settings, "soils": results}, indent=2))
     with open(out / "episodes.csv", "w", newline="") as file:
         writer = csv.DictWriter(file, fieldnames=list(rows[0]))
         writer.writeheader()
