@@ -8,17 +8,22 @@ import numpy as np
 import pytest
 
 from warpbiped.cli import main
+from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.evaluate import (
     STANCE_WEIGHT_SHARE,
     Recording,
+    episode_distances,
     episode_gait,
     episode_rows,
     feet_loaded,
     format_table,
     metrics,
+    record,
+    reference_env_config,
     slip_summary,
     stance_slips,
     write_report,
+    zero_policy,
 )
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 
@@ -262,3 +267,27 @@ def test_stance_slips_measure_each_completed_stance():
     np.testing.assert_allclose(slips, [0.005, 0.0], atol=1e-9)
     assert slip_summary(1e3 * slips)["stances"] == 2
     assert episode_gait(rec, RobotConfig()).stance_slip_median_mm[0] == pytest.approx(2.5)
+
+
+def test_record_ends_a_blown_up_world_at_its_last_finite_step(monkeypatch):
+    """World 1 is reported non-finite (NaN distance and power) at the third control step of rigid-ground walking."""
+    env = BipedEnv(2, "cpu", reference_env_config(EnvConfig(soil="rigid", episode_seconds=0.1)))
+    step, calls = env.step, []
+
+    def blow_up_world_1(actions):
+        obs, reward, terminated, truncated, info = step(actions)
+        calls.append(actions)
+        if len(calls) == 3:
+            info["nonfinite"][1] = terminated[1] = True
+            info["episode_distance_m"][1] = info["joint_power_w"][1, 0] = float("nan")
+        return obs, reward, terminated, truncated, info
+
+    monkeypatch.setattr(env, "step", blow_up_world_1)
+    rec = record(env, zero_policy(env), 0.1)
+    assert rec.alive[:, 1].tolist() == [True, True] + [False] * (len(rec.alive) - 2)
+    assert rec.nonfinite.tolist() == [False, True] and rec.fell.tolist() == [False, True]
+    m = strict_json(metrics(rec, env.robot))
+    assert m["nonfinite_resets"] == 1 and m["gait"]["power_mean_w"]["episodes"] == 2
+    distance, duration = episode_distances(rec)
+    assert distance[1] == rec.distance_m[1, 1] and np.isfinite(distance).all() and duration[1] == 2 * env.control_dt
+    assert [row["nonfinite"] for row in episode_rows(rec, env)] == [False, True]
