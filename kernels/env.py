@@ -12,6 +12,7 @@ import dataclasses
 
 import warp as wp
 
+from warpbiped.kernels.actuator import Actuators, motor_torque
 from warpbiped.kernels.ground import GroundShapes, ground_level
 from warpbiped.robot import JOINT_NAMES
 
@@ -48,8 +49,10 @@ class RobotTables:
     """First ``joint_qd`` index of each world, ``(world + 1,)``."""
     root_forward_dof: wp.array(dtype=int)
     """``joint_qd`` index of the root's forward (x) velocity, ``(world,)``."""
-    torque_limit: wp.array(dtype=float)
-    """[N·m], ``(7,)``."""
+    upper_bodies: wp.array2d(dtype=int)
+    """The bodies that must stay above the ground (pelvis, torso, thighs), ``(world, 4)``."""
+    upper_half_extents: wp.array(dtype=wp.vec3)
+    """Half extents [m] of the boxes of ``upper_bodies``, centred at the body origin, ``(4,)``."""
     body_mass: wp.array(dtype=float)
     body_com: wp.array(dtype=wp.vec3)
     sole_offset: float
@@ -90,6 +93,8 @@ class Episodes:
     """Forward distance of the centre of mass over the last finished episode [m]."""
     gait_offset: wp.array(dtype=float)
     """The gait clock at the episode's start [s]: the gait runs at ``time + gait_offset``."""
+    height_start: wp.array(dtype=float)
+    """Centre-of-mass height above the undeformed ground under it at the episode's start [m]."""
 
 
 @wp.struct
@@ -110,6 +115,13 @@ class ControlBuffers:
     """Mean over the control step's physics steps of mean_k (tau_k / tau_max,k)^2, ``(world,)``."""
     foot_load: wp.array2d(dtype=float)
     """Soil normal force on each foot in the last physics step [N], ``(world, 2)``."""
+    joint_power: wp.array2d(dtype=float)
+    """Mean mechanical power |tau_k qd_k| of each joint over the control step [W], ``(world, 7)``."""
+    joint_speed_peak: wp.array2d(dtype=float)
+    """Largest |qd_k| of each joint over the control step's physics steps [rad/s], ``(world, 7)``."""
+    envelope_share: wp.array(dtype=float)
+    """Share of the control step's (physics step, joint) torques that the motor envelope cut or that sat on it,
+    ``(world,)``."""
 
 
 @wp.struct
@@ -165,6 +177,8 @@ class JointControl:
     """Standing pose [rad], ``(7,)``."""
     gait: GaitTable
     balance: Balance
+    actuators: Actuators
+    """The joint motors: their peak torques scale the actions, their envelope clips every torque."""
     kp: wp.array(dtype=float)
     """PD stiffness [N·m/rad], ``(7,)``; zero: no PD."""
     kd: wp.array(dtype=float)
@@ -214,7 +228,8 @@ class EpisodeRules:
     """[s]"""
     episode_seconds: float
     fall_height: float
-    """Pelvis height above the undeformed ground under it under which the robot has fallen [m]."""
+    """Pelvis height above the undeformed ground under it under which the robot has fallen [m]; the robot has
+    fallen too when a corner of the pelvis, torso or a thigh is below the undeformed ground."""
     fall_cos_tilt: float
     """cos of the torso tilt past which the robot has fallen."""
     ground: GroundShapes
@@ -241,6 +256,10 @@ class Measurements:
     """Centre-of-mass velocity v_c [m/s]."""
     com_start: wp.vec3
     """x_c at the episode's start [m]."""
+    height: float
+    """Centre-of-mass height above the undeformed ground under it, h = z_c - z0(x_c, y_c) [m]."""
+    height_start: float
+    """h at the episode's start [m]."""
     com_prev: wp.vec3
     """x_c one control step ago [m]."""
     torso_up: wp.vec3
@@ -317,6 +336,8 @@ def measure(
     m.com = wp.spatial_top(com)
     m.com_velocity = wp.spatial_bottom(com)
     m.com_start = episodes.com_start[world]
+    m.height = m.com[2] - ground_level(rules.ground, world, m.com[0], m.com[1])
+    m.height_start = episodes.height_start[world]
     m.com_prev = episodes.com_prev[world]
     m.torso_up = torso_up(tables, state.body_q, world)
     m.torso_pitch_rate = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
@@ -353,8 +374,11 @@ def measure(
 
 @wp.func
 def observe_com_offset(m: Measurements, k: int) -> float:
-    """[y_c - y_c,0, z_c - z_c,0] [m]."""
-    return m.com[1 + k] - m.com_start[1 + k]
+    """[y_c - y_c,0, h - h_0] [m]: lateral displacement, and the change of the height h above the local
+    undeformed ground."""
+    if k == 0:
+        return m.com[1] - m.com_start[1]
+    return m.height - m.height_start
 
 
 @wp.func
@@ -424,7 +448,8 @@ OBSERVATION_TERMS = (
     ObservationTerm(
         "com",
         observe_com_offset,
-        "lateral and vertical centre-of-mass displacement since the episode's start [m]",
+        "lateral centre-of-mass displacement and change of its height above the local ground since the episode's"
+        " start [m]",
         ("y", "z"),
     ),
     ObservationTerm("q", observe_q, "joint angles [rad]", JOINT_NAMES),
@@ -460,8 +485,8 @@ def reward_lateral(m: Measurements) -> float:
 
 @wp.func
 def reward_vertical(m: Measurements) -> float:
-    """-|z_c - z_c,0| [m]."""
-    return -wp.abs(m.com[2] - m.com_start[2])
+    """-|h - h_0| [m], h the centre-of-mass height above the local undeformed ground."""
+    return -wp.abs(m.height - m.height_start)
 
 
 @wp.func
@@ -516,7 +541,9 @@ class RewardTerm:
 REWARD_TERMS = (
     RewardTerm("forward", reward_forward, "per m/s of centre-of-mass forward speed", 1.0),
     RewardTerm("lateral", reward_lateral, "per m of lateral centre-of-mass displacement (penalty)", 1.0),
-    RewardTerm("vertical", reward_vertical, "per m of vertical centre-of-mass displacement (penalty)", 1.0),
+    RewardTerm(
+        "vertical", reward_vertical, "per m of change of the centre-of-mass height above the ground (penalty)", 1.0
+    ),
     RewardTerm("alive", reward_alive, "per control step survived"),
     RewardTerm("torque", reward_torque, "per unit mean squared normalised joint torque (penalty)"),
     RewardTerm("gait", reward_gait, "per rad² of mean squared deviation from the joint reference (penalty)"),
@@ -546,6 +573,23 @@ def write_observation(m: Measurements, rules: EpisodeRules, world: int, obs: wp.
         for k in range(obs.shape[1]):
             obs[world, k] = 0.0
     return finite
+
+
+@wp.func
+def upper_body_below_ground(tables: RobotTables, rules: EpisodeRules, state: RobotState, world: int) -> bool:
+    """True when a corner of the box of the pelvis, torso or a thigh (``upper_bodies``) is below the undeformed
+    ground z0 under it."""
+    for b in range(4):
+        pose = state.body_q[tables.upper_bodies[world, b]]
+        half = tables.upper_half_extents[b]
+        for corner in range(8):
+            sign = wp.vec3(
+                float(2 * (corner & 1) - 1), float(2 * ((corner >> 1) & 1) - 1), float(2 * ((corner >> 2) & 1) - 1)
+            )
+            p = wp.transform_point(pose, wp.cw_mul(sign, half))
+            if p[2] < ground_level(rules.ground, world, p[0], p[1]):
+                return True
+    return False
 
 
 # ---------------------------------------------------------------- kernels
@@ -669,17 +713,20 @@ def joint_torques(
     control: JointControl,
     episodes: Episodes,
     substep_time: float,
-    effort_weight: float,
+    step_weight: float,
     state: RobotState,
     joint_f: wp.array(dtype=float),
 ):
     """Each physics step, at gait time t_g = time + substep_time + gait_offset:
 
-    tau_k = clamp(kp_k (q_ref,k + s_q a_k - q_k) + kd_k (qd_ref,k - qd_k) + s_tau a_k tau_max,k, +-tau_max,k)
+    tau_cmd,k = clamp(kp_k (q_ref,k + s_q a_k - q_k) + kd_k (qd_ref,k - qd_k) + s_tau a_k tau_peak,k, +-tau_peak,k)
+    tau_k = the motor envelope at qd_k applied to tau_cmd,k (:func:`~warpbiped.kernels.actuator.motor_torque`)
 
     with s_tau = ``torque_scale``, s_q = ``angle_scale`` (torque actions: kp = kd = 0, s_tau = 1; position: s_q =
-    action scale; residual: s_tau = 1). ``effort += effort_weight * mean_k (tau_k / tau_max,k)^2``
-    (``effort_weight`` = 1 / substeps). The reference is stored in ``buffers.q_ref``, ``qd_ref``.
+    action scale; residual: s_tau = 1). With w = ``step_weight`` = 1 / substeps, over the control step:
+    ``effort += w mean_k (tau_k / tau_peak,k)^2``, ``joint_power_k += w |tau_k qd_k|``, ``envelope_share += w
+    mean_k on_envelope_k``, ``joint_speed_peak_k = max(joint_speed_peak_k, |qd_k|)``. The reference is stored in
+    ``buffers.q_ref``, ``qd_ref``.
     """
     world = wp.tid()
     time = episodes.time[world] + substep_time + episodes.gait_offset[world]
@@ -694,7 +741,7 @@ def joint_torques(
     for k in range(NUM_JOINTS):
         c = tables.coords[world, k]
         d = tables.dofs[world, k]
-        limit = tables.torque_limit[k]
+        limit = control.actuators.tau_peak[k]
         a = buffers.applied[world, k]
         q_ref = reference_angle(control, time, k) + feedback[k]
         qd_ref = float(0.0)
@@ -712,13 +759,22 @@ def joint_torques(
     ):
         k = 4 - 3 * swing_leg  # the stance hip
         servo = stance_hip_torque(control, tables, state, world, tau, swing_leg)
-        limit = tables.torque_limit[k]
+        limit = control.actuators.tau_peak[k]
         tau[k] = wp.clamp(servo + control.torque_scale * buffers.applied[world, k] * limit, -limit, limit)
     effort = float(0.0)
+    on_envelope = float(0.0)
     for k in range(NUM_JOINTS):
-        joint_f[tables.dofs[world, k]] = tau[k]
-        effort += (tau[k] / tables.torque_limit[k]) * (tau[k] / tables.torque_limit[k])
-    buffers.effort[world] += effort_weight * effort / float(NUM_JOINTS)
+        d = tables.dofs[world, k]
+        qd = state.joint_qd[d]
+        motor = motor_torque(control.actuators, k, tau[k], qd)
+        joint_f[d] = motor[0]
+        normalised = motor[0] / control.actuators.tau_peak[k]
+        effort += normalised * normalised
+        on_envelope += motor[1]
+        buffers.joint_power[world, k] += step_weight * wp.abs(motor[0] * qd)
+        buffers.joint_speed_peak[world, k] = wp.max(buffers.joint_speed_peak[world, k], wp.abs(qd))
+    buffers.effort[world] += step_weight * effort / float(NUM_JOINTS)
+    buffers.envelope_share[world] += step_weight * on_envelope / float(NUM_JOINTS)
 
 
 @wp.kernel
@@ -750,8 +806,9 @@ def finish_control_step(
     """Observation, weighted reward terms, and the episode's end, after the physics steps of one control step.
 
     terms[i] = w_i term_i(m) (see :data:`REWARD_TERMS`), reward = sum_i terms[i]; all zero when the observation
-    is not finite. Terminated: pelvis below ``fall_height`` above the ground, torso tilted past the limit, or a
-    non-finite state (``nonfinite``). Truncated: the episode's time is up.
+    is not finite. Terminated: pelvis below ``fall_height`` above the ground, torso tilted past the limit, a corner
+    of the pelvis, torso or a thigh below the ground (:func:`upper_body_below_ground`), or a non-finite state
+    (``nonfinite``). Truncated: the episode's time is up.
     """
     world = wp.tid()
     time = episodes.time[world] + rules.control_dt
@@ -770,6 +827,7 @@ def finish_control_step(
     pelvis = wp.transform_get_translation(state.body_q[tables.pelvis[world]])
     pelvis_height = pelvis[2] - ground_level(rules.ground, world, pelvis[0], pelvis[1])
     fallen = pelvis_height < rules.fall_height or m.torso_up[2] < rules.fall_cos_tilt
+    fallen = fallen or upper_body_below_ground(tables, rules, state, world)
     done = fallen or not finite
     terminated[world] = done
     truncated[world] = (not done) and time >= rules.episode_seconds - 0.5 * rules.control_dt
@@ -887,6 +945,7 @@ def begin_episodes(
     com = wp.spatial_top(centre_of_mass(tables, state, world))
     episodes.com_start[world] = com
     episodes.com_prev[world] = com
+    episodes.height_start[world] = com[2] - ground_level(rules.ground, world, com[0], com[1])
     episodes.time[world] = 0.0
     episodes.return_so_far[world] = 0.0
     episodes.length[world] = 0

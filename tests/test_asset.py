@@ -15,7 +15,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdPhysics
 
 from warpbiped.ground import Ground
 from warpbiped.model import add_biped, asset_path, build_model
-from warpbiped.robot import JOINT_NAMES, RobotConfig
+from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 
 ROBOT = RobotConfig()
 DT = 1.0e-3
@@ -72,7 +72,8 @@ def test_joints(planar):
     lower, upper = np.array(ROBOT.joint_limits_rad()).T
     np.testing.assert_allclose(model.joint_limit_lower.numpy()[dofs], lower, rtol=1e-6)
     np.testing.assert_allclose(model.joint_limit_upper.numpy()[dofs], upper, rtol=1e-6)
-    np.testing.assert_allclose(model.joint_effort_limit.numpy()[dofs], ROBOT.torque_limits())
+    np.testing.assert_allclose(model.joint_effort_limit.numpy()[dofs], ActuatorConfig().peak_torques())
+    np.testing.assert_allclose(model.joint_limit_kd.numpy()[dofs], ROBOT.joint_stop_damping(), rtol=1e-6)
     np.testing.assert_allclose(model.joint_axis.numpy()[dofs], [[0.0, 1.0, 0.0]] * len(JOINT_NAMES))
     # Torque-driven: no drive gains, Newton's EFFORT mode; passive armature and damping from RobotConfig.
     assert (model.joint_target_mode.numpy()[dofs] == int(newton.JointTargetMode.EFFORT)).all()
@@ -265,8 +266,9 @@ def test_mujoco_stands_on_ground():
 
 def test_a_custom_robot_config_builds_the_robot_it_describes():
     """No mismatch between the simulated asset and the config the env takes torques, weight and IK from."""
-    robot = RobotConfig(foot_mass=2.0, thigh_length=0.25, knee_torque=60.0)
-    biped = build_model(1, device="cpu", root="planar", robot=robot)
+    robot = RobotConfig(foot_mass=2.0, thigh_length=0.25)
+    actuator = ActuatorConfig(tau_peak=(40.0, 80.0, 60.0, 40.0))
+    biped = build_model(1, device="cpu", root="planar", robot=robot, actuator=actuator)
     model, ix = biped.model, biped.indices
     masses = model.body_mass.numpy()
     assert masses[ix.foot_bodies[0]] == pytest.approx([2.0, 2.0])

@@ -9,7 +9,7 @@ import warp as wp
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.robot import RobotConfig
+from warpbiped.robot import ActuatorConfig, RobotConfig
 
 
 def make_env(num_worlds=1, **changes):
@@ -116,18 +116,18 @@ def test_joint_pd_torques_are_clamped_to_the_limits():
     env.reset()
     env.joint_control.stand.assign(np.full(7, 1.5))  # a reference far from the pose: saturates every joint
     env.step(torch.zeros(1, 7))
-    limits = np.array(RobotConfig().torque_limits())
+    limits = np.array(ActuatorConfig().peak_torques())
     np.testing.assert_allclose(env.control.joint_f.numpy()[env.indices.joint_dofs[0]], limits)
 
 
 def test_actions_are_clamped_checked_and_zeroed_when_not_finite():
-    env = make_env(num_worlds=2)
+    env = make_env(num_worlds=2, control_dt=1e-3)  # one physics step from rest: the motors' full peak torque
     env.reset()
     with pytest.raises(ValueError, match="shape"):
         env.step(torch.zeros(2, 6))
     actions = torch.tensor([[5.0, -5.0, 0.5, 0, 0, 0, 0], [float("nan"), 0, 0, 0, 0, 0, 0]])
     _, _, _, _, info = env.step(actions)
-    limits = np.array(RobotConfig().torque_limits())
+    limits = np.array(ActuatorConfig().peak_torques())
     joint_f = env.control.joint_f.numpy()[env.indices.joint_dofs]
     np.testing.assert_allclose(joint_f[0], [limits[0], -limits[1], 0.5 * limits[2], 0, 0, 0, 0])
     np.testing.assert_array_equal(joint_f[1], np.zeros(7))

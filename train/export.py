@@ -34,11 +34,10 @@ def action_scaling(env_config: dict | None) -> str:
     """What an action in [-1, 1] means to the env the policy was trained in."""
     if env_config is None:
         return "actions in [-1, 1] (the env's own scaling; the checkpoint holds no env config)"
-    from warpbiped.robot import JOINT_NAMES, RobotConfig
+    from warpbiped.robot import JOINT_NAMES, ActuatorConfig
 
-    limits = ", ".join(
-        f"{name} {limit:g}" for name, limit in zip(JOINT_NAMES, RobotConfig().torque_limits(), strict=True)
-    )
+    peaks = ActuatorConfig(**{k: tuple(v) for k, v in env_config.get("actuator", {}).items() if k == "tau_peak"})
+    limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(JOINT_NAMES, peaks.peak_torques(), strict=True))
     base = (
         " added to the reference gait's joint PD torques (gait residual)"
         if env_config.get("gait") == "residual"

@@ -14,8 +14,10 @@ Conventions follow Gymnasium's vector environments:
 Observations, rewards and flags are zero-copy torch views of Warp arrays (``wp.to_torch``): the same
 tensors are returned every step and overwritten in place by the next one — copy what you keep.
 
-Actions are normalised torques in [-1, 1] per joint (times the torque limits of :class:`RobotConfig`),
-clamped because Newton does not clamp ``control.joint_f``. **Non-finite actions are zeroed** (on the
+Actions are normalised torques in [-1, 1] per joint (times the peak torques of the env's
+:class:`~warpbiped.robot.ActuatorConfig`), or joint targets (``EnvConfig.action``); every joint torque passes the
+motor envelope (DC motor: less torque the faster a joint drives) at the physics rate, because Newton does not clamp
+``control.joint_f``. **Non-finite actions are zeroed** (on the
 device, without a host round trip) and flagged in ``info["bad_action"]``; a wrong shape raises.
 
 One control step applies the actions and runs ``control_dt / physics_dt`` physics steps of: clear body
@@ -38,9 +40,10 @@ import warp as wp
 from warpbiped.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
+from warpbiped.kernels.actuator import Actuators
 from warpbiped.model import build_model
 from warpbiped.randomization import SoilRanges, SoleLoad, draw_soils
-from warpbiped.robot import JOINT_NAMES, RobotConfig
+from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
 
@@ -170,6 +173,8 @@ class EnvConfig:
     """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
     (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
     rewards: RewardWeights = RewardWeights()
+    actuator: ActuatorConfig = ActuatorConfig()
+    """The joint motors: peak torques, no-load speeds, ``dc_motor`` envelope or ``ideal`` box clip."""
     gait_config: GaitConfig = GaitConfig()
     terrain: TerrainConfig = TerrainConfig()
     """Each world's soil window (it follows the robot)."""
@@ -279,6 +284,18 @@ def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
             )
 
 
+def check_gait_speeds(gait: GaitConfig, robot: RobotConfig, actuator: ActuatorConfig) -> None:
+    """Raise ValueError when a joint's no-load speed omega_0 is below the reference gait's own peak rate of that
+    joint: its motors could not move the robot along the reference."""
+    _, qd, _ = GaitReference(gait, robot).table(GAIT_TABLE_SAMPLES)
+    for name, peak, omega_0 in zip(JOINT_NAMES, np.abs(qd).max(axis=0), actuator.no_load_speeds()):
+        if omega_0 < peak:
+            raise ValueError(
+                f"actuator omega_0 of the {name} joint = {omega_0:g} rad/s is below the reference gait's peak rate of"
+                f" that joint, {peak:.3g} rad/s"
+            )
+
+
 def check_soil_step(model: newton.Model, shapes: np.ndarray, soil, soil_name: str, dt: float, spacing: float):
     """The explicit soil step's stability guard (:func:`warpbiped.soil.check_stability`) for the lightest body
     among ``shapes`` (one world's SCM shapes) pressing with its shapes' largest faces: warns above
@@ -320,8 +337,15 @@ class BipedEnv:
         rigid = config.soil == RIGID
         # rigid: one shape for every world (Newton's static ground shape)
         self.ground = Ground(num_worlds, config.ground, self.wp_device, shared=rigid)
+        if config.reference == "gait":
+            check_gait_speeds(config.gait_config, robot, config.actuator)
         biped = build_model(
-            num_worlds, self.wp_device, root=config.root, ground=self.ground if rigid else None, robot=robot
+            num_worlds,
+            self.wp_device,
+            root=config.root,
+            ground=self.ground if rigid else None,
+            robot=robot,
+            actuator=config.actuator,
         )
         self.model, self.indices = biped.model, biped.indices
         self.state_0, self.state_1 = self.model.state(), self.model.state()
@@ -410,6 +434,10 @@ class BipedEnv:
         b.speed, b.leg_length = g.speed, g.hip_height - self.robot.foot_size[2]
         control.balance = b
         kp, kd = c.gait_config.gains() if c.action != "torque" else ([0.0] * 7, [0.0] * 7)
+        a = Actuators()
+        a.tau_peak = wp.array(c.actuator.peak_torques(), dtype=float, device=d)  # (7,)
+        a.inverse_omega_0 = wp.array([1.0 / w for w in c.actuator.no_load_speeds()], dtype=float, device=d)  # (7,)
+        control.actuators = a
         control.kp = wp.array(kp, dtype=float, device=d)  # (7,)
         control.kd = wp.array(kd, dtype=float, device=d)  # (7,)
         control.torque_scale = 0.0 if c.action == "position" else 1.0
@@ -431,7 +459,10 @@ class BipedEnv:
         t.coord_start = table(np.arange(n + 1) * (self.model.joint_coord_count // n))  # (world + 1,)
         t.dof_start = table(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
         t.root_forward_dof = table(ix.root_dofs[:, 0])  # (world,) planar (x, z, pitch) and free (v, omega): x first
-        t.torque_limit = wp.array(self.robot.torque_limits(), dtype=float, device=d)  # (7,)
+        t.upper_bodies = table(ix.upper_bodies)  # (world, 4) pelvis, torso, thighs
+        t.upper_half_extents = wp.array(  # (4,)
+            [0.5 * np.asarray(size) for size in self.robot.upper_body_sizes()], dtype=wp.vec3, device=d
+        )
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
         t.sole_offset = self.robot.foot_size[2] / 2.0
         self.tables = t
@@ -458,6 +489,7 @@ class BipedEnv:
         e.count, e.length, e.last_length = (wp.zeros(n, dtype=int, device=d) for _ in range(3))
         e.com_start, e.com_prev = wp.zeros(n, dtype=wp.vec3, device=d), wp.zeros(n, dtype=wp.vec3, device=d)
         e.gait_offset = wp.zeros(n, dtype=float, device=d)
+        e.height_start = wp.zeros(n, dtype=float, device=d)
         self.episodes = e
 
         self.noise = kernels.ResetNoise()
@@ -484,6 +516,9 @@ class BipedEnv:
         b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
         b.effort = floats(n)  # (world,) mean squared normalised torque over a control step
         b.foot_load = floats(n, 2)  # (world, foot) soil normal force of the last physics step [N]
+        b.joint_power = floats(n, 7)  # (world, joint) mean |tau qd| over a control step [W]
+        b.joint_speed_peak = floats(n, 7)  # (world, joint) largest |qd| over a control step [rad/s]
+        b.envelope_share = floats(n)  # (world,) share of torques on the motor envelope over a control step
         self.buffers = b
         self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
         self.terms = floats(n, len(REWARD_TERMS))  # (world, term)
@@ -500,6 +535,9 @@ class BipedEnv:
             "episode_distance_m": view(e.last_distance),
             "episode_time_s": view(e.time),
             "foot_force_n": view(b.foot_force),
+            "joint_power_w": view(b.joint_power),
+            "joint_speed_peak_rad_s": view(b.joint_speed_peak),
+            "envelope_share": view(b.envelope_share),
             "nonfinite": view(self.nonfinite),
             "bad_action": view(self.bad_action),
             "nonfinite_resets": torch.zeros((), dtype=torch.int64, device=self.device),
@@ -588,8 +626,8 @@ class BipedEnv:
         wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
         if self.terrain is not None:
             self.terrain.follow(self.state_0.body_q)
-        self.buffers.foot_force.zero_()
-        self.buffers.effort.zero_()
+        for buffer in ("foot_force", "effort", "joint_power", "joint_speed_peak", "envelope_share"):
+            getattr(self.buffers, buffer).zero_()
         for substep in range(self.config.substeps):
             self._physics_step(substep)
         if self.config.substeps % 2 == 1:  # keep the state buffers where a replayed graph expects them

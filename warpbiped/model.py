@@ -26,13 +26,16 @@ from pxr import Sdf, Usd, UsdPhysics
 
 from .asset import make_stage
 from .ground import Ground, add_rigid_ground
-from .robot import GRAVITY, JOINT_NAMES, RobotConfig
+from .robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
 
 ASSET_NAME = "biped7.usda"
 PELVIS = "pelvis"
 TORSO = "torso"
 FEET = ("left_foot", "right_foot")
 SHANKS = ("left_shank", "right_shank")
+UPPER_BODIES = (PELVIS, TORSO, "left_thigh", "right_thigh")
+"""The bodies that must stay above the ground (a fall otherwise), in the order of
+:meth:`~warpbiped.robot.RobotConfig.upper_body_sizes`."""
 ROOTS = ("planar", "free")
 GRAVITY_VECTOR = (0.0, 0.0, -GRAVITY)
 """[m/s²]"""
@@ -71,6 +74,8 @@ class BipedIndices:
     """Body index of the torso, shape ``()``."""
     foot_bodies: np.ndarray = _index_field("body")
     """Body indices of the left and right foot, shape ``(2,)``."""
+    upper_bodies: np.ndarray = _index_field("body")
+    """Body indices of :data:`UPPER_BODIES` (pelvis, torso, thighs), shape ``(4,)``."""
     joint_coords: np.ndarray = _index_field("coord")
     """Indices into ``joint_q`` of the actuated joints in :data:`JOINT_NAMES` order, shape ``(7,)``."""
     joint_dofs: np.ndarray = _index_field("dof")
@@ -161,23 +166,28 @@ def add_biped(
     path: str | Path | None = None,
     root: str = "planar",
     robot: RobotConfig = RobotConfig(),
+    actuator: ActuatorConfig = ActuatorConfig(),
 ) -> BipedIndices:
     """Add one biped from a USD asset to ``builder`` with a planar or free root joint.
 
-    Without ``path`` the biped is ``robot``: the packaged asset when ``robot`` is the default
-    :class:`RobotConfig`, else a stage built from ``robot`` in memory (:func:`warpbiped.asset.make_stage`),
-    so that masses, sizes, limits and torques always match the config the env reads.
+    Without ``path`` the biped is ``robot`` with ``actuator``'s torque limits: the packaged asset when the robot
+    and the peak torques are the defaults, else a stage built from them in memory
+    (:func:`warpbiped.asset.make_stage`), so that masses, sizes, limits and torques always match the config the
+    env reads.
 
-    The actuated joints get ``robot``'s armature [kg·m²] and damping [N·m·s/rad]; the root joint has
-    neither. Shapes of bodies connected by a joint never collide with each other (the asset's joints
-    leave ``physics:collisionEnabled`` false, so Newton filters each parent/child pair); other pairs of
-    the robot's shapes do collide.
+    The actuated joints get ``robot``'s armature [kg·m²] and damping [N·m·s/rad], and joint stops of its
+    stiffness with critical damping (:meth:`RobotConfig.joint_stop_damping`); the root joint has none of them.
+    Shapes of bodies connected by a joint never collide with each other (the asset's joints leave
+    ``physics:collisionEnabled`` false, so Newton filters each parent/child pair); other pairs of the robot's
+    shapes do collide.
 
     Args:
         builder: The builder to add to.
-        path: A USD asset file; then ``robot`` must describe it (only its armature and damping are applied).
+        path: A USD asset file; then ``robot`` must describe it (only its armature, damping and joint stops are
+            applied).
         root: ``"planar"`` (x, z, pitch; 3 DOF) or ``"free"`` (6 DOF).
-        robot: Joint armature and damping.
+        robot: The robot.
+        actuator: The joint motors (their peak torques are the joints' effort limits).
 
     Returns:
         The robot's body, joint and shape indices in ``builder``.
@@ -190,8 +200,8 @@ def add_biped(
         raise ValueError(f"root must be one of {ROOTS}, got {root!r}")
     if builder.up_axis != newton.Axis.Z:
         raise ValueError(f"the biped needs a Z-up builder, got up axis {builder.up_axis}")
-    if path is None and robot != RobotConfig():
-        stage, path = make_stage(robot), Path(f"<stage built from {robot}>")
+    if path is None and (robot != RobotConfig() or actuator.tau_peak != ActuatorConfig().tau_peak):
+        stage, path = make_stage(robot, actuator), Path(f"<stage built from {robot}, {actuator}>")
     else:
         path = Path(path) if path is not None else asset_path()
         if not path.is_file():
@@ -211,9 +221,12 @@ def add_biped(
         builder.joint_X_p[root_joint] = wp.transform_identity()
         builder.joint_q[root_coords[1]] = float(builder.body_q[pelvis].p[2])
     actuated = [joints[name] for name in JOINT_NAMES]
-    for joint in actuated:
-        builder.joint_armature[builder.joint_qd_start[joint]] = robot.joint_armature
-        builder.joint_damping[builder.joint_qd_start[joint]] = robot.joint_damping
+    for joint, stop_damping in zip(actuated, robot.joint_stop_damping()):
+        dof = builder.joint_qd_start[joint]
+        builder.joint_armature[dof] = robot.joint_armature
+        builder.joint_damping[dof] = robot.joint_damping
+        builder.joint_limit_ke[dof] = robot.joint_stop_stiffness
+        builder.joint_limit_kd[dof] = stop_damping
 
     robot_bodies = set(bodies.values())
     shapes = [
@@ -226,6 +239,7 @@ def add_biped(
         pelvis_body=np.array(pelvis),
         torso_body=np.array(bodies[TORSO]),
         foot_bodies=np.array(foot_bodies),
+        upper_bodies=np.array([bodies[name] for name in UPPER_BODIES]),
         joint_coords=np.array([builder.joint_q_start[j] for j in actuated]),
         joint_dofs=np.array([builder.joint_qd_start[j] for j in actuated]),
         root_coords=np.array(root_coords),
@@ -242,6 +256,7 @@ def build_model(
     root: str = "planar",
     ground: Ground | None = None,
     robot: RobotConfig = RobotConfig(),
+    actuator: ActuatorConfig = ActuatorConfig(),
 ) -> BipedModel:
     """Build ``num_worlds`` independent bipeds in one finalized model.
 
@@ -253,10 +268,11 @@ def build_model(
         root: ``"planar"`` or ``"free"``, see :func:`add_biped`.
         ground: A shared :class:`~warpbiped.ground.Ground` to add as rigid ground for all worlds (the
             "rigid" soil: a plane or a height field), or None for no ground shape (SCM soil).
-        robot: Joint armature and damping.
+        robot: The robot.
+        actuator: The joint motors (their peak torques are the joints' effort limits).
     """
     world = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY_VECTOR)
-    indices = add_biped(world, root=root, robot=robot)
+    indices = add_biped(world, root=root, robot=robot, actuator=actuator)
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=GRAVITY_VECTOR)
     builder.replicate(world, num_worlds)
     if ground is not None:
