@@ -66,7 +66,7 @@ class GaitLog:
     (:data:`~warpbiped.evaluate.STANCE_WEIGHT_SHARE` of the weight); None on rigid ground, which reports no soil
     forces: no flight share."""
     omega_0_rad_s: Tensor
-    """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (also under the ``ideal`` actuator)."""
+    """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (:func:`~warpbiped.evaluate.motor_no_load_speeds`)."""
 
 
 def gait_log(env) -> GaitLog | None:
@@ -77,14 +77,13 @@ def gait_log(env) -> GaitLog | None:
     env_module = sys.modules.get("warpbiped.env")
     if env_module is None or not isinstance(env, env_module.BipedEnv):
         return None
-    from warpbiped.evaluate import STANCE_WEIGHT_SHARE
+    from warpbiped.evaluate import STANCE_WEIGHT_SHARE, motor_no_load_speeds
     from warpbiped.soil import RIGID
 
-    motor = dataclasses.replace(env.config.actuator, model="dc_motor")  # its omega_0 also where the model is ideal
     return GaitLog(
         control_dt=env.control_dt,
         stance_force_n=None if env.config.soil == RIGID else STANCE_WEIGHT_SHARE * env.robot.weight,
-        omega_0_rad_s=torch.tensor(motor.no_load_speeds(), device=env.device),
+        omega_0_rad_s=torch.tensor(motor_no_load_speeds(env.config.actuator), device=env.device),
     )
 
 

@@ -31,7 +31,7 @@ import torch
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.kernels.env import FOOT_CONTACT_HEIGHT
 from warpbiped.paths import json_text
-from warpbiped.robot import GRAVITY, JOINT_NAMES, RobotConfig
+from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
 from warpbiped.soil import RIGID
 
 SNAPSHOTS = 8
@@ -80,8 +80,7 @@ class Recording:
     nonfinite: np.ndarray
     """Whether each world's episode ended because its state turned non-finite, ``(world,)``."""
     omega_0_rad_s: np.ndarray
-    """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (the actuator's ``omega_0``, also under the
-    ``ideal`` model, which does not apply it)."""
+    """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (:func:`motor_no_load_speeds`)."""
     snapshots: list[dict]
     pushes: np.ndarray
     """Each world's pushes, ``(world, push, 4)``: start time [s] and force (x, y, z) [N]."""
@@ -101,6 +100,12 @@ def feet_loaded(foot_force_n: np.ndarray, sole_height_m: np.ndarray, weight: flo
     if rigid:
         return sole_height_m < FOOT_CONTACT_HEIGHT
     return foot_force_n > STANCE_WEIGHT_SHARE * weight
+
+
+def motor_no_load_speeds(actuator: ActuatorConfig) -> list[float]:
+    """omega_0 [rad/s] of each joint's motor in :data:`JOINT_NAMES` order, also for the ``ideal`` model (which
+    does not apply it: there the joint speeds are compared with what a DC motor would have to reach)."""
+    return dataclasses.replace(actuator, model="dc_motor").no_load_speeds()
 
 
 def record(
@@ -167,12 +172,11 @@ def record(
         if not alive.any():
             break
     chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
-    motor = dataclasses.replace(env.config.actuator, model="dc_motor")  # its omega_0 also where the model is ideal
     return Recording(
         **{k: np.array(v) for k, v in rows.items()},
         fell=fell,
         nonfinite=nonfinite,
-        omega_0_rad_s=np.array(motor.no_load_speeds()),
+        omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator)),
         snapshots=[snapshots[i] for i in chosen],
         pushes=pushes,
         gait_offset_s=gait_offset,
