@@ -3,6 +3,7 @@ the contact-free articulation alone, in one run.
 
     python benchmarks/env_throughput.py --device cpu --worlds 4 --seconds 10 --solvers mujoco featherstone
     python benchmarks/env_throughput.py --device cuda:0 --worlds 4096 16384 --profile
+    python benchmarks/env_throughput.py --device cuda:0 --worlds 4096 --set env.terrain.earth_pressure=false
 
 For every (solver, soil, worlds): ``gait="stand"`` (joint PD at the physics rate holding the neutral pose,
 zero residual torques) for ``--seconds`` of simulated time, then one JSON line: whether every world stayed
@@ -10,7 +11,9 @@ finite and standing, the pelvis drop (sinkage), the soil memory per world and ph
 (worlds x physics steps / wall time, after a warm-up control step; on CUDA the control step is a replayed
 CUDA graph). Soil ``articulation`` is the floor under all of them: the solver stepping the robots with no
 contact and no soil (free fall, no env bookkeeping), same worlds, same physics step, also as a graph.
-``--profile`` adds the per-kernel GPU times of one uncaptured control step (the largest first).
+``--profile`` adds the per-kernel GPU times of one uncaptured control step (the largest first). ``--set
+env.FIELD=VALUE`` changes the env as ``warpbiped train --set`` does (e.g. the model's switches, to measure what a
+model feature costs in the same run); each line names its changes.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from timing import timed
 
 from warpbiped.env import SOLVERS, BipedEnv, EnvConfig
 from warpbiped.model import build_model
+from warpbiped.train.config import apply_overrides
 
 ARTICULATION = "articulation"
 """The contact-free case: the solver alone."""
@@ -45,7 +49,7 @@ def kernel_profile(step, device, top: int = 12) -> list[tuple[str, float]]:
     return [(name, round(ms, 4)) for name, ms in totals.most_common(top)]
 
 
-def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile: bool) -> dict:
+def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile: bool, changes: list[str]) -> dict:
     config = EnvConfig(
         soil=soil,
         solver=solver,
@@ -54,6 +58,7 @@ def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile
         reset_noise_rad=0.0,
         reset_noise_rad_s=0.0,
     )
+    config = apply_overrides({"env": config}, changes)["env"]
     env = BipedEnv(worlds, device, config)
     env.reset()
     zeros = torch.zeros(worlds, 7, device=env.device)
@@ -81,6 +86,7 @@ def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile
         "pelvis_drop_m": float((start - height).mean()),
         "soil_bytes_per_world": 0 if env.terrain is None else env.terrain.bytes_per_world,
         "world_steps_per_s": worlds * steps * config.substeps / elapsed,
+        "set": changes,
         **({"kernel_ms_per_control_step": kernels} if profile else {}),
     }
 
@@ -132,6 +138,7 @@ def main():
         help=f"soft, mid, lete_sand, rigid and/or {ARTICULATION} (the contact-free solver alone)",
     )
     parser.add_argument("--profile", action="store_true", help="per-kernel GPU times of one control step")
+    parser.add_argument("--set", action="append", default=[], metavar="env.FIELD=VALUE", help="change the env")
     args = parser.parse_args()
     device = wp.get_device(args.device)
     name = torch.cuda.get_device_name(device.ordinal) if device.is_cuda else "cpu"
@@ -142,7 +149,7 @@ def main():
                 if soil == ARTICULATION:
                     result = run_articulation(solver, worlds, args.seconds, device, args.profile)
                 else:
-                    result = run_env(solver, soil, worlds, args.seconds, device, args.profile)
+                    result = run_env(solver, soil, worlds, args.seconds, device, args.profile, args.set)
                 print(json.dumps({"device": name, **result}), flush=True)
 
 
