@@ -217,12 +217,12 @@ class MetricsLog:
         names, maxima_names = sorted(self.sums), sorted(self.maxima)
         learner_totals = learner.take()
         local = torch.cat([torch.stack([self.sums[name] for name in names]), learner_totals.reshape(-1)])
-        local_maxima = torch.stack([self.maxima[name] for name in maxima_names]) if maxima_names else local[:0]
+        maxima = torch.stack([self.maxima[name] for name in maxima_names]) if maxima_names else local[:0]
         if maxima_names:
-            distributed.all_reduce_max(local_maxima)
-        totals = torch.cat([distributed.all_reduce_sum(local), local_maxima]).tolist()  # the one host sync
+            distributed.all_reduce_max(maxima)
+        totals = torch.cat([distributed.all_reduce_sum(local), maxima]).tolist()  # the one host sync
         sums = dict(zip(names, totals[: len(names)]))
-        maxima = dict(zip(maxima_names, totals[len(totals) - len(maxima_names) :]))
+        maxima = dict(zip(maxima_names, totals[len(local) :]))
         learner_sums = dict(zip(learner.names, totals[len(names) : len(names) + len(learner.names)]))
         learner_counts = dict(zip(learner.names, totals[len(names) + len(learner.names) : len(local)]))
         elapsed = time.perf_counter() - self.window_start - (self.paused_s - self.window_paused)
