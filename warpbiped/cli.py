@@ -378,6 +378,14 @@ def _add_eval(sub):
     )
     parser.add_argument("--device", default=None, help="Warp device (default: cuda:0 if present, else cpu)")
     parser.add_argument("--out", default="out/eval", help="folder for metrics.json, episodes.csv and SOIL/*.png")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="env.FIELD=VALUE",
+        help="change the evaluated env after the flags, as train --set does, e.g. env.actuator.model=ideal, "
+        "env.terrain.earth_pressure=false; repeatable",
+    )
     parser.add_argument("--usd", help="also write the run to this USD file (.usdc or .usd streamed, .usda; one soil)")
     parser.add_argument(
         "--worlds", type=_world_list, default=(0,), help="worlds to write to --usd, e.g. 0,3 (default 0)"
@@ -442,6 +450,7 @@ def _run_eval(args):
     from warpbiped.env import BipedEnv, EnvConfig, PushConfig
     from warpbiped.evaluate import evaluate, format_table, reference_env_config, write_report, zero_policy
     from warpbiped.memory import check_env_fits
+    from warpbiped.train.config import apply_overrides
 
     check_numbers(
         args,
@@ -482,6 +491,7 @@ def _run_eval(args):
             random_phase=not args.fixed_phase,
             pushes=pushes,
         )
+    base = apply_overrides({"env": base}, args.set)["env"]
     configs = {soil: dataclasses.replace(base, soil=soil) for soil in args.soil}  # all validated before any run
     for config in configs.values():
         check_env_fits(config, args.episodes, device, "--episodes")
@@ -518,6 +528,7 @@ def _run_eval(args):
         "random_phase": not args.fixed_phase,
         "pushes": dataclasses.asdict(pushes),
         "success_distance_m": args.success_distance,
+        "set": args.set,
     }
     write_report(args.out, settings, results, rows)
     print(format_table(results))
