@@ -16,8 +16,9 @@ processed by that window's block alone. Each block sums the wrench of its nodes 
 the body with one atomic (block-wide ``tile_sum``). Optional features come as struct types chosen at launch,
 so that a kernel compiles without what it does not use: :class:`ContactPatches` / :class:`NoPatches` (k_c > 0)
 and :class:`Bulldozing` / :class:`NoBulldozing`; the bulldozing kernels work in the windows widened by a
-margin (:func:`widen_windows`). Nodes are addressed by lattice index through :func:`grid_contains` and
-:func:`node_slot`.
+margin (:func:`widen_windows`). The soil law comes the same way: :class:`WarpbipedSoilLaw` (ours) or
+:class:`ChronoSoilLaw` (Chrono's SCM, for like-for-like replays). Nodes are addressed by lattice index
+through :func:`grid_contains` and :func:`node_slot`.
 """
 
 import math
@@ -39,6 +40,9 @@ RAY_ABOVE = wp.constant(0.1)
 """... and ends this far [m] above it."""
 NO_CONTACT_STEP = wp.constant(-1000000)
 """``contact_step`` of a node never loaded (or reset)."""
+CHRONO_NULL_LENGTH = wp.constant(1.0e-10)
+"""A tangential slip speed [m/s] below this has no direction in Chrono (its ``ChVector::Normalize`` tolerance),
+which then takes +x."""
 HALF_DIAGONAL_CUT = wp.constant(0.5 * math.sqrt(0.5))
 """Perimeter [spacings] of half a marching-squares segment that cuts a grid cell diagonally."""
 
@@ -79,7 +83,8 @@ class SoilNode:
     yield_pressure: float
     """Yield pressure σ_y [Pa]: the highest Bekker pressure reached so far."""
     shear_disp: wp.vec2
-    """Elastic shear displacement J [m] (world x, y) of the current contact, |J| < K (see :func:`shear_increment`)."""
+    """Shear displacement [m]: the elastic J (world x, y) of the current contact, |J| < K, in our law
+    (:func:`shear_increment`); the slip path length j in x (y = 0) in Chrono's (:class:`ChronoSoilLaw`)."""
     pressure_kpa: wp.float16
     """Normal pressure σ [kPa] of the step named in ``contact_step`` (an output: half precision, 3 digits)."""
     shear_stress_kpa: wp.float16
@@ -136,6 +141,20 @@ class Bulldozing:
 class NoBulldozing:
     """What :func:`load_nodes` takes in place of :class:`Bulldozing` when no soil bulldozes (a separate type, so
     that the kernel compiles without it)."""
+
+
+@wp.struct
+class WarpbipedSoilLaw:
+    """Our soil law (the default; see :func:`load_node`): the elastic shear displacement J, restarted with each
+    contact, holds a sub-limit load; the damped pressure is clamped at zero."""
+
+
+@wp.struct
+class ChronoSoilLaw:
+    """Chrono's SCM law (``SCMLoader::ComputeInternalForces``) where ours differs on purpose: the shear follows
+    the slip path length j, kept for the node's life, along the slip; the damping is not clamped (suction) and
+    does not act on the shear; the body's velocity is taken, and the force applied, at the node's level before
+    the step. A separate type, so that the default kernels compile without it."""
 
 
 @wp.struct
@@ -534,12 +553,15 @@ def cast_node_ray(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Win
 
 
 @wp.func
-def cast_contact(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, node_index: wp.vec4i, step: int):
+def cast_contact(
+    law: Any, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, node_index: wp.vec4i, step: int
+):
     """Cast the ray of the node ``node_index`` (i, j, slot_i, slot_j); mark the node loaded in ``step`` if it is.
 
     sinkage s = z0 - z_hit; the node is loaded when the elastic trial pressure K_e (s - s_p) is positive,
-    i.e. s > s_p (and s > 0). A contact that did not continue from the previous step starts with shear
-    displacement j = 0. Returns (node, z_hit, slot hit), slot -1 when the node is not loaded.
+    i.e. s > s_p (and s > 0). A contact that did not continue from the previous step starts as the soil
+    ``law`` starts one (:func:`start_contact`). Returns (node, z_hit, slot hit), slot -1 when the node is not
+    loaded.
     """
     node = grid.node[win.world, node_index[2], node_index[3]]
     z_hit, slot = cast_node_ray(grid, windows, geometry, win, node_index[0], node_index[1], node.level)
@@ -547,9 +569,33 @@ def cast_contact(grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Wind
     if slot < 0 or sinkage <= 0.0 or sinkage <= node.plastic:
         return node, z_hit, -1
     if node.contact_step != step - 1:
-        node.shear_disp = wp.vec2(0.0)
+        node = start_contact(law, node)
     node.contact_step = step
     return node, z_hit, slot
+
+
+@wp.func
+def start_contact(law: WarpbipedSoilLaw, node: SoilNode):
+    """Ours: a new contact (a new footstep) starts unsheared, J = 0."""
+    node.shear_disp = wp.vec2(0.0)
+    return node
+
+
+@wp.func
+def start_contact(law: ChronoSoilLaw, node: SoilNode):
+    """Chrono: j is kept (a node record's ``kshear`` is never reset): a node sheared by an earlier contact starts
+    where that one left it."""
+    return node
+
+
+@wp.func
+def janosi_fraction(slip: float, janosi: float):
+    """1 - exp(-j / K) of a slip j [m] over the Janosi length K [m], without the cancellation of an approximate
+    exp near 1 (below j / K = 1e-3: a (1 - a / 2), a = j / K)."""
+    a = slip / janosi
+    if a < 1.0e-3:
+        return a * (1.0 - 0.5 * a)
+    return 1.0 - wp.exp(-a)
 
 
 @wp.func
@@ -564,15 +610,71 @@ def shear_increment(shear_disp: wp.vec2, slip_velocity: wp.vec2, janosi: float, 
     speed = wp.length(slip_velocity)
     if speed == 0.0:
         return wp.vec2(0.0)
-    a = speed * dt / janosi
-    gain = 1.0 - wp.exp(-a)
-    if a < 1.0e-3:
-        gain = a * (1.0 - 0.5 * a)  # 1 - exp(-a) without the cancellation of an approximate exp near 1
-    return (janosi / speed * slip_velocity - shear_disp) * gain
+    return (janosi / speed * slip_velocity - shear_disp) * janosi_fraction(speed * dt, janosi)
+
+
+@wp.func
+def contact_level(law: WarpbipedSoilLaw, level: float, z_hit: float):
+    """Ours: the body's point at the node is where the ray hits it now, z_hit [m]."""
+    return z_hit
+
+
+@wp.func
+def contact_level(law: ChronoSoilLaw, level: float, z_hit: float):
+    """Chrono: the node at its level before the step [m] (where ``SCMLoader`` takes the point's velocity and
+    applies the force)."""
+    return level
+
+
+@wp.func
+def damped_pressure(law: WarpbipedSoilLaw, sigma: float, damping_stress: float):
+    """Ours: sigma - R v_n [Pa], clamped at zero: the soil never pulls."""
+    return wp.max(sigma - damping_stress, 0.0)
+
+
+@wp.func
+def damped_pressure(law: ChronoSoilLaw, sigma: float, damping_stress: float):
+    """Chrono: sigma - R v_n [Pa], not clamped: a lifting body is pulled down (suction)."""
+    return sigma - damping_stress
+
+
+@wp.func
+def shear_stress(
+    law: WarpbipedSoilLaw, soil: SoilModel, node: SoilNode, tau_max: float, slip_velocity: wp.vec2, dt: float
+):
+    """Ours: J <- J + dJ (:func:`shear_increment`); tau = tau_max J / K, plus R dJ / dt while |J| shrinks
+    (J . dJ < 0: the elastic unloading, which this damps so that a held load settles; a build-up, J . dJ >= 0,
+    follows the Janosi curve undamped); |tau| clamped at tau_max [Pa]. Returns (node, tau (world x, y))."""
+    d_shear = shear_increment(node.shear_disp, slip_velocity, soil.janosi, dt)
+    tau = tau_max / soil.janosi * (node.shear_disp + d_shear)
+    if wp.dot(node.shear_disp, d_shear) < 0.0:
+        tau = tau + soil.damping / dt * d_shear
+    node.shear_disp = node.shear_disp + d_shear
+    tau_norm = wp.length(tau)
+    if tau_norm > tau_max:
+        tau = tau * (tau_max / tau_norm)
+    return node, tau
+
+
+@wp.func
+def shear_stress(
+    law: ChronoSoilLaw, soil: SoilModel, node: SoilNode, tau_max: float, slip_velocity: wp.vec2, dt: float
+):
+    """Chrono: j <- j + |v_t| dt (the path length, in ``shear_disp[0]``); tau = tau_max (1 - exp(-j / K)) [Pa]
+    along the slip v_t / |v_t| (+x below CHRONO_NULL_LENGTH), not clamped: it flips with the slip at once, and
+    under suction (tau_max < 0) it pushes along the slip. Returns (node, tau (world x, y))."""
+    speed = wp.length(slip_velocity)
+    direction = wp.vec2(-1.0, 0.0)  # tau of a force along +x
+    if speed >= CHRONO_NULL_LENGTH:
+        direction = slip_velocity / speed
+    slip = node.shear_disp[0] + speed * dt
+    node.shear_disp = wp.vec2(slip, 0.0)
+    return node, tau_max * janosi_fraction(slip, soil.janosi) * direction
 
 
 @wp.func
 def load_node(
+    law: Any,
     grid: SoilGrid,
     soil: SoilModel,
     bekker_k: float,
@@ -584,15 +686,15 @@ def load_node(
     dt: float,
 ):
     """The SCM law at a node loaded at level ``z_hit`` by the body moving with ``motion``; returns (new node
-    state, wrench on the body).
+    state, wrench on the body). ``law`` picks :class:`WarpbipedSoilLaw` or :class:`ChronoSoilLaw` choices.
 
     s = z0 - z_hit;  sigma_tr = K_e (s - s_p)
     loading past yield (sigma_tr > sigma_y): sigma = k s^n with k = k_c / b + k_phi (``bekker_k``);
         sigma_y <- sigma;  s_p <- s - sigma / K_e
     else (unloading / reloading):            sigma = sigma_tr
-    damping: sigma <- max(sigma - R v_n, 0)  (suction is clamped to zero; Chrono does not clamp)
-    shear:   J <- J + dJ (:func:`shear_increment`);  tau_max = c + sigma tan(phi)
-             tau = tau_max J / K + R dJ / dt, its magnitude clamped at tau_max (a 2D vector)
+    velocity: v at the node's point p (:func:`contact_level`)
+    damping: sigma <- sigma - R v_n (:func:`damped_pressure`: ours clamps it at zero, Chrono does not)
+    shear:   tau_max = c + sigma tan(phi);  tau from :func:`shear_stress` (a 2D vector)
     force:   F = A (sigma n - tau), n = +z;  wrench (F, (p - x_com) x F)
     level:   z <- z0 - s
     """
@@ -603,19 +705,13 @@ def load_node(
         node.yield_pressure = sigma
         node.plastic = sinkage - sigma / soil.elastic
 
-    p = node_position(grid, i, j, z_hit)
+    p = node_position(grid, i, j, contact_level(law, node.level, z_hit))
     v = motion.v_com + wp.cross(motion.omega, p - motion.x_com)
-    sigma = wp.max(sigma - soil.damping * v[2], 0.0)
-    d_shear = shear_increment(node.shear_disp, wp.vec2(v[0], v[1]), soil.janosi, dt)
-    node.shear_disp = node.shear_disp + d_shear
+    sigma = damped_pressure(law, sigma, soil.damping * v[2])
     tau_max = soil.cohesion + sigma * soil.tan_phi
-    tau = tau_max / soil.janosi * node.shear_disp + soil.damping / dt * d_shear
-    tau_norm = wp.length(tau)
-    if tau_norm > tau_max:
-        tau = tau * (tau_max / tau_norm)
-        tau_norm = tau_max
+    node, tau = shear_stress(law, soil, node, tau_max, wp.vec2(v[0], v[1]), dt)
     node.pressure_kpa = wp.float16(1.0e-3 * sigma)
-    node.shear_stress_kpa = wp.float16(1.0e-3 * tau_norm)
+    node.shear_stress_kpa = wp.float16(1.0e-3 * wp.length(tau))
     node.level = z_hit
 
     force = grid.spacing * grid.spacing * wp.vec3(-tau[0], -tau[1], sigma)
@@ -665,6 +761,7 @@ def bekker_modulus(patches: ContactPatches, soil: SoilModel, world: int, node_in
 @wp.func
 def contact_this_step(
     patches: NoPatches,
+    law: Any,
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: Any,
@@ -673,12 +770,13 @@ def contact_this_step(
     step: int,
 ):
     """The owned node's contact in this step, cast here (see :func:`cast_contact`): (node, z_hit, slot hit)."""
-    return cast_contact(grid, windows, geometry, win, node_index, step)
+    return cast_contact(law, grid, windows, geometry, win, node_index, step)
 
 
 @wp.func
 def contact_this_step(
     patches: ContactPatches,
+    law: Any,
     grid: SoilGrid,
     windows: ShapeWindows,
     geometry: Any,
@@ -686,8 +784,8 @@ def contact_this_step(
     node_index: wp.vec4i,
     step: int,
 ):
-    """The owned node's contact in this step, cast before (:func:`seed_patch_labels`): if it is loaded, cast its
-    ray again for the hit. Returns (node, z_hit, slot hit)."""
+    """The owned node's contact in this step, cast before (:func:`seed_patch_labels`, which started it by
+    ``law``): if it is loaded, cast its ray again for the hit. Returns (node, z_hit, slot hit)."""
     node = grid.node[win.world, node_index[2], node_index[3]]
     z_hit = float(0.0)
     slot = int(-1)
@@ -698,7 +796,7 @@ def contact_this_step(
 
 @wp.func
 def prepare_window_node(
-    patches: Any, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, local: int, step: int
+    patches: Any, law: Any, grid: SoilGrid, windows: ShapeWindows, geometry: Any, win: Window, local: int, step: int
 ):
     """Node ``local`` (< :func:`window_nodes`) of the window, ready for the soil law: (node index (i, j,
     slot_i, slot_j), node, z_hit, slot hit); slot hit -1 when the node is outside the soil window, owned by
@@ -708,7 +806,7 @@ def prepare_window_node(
     slot = int(-1)
     owned = owned_node(grid, windows, win, local)
     if owned[2] >= 0:
-        node, z_hit, slot = contact_this_step(patches, grid, windows, geometry, win, owned, step)
+        node, z_hit, slot = contact_this_step(patches, law, grid, windows, geometry, win, owned, step)
     return owned, node, z_hit, slot
 
 
@@ -735,6 +833,7 @@ def record_displaced(
 def settle_node(
     patches: Any,
     bulldozing: Any,
+    law: Any,
     grid: SoilGrid,
     windows: ShapeWindows,
     soil: SoilModel,
@@ -746,7 +845,7 @@ def settle_node(
     slot: int,
     dt: float,
 ):
-    """The soil law at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
+    """The soil ``law`` at a probed node (nothing when ``slot`` < 0) with k from :func:`bekker_modulus`; stores
     the node and, when soil bulldozes, the height it pushed out (:func:`record_displaced`). Returns the node's
     wrench when it acts on the window's own body; a wrench on another body is
     added to ``body_f`` atomically here and zero is returned.
@@ -758,7 +857,7 @@ def settle_node(
     if slot != win.slot:
         motion = windows.motion[win.world, slot]
     level = node.level
-    node, wrench = load_node(grid, soil, bekker_k, motion, node_index[0], node_index[1], node, z_hit, dt)
+    node, wrench = load_node(law, grid, soil, bekker_k, motion, node_index[0], node_index[1], node, z_hit, dt)
     grid.node[win.world, node_index[2], node_index[3]] = node
     record_displaced(bulldozing, grid, win.world, node_index[0], node_index[1], level, node.level)
     if motion.body == win.motion.body:
@@ -774,6 +873,7 @@ def load_nodes(
     geometry: Any,
     patches: Any,
     bulldozing: Any,
+    law: Any,
     soils: wp.array(dtype=SoilModel),
     body_f: wp.array(dtype=wp.spatial_vector),
     step_counter: wp.array(dtype=int),
@@ -784,7 +884,8 @@ def load_nodes(
 
     ``patches`` is :class:`NoPatches` (every soil has k_c = 0: the nodes are probed here) or the
     :class:`ContactPatches` summed after :func:`seed_patch_labels` (k_c / b enters the law); ``bulldozing`` is
-    :class:`NoBulldozing` or the :class:`Bulldozing` state that records the soil each node pushes out.
+    :class:`NoBulldozing` or the :class:`Bulldozing` state that records the soil each node pushes out;
+    ``law`` is :class:`WarpbipedSoilLaw` or :class:`ChronoSoilLaw` (:func:`load_node`).
     """
     world, k, lane = wp.tid()
     win = block_window(windows, world, k)
@@ -794,9 +895,9 @@ def load_nodes(
     soil = soils[world]
     block_sum = wp.spatial_vector()
     for local in range(lane, window_nodes(win), wp.block_dim()):
-        node_index, node, z_hit, slot = prepare_window_node(patches, grid, windows, geometry, win, local, step)
+        node_index, node, z_hit, slot = prepare_window_node(patches, law, grid, windows, geometry, win, local, step)
         block_sum += settle_node(
-            patches, bulldozing, grid, windows, soil, body_f, win, node_index, node, z_hit, slot, dt
+            patches, bulldozing, law, grid, windows, soil, body_f, win, node_index, node, z_hit, slot, dt
         )
     add_block_wrench(block_sum, lane, win.motion.body, body_f)
 
@@ -807,16 +908,17 @@ def seed_patch_labels(
     windows: ShapeWindows,
     geometry: Any,
     patches: ContactPatches,
+    law: Any,
     step_counter: wp.array(dtype=int),
 ):
-    """Probe every owned node (first pass when contact patches are needed); seed its patch label with its
-    own flat slot index."""
+    """Probe every owned node (first pass when contact patches are needed), a new contact started by the soil
+    ``law``; seed its patch label with its own flat slot index."""
     world, k, lane = wp.tid()
     ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node_index, node, z_hit, slot = prepare_window_node(
-            NoPatches(), grid, windows, geometry, win, local, step_counter[0]
+            NoPatches(), law, grid, windows, geometry, win, local, step_counter[0]
         )
         if slot >= 0:
             grid.node[world, node_index[2], node_index[3]] = node

@@ -62,6 +62,7 @@ def test_shear_matches_janosi_on_every_preset(capsys, soil):
     expected = tau_max * ly * ((lx - d) * (1 - math.exp(-d / k)) + d - k * (1 - math.exp(-d / k)))
     assert out["analytic_shear_force_n"] == pytest.approx(expected, rel=1e-9)
     assert out["rel_error"] < 0.02
+    assert out["transient_rel_error"] < 0.02  # F(d) over the drag, averaged over each grid row's passage
     assert out["fit_janosi_m"] == pytest.approx(k, rel=0.1)
 
 
@@ -78,15 +79,15 @@ def test_bad_soil_value_is_a_clear_error(capsys):
 
 def test_hold_at_half_the_limit_stops_near_the_plate_formula(capsys):
     """A free 11 kg plate (2e4 Pa on 9 x 6 cm) pushed at 0.5 tau_max A holds: no creep after 3 s, and the slip is
-    that of the plate formula (rows entering under the leading edge start unsheared), within the saw-tooth of
-    one grid row."""
+    that of the plate formula (rows entering under the leading edge start unsheared) within half a grid row: the
+    first row enters at once, unsheared, at a slip of half a row, and the plate lurches on."""
     out = run(capsys, "hold", "--soil", "soft", "--plate", "0.09", "0.06", "--pressure", "2e4", "--lateral", "0.5")
     s = SOIL_PRESETS["soft"]
     assert out["janosi_slip_m"] == pytest.approx(-s.janosi * math.log(0.5), rel=1e-12)
     d, k, lx = out["analytic_slip_m"], s.janosi, 0.09
     assert (1 - math.exp(-d / k)) * (1 - (d + k) / lx) + d / lx == pytest.approx(0.5, rel=1e-9)  # F(d) = 0.5 tau_max A
     assert abs(out["creep_rate_m_per_s"]) < 1e-4
-    assert out["slip_m"] == pytest.approx(out["analytic_slip_m"], rel=0.25) and not out["reached_travel"]
+    assert abs(out["slip_m"] - out["analytic_slip_m"]) < 0.5 * 0.01 and not out["reached_travel"]  # grid 0.01 m
 
 
 def test_hold_above_the_limit_slides(capsys):

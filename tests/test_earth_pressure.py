@@ -157,13 +157,13 @@ def test_the_force_is_mobilised_with_the_speed():
 
 OLD_FORCES = np.array(
     [
-        [-6.7942414, -2.438032, 15.583252, 0.0031429413, 0.23103404, -0.024572589],
-        [-130.46625, -44.379623, 1992.1313, 5.8231883, 23.65114, -0.49303228],
+        [-1.0193633, -0.41432932, 15.583252, 0.033682816, 0.14490139, -0.0036209372],
+        [-124.1565, -42.347088, 1992.1313, 5.8538866, 23.557163, -0.46931949],
     ],
     dtype=np.float32,
 )
-"""The wrenches (force, torque) of :func:`dragged_box` as the SCM gave them before the earth pressure existed
-(commit 9ce9f48, CPU)."""
+"""The wrenches (force, torque) of :func:`dragged_box` as the SCM's node law gives them (CPU): F_z as before the
+earth pressure existed (commit 9ce9f48), the shear as the Janosi build-up gives it without the damping it had."""
 
 
 def dragged_box(earth_pressure):

@@ -134,14 +134,12 @@ def _tau_max(soil, sigma):
 
 def test_janosi_build_up():
     """A node under the plate from the start, dragged at v: J = K (1 - exp(-d / K)) exactly (integrated over
-    each step), tau = tau_max J / K + R dJ / dt with dJ = K exp(-(d - v dt) / K) (1 - exp(-v dt / K))."""
+    each step), and tau = tau_max J / K: the Janosi-Hanamoto curve, undamped while J builds up."""
     soil = SOIL_PRESETS["lete_sand"]
     speed, k = 0.05, soil.janosi
     for (d, _), sigma, tau, shear_disp in _drag(soil, _straight(0.008, speed), probe_at=(20, 60, 100, 160)):
         assert shear_disp[0] == pytest.approx(k * (1 - math.exp(-d / k)), rel=1e-4) and shear_disp[1] == 0
-        d_shear = k * math.exp(-(d - speed * DT) / k) * (1 - math.exp(-speed * DT / k))
-        expected = _tau_max(soil, sigma) * (1 - math.exp(-d / k)) + soil.damping * d_shear / DT
-        assert tau == pytest.approx(expected, rel=HALF_PRECISION)
+        assert tau == pytest.approx(_tau_max(soil, sigma) * (1 - math.exp(-d / k)), rel=HALF_PRECISION)
 
 
 def test_mohr_coulomb_limit():

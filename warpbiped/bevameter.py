@@ -11,7 +11,8 @@ A rigid box plate (``lx`` x ``ly`` [m], 2 cm thick) on one world of soil:
   earth pressure on its leading face (Rankine).
 
 The sunk plate of the shear and hold tests meets the earth pressure on its buried leading face too; their
-formulas are those of the sole alone, so they run without it unless asked (``earth_pressure``).
+formulas are those of the sole alone, so they run without it unless asked (``earth_pressure``). Every test runs
+our soil law or, with ``soil_law="chrono"``, Chrono's (:attr:`~warpbiped.terrain.TerrainConfig.soil_law`).
 
 Each returns a :class:`BevameterResult`: a JSON-ready summary (measured, analytic and relative error) and
 the time series. The analytic formulas are the functions ``analytic_*`` below.
@@ -142,8 +143,8 @@ class PlateRig:
     """One rigid plate (body 0) over one world of soil, centred so its edges fall between nodes.
 
     The plate lies flat (``lx`` along x, ``ly`` along y, :data:`PLATE_THICKNESS` thick), or, ``upright``, stands
-    on an ``ly`` edge: ``lx`` tall, ``ly`` wide along y, the thickness along x. ``earth_pressure`` sets
-    :attr:`~warpbiped.terrain.TerrainConfig.earth_pressure`.
+    on an ``ly`` edge: ``lx`` tall, ``ly`` wide along y, the thickness along x. ``earth_pressure`` and ``soil_law``
+    set :attr:`~warpbiped.terrain.TerrainConfig.earth_pressure` and :attr:`~warpbiped.terrain.TerrainConfig.soil_law`.
     """
 
     def __init__(
@@ -156,6 +157,7 @@ class PlateRig:
         device=None,
         earth_pressure: bool = True,
         upright: bool = False,
+        soil_law: str = "warpbiped",
     ):
         self.soil, self.lx, self.ly = soil, lx, ly
         self.device = wp.get_device(device)
@@ -168,6 +170,7 @@ class PlateRig:
             width=ly + 2 * margin * spacing,
             origin=(0.0, 0.0),
             earth_pressure=earth_pressure,
+            soil_law=soil_law,
         )
         # the plate covers nodes margin .. margin + n - 1 on each axis, its edges half a spacing beyond
         self.start_x = spacing * (margin + 0.5 * (round(length_x / spacing) - 1))
@@ -232,15 +235,28 @@ def _rel_error(measured: float, analytic: float) -> float:
     return float(abs(measured - analytic) / abs(analytic))
 
 
+def _max_rel_error(measured: np.ndarray, analytic: np.ndarray) -> float:
+    return float(np.max(np.abs(measured - analytic) / np.abs(analytic)))
+
+
+def row_mean(values: np.ndarray, steps: int) -> np.ndarray:
+    """Mean of ``values`` over each run of ``steps`` consecutive samples, one per run's last sample (from the
+    ``steps``-th on): over one grid row's passage under a dragged plate's leading edge, the saw-tooth of the rows
+    entering averages out."""
+    return np.convolve(values, np.full(steps, 1.0 / steps), mode="valid")
+
+
 def _fit_power_law(sinkage: np.ndarray, pressure: np.ndarray) -> tuple[float, float]:
     """Least-squares line through log p = log k + n log s: returns (k, n)."""
     n, log_k = np.polyfit(np.log(sinkage), np.log(pressure), 1)
     return float(math.exp(log_k)), float(n)
 
 
-def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, device=None) -> BevameterResult:
+def sinkage_test(
+    soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, device=None, soil_law="warpbiped"
+) -> BevameterResult:
     """Push the plate in at ``speed`` [m/s] from just above the surface to ``depth`` [m]."""
-    rig = PlateRig(soil, lx, ly, spacing, 0.0, device)
+    rig = PlateRig(soil, lx, ly, spacing, 0.0, device, soil_law=soil_law)
     gap = 2.0 * speed * dt
     steps = int(math.ceil((depth + gap) / (speed * dt)))
     history = rig.history(steps)
@@ -275,13 +291,23 @@ def sinkage_test(soil, lx, ly, speed=0.01, depth=0.1, spacing=0.01, dt=1e-3, dev
 
 
 def load_test(
-    soil, lx, ly, mass, ramp=2.0, settle=1.0, spacing=0.01, dt=1e-3, device=None, soil_name="custom"
+    soil,
+    lx,
+    ly,
+    mass,
+    ramp=2.0,
+    settle=1.0,
+    spacing=0.01,
+    dt=1e-3,
+    device=None,
+    soil_name="custom",
+    soil_law="warpbiped",
 ) -> BevameterResult:
     """Ramp the weight m g onto a free (vertical) plate over ``ramp`` [s], hold it ``settle`` [s]."""
     if mass <= 0.0:
         raise ValueError(f"plate mass={mass!r} kg must be positive")
     check_stability(soil, mass, lx * ly, dt, spacing, "plate", soil_name)
-    rig = PlateRig(soil, lx, ly, spacing, 0.0, device)
+    rig = PlateRig(soil, lx, ly, spacing, 0.0, device, soil_law=soil_law)
     rig.drive(rig.start_x, rig.surface, (0.0, 0.0, 0.0))
     steps = int(math.ceil((ramp + settle) / dt))
     weights = mass * GRAVITY * np.minimum(dt * np.arange(1, steps + 1) / ramp, 1.0)
@@ -310,16 +336,32 @@ def load_test(
 
 
 def shear_test(
-    soil, lx, ly, pressure, speed=0.01, distance=None, spacing=0.01, dt=1e-3, device=None, earth_pressure=False
+    soil,
+    lx,
+    ly,
+    pressure,
+    speed=0.01,
+    distance=None,
+    spacing=0.01,
+    dt=1e-3,
+    device=None,
+    earth_pressure=False,
+    soil_law="warpbiped",
 ) -> BevameterResult:
     """Sink the plate until it carries ``pressure`` [Pa], then drag it ``distance`` [m] along x at ``speed``
-    (with the earth pressure on its leading face when ``earth_pressure``; the formula is the sole's alone)."""
+    (with the earth pressure on its leading face when ``earth_pressure``; the formula is the sole's alone).
+
+    Besides the force at the end (``rel_error``), the summary measures the transient F(d) over the drag from
+    d = one grid spacing on: ``transient_rel_error``, the largest relative error of F averaged over one grid
+    row's passage (:func:`row_mean`: the saw-tooth of the rows entering under the leading edge averages out),
+    and ``sawtooth_rel_error``, the largest of F itself.
+    """
     distance = lx if distance is None else distance
     if not 0.0 < distance <= lx:
         raise ValueError(f"shear distance={distance!r} m must be in (0, lx={lx}]")
     if pressure <= 0.0:
         raise ValueError(f"normal pressure={pressure!r} Pa must be positive")
-    rig = PlateRig(soil, lx, ly, spacing, distance, device, earth_pressure)
+    rig = PlateRig(soil, lx, ly, spacing, distance, device, earth_pressure, soil_law=soil_law)
     depth = soil.static_sinkage(pressure, plate_width(lx, ly))
     push_speed = 0.01
     push_steps = int(math.ceil(depth / (push_speed * dt)))
@@ -343,6 +385,7 @@ def shear_test(
     displacement = speed * dt * np.arange(1, drag_steps + 1)
     force = -h[:, 2]
     analytic = analytic_shear_force(soil, lx, ly, pressure, displacement)
+    row = min(drag_steps, max(1, int(round(spacing / (speed * dt)))))  # steps of one grid row's passage
     summary = {
         "test": "shear",
         "pressure_pa": float(h[-1, 4] / (lx * ly)),
@@ -350,6 +393,8 @@ def shear_test(
         "shear_force_n": float(force[-1]),
         "analytic_shear_force_n": float(analytic[-1]),
         "rel_error": _rel_error(force[-1], analytic[-1]),
+        "transient_rel_error": _max_rel_error(row_mean(force, row), row_mean(analytic, row)),
+        "sawtooth_rel_error": _max_rel_error(force[row - 1 :], analytic[row - 1 :]),
         "fit_janosi_m": _fit_janosi(soil, lx, ly, pressure, displacement, force),
     }
     series = {
@@ -376,6 +421,7 @@ def hold_test(
     device=None,
     soil_name="custom",
     earth_pressure=False,
+    soil_law="warpbiped",
 ) -> BevameterResult:
     """Load a free plate with the weight ``pressure`` [Pa] x A, then push it along x with the force
     F = ``lateral`` x tau_max A (tau_max = c + sigma tan phi at that pressure); with the earth pressure on its
@@ -401,7 +447,7 @@ def hold_test(
     check_stability(soil, mass, area, dt, spacing, "plate", soil_name)
     limit = shear_strength(soil, pressure) * area
     force = lateral * limit
-    rig = PlateRig(soil, lx, ly, spacing, travel, device, earth_pressure)
+    rig = PlateRig(soil, lx, ly, spacing, travel, device, earth_pressure, soil_law=soil_law)
     rig.drive(rig.start_x, rig.surface, (0.0, 0.0, 0.0))
     weight = mass * GRAVITY
     load_steps = int(math.ceil((ramp + 1.0) / dt))
@@ -452,7 +498,9 @@ def hold_test(
     return BevameterResult(summary, series, ("time_s", "slip_m", "analytic_slip_m"))
 
 
-def drag_test(soil, lx, ly, depth, speed=0.01, distance=0.01, spacing=0.01, dt=1e-3, device=None) -> BevameterResult:
+def drag_test(
+    soil, lx, ly, depth, speed=0.01, distance=0.01, spacing=0.01, dt=1e-3, device=None, soil_law="warpbiped"
+) -> BevameterResult:
     """Stand the plate up (``lx`` tall, ``ly`` wide, its face normal along x), bury it to ``depth`` [m] and drag it
     ``distance`` [m] along x at ``speed`` [m/s]; the earth pressure on its leading face against Rankine's
     :func:`analytic_earth_force` of a face ``ly`` wide buried ``depth`` (the soil ahead is undeformed).
@@ -466,7 +514,7 @@ def drag_test(soil, lx, ly, depth, speed=0.01, distance=0.01, spacing=0.01, dt=1
         raise ValueError(f"drag depth={depth!r} m must be in (0, lx={lx}]: the plate is lx tall")
     if not (speed > 0.0 and distance > 0.0):
         raise ValueError(f"drag speed={speed!r} m/s and distance={distance!r} m must be positive")
-    rig = PlateRig(soil, lx, ly, spacing, distance, device, earth_pressure=False, upright=True)
+    rig = PlateRig(soil, lx, ly, spacing, distance, device, earth_pressure=False, upright=True, soil_law=soil_law)
     bottom = rig.surface - depth
     steps = int(math.ceil(distance / (speed * dt)))
     earth_f = wp.zeros(1, dtype=wp.spatial_vector, device=rig.device)  # (body,)

@@ -35,6 +35,7 @@ def _soil_help() -> str:
 
 def _add_bevameter(sub):
     from warpbiped.soil import SoilParams
+    from warpbiped.terrain import SOIL_LAWS, TerrainConfig
     from warpbiped.values import field_docs
 
     parser = sub.add_parser("bevameter", help="virtual plate tests on the SCM soil (prints one JSON line)")
@@ -45,6 +46,8 @@ def _add_bevameter(sub):
     for flag, field in SOIL_OVERRIDES.items():
         common.add_argument(f"--{flag}", type=float, help=f"override the preset's {field}: {docs[field]}")
     common.add_argument("--bulldozing", action="store_true", default=None, help=docs["bulldozing"])
+    law_help = field_docs(TerrainConfig)["soil_law"]
+    common.add_argument("--soil-law", choices=tuple(SOIL_LAWS), default=TerrainConfig.soil_law, help=law_help)
     common.add_argument("--plate", nargs=2, type=float, metavar=("LX", "LY"), required=True, help="plate size [m]")
     common.add_argument("--grid", type=float, default=0.01, help="node spacing [m] (default 0.01)")
     common.add_argument("--dt", type=float, default=1e-3, help="time step [s] (default 1e-3)")
@@ -105,7 +108,7 @@ def _run_bevameter(args):
     csv = check_output_file(args.csv, "--csv", (".csv",)) if args.csv else None  # before any simulation
     plot = check_output_file(args.plot, "--plot", PLOT_SUFFIXES) if args.plot else None
     lx, ly = args.plate
-    common = dict(spacing=args.grid, dt=args.dt, device=args.device)
+    common = dict(spacing=args.grid, dt=args.dt, device=args.device, soil_law=args.soil_law)
     if args.test == "sinkage":
         result = bevameter.sinkage_test(soil, lx, ly, speed=args.speed, depth=args.depth, **common)
     elif args.test == "load":

@@ -45,11 +45,14 @@ deposited on and flows over (one node beyond it, the flow stops until a window c
 EROSION_SWEEPS = 2
 """Relaxation sweeps towards the repose angle per step when some soil bulldozes, each over the four classes of
 grid edges (Chrono's erosion iterations)."""
+SOIL_LAWS = {"warpbiped": scm.WarpbipedSoilLaw, "chrono": scm.ChronoSoilLaw}
+"""The soil laws by :attr:`TerrainConfig.soil_law` name, as the kernels' struct types (see the README, "Soil law:
+ours and Chrono's")."""
 
 
 @dataclasses.dataclass(frozen=True)
 class TerrainConfig:
-    """Geometry of each world's soil window (the same for every world)."""
+    """Geometry of each world's soil window and the soil law (the same for every world)."""
 
     spacing: float = 0.01
     """Node spacing δ [m]; each node carries the area δ²."""
@@ -62,6 +65,10 @@ class TerrainConfig:
     lies ahead. Across y the window is centred on the anchor."""
     origin: tuple[float, float] = (-1.0, -0.3)
     """World-frame (x, y) of lattice node (0, 0) [m], where each window starts until it is moved."""
+    soil_law: str = "warpbiped"
+    """Soil law: warpbiped (ours: an elastic shear displacement that holds a sub-limit load; the damped pressure
+    clamped at zero) or chrono (Chrono's SCM: the shear of the slip path length, kept for the node's life, along
+    the slip; unclamped damping)."""
     earth_pressure: bool = True
     """Passive earth pressure (Rankine, K_p γ z + 2 c sqrt(K_p)) on the buried side faces of the box shapes that
     move into the soil, mobilised smoothly with the speed (off: the SCM's vertical rays only)."""
@@ -77,6 +84,8 @@ class TerrainConfig:
             )
         if not 0.0 < self.behind_fraction < 1.0:
             raise ValueError(f"terrain behind_fraction={self.behind_fraction!r} must be in (0, 1)")
+        if self.soil_law not in SOIL_LAWS:
+            raise ValueError(f"terrain soil_law={self.soil_law!r} must be one of {tuple(SOIL_LAWS)}")
         if not isinstance(self.earth_pressure, bool):
             raise ValueError(f"terrain earth_pressure={self.earth_pressure!r} must be True or False")
 
@@ -261,6 +270,7 @@ class Terrain:
         self.grid = g
         self._next_start = wp.zeros(num_worlds, dtype=wp.vec2i, device=self.device)  # (world,)
         self._behind = wp.vec2(config.behind, 0.5 * config.width)
+        self.law = SOIL_LAWS[config.soil_law]()  # a struct type: the kernels compile with this law alone
         # contact patches (b = 2 A / L) only when some soil has k_c > 0
         self.cohesive = any_cohesive(soil)
         self.patches = scm.NoPatches()
@@ -328,13 +338,14 @@ class Terrain:
             launch_windows(scm.propagate_labels, [g, w, patches, self.step_counter, self.labels_changed])
 
         if self.cohesive:
-            launch_windows(scm.seed_patch_labels, [g, w, geo, patches, self.step_counter])
+            launch_windows(scm.seed_patch_labels, [g, w, geo, patches, self.law, self.step_counter])
             self.labels_changed.fill_(1)
             wp.capture_while(self.labels_changed, label_sweep)
             launch_windows(scm.clear_patches, [g, w, patches, self.step_counter])
             launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
         dozing = self.bulldozing
-        launch_windows(scm.load_nodes, [g, w, geo, patches, dozing, self.soils, body_f, self.step_counter, dt])
+        inputs = [g, w, geo, patches, dozing, self.law, self.soils, body_f, self.step_counter, dt]
+        launch_windows(scm.load_nodes, inputs)
         if self.bulldozes:
             wide = self.wide_windows
             wp.launch(scm.widen_windows, dim=w.start.shape, inputs=[w.start, BULLDOZING_MARGIN, wide.start], device=d)
