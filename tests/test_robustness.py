@@ -227,6 +227,7 @@ def test_sizes_are_checked_before_allocating(monkeypatch):
         ("env.fall_tilt_deg=0", "fall_tilt_deg"),
         ("env.fall_tilt_deg=90", "fall_tilt_deg"),
         ("env.rewards.alive=nan", "rewards.alive"),
+        ("env.rewards.alive=1e300", "rewards.alive"),  # inf in the kernels' float32
         ("env.seed=-1", "seed"),
         ("env.control_dt=inf", "control_dt"),
         ("env.control_dt=0", "control_dt"),
@@ -258,6 +259,7 @@ def test_output_paths_are_checked_before_any_simulation(tmp_path, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("")
     cases = [
+        (["train", "--num-worlds", "2", "--out", str(a_file)], "--out"),
         (["eval", "--out", str(a_file)], "--out"),
         (["eval", "--out", str(tmp_path / "e"), "--usd", str(a_file / "run.usd")], "--usd"),
         (["eval", "--controller", "reference", "--checkpoint", str(a_file)], "--controller policy"),

@@ -297,6 +297,8 @@ def _train(args, device) -> dict:
     sections = apply_overrides(sections, args.set)
     env_config = sections["env"]
     check_env_fits(env_config, num_worlds + (args.eval_worlds or 0), device, "--num-worlds (and --eval-worlds)")
+    if distributed.is_main():
+        check_output_folder(args.out, "--out")
     evaluator = None
     if args.eval_worlds and distributed.is_main():
         from warpbiped.train.evaluator import Evaluator

@@ -215,8 +215,8 @@ class EnvConfig:
         if not (0.0 < self.fall_tilt_deg < 90.0):
             raise ValueError(f"env fall_tilt_deg={self.fall_tilt_deg!r} must be in (0, 90) [deg]")
         for name, weight in zip(REWARD_TERMS, self.rewards.values()):
-            if not math.isfinite(weight):
-                raise ValueError(f"env rewards.{name}={weight!r} must be finite")
+            if not (math.isfinite(weight) and abs(weight) <= float(np.finfo(np.float32).max)):
+                raise ValueError(f"env rewards.{name}={weight!r} must be finite in float32, the kernels' precision")
         if not (isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool) and self.seed >= 0):
             raise ValueError(f"env seed={self.seed!r} must be a whole number >= 0")
         if self.pushes.count > 0 and self.pushes.earliest >= self.episode_seconds:
