@@ -223,6 +223,27 @@ class Pushes:
 
 
 @wp.struct
+class Commands:
+    """The commanded forward speed v_cmd of each world: uniform in [``low``, ``high``] at an episode's start and
+    every ``resample_steps`` control steps after, each draw from the random stream of (seed, world, episode count,
+    draw index) (:func:`command_speed`)."""
+
+    seed: int
+    low: float
+    """[m/s]"""
+    high: float
+    """[m/s]"""
+    resample_steps: int
+    """Control steps between draws."""
+    sigma: float
+    """Width of the tracking term [m/s]: exp(-(v_x - v_cmd)^2 / sigma^2)."""
+    speed: wp.array(dtype=float)
+    """v_cmd of the coming control step (the observed one) [m/s], ``(world,)``."""
+    error: wp.array(dtype=float)
+    """v_x - v_cmd over the last control step [m/s], ``(world,)``."""
+
+
+@wp.struct
 class EpisodeRules:
     control_dt: float
     """[s]"""
@@ -284,6 +305,16 @@ class Measurements:
     """sum over loaded feet of the squared horizontal foot speed [m²/s²]."""
     gait_phase: float
     """2 pi (time + gait_offset) / period [rad]."""
+    power: float
+    """Mean total mechanical power P = sum_k |tau_k qd_k| over the control step [W]."""
+    flight: float
+    """1 when neither foot is loaded (see :func:`measure`), else 0."""
+    command: float
+    """Commanded forward speed v_cmd over the control step [m/s]."""
+    next_command: float
+    """v_cmd of the coming control step [m/s] (the observed one)."""
+    tracking_sigma: float
+    """Width of the tracking term [m/s]."""
     control_dt: float
     inverse_weight: float
 
@@ -292,6 +323,12 @@ FOOT_LOADED_FORCE = wp.constant(1.0)
 """Soil normal force [N] above which a foot is loaded."""
 FOOT_CONTACT_HEIGHT = wp.constant(0.005)
 """On rigid ground a foot is loaded while its sole is less than this [m] above the ground level."""
+EPISODE_STREAMS = wp.constant(100003)
+"""Offset between the random streams of consecutive worlds: world w's episode e draws from offset w * this + e."""
+COMMAND_STREAM = wp.constant(0xC0DE)
+"""Mixed into an episode's stream to derive the streams of its commands, apart from its reset draws."""
+COT_SPEED_FLOOR = wp.constant(0.5)
+"""Least speed [m/s] the ``power`` term divides by (a command near 0 would make it unbounded)."""
 
 
 # ---------------------------------------------------------------- measurements
@@ -327,10 +364,34 @@ def joint_vector(values: wp.array2d(dtype=float), world: int):
 
 
 @wp.func
+def episode_stream(seed: int, world: int, episode: int):
+    """The random stream of ``world``'s episode ``episode`` (its reset draws)."""
+    return wp.rand_init(seed, world * EPISODE_STREAMS + episode)
+
+
+@wp.func
+def command_speed(commands: Commands, world: int, episode: int, steps: int) -> float:
+    """v_cmd [m/s] of ``world``'s episode ``episode`` after ``steps`` control steps: low + (high - low) u, u uniform
+    in [0, 1) from the stream of draw i = steps // resample_steps, derived from the episode's stream."""
+    rng = episode_stream(commands.seed, world, episode)
+    rng = wp.rand_init(int(rng) ^ COMMAND_STREAM, steps // commands.resample_steps)
+    return commands.low + (commands.high - commands.low) * wp.randf(rng)
+
+
+@wp.func
 def measure(
-    tables: RobotTables, rules: EpisodeRules, episodes: Episodes, state: RobotState, buffers: ControlBuffers, world: int
+    tables: RobotTables,
+    rules: EpisodeRules,
+    episodes: Episodes,
+    state: RobotState,
+    buffers: ControlBuffers,
+    commands: Commands,
+    world: int,
 ):
-    """The :class:`Measurements` of one world."""
+    """The :class:`Measurements` of one world. A foot is loaded when its mean soil normal force over the control
+    step exceeds ``FOOT_LOADED_FORCE`` (on rigid ground: its sole is within ``FOOT_CONTACT_HEIGHT`` of the ground).
+    The coming step's command is the draw after the episode's ``length`` control steps so far, from the stream of
+    its reset draws (episode ``count - 1``)."""
     m = Measurements()
     com = centre_of_mass(tables, state, world)
     m.com = wp.spatial_top(com)
@@ -354,6 +415,7 @@ def measure(
     m.effort = buffers.effort[world]
     m.foot_force = wp.vec2(buffers.foot_force[world, 0], buffers.foot_force[world, 1])
     slip = float(0.0)
+    flight = float(1.0)
     for f in range(2):
         foot = tables.feet[world, f]
         p = wp.transform_get_translation(state.body_q[foot])
@@ -362,8 +424,17 @@ def measure(
         v = wp.spatial_top(state.body_qd[foot])
         if loaded:
             slip += v[0] * v[0] + v[1] * v[1]
+            flight = 0.0
     m.foot_slip = slip
+    m.flight = flight
     m.gait_phase = 2.0 * wp.pi * (episodes.time[world] + episodes.gait_offset[world]) / rules.gait_period
+    power = float(0.0)
+    for k in range(NUM_JOINTS):
+        power += buffers.joint_power[world, k]
+    m.power = power
+    m.command = commands.speed[world]
+    m.next_command = command_speed(commands, world, episodes.count[world] - 1, episodes.length[world])
+    m.tracking_sigma = commands.sigma
     m.control_dt = rules.control_dt
     m.inverse_weight = rules.inverse_weight
     return m
@@ -426,6 +497,11 @@ def observe_gait_phase(m: Measurements, k: int) -> float:
     return wp.cos(m.gait_phase)
 
 
+@wp.func
+def observe_command(m: Measurements, k: int) -> float:
+    return m.next_command
+
+
 @dataclasses.dataclass(frozen=True)
 class ObservationTerm:
     """One observation term: ``width`` consecutive columns named ``name_label`` (``name`` when width 1)."""
@@ -464,6 +540,7 @@ OBSERVATION_TERMS = (
     ObservationTerm(
         "gait_phase", observe_gait_phase, "sin and cos of the gait phase 2 pi (t + t_0) / period", ("sin", "cos")
     ),
+    ObservationTerm("command", observe_command, "commanded forward speed of the coming control step [m/s]"),
 )
 """Every observation term; an observation set (:data:`warpbiped.env.OBSERVATION_SETS`) picks some, in order."""
 
@@ -472,9 +549,15 @@ OBSERVATION_TERMS = (
 
 
 @wp.func
-def reward_forward(m: Measurements) -> float:
-    """(x_c - x_c,prev) / dt_control [m/s]."""
+def forward_speed(m: Measurements) -> float:
+    """v_x = (x_c - x_c,prev) / dt_control [m/s]: the centre of mass's forward speed over the control step."""
     return (m.com[0] - m.com_prev[0]) / m.control_dt
+
+
+@wp.func
+def reward_forward(m: Measurements) -> float:
+    """v_x [m/s] (:func:`forward_speed`)."""
+    return forward_speed(m)
 
 
 @wp.func
@@ -526,6 +609,26 @@ def reward_orientation(m: Measurements) -> float:
     return -(m.torso_up[0] * m.torso_up[0] + m.torso_up[1] * m.torso_up[1])
 
 
+@wp.func
+def reward_tracking(m: Measurements) -> float:
+    """exp(-(v_x - v_cmd)^2 / sigma^2), in (0, 1]."""
+    e = forward_speed(m) - m.command
+    return wp.exp(-e * e / (m.tracking_sigma * m.tracking_sigma))
+
+
+@wp.func
+def reward_power(m: Measurements) -> float:
+    """-P / (M g max(|v_cmd|, ``COT_SPEED_FLOOR``)): the cost of transport the mean mechanical power
+    P = sum_k |tau_k qd_k| over the control step would have at the commanded speed (penalty)."""
+    return -m.power * m.inverse_weight / wp.max(wp.abs(m.command), COT_SPEED_FLOOR)
+
+
+@wp.func
+def reward_flight(m: Measurements) -> float:
+    """-1 when neither foot is loaded over the control step, else 0."""
+    return -m.flight
+
+
 @dataclasses.dataclass(frozen=True)
 class RewardTerm:
     """One reward term: ``weight * func(m)`` goes into the reward and ``info["reward_terms"][name]``."""
@@ -550,6 +653,11 @@ REWARD_TERMS = (
     RewardTerm("action_rate", reward_action_rate, "per unit mean squared action change (penalty)"),
     RewardTerm("foot_slip", reward_foot_slip, "per m²/s² of squared horizontal speed of loaded feet (penalty)"),
     RewardTerm("orientation", reward_orientation, "per unit sin² of the torso tilt (penalty)"),
+    RewardTerm("tracking", reward_tracking, "per unit exp(-(v_x - v_cmd)² / sigma²), the commanded speed's tracking"),
+    RewardTerm(
+        "power", reward_power, f"per unit mean mechanical power / (M g max(|v_cmd|, {COT_SPEED_FLOOR} m/s)) (penalty)"
+    ),
+    RewardTerm("flight", reward_flight, "per control step with neither foot loaded (penalty)"),
 )
 """Every reward term, in the order of ``EpisodeRules.weights`` and ``info["reward_terms"]``."""
 
@@ -796,6 +904,7 @@ def finish_control_step(
     episodes: Episodes,
     state: RobotState,
     buffers: ControlBuffers,
+    commands: Commands,
     obs: wp.array2d(dtype=float),
     terms: wp.array2d(dtype=float),
     reward: wp.array(dtype=float),
@@ -808,12 +917,16 @@ def finish_control_step(
     terms[i] = w_i term_i(m) (see :data:`REWARD_TERMS`), reward = sum_i terms[i]; all zero when the observation
     is not finite. Terminated: pelvis below ``fall_height`` above the ground, torso tilted past the limit, a corner
     of the pelvis, torso or a thigh below the ground (:func:`upper_body_below_ground`), or a non-finite state
-    (``nonfinite``). Truncated: the episode's time is up.
+    (``nonfinite``). Truncated: the episode's time is up. The command of the coming step is stored in
+    ``commands.speed`` (and observed), v_x - v_cmd of this one in ``commands.error``.
     """
     world = wp.tid()
     time = episodes.time[world] + rules.control_dt
     episodes.time[world] = time
-    m = measure(tables, rules, episodes, state, buffers, world)
+    episodes.length[world] = episodes.length[world] + 1
+    m = measure(tables, rules, episodes, state, buffers, commands, world)
+    commands.speed[world] = m.next_command
+    commands.error[world] = forward_speed(m) - m.command
     finite = write_observation(m, rules, world, obs)
     total = float(0.0)
     for i in range(wp.static(len(REWARD_TERMS))):
@@ -834,7 +947,6 @@ def finish_control_step(
     nonfinite[world] = not finite
     episodes.com_prev[world] = m.com
     episodes.return_so_far[world] = episodes.return_so_far[world] + total
-    episodes.length[world] = episodes.length[world] + 1
     if done or truncated[world]:
         episodes.last_return[world] = episodes.return_so_far[world]
         episodes.last_length[world] = episodes.length[world]
@@ -874,7 +986,7 @@ def reset_joints(
     world = wp.tid()
     if not ended[world]:
         return
-    rng = wp.rand_init(noise.seed, world * 100003 + episodes.count[world])
+    rng = episode_stream(noise.seed, world, episodes.count[world])
     offset = float(0.0)
     if noise.random_phase != 0:
         offset = control.gait.period * wp.randf(rng)
@@ -936,9 +1048,11 @@ def begin_episodes(
     episodes: Episodes,
     state: RobotState,
     buffers: ControlBuffers,
+    commands: Commands,
     obs: wp.array2d(dtype=float),
 ):
-    """Ended (just reset) worlds: zero the episode counters, remember the start, write the first observation."""
+    """Ended (just reset) worlds: zero the episode counters, remember the start, draw the first command, write the
+    first observation."""
     world = wp.tid()
     if not ended[world]:
         return
@@ -954,7 +1068,9 @@ def begin_episodes(
         buffers.foot_force[world, foot] = 0.0
         buffers.foot_load[world, foot] = 0.0
     buffers.effort[world] = 0.0
-    write_observation(measure(tables, rules, episodes, state, buffers, world), rules, world, obs)
+    m = measure(tables, rules, episodes, state, buffers, commands, world)
+    commands.speed[world] = m.next_command
+    write_observation(m, rules, world, obs)
 
 
 @wp.kernel

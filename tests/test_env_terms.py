@@ -108,6 +108,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
     a1 = torch.tensor([[0.2, -0.3, 0.4, 0.1, 0.0, -0.5, 0.3]])
     a2 = torch.tensor([[-0.1, 0.2, 0.1, 0.3, -0.2, 0.1, -0.4]])
     env.step(a1)
+    command = env.info["command_m_s"][0].item()  # in force over the next step
     com_start = env.episodes.com_start.numpy()[0].copy()
     com_prev = env.episodes.com_prev.numpy()[0].copy()
     _, reward, _, _, info = env.step(a2)
@@ -123,6 +124,9 @@ def test_each_reward_term_is_its_weight_times_its_formula():
         "action_rate": -((a2 - a1).numpy() ** 2).mean(),
         "foot_slip": -(loaded * (m["foot_v"][:, :2] ** 2).sum(1)).sum(),
         "orientation": -(m["up"][0] ** 2 + m["up"][1] ** 2),
+        "tracking": np.exp(-(((m["com"][0] - com_prev[0]) / env.control_dt - command) ** 2) / 0.5**2),
+        "power": -info["joint_power_w"][0].sum().item() / (RobotConfig().weight * max(abs(command), 0.5)),
+        "flight": -float(not loaded.any()),
     }
     assert sorted(raw) == sorted(REWARD_TERMS)
     assert loaded.any() and raw["foot_slip"] < 0 and raw["orientation"] < 0

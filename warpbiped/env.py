@@ -42,7 +42,7 @@ from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
 from warpbiped.kernels.actuator import Actuators
 from warpbiped.model import build_model
-from warpbiped.randomization import SoilRanges, SoleLoad, draw_soils
+from warpbiped.randomization import GroundRanges, SoilRanges, SoleLoad, draw_grounds, draw_soils
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
@@ -120,6 +120,39 @@ class PushConfig:
                 raise ValueError(f"pushes {name}={value!r} must be finite and {'> 0' if positive else '>= 0'}")
 
 
+MAX_COMMAND_SPEED = 3.0
+"""Commanded speeds lie in [-this, this] [m/s]."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CommandConfig:
+    """The commanded forward speed v_cmd of each world (SI units): uniform in ``speed_range`` at each episode's
+    start and every ``resample_s`` within it, drawn on the device from the random stream of (seed, world, episode
+    count, draw index): reproducible. The ``tracking`` reward term compares the centre-of-mass speed with it, the
+    ``power`` term divides by it; ``observed`` adds it to the observation."""
+
+    observed: bool = False
+    """Observe v_cmd of the coming control step (the ``command`` observation term, the last column)."""
+    speed_range: tuple[float, float] = (0.0, 1.5)
+    """(low, high) [m/s], within [-3, 3] (``MAX_COMMAND_SPEED``); low == high fixes the command."""
+    resample_s: float = 4.0
+    """Time between draws within an episode [s], rounded to whole control steps."""
+    sigma: float = 0.5
+    """Width of the ``tracking`` term exp(-(v_x - v_cmd)^2 / sigma^2) [m/s] (legged_gym's sigma^2 = 0.25)."""
+
+    def __post_init__(self):
+        low, high = pair = tuple(self.speed_range)
+        if not (len(pair) == 2 and -MAX_COMMAND_SPEED <= low <= high <= MAX_COMMAND_SPEED):
+            raise ValueError(
+                f"command speed_range={pair!r} must be (low, high), low <= high, within "
+                f"[-{MAX_COMMAND_SPEED:g}, {MAX_COMMAND_SPEED:g}] m/s"
+            )
+        for name in ("resample_s", "sigma"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"command {name}={value!r} must be finite and > 0")
+
+
 @dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """The task: soil, solver, rates, observation, reward and episode rules (SI units)."""
@@ -155,6 +188,8 @@ class EnvConfig:
     """Each episode's gait clock starts at a uniform time in [0, period) (with ``reference="gait"``).
     The reset draws are seeded by (``seed``, world, episode count): reproducible."""
     pushes: PushConfig = PushConfig()
+    command: CommandConfig = CommandConfig()
+    """The commanded forward speed (observed by the ``command`` task)."""
     action: str = "torque"
     """What actions a in [-1, 1] are (the joint PD has the ``gait_config`` gains and runs at the physics rate):
 
@@ -181,6 +216,9 @@ class EnvConfig:
     ground: GroundConfig | tuple[GroundConfig, ...] = GroundConfig()
     """The undeformed ground: one shape for every world, or a tuple cycled over the worlds (a mixed batch;
     SCM soil only: ``rigid`` takes one shape)."""
+    ground_ranges: GroundRanges = GroundRanges()
+    """With ``enabled``: each world's ground drawn from these ranges with ``seed`` at construction, instead of
+    ``ground`` (SCM soil only)."""
     seed: int = 0
 
     def __post_init__(self, gait):
@@ -194,6 +232,13 @@ class EnvConfig:
         object.__setattr__(self, "ground", ground_config(self.ground))
         if self.soil == RIGID and not isinstance(self.ground, GroundConfig):
             raise ValueError(f"rigid ground takes one ground shape for every world, got {len(self.ground)}")
+        if self.soil == RIGID and self.ground_ranges.enabled:
+            raise ValueError("rigid ground takes one ground shape for every world: no ground_ranges enabled=True")
+        if self.command.resample_s < self.control_dt:
+            raise ValueError(
+                f"env command.resample_s={self.command.resample_s!r} must be at least one control step "
+                f"(control_dt={self.control_dt} s)"
+            )
         for name in ("reset_noise_rad", "reset_noise_rad_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
@@ -247,10 +292,11 @@ class EnvConfig:
 
 
 def observation_terms(config: EnvConfig) -> list[kernels.ObservationTerm]:
-    """The observed terms of ``config``, in column order: its observation set, and the gait phase whenever the
-    gait clock drives the reference (``reference="gait"``)."""
+    """The observed terms of ``config``, in column order: its observation set, the gait phase whenever the gait
+    clock drives the reference (``reference="gait"``), and the command when it is observed (``command.observed``)."""
     by_name = {term.name: term for term in kernels.OBSERVATION_TERMS}
     names = OBSERVATION_SETS[config.observation] + (("gait_phase",) if config.reference == "gait" else ())
+    names += ("command",) if config.command.observed else ()
     return [by_name[name] for name in names]
 
 
@@ -336,7 +382,8 @@ class BipedEnv:
 
         rigid = config.soil == RIGID
         # rigid: one shape for every world (Newton's static ground shape)
-        self.ground = Ground(num_worlds, config.ground, self.wp_device, shared=rigid)
+        grounds = draw_grounds(config.ground_ranges, num_worlds, config.seed) if config.ground_ranges.enabled else None
+        self.ground = Ground(num_worlds, grounds or config.ground, self.wp_device, shared=rigid)
         if config.reference == "gait":
             check_gait_speeds(config.gait_config, robot, config.actuator)
         biped = build_model(
@@ -502,6 +549,12 @@ class BipedEnv:
         p.start = wp.zeros((n, max(c.pushes.count, 1)), dtype=float, device=d)  # (world, push) [s]
         p.vector = wp.zeros((n, max(c.pushes.count, 1)), dtype=wp.vec3, device=d)  # (world, push) [N]
         self.pushes = p
+        k = kernels.Commands()
+        k.seed, (k.low, k.high), k.sigma = c.seed, c.command.speed_range, c.command.sigma
+        k.resample_steps = int(round(c.command.resample_s / c.control_dt))
+        k.speed = wp.zeros(n, dtype=float, device=d)  # (world,) [m/s]
+        k.error = wp.zeros(n, dtype=float, device=d)  # (world,) [m/s]
+        self.commands = k
 
         def floats(*shape):
             return wp.zeros(shape, dtype=float, device=d)
@@ -538,6 +591,8 @@ class BipedEnv:
             "joint_power_w": view(b.joint_power),
             "joint_speed_peak_rad_s": view(b.joint_speed_peak),
             "envelope_share": view(b.envelope_share),
+            "command_m_s": view(k.speed),
+            "command_error_m_s": view(k.error),
             "nonfinite": view(self.nonfinite),
             "bad_action": view(self.bad_action),
             "nonfinite_resets": torch.zeros((), dtype=torch.int64, device=self.device),
@@ -616,7 +671,16 @@ class BipedEnv:
         wp.launch(
             kernels.begin_episodes,
             n,
-            inputs=[self.ended, self.tables, self.rules, self.episodes, robot_state(s), self.buffers, self.obs],
+            inputs=[
+                self.ended,
+                self.tables,
+                self.rules,
+                self.episodes,
+                robot_state(s),
+                self.buffers,
+                self.commands,
+                self.obs,
+            ],
             device=d,
         )
 
@@ -637,7 +701,7 @@ class BipedEnv:
         wp.launch(
             kernels.finish_control_step,
             n,
-            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.buffers],
+            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.buffers, self.commands],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
         )
@@ -668,11 +732,12 @@ class BipedEnv:
     def reset(self, seed: int | None = None, mask: torch.Tensor | None = None):
         """Reset all worlds, or those where ``mask (world,)`` is True; returns ``(obs, info)``.
 
-        ``seed`` re-seeds the reset noise (episode counters restart, so the same seed gives the same run).
+        ``seed`` re-seeds the reset noise and the commands (episode counters restart, so the same seed gives the
+        same run).
         """
         if seed is not None:
             self.config = dataclasses.replace(self.config, seed=seed)
-            self.noise.seed = seed
+            self.noise.seed = self.commands.seed = seed
             self.episodes.count.zero_()
             self._graph = None  # the seed is baked into a captured graph
         ended = wp.to_torch(self.ended)

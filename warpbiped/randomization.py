@@ -1,7 +1,9 @@
-"""Domain randomisation of the soil: one soil per world, drawn from ranges of the SCM parameters.
+"""Domain randomisation of the soil and of the ground's shape: one of each per world, drawn from ranges.
 
 ``EnvConfig(soil="random")`` draws each world's :class:`~warpbiped.soil.SoilParams` at construction from
-``EnvConfig.soil_ranges`` with the env's seed (:func:`draw_soils`); the soil of a world then stays fixed.
+``EnvConfig.soil_ranges`` with the env's seed (:func:`draw_soils`); the soil of a world then stays fixed. Likewise
+``EnvConfig.ground_ranges`` with ``enabled`` draws each world's :class:`~warpbiped.ground.GroundConfig` (flat, a
+slope or a rough field: :func:`draw_grounds`).
 
 Drawn independently, the parameters make soft soil rare: a sole sinks deep only where k_φ is low, k_c near 0
 and n high at once, a corner of the box. The default spread (``sinkage``) therefore draws the worlds evenly in
@@ -16,6 +18,7 @@ import math
 
 import numpy as np
 
+from warpbiped.ground import GROUND_KINDS, MAX_SLOPE_DEG, GroundConfig
 from warpbiped.soil import SoilParams, plate_width, static_sinkage
 
 LOG_UNIFORM = ("k_phi", "janosi", "elastic")
@@ -23,6 +26,9 @@ LOG_UNIFORM = ("k_phi", "janosi", "elastic")
 
 SOIL_STREAM = 0x5011
 """Second seed word of the soil draws, apart from every other random stream of the env."""
+
+GROUND_STREAM = 0x6A0D
+"""Second seed word of the ground draws."""
 
 SPREADS = ("sinkage", "parameters")
 """How :func:`draw_soils` spreads the worlds over the box (see ``SoilRanges.spread``)."""
@@ -153,3 +159,65 @@ def draw_soils(ranges: SoilRanges, num_worlds: int, seed: int, load: SoleLoad) -
     else:
         columns = draw_even_sinkage(ranges, num_worlds, rng, load)
     return [SoilParams(**{name: float(values[w]) for name, values in columns.items()}) for w in range(num_worlds)]
+
+
+@dataclasses.dataclass(frozen=True)
+class GroundRanges:
+    """Ranges of each world's ground (SI units; angles in degrees), drawn at construction when ``enabled``.
+
+    The worlds are split among the kinds (flat, slope, rough) as ``shares`` say (each kind's count within one of
+    its share of the worlds, assigned to worlds in a random order); a slope's angle is uniform in ``slope_deg``, a
+    rough field's root-mean-square height in ``amplitude`` and its typical wavelength in ``wavelength``.
+    """
+
+    enabled: bool = False
+    """Draw each world's ground from these ranges (``EnvConfig.ground`` is then not used; SCM soil only)."""
+    shares: tuple[float, float, float] = (0.2, 0.4, 0.4)
+    """Shares of flat, sloped and rough worlds (each >= 0, summing to 1)."""
+    slope_deg: tuple[float, float] = (-8.0, 8.0)
+    """(low, high) slope along +x [deg], uphill for a positive angle, within (-45, 45)."""
+    amplitude: tuple[float, float] = (0.005, 0.03)
+    """(low, high) root-mean-square height of a rough field [m]."""
+    wavelength: tuple[float, float] = (0.5, 2.0)
+    """(low, high) typical wavelength of a rough field [m]."""
+
+    def __post_init__(self):
+        shares = tuple(self.shares)
+        if not (
+            len(shares) == len(GROUND_KINDS)
+            and all(math.isfinite(share) and share >= 0.0 for share in shares)
+            and abs(sum(shares) - 1.0) < 1e-6
+        ):
+            raise ValueError(f"ground_ranges shares={shares!r} must be shares of {GROUND_KINDS}, >= 0, summing to 1")
+        for name in ("slope_deg", "amplitude", "wavelength"):
+            low, high = pair = tuple(getattr(self, name))
+            if not (len(pair) == 2 and math.isfinite(low) and math.isfinite(high) and low <= high):
+                raise ValueError(f"ground_ranges {name}={pair!r} must be (low, high), finite, low <= high")
+        if not (-MAX_SLOPE_DEG < self.slope_deg[0] and self.slope_deg[1] < MAX_SLOPE_DEG):
+            raise ValueError(
+                f"ground_ranges slope_deg={tuple(self.slope_deg)!r} must lie within (-{MAX_SLOPE_DEG:g}, "
+                f"{MAX_SLOPE_DEG:g}) deg"
+            )
+        if self.amplitude[0] < 0.0:
+            raise ValueError(f"ground_ranges amplitude={tuple(self.amplitude)!r} must be >= 0 m")
+        if self.wavelength[0] <= 0.0:
+            raise ValueError(f"ground_ranges wavelength={tuple(self.wavelength)!r} must be > 0 m")
+
+
+def draw_grounds(ranges: GroundRanges, num_worlds: int, seed: int) -> tuple[GroundConfig, ...]:
+    """One ground per world from ``ranges`` (see :class:`GroundRanges`); reproducible per ``seed``. A rough
+    world's waves are seeded by ``seed`` and the world (:meth:`GroundConfig.waves`)."""
+    rng = np.random.default_rng((seed, GROUND_STREAM))
+    # world w of an even split at quantile (w + 1/2) / n, then the worlds shuffled
+    bounds = np.cumsum(ranges.shares)
+    kinds = np.minimum(np.searchsorted(bounds, (np.arange(num_worlds) + 0.5) / num_worlds), len(GROUND_KINDS) - 1)
+    kinds = rng.permutation(kinds)
+    slope = rng.uniform(*ranges.slope_deg, num_worlds)
+    amplitude = rng.uniform(*ranges.amplitude, num_worlds)
+    wavelength = rng.uniform(*ranges.wavelength, num_worlds)
+    shape = {
+        "flat": lambda w: {},
+        "slope": lambda w: {"slope_deg": float(slope[w])},
+        "rough": lambda w: {"amplitude": float(amplitude[w]), "wavelength": float(wavelength[w]), "seed": seed},
+    }
+    return tuple(GroundConfig(GROUND_KINDS[k], **shape[GROUND_KINDS[k]](w)) for w, k in enumerate(kinds))
