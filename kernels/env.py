@@ -13,7 +13,9 @@ import dataclasses
 import warp as wp
 
 from warpbiped.kernels.actuator import Actuators, motor_torque
+from warpbiped.kernels.earth_pressure import surface_level
 from warpbiped.kernels.ground import GroundShapes, ground_level
+from warpbiped.kernels.scm import SoilGrid
 from warpbiped.robot import JOINT_NAMES
 
 NUM_JOINTS = wp.constant(7)
@@ -250,11 +252,13 @@ class EpisodeRules:
     episode_seconds: float
     fall_height: float
     """Pelvis height above the undeformed ground under it under which the robot has fallen [m]; the robot has
-    fallen too when a corner of the pelvis, torso or a thigh is below the undeformed ground."""
+    fallen too when a corner of the pelvis, torso or a thigh is below the local surface (:func:`local_surface`)."""
     fall_cos_tilt: float
     """cos of the torso tilt past which the robot has fallen."""
     ground: GroundShapes
     """The undeformed ground of every world."""
+    soil: SoilGrid
+    """The soil windows (unused on rigid ground)."""
     rigid_ground: int
     """1 on rigid ground (no soil forces: a foot is loaded when its sole touches the ground level)."""
     gait_period: float
@@ -684,9 +688,18 @@ def write_observation(m: Measurements, rules: EpisodeRules, world: int, obs: wp.
 
 
 @wp.func
+def local_surface(rules: EpisodeRules, world: int, x: float, y: float) -> float:
+    """The surface [m] at (x, y): the soil's current level at the nearest node (ruts included; the undeformed
+    level z0 outside the soil window), or z0 on rigid ground."""
+    if rules.rigid_ground != 0:
+        return ground_level(rules.ground, world, x, y)
+    return surface_level(rules.soil, rules.ground, world, x, y)
+
+
+@wp.func
 def upper_body_below_ground(tables: RobotTables, rules: EpisodeRules, state: RobotState, world: int) -> bool:
-    """True when a corner of the box of the pelvis, torso or a thigh (``upper_bodies``) is below the undeformed
-    ground z0 under it."""
+    """True when a corner of the box of the pelvis, torso or a thigh (``upper_bodies``) is below the local surface
+    under it (:func:`local_surface`: a knee over its foot's rut may go below the undeformed level)."""
     for b in range(4):
         pose = state.body_q[tables.upper_bodies[world, b]]
         half = tables.upper_half_extents[b]
@@ -695,7 +708,7 @@ def upper_body_below_ground(tables: RobotTables, rules: EpisodeRules, state: Rob
                 float(2 * (corner & 1) - 1), float(2 * ((corner >> 1) & 1) - 1), float(2 * ((corner >> 2) & 1) - 1)
             )
             p = wp.transform_point(pose, wp.cw_mul(sign, half))
-            if p[2] < ground_level(rules.ground, world, p[0], p[1]):
+            if p[2] < local_surface(rules, world, p[0], p[1]):
                 return True
     return False
 
@@ -916,7 +929,7 @@ def finish_control_step(
 
     terms[i] = w_i term_i(m) (see :data:`REWARD_TERMS`), reward = sum_i terms[i]; all zero when the observation
     is not finite. Terminated: pelvis below ``fall_height`` above the ground, torso tilted past the limit, a corner
-    of the pelvis, torso or a thigh below the ground (:func:`upper_body_below_ground`), or a non-finite state
+    of the pelvis, torso or a thigh below the surface (:func:`upper_body_below_ground`), or a non-finite state
     (``nonfinite``). Truncated: the episode's time is up. The command of the coming step is stored in
     ``commands.speed`` (and observed), v_x - v_cmd of this one in ``commands.error``.
     """
