@@ -7,10 +7,12 @@ import newton
 import numpy as np
 import pytest
 import torch
+import warp as wp
 from small import SMALL
 
-from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.env import BipedEnv, EnvConfig, robot_state
 from warpbiped.ground import GroundConfig
+from warpbiped.kernels import env as kernels
 
 SLOPE_DEG = 5.0
 
@@ -41,18 +43,35 @@ def test_a_robot_held_on_a_slope_reads_what_it_reads_on_flat_ground():
     assert flat[1] == pytest.approx(0.05, abs=5e-3)  # the height change it was held at (less 1 ms of fall)
 
 
-@pytest.mark.parametrize("sunk, fallen", [(0.1, False), (0.3, True)])
-def test_a_thigh_below_the_ground_is_a_fall(sunk, fallen):
-    """The robot pushed ``sunk`` [m] into the soil: its thighs' lower ends (0.25 m above the soles) stay above the
-    ground at 0.1 m and go below it at 0.3 m. The pelvis-height and tilt rules are set so that they cannot fire."""
-    config = EnvConfig(
-        terrain=SMALL, control_dt=1e-3, fall_height=0.01, fall_tilt_deg=89.0, reset_noise_rad=0.0, reset_noise_rad_s=0.0
-    )
-    env = BipedEnv(1, "cpu", config)
+@wp.kernel
+def upper_body_check(
+    tables: kernels.RobotTables, rules: kernels.EpisodeRules, state: kernels.RobotState, out: wp.array(dtype=int)
+):
+    out[0] = int(kernels.upper_body_below_ground(tables, rules, state, 0))
+
+
+def test_a_thigh_below_the_soil_surface_is_a_fall_unless_it_is_in_a_rut():
+    """The fall rule's corner test on poses set by hand: the robot lifted 1 m clear of the soil, then its left
+    thigh lowered until its lowest corner is 5 mm below the soil surface; then the soil under it dug 5 cm deep."""
+    env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, reset_noise_rad=0.0, reset_noise_rad_s=0.0))
     env.reset()
-    q = env.state_0.joint_q.numpy()
-    q[env.indices.root_coords[0, 1]] -= sunk
-    env.state_0.joint_q.assign(q)
-    newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)
-    _, _, terminated, *_ = env.step(torch.zeros(1, 7))
-    assert bool(terminated[0]) is fallen
+    body_q = env.state_0.body_q.numpy()
+    body_q[:, 2] += 1.0
+    thigh = env.indices.upper_bodies[0, 2]
+    half_length = 0.5 * env.robot.thigh_length
+    out = wp.zeros(1, dtype=int, device="cpu")
+
+    def below(thigh_bottom: float) -> bool:
+        body_q[thigh, 2] = thigh_bottom + half_length  # upright: the box's lowest corners at its bottom face
+        env.state_0.body_q.assign(body_q)
+        inputs = [env.tables, env.rules, robot_state(env.state_0), out]
+        wp.launch(upper_body_check, 1, inputs=inputs, device="cpu")
+        return bool(out.numpy()[0])
+
+    assert not below(0.005)
+    assert below(-0.005)
+    nodes = env.terrain.grid.node.numpy()
+    nodes["level"] -= 0.05  # a rut under the whole window
+    env.terrain.grid.node.assign(nodes)
+    assert not below(-0.005)
+    assert below(-0.055)
