@@ -25,6 +25,7 @@ from warpbiped.evaluate import (
     write_report,
     zero_policy,
 )
+from warpbiped.ground import GroundConfig
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 
 SHORT = ["eval", "--controller", "reference", "--episodes", "2", "--seconds", "0.25", "--device", "cpu"]
@@ -100,7 +101,7 @@ def test_eval_without_noise_repeats_one_episode(tmp_path, capsys):
     out = tmp_path / "quiet"
     assert main(SHORT + ["--soil", "rigid", "--reset-noise", "0", "--fixed-phase", "--out", str(out)]) == 0
     table = capsys.readouterr().out.splitlines()
-    assert table[0].split()[:2] == ["soil", "episodes"] and table[1].split()[:2] == ["rigid", "2"]
+    assert table[0].split()[:2] == ["condition", "episodes"] and table[1].split()[:2] == ["rigid", "2"]
     rows = episodes(out)
     assert rows[0]["distance_m"] == rows[1]["distance_m"] and rows[0]["gait_offset_s"] == "0.0"
 
@@ -128,6 +129,8 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         joint_power_w=np.zeros((steps, worlds, joints)),
         joint_speed_peak_rad_s=np.zeros((steps, worlds, joints)),
         envelope_share=np.zeros((steps, worlds)),
+        command_m_s=np.zeros((steps, worlds)),
+        command_error_m_s=np.zeros((steps, worlds)),
         alive=np.ones((steps, worlds), bool),
         fell=np.zeros(worlds, bool),
         nonfinite=np.zeros(worlds, bool),
@@ -135,6 +138,7 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         snapshots=[],
         pushes=np.zeros((worlds, 0, 4)),
         gait_offset_s=np.zeros(worlds),
+        grounds=[GroundConfig()] * worlds,
     )
     return Recording(**(values | fields))
 

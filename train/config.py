@@ -28,6 +28,35 @@ CONFIG_FILE = "config.json"
 RESUME_KEYS = ("algorithm", "algo", "env", "num_worlds")
 """Keys of ``config.json`` a resumed run must repeat exactly (the loop's settings and versions may change)."""
 
+TASKS = {
+    "study": (),
+    "command": (
+        "env.command.observed=true",
+        "env.rewards.forward=0",
+        "env.rewards.tracking=1",
+        "env.rewards.power=0.02",
+        "env.rewards.action_rate=0.05",
+        "env.rewards.foot_slip=0.2",
+        "env.rewards.flight=0.5",
+    ),
+}
+"""The env's changes of each training task (``warpbiped train --task``), as ``--set`` assignments applied before the
+run's own:
+
+* ``study``: none, the study's task (forward progress, lateral and vertical displacement penalised);
+* ``command``: commanded walking. The commanded forward speed (``env.command``: uniform in [0, 1.5] m/s, redrawn
+  every 4 s) is observed; ``forward`` is off, since the command, not the most speed, is the goal; ``tracking`` 1
+  (in (0, 1] per control step, so also the reward of staying up); the study's ``lateral`` and ``vertical`` stay.
+  The penalties are set so that a walk at the commanded speed keeps most of its tracking reward: ``power`` 0.02
+  (per unit cost of transport at the command: the reference gait's 1 to 15 on rigid to soft ground costs 0.02 to
+  0.3 per step); ``action_rate`` 0.05 (an action that jumps by 1 on every joint costs 0.05: smooth torques without
+  freezing the residual); ``foot_slip`` 0.2 (a loaded sole sliding at 0.5 m/s costs 0.05); ``flight`` 0.5 (both
+  soles off the soil costs half a step's tracking: walking, not hopping, which a 0.48 m leg needs below a Froude
+  number of 0.5, i.e. up to 1.5 m/s). The actions stay what ``--gait`` says (default ``residual``: the
+  reference gait's joint PD as the base, on which the residual torques set the speed; its foot placement pulls
+  the speed towards the gait's 0.5 m/s, which the policy learns to override).
+"""
+
 
 @dataclasses.dataclass(frozen=True)
 class LoopConfig:

@@ -67,6 +67,8 @@ class GaitLog:
     forces: no flight share."""
     omega_0_rad_s: Tensor
     """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (:func:`~warpbiped.evaluate.motor_no_load_speeds`)."""
+    tracking: bool = False
+    """Log the tracking error |v_x - v_cmd| (the env observes its command: ``EnvConfig.command.observed``)."""
 
 
 def gait_log(env) -> GaitLog | None:
@@ -84,6 +86,7 @@ def gait_log(env) -> GaitLog | None:
         control_dt=env.control_dt,
         stance_force_n=None if env.config.soil == RIGID else STANCE_WEIGHT_SHARE * env.robot.weight,
         omega_0_rad_s=torch.tensor(motor_no_load_speeds(env.config.actuator), device=env.device),
+        tracking=env.config.command.observed,
     )
 
 
@@ -107,7 +110,8 @@ class MetricsLog:
     and over the (world, env step) samples of finite state: flight_share (share with both feet's mean soil normal
     force at most ``stance_force_n``; not on rigid ground), power_mean_w (mean sum_k |tau_k qd_k| [W]),
     envelope_share (mean share of torques on the actuator envelope), joint_speed_peak_rad_s and
-    joint_speed_peak_share (the largest |qd_k| [rad/s], and |qd_k| / omega_0,k, of any joint). Means over
+    joint_speed_peak_share (the largest |qd_k| [rad/s], and |qd_k| / omega_0,k, of any joint), and where the env
+    observes a command tracking_error_m_s (mean |v_x - v_cmd| over the control step [m/s]). Means over
     nothing are null (not logged to TensorBoard). Evaluation rows (``"row": "eval"``) come from
     :meth:`write_eval`.
     """
@@ -202,6 +206,8 @@ class MetricsLog:
         if g.stance_force_n is not None:
             flight = (info["foot_force_n"] <= g.stance_force_n).all(dim=1)
             self._add("flight_share", (finite & flight).sum())
+        if g.tracking:
+            self._add("tracking_error_m_s", torch.where(finite, info["command_error_m_s"].abs(), 0).sum())
         speed = torch.where(finite[:, None], info["joint_speed_peak_rad_s"], 0)  # (world, joint) [rad/s]
         self._max("joint_speed_peak_rad_s", speed.max())
         self._max("joint_speed_peak_share", (speed / g.omega_0_rad_s).max())
@@ -265,6 +271,7 @@ class MetricsLog:
                 "nonfinite_resets": int(sums["nonfinite_resets"]),
                 "episode_speed_m_s": mean("episode_speed_m_s", sums["measured_episodes"]),
                 "flight_share": mean("flight_share", finite_samples) if "flight_share" in sums else None,
+                "tracking_error_m_s": mean("tracking_error_m_s", finite_samples) if self.gait.tracking else None,
                 **{name: mean(name, finite_samples) for name in ("power_mean_w", "envelope_share")},
                 **{name: maxima[name] if finite_samples else None for name in GAIT_MAXIMA},
             }

@@ -157,6 +157,7 @@ CUDA_TRAIN = {"num_worlds": 4096, "total_steps": 4096 * 15_000, "preset": "fast"
 
 def _add_train(sub):
     from warpbiped.train.algorithms import ALGORITHMS
+    from warpbiped.train.config import TASKS
 
     parser = sub.add_parser(
         "train", help="train a walking policy with DDPG, TD3 or PPO (short CPU run by default without CUDA)"
@@ -178,6 +179,13 @@ def _add_train(sub):
         "--soil",
         default="soft",
         help=f"{_soil_help()}, rigid or random (drawn per world; default soft)",
+    )
+    parser.add_argument(
+        "--task",
+        choices=sorted(TASKS),
+        default="study",
+        help="the env's task, its changes applied before --set: study (the study's, the default) or command "
+        "(commanded walking: a commanded forward speed observed and tracked; README, Commanded walking)",
     )
     parser.add_argument(
         "--gait",
@@ -281,7 +289,7 @@ def _train(args, device) -> dict:
     from warpbiped.memory import check_env_fits
     from warpbiped.train import distributed
     from warpbiped.train.algorithms import algorithm_module
-    from warpbiped.train.config import LoopConfig, apply_overrides
+    from warpbiped.train.config import TASKS, LoopConfig, apply_overrides
 
     defaults = CUDA_TRAIN if device.startswith("cuda") else CPU_TRAIN
     preset = args.preset or defaults["preset"]
@@ -294,7 +302,7 @@ def _train(args, device) -> dict:
         "env": EnvConfig(soil=args.soil, gait=gait, seed=args.seed),
         "train": LoopConfig(total_transitions=args.total_steps or defaults["total_steps"], seed=args.seed),
     }
-    sections = apply_overrides(sections, args.set)
+    sections = apply_overrides(sections, [*TASKS[args.task], *args.set])
     env_config = sections["env"]
     check_env_fits(env_config, num_worlds + (args.eval_worlds or 0), device, "--num-worlds (and --eval-worlds)")
     if distributed.is_main():
@@ -350,7 +358,23 @@ def _add_eval(sub):
         default=["soft"],
         help=f"one or more soils, a row each: {_soil_help()}, rigid, random (drawn per world; default soft)",
     )
-    parser.add_argument("--episodes", type=int, default=4, help="episodes per soil, one per world (default 4)")
+    parser.add_argument(
+        "--ground",
+        nargs="+",
+        metavar="GROUND",
+        help="one or more grounds, rows each for every soil: flat, slope:DEG, rough:AMPLITUDE:WAVELENGTH (m), or "
+        "random (one drawn per world from env.ground_ranges; SCM soil only) (default: the env's, flat for the "
+        "reference)",
+    )
+    parser.add_argument(
+        "--command",
+        nargs="+",
+        type=float,
+        metavar="M_S",
+        help="one or more commanded forward speeds [m/s] in [-3, 3], a row each for every soil and ground "
+        "(default: the env's commands, env.command)",
+    )
+    parser.add_argument("--episodes", type=int, default=4, help="episodes per condition, one per world (default 4)")
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")
     parser.add_argument(
         "--seed", type=int, default=0, help="seed of the reset noise, phases, pushes, soils (default 0)"
@@ -453,7 +477,14 @@ def _run_eval(args):
     import dataclasses
 
     from warpbiped.env import BipedEnv, EnvConfig, PushConfig
-    from warpbiped.evaluate import evaluate, format_table, reference_env_config, write_report, zero_policy
+    from warpbiped.evaluate import (
+        conditions,
+        evaluate,
+        format_table,
+        reference_env_config,
+        write_report,
+        zero_policy,
+    )
     from warpbiped.memory import check_env_fits
     from warpbiped.train.config import apply_overrides
 
@@ -462,8 +493,10 @@ def _run_eval(args):
         ("episodes", "seconds", "push_duration", "success_distance", "fps", "video_fps"),
         ("seed", "reset_noise", "reset_rate_noise", "push", "push_force", "push_earliest"),
     )
-    if (args.usd or args.video) and len(args.soil) > 1:
-        raise ValueError(f"--usd and --video record one soil, got --soil {' '.join(args.soil)}")
+    evaluated = conditions(args.soil, args.ground, args.command)
+    if (args.usd or args.video) and len(evaluated) > 1:
+        names = " ".join(condition.name for condition in evaluated)
+        raise ValueError(f"--usd and --video record one condition (soil, ground, command), got {names}")
     controller = _controller(args)
     usd = None  # every output is checked before the env is built
     if args.usd:
@@ -497,31 +530,34 @@ def _run_eval(args):
             pushes=pushes,
         )
     base = apply_overrides({"env": base}, args.set)["env"]
-    configs = {soil: dataclasses.replace(base, soil=soil) for soil in args.soil}  # all validated before any run
-    for config in configs.values():
+    with _naming_flags({"ground": "--ground", "ground_ranges.enabled": "--ground random", "speed_range": "--command"}):
+        configs = [condition.env_config(base) for condition in evaluated]  # all validated before any run
+    for config in configs:
         check_env_fits(config, args.episodes, device, "--episodes")
     results, rows = {}, []
-    for soil, config in configs.items():
+    for condition, config in zip(evaluated, configs):
         env = BipedEnv(args.episodes, device, config)
         if controller == "reference":
             policy = zero_policy(env)
-        title = f"{controller}, {soil}" + ("" if soil == "rigid" else " soil")
+        name = condition.name
+        title = f"{controller}, {name}"
         film = VideoRecorder(args.video, env, args.video_fps, args.video_view, title=title) if args.video else None
         with (
             UsdRecorder(usd, env, args.worlds, args.fps) if usd else contextlib.nullcontext() as recorder,
             film or contextlib.nullcontext(),
         ):
             frame_callbacks = [r.record_frame for r in (recorder, film) if r is not None]
-            results[soil], soil_rows = evaluate(
+            result, condition_rows = evaluate(
                 env,
                 policy,
                 args.seconds,
-                f"{args.out}/{soil}",
+                f"{args.out}/{name}",
                 title,
                 _call_each(frame_callbacks),
                 args.success_distance,
             )
-        rows += soil_rows
+        results[name] = {"condition": dataclasses.asdict(condition), **result}
+        rows += [{"condition": name, **row} for row in condition_rows]
     settings = {
         "controller": controller,
         "checkpoint": args.checkpoint,
@@ -533,12 +569,14 @@ def _run_eval(args):
         "random_phase": not args.fixed_phase,
         "pushes": dataclasses.asdict(pushes),
         "success_distance_m": args.success_distance,
+        "grounds": args.ground,
+        "commands_m_s": args.command,
         "set": args.set,
     }
     write_report(args.out, settings, results, rows)
     print(format_table(results))
     print(
-        f"wrote {args.out}/metrics.json, episodes.csv and per soil foot_forces.png, sinkage.png, distances.png,"
+        f"wrote {args.out}/metrics.json, episodes.csv and per condition foot_forces.png, sinkage.png, distances.png,"
         " snapshots.png"
     )
     if usd:

@@ -233,7 +233,7 @@ class EnvConfig:
         if self.soil == RIGID and not isinstance(self.ground, GroundConfig):
             raise ValueError(f"rigid ground takes one ground shape for every world, got {len(self.ground)}")
         if self.soil == RIGID and self.ground_ranges.enabled:
-            raise ValueError("rigid ground takes one ground shape for every world: no ground_ranges enabled=True")
+            raise ValueError("rigid ground takes one ground shape for every world, not ground_ranges.enabled=True")
         if self.command.resample_s < self.control_dt:
             raise ValueError(
                 f"env command.resample_s={self.command.resample_s!r} must be at least one control step "

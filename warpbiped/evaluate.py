@@ -2,18 +2,20 @@
 
 :func:`evaluate` runs N episodes (one per world) of at most S seconds of one env and records every control
 step: the centre-of-mass distance, both feet's soil normal force, sole depth and stance, each joint's power and
-peak speed, the share of torques on the actuator envelope, the pushes, and side-view snapshots of world 0. The
-episodes differ by the env's randomisation (reset noise, initial gait phase, pushes, soils:
-:class:`~warpbiped.env.EnvConfig`) and repeat under the same seed. It returns the metrics (:func:`metrics`:
-distributions of distance and fall position, success rate, the gait measures of :class:`EpisodeGait`) with one
-row per episode (:func:`episode_rows`), and draws into its folder:
+peak speed, the share of torques on the actuator envelope, the commanded speed and its error, the pushes, and
+side-view snapshots of world 0. The episodes differ by the env's randomisation (reset noise, initial gait phase,
+pushes, soils, grounds, commands: :class:`~warpbiped.env.EnvConfig`) and repeat under the same seed. It returns the
+metrics (:func:`metrics`: distributions of distance and fall position, success rate, the gait measures and the
+tracking error of :class:`EpisodeGait`) with one row per episode (:func:`episode_rows`), and draws into its
+folder:
 
 * ``foot_forces.png``: normal force on the left and on the right foot over time (world 0),
 * ``sinkage.png``: depth of each sole below the undeformed ground over time (world 0),
 * ``distances.png``: the episodes' distances, falls (at their x) apart from episodes that reached the limit,
 * ``snapshots.png``: the walker seen from the side over the deformed soil profile (world 0).
 
-:func:`write_report` writes ``metrics.json`` (the settings and each soil's metrics) and ``episodes.csv``. An
+A run evaluates one env per :class:`Condition` (soil x ground x commanded speed: :func:`conditions`).
+:func:`write_report` writes ``metrics.json`` (the settings and each condition's metrics) and ``episodes.csv``. An
 undefined number (a speed of an episode without a step, a cost of transport without forward motion) is ``null`` in
 the JSON and empty in the CSV, never NaN.
 """
@@ -29,6 +31,7 @@ import numpy as np
 import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.ground import GroundConfig, parse_ground
 from warpbiped.kernels.env import FOOT_CONTACT_HEIGHT
 from warpbiped.paths import json_text
 from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
@@ -49,6 +52,57 @@ SOIL_COLUMNS = ("k_phi", "k_c", "n", "cohesion", "friction_deg", "janosi", "elas
 """Soil parameters written per episode to ``episodes.csv`` (empty on rigid ground)."""
 
 FEET = ("left", "right")
+
+TRACKING_SETTLE_S = 2.0
+"""The tracking error leaves out each episode's first this many seconds [s] (:func:`tracking_rms`)."""
+TRACKING_WINDOW_S = 1.0
+"""... and averages v_x - v_cmd over windows of this length [s]."""
+
+RANDOM_GROUND = "random"
+"""The ground of a :class:`Condition` drawn per world from ``EnvConfig.ground_ranges``."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """One evaluated condition: a soil, and a ground and a commanded speed where given (else the env's own)."""
+
+    soil: str
+    ground: str | None = None
+    """A :func:`~warpbiped.ground.parse_ground` spec, or ``random`` (``ground_ranges`` enabled); None: the env's."""
+    command: float | None = None
+    """The commanded forward speed of every episode [m/s]; None: the env's commands (``EnvConfig.command``)."""
+
+    @property
+    def name(self) -> str:
+        """``SOIL[/GROUND][/command=V]``: its key in ``metrics.json``, its table row and its plots' folder."""
+        parts = [self.soil, self.ground, None if self.command is None else f"command={self.command:g}"]
+        return "/".join(part for part in parts if part is not None)
+
+    def env_config(self, base: EnvConfig) -> EnvConfig:
+        """``base`` with this soil, ground and command (a ValueError names a bad one)."""
+        config = dataclasses.replace(base, soil=self.soil)
+        if self.ground == RANDOM_GROUND:
+            config = dataclasses.replace(config, ground_ranges=dataclasses.replace(base.ground_ranges, enabled=True))
+        elif self.ground is not None:
+            ranges = dataclasses.replace(base.ground_ranges, enabled=False)
+            config = dataclasses.replace(config, ground=parse_ground(self.ground, base.seed), ground_ranges=ranges)
+        if self.command is not None:
+            command = dataclasses.replace(base.command, speed_range=(self.command, self.command))
+            config = dataclasses.replace(config, command=command)
+        return config
+
+
+def conditions(
+    soils: Sequence[str], grounds: Sequence[str] | None = None, commands: Sequence[float] | None = None
+) -> list[Condition]:
+    """Every (soil, ground, command) combination, soils outermost, commands innermost; no grounds or commands: the
+    env's own."""
+    return [
+        Condition(soil, ground, command)
+        for soil in soils
+        for ground in grounds or [None]
+        for command in commands or [None]
+    ]
 
 
 @dataclasses.dataclass
@@ -72,6 +126,10 @@ class Recording:
     """Largest |qd_k| of each joint over the control step's physics steps, ``(step, world, joint)`` [rad/s]."""
     envelope_share: np.ndarray
     """Share of the control step's (physics step, joint) torques on the actuator envelope, ``(step, world)``."""
+    command_m_s: np.ndarray
+    """Commanded forward speed v_cmd in force over the control step, ``(step, world)`` [m/s]."""
+    command_error_m_s: np.ndarray
+    """v_x - v_cmd over the control step (v_x the centre of mass's forward speed), ``(step, world)`` [m/s]."""
     alive: np.ndarray
     """True while the world's first episode runs, ``(step, world)``; False at the step its state turned
     non-finite."""
@@ -86,6 +144,8 @@ class Recording:
     """Each world's pushes, ``(world, push, 4)``: start time [s] and force (x, y, z) [N]."""
     gait_offset_s: np.ndarray
     """Each world's initial gait clock [s], ``(world,)``."""
+    grounds: list[GroundConfig]
+    """Each world's ground."""
 
 
 def reference_env_config(config: EnvConfig) -> EnvConfig:
@@ -138,10 +198,12 @@ def record(
     if on_frame is not None:
         on_frame(alive.copy())
     readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "foot_xy_m")
-    readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "alive")
+    readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_m_s", "command_error_m_s")
+    readings += ("alive",)
     rows = {key: [] for key in readings}
     snapshots = []
     for step in range(steps):
+        rows["command_m_s"].append(info["command_m_s"].cpu().numpy().copy())  # the coming step's
         obs, _, terminated, truncated, info = env.step(policy(obs))
         ended = (terminated | truncated).cpu().numpy()
         blown_up = alive & info["nonfinite"].cpu().numpy()
@@ -161,7 +223,7 @@ def record(
         rows["sole_depth_m"].append(np.maximum(-sole_height, 0.0))
         rows["foot_loaded"].append(feet_loaded(force, sole_height, env.robot.weight, rigid))
         rows["foot_xy_m"].append(feet[..., :2].copy())
-        for key in ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share"):
+        for key in ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_error_m_s"):
             rows[key].append(info[key].cpu().numpy().copy())
         rows["alive"].append(alive & ~blown_up)
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
@@ -180,6 +242,7 @@ def record(
         snapshots=[snapshots[i] for i in chosen],
         pushes=pushes,
         gait_offset_s=gait_offset,
+        grounds=list(env.ground.configs),
     )
 
 
@@ -306,6 +369,11 @@ class EpisodeGait:
     """Largest depth of either sole below the undeformed ground [m]."""
     stance_slip_median_mm: np.ndarray = _measure()
     """Median slip of the completed stances of both feet (:func:`stance_slips`) [mm]."""
+    command_m_s: np.ndarray = _measure()
+    """Mean commanded forward speed v_cmd [m/s]."""
+    tracking_rms_m_s: np.ndarray = _measure()
+    """Root mean square of the 1 s means of v_x - v_cmd after the first 2 s (:func:`tracking_rms`) [m/s]; NaN for
+    an episode without a full second after them."""
 
 
 def _ratio(numerator: np.ndarray, denominator: np.ndarray) -> np.ndarray:
@@ -321,6 +389,21 @@ def _over_episode(values: np.ndarray, alive: np.ndarray, reduce: Callable[[np.nd
     for world, steps in enumerate(alive.sum(axis=0)):
         if steps:
             out[world] = reduce(values[:steps, world])
+    return out
+
+
+def tracking_rms(error: np.ndarray, alive: np.ndarray, dt: float) -> np.ndarray:
+    """Per episode (world), the root mean square over the ``TRACKING_WINDOW_S`` windows that follow its first
+    ``TRACKING_SETTLE_S`` (whole windows within the episode) of each window's mean of ``error (step, world)``
+    (v_x - v_cmd per control step of ``dt`` [s]; ``alive (step, world)`` marks the episode's steps, a prefix):
+    sqrt(mean_j (mean_{steps of window j} e)^2) [m/s], ``(world,)``; NaN for an episode without a window."""
+    window, settle = max(round(TRACKING_WINDOW_S / dt), 1), round(TRACKING_SETTLE_S / dt)
+    out = np.full(error.shape[1], np.nan)
+    for world, steps in enumerate(alive.sum(axis=0)):
+        windows = (steps - settle) // window
+        if windows > 0:
+            means = error[settle : settle + windows * window, world].reshape(windows, window).mean(axis=1)
+            out[world] = np.sqrt(np.mean(means**2))
     return out
 
 
@@ -365,6 +448,8 @@ def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
         sinkage_mean_m=_over_episode(rec.sole_depth_m.mean(axis=-1), alive, _mean),
         sinkage_peak_m=_over_episode(rec.sole_depth_m.max(axis=-1), alive, _peak),
         stance_slip_median_mm=np.array([1e3 * np.median(s) if s.size else np.nan for s in slips]),
+        command_m_s=_over_episode(rec.command_m_s, alive, _mean),
+        tracking_rms_m_s=tracking_rms(rec.command_error_m_s, alive, rec.time_s[0]),
     )
 
 
@@ -461,6 +546,18 @@ def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCES
     }
 
 
+def ground_columns(ground: GroundConfig) -> dict:
+    """The ``episodes.csv`` columns of one episode's ground: its kind, the slope [deg] of a slope, the
+    root-mean-square height and typical wavelength [m] of a rough field; empty where they do not apply."""
+    slope, rough = ground.kind == "slope", ground.kind == "rough"
+    return {
+        "ground": ground.kind,
+        "slope_deg": ground.slope_deg if slope else "",
+        "rough_amplitude_m": ground.amplitude if rough else "",
+        "rough_wavelength_m": ground.wavelength if rough else "",
+    }
+
+
 def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
     """One row per episode (world) of ``episodes.csv``."""
     distance, duration = episode_distances(rec)
@@ -483,6 +580,7 @@ def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
                 "push_times_s": ";".join(f"{p[0]:.3f}" for p in world_pushes),
                 "push_forces_n": ";".join(f"{p[1]:.1f} {p[2]:.1f} {p[3]:.1f}" for p in world_pushes),
                 **gait_columns(gait, w),
+                **ground_columns(rec.grounds[w]),
                 **{name: getattr(soil, name) if soil is not None else "" for name in SOIL_COLUMNS},
             }
         )
@@ -581,10 +679,10 @@ def _table(header: tuple[str, ...], rows: list[tuple[str, ...]]) -> str:
 
 
 def format_table(results: dict[str, dict]) -> str:
-    """One row per soil: the distance distribution, success and fall rates, speed, cost of transport, sinkage;
-    then :func:`format_gait_table`."""
+    """One row per condition (:attr:`Condition.name`): the distance distribution, success and fall rates, speed,
+    cost of transport, sinkage; then :func:`format_gait_table`."""
     header = (
-        "soil",
+        "condition",
         "episodes",
         "distance mean ± std [m]",
         "p10 / min [m]",
@@ -597,11 +695,11 @@ def format_table(results: dict[str, dict]) -> str:
         "peak force L / R [N]",
     )
     rows = []
-    for soil, r in results.items():
+    for name, r in results.items():
         d, sinkage = r["distance_m"], r["sinkage_m"] or {"mean": None, "peak": None}
         rows.append(
             (
-                soil,
+                name,
                 f"{r['episodes']}",
                 f"{d['mean']:.2f} ± {d['std']:.2f}",
                 f"{d['p10']:.2f} / {d['min']:.2f}",
@@ -618,8 +716,8 @@ def format_table(results: dict[str, dict]) -> str:
 
 
 def format_gait_table(results: dict[str, dict]) -> str:
-    """One row per soil of the gait measures' medians over the episodes (peak joint speed: median / max, and the
-    joint with the highest median)."""
+    """One row per condition of the gait measures' medians over the episodes (peak joint speed: median / max, and
+    the joint with the highest median), the commanded speed and the tracking error (median / p90)."""
     header = (
         "gait (medians)",
         "speed [m/s]",
@@ -631,9 +729,11 @@ def format_gait_table(results: dict[str, dict]) -> str:
         "power mean / peak [W]",
         "CoT",
         "on envelope",
+        "v_cmd [m/s]",
+        "tracking RMS median / p90 [m/s]",
     )
     rows = []
-    for soil, r in results.items():
+    for name, r in results.items():
         g = r["gait"]
         joint_medians = {name: j["speed_peak_share"]["median"] for name, j in g["joints"].items()}
         defined = [name for name, median in joint_medians.items() if median is not None]
@@ -641,7 +741,7 @@ def format_gait_table(results: dict[str, dict]) -> str:
         peak = g["speed_peak_share"]
         rows.append(
             (
-                soil,
+                name,
                 _cell(g["speed_m_s"]["median"], ".3f"),
                 _cell(g["froude"]["median"], ".3f"),
                 _cell(g["flight_share"]["median"], ".2f"),
@@ -651,6 +751,8 @@ def format_gait_table(results: dict[str, dict]) -> str:
                 _pair(g["power_mean_w"]["median"], g["power_peak_w"]["median"], ".0f"),
                 _cell(g["cost_of_transport"]["median"], ".2f"),
                 _cell(g["envelope_share"]["median"], ".3f"),
+                _cell(g["command_m_s"]["median"], ".2f"),
+                _pair(g["tracking_rms_m_s"]["median"], g["tracking_rms_m_s"]["p90"], ".3f"),
             )
         )
     return _table(header, rows)
@@ -678,7 +780,8 @@ def evaluate(
 
 
 def write_report(out_dir: str | Path, settings: dict, results: dict[str, dict], rows: Sequence[dict]):
-    """``metrics.json`` (``settings`` and ``{"soils": results}``) and ``episodes.csv`` (``rows``) in ``out_dir``."""
+    """``metrics.json`` (``settings`` and ``{"soils": results}``, one block per condition under its name: a soil's
+    name alone without grounds or commands) and ``episodes.csv`` (``rows``) in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json_text({**settings, "soils": results}, indent=2))

@@ -87,6 +87,30 @@ class GroundConfig:
         return waves
 
 
+SPEC_FIELDS = {"flat": (), "slope": ("slope_deg",), "rough": ("amplitude", "wavelength")}
+"""The numbers of each kind's command-line spec ``KIND:NUMBER:...`` (:func:`parse_ground`), in order."""
+GROUND_SPECS = "flat, slope:DEG, rough:AMPLITUDE:WAVELENGTH (m)"
+"""The command-line ground specs, for help and errors."""
+
+
+def parse_ground(spec: str, seed: int = 0) -> GroundConfig:
+    """The ground of a command-line spec: ``flat``, ``slope:DEG`` (uphill along +x for DEG > 0) or
+    ``rough:AMPLITUDE:WAVELENGTH`` (root-mean-square height and typical wavelength [m], the waves drawn from
+    ``seed``). A ValueError names a bad spec."""
+    kind, *numbers = spec.split(":")
+    if kind not in SPEC_FIELDS or len(numbers) != len(SPEC_FIELDS[kind]):
+        raise ValueError(f"ground={spec!r} is not one of {GROUND_SPECS}")
+    try:
+        values = [float(number) for number in numbers]
+    except ValueError:
+        raise ValueError(f"ground={spec!r}: {':'.join(numbers)} must be numbers ({GROUND_SPECS})") from None
+    fields = dict(zip(SPEC_FIELDS[kind], values)) | ({"seed": seed} if kind == "rough" else {})
+    try:
+        return GroundConfig(kind, **fields)
+    except ValueError as error:
+        raise ValueError(f"ground={spec!r}: {error}") from None
+
+
 def ground_config(value) -> GroundConfig | tuple[GroundConfig, ...]:
     """A ground as configs take it: a GroundConfig or a tuple of them, also from their ``dataclasses.asdict``
     form (a dict, or a list of dicts, as a saved config holds them)."""
