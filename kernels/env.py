@@ -78,7 +78,7 @@ class Episodes:
     time: wp.array(dtype=float)
     """Time since the episode began [s]."""
     count: wp.array(dtype=int)
-    """Episodes begun so far (seeds the reset noise)."""
+    """Episodes begun so far (seeds the reset draws and, through them, the commands)."""
     com_start: wp.array(dtype=wp.vec3)
     """Centre of mass at the episode's start [m]."""
     com_prev: wp.array(dtype=wp.vec3)
