@@ -41,6 +41,7 @@ from warpbiped.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
 from warpbiped.kernels.actuator import Actuators
+from warpbiped.kernels.scm import SoilGrid, SoilNode
 from warpbiped.model import build_model
 from warpbiped.randomization import GroundRanges, SoilRanges, SoleLoad, draw_grounds, draw_soils
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
@@ -355,6 +356,15 @@ def check_soil_step(model: newton.Model, shapes: np.ndarray, soil, soil_name: st
     check_stability(soil, float(mass[lightest]), area, dt, spacing, name, soil_name)
 
 
+def no_soil(device) -> SoilGrid:
+    """An empty soil grid, for the kernels that take one on rigid ground (and never read it there)."""
+    grid = SoilGrid()
+    grid.origin, grid.spacing = wp.vec2(0.0), 1.0
+    grid.node = wp.zeros((1, 1, 1), dtype=SoilNode, device=device)  # (world, nx, ny), unused
+    grid.start = wp.zeros(1, dtype=wp.vec2i, device=device)  # (world,), unused
+    return grid
+
+
 def robot_state(state: newton.State) -> kernels.RobotState:
     """The Warp struct of a Newton state's body and joint arrays."""
     r = kernels.RobotState()
@@ -524,6 +534,7 @@ class BipedEnv:
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
         r.ground = self.ground.shapes
+        r.soil = self.terrain.grid if self.terrain is not None else no_soil(d)
         r.rigid_ground = int(c.soil == RIGID)
         r.gait_period = c.gait_config.period
         r.inverse_weight = 1.0 / self.robot.weight
