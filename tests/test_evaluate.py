@@ -68,6 +68,7 @@ def test_eval_writes_metrics_episodes_and_plots_per_soil(seeded_run):
         assert gait["duty_factor"]["left"]["median"] > 0.2 and 0.0 <= gait["flight_share"]["max"] < 0.5
         assert gait["power_mean_w"]["median"] > 1.0 and 0.0 <= gait["envelope_share"]["max"] <= 1.0
         assert gait["joints"]["left_knee"]["speed_peak_share"]["median"] > 0.0
+        assert gait["tracking_rms_m_s"]["median"] is None  # no command observed, none asked for: nothing tracked
     assert result["soils"]["rigid"]["nonfinite_resets"] == 0
     json.loads((out / "metrics.json").read_text(), parse_constant=refuse)
     rows = episodes(out)

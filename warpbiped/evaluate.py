@@ -127,9 +127,11 @@ class Recording:
     envelope_share: np.ndarray
     """Share of the control step's (physics step, joint) torques on the actuator envelope, ``(step, world)``."""
     command_m_s: np.ndarray
-    """Commanded forward speed v_cmd in force over the control step, ``(step, world)`` [m/s]."""
+    """Commanded forward speed v_cmd in force over the control step, ``(step, world)`` [m/s]; NaN unless the env
+    observes its command or the command is fixed (``eval --command``)."""
     command_error_m_s: np.ndarray
-    """v_x - v_cmd over the control step (v_x the centre of mass's forward speed), ``(step, world)`` [m/s]."""
+    """v_x - v_cmd over the control step (v_x the centre of mass's forward speed), ``(step, world)`` [m/s]; NaN
+    unless the env observes its command or the command is fixed."""
     alive: np.ndarray
     """True while the world's first episode runs, ``(step, world)``; False at the step its state turned
     non-finite."""
@@ -234,8 +236,13 @@ def record(
         if not alive.any():
             break
     chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
+    recorded = {k: np.array(v) for k, v in rows.items()}
+    low, high = env.config.command.speed_range
+    if not (env.config.command.observed or low == high):  # commands drawn, neither shown nor asked for: no tracking
+        for key in ("command_m_s", "command_error_m_s"):
+            recorded[key] = np.full_like(recorded[key], np.nan)
     return Recording(
-        **{k: np.array(v) for k, v in rows.items()},
+        **recorded,
         fell=fell,
         nonfinite=nonfinite,
         omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator)),
