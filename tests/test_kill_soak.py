@@ -38,10 +38,15 @@ def logged_steps(run: Path) -> list[int]:
     return [json.loads(line)["env_step"] for line in path.read_text().splitlines() if line.endswith("}")]
 
 
-def writing(run: Path) -> bool:
-    """Whether a checkpoint write is under way: its temporary file exists."""
+def temporary_files(run: Path) -> set[str]:
+    """The checkpoint writes' temporary files: one is under way, or a SIGKILL left it (never read)."""
     folder = run / "checkpoints"
-    return folder.is_dir() and any(path.name.endswith(".tmp") for path in folder.iterdir())
+    return {path.name for path in folder.iterdir() if path.name.endswith(".tmp")} if folder.is_dir() else set()
+
+
+def writing(run: Path) -> bool:
+    """Whether a checkpoint write is under way (or was killed): its temporary file exists."""
+    return bool(temporary_files(run))
 
 
 def test_kill_soak(tmp_path, monkeypatch):
@@ -73,6 +78,7 @@ def test_kill_soak(tmp_path, monkeypatch):
         resumed_from = newest_step(run)
         metrics = run / "metrics.jsonl"
         old_file = metrics.stat().st_ino if metrics.exists() else None  # a session rewrites it as it starts
+        stale = temporary_files(run)  # left by SIGKILLs of earlier sessions
         session = context.Process(target=toy_train.main, args=([*arguments, *(["--resume"] if resumed_from else [])],))
         session.start()
         deadline = time.monotonic() + 60
@@ -88,7 +94,7 @@ def test_kill_soak(tmp_path, monkeypatch):
             time.sleep(0.005)  # wait until this session writes its first row: training is running
         terminate = kills % 3 == 2
         if kills % 3 == 0 or kills % 6 == 5:
-            while not writing(run) and session.is_alive() and time.monotonic() < deadline:
+            while not temporary_files(run) - stale and session.is_alive() and time.monotonic() < deadline:
                 time.sleep(0.001)  # the write sleeps SLOW_WRITE_VARIABLE seconds before its rename
         else:
             time.sleep(rng.uniform(0.0, 0.3))
@@ -100,11 +106,11 @@ def test_kill_soak(tmp_path, monkeypatch):
         if terminate:
             assert session.exitcode == 0, f"SIGTERM: the session ended with {session.exitcode}"
             assert newest_step(run) == max(logged_steps(run)) > resumed_from  # nothing lost
-            assert not writing(run)
+            assert temporary_files(run) <= stale  # a SIGTERM mid-write lets the write finish
             stops.add(newest_step(run))
         else:
             assert session.exitcode == -signal.SIGKILL, f"the session ended by itself ({session.exitcode})"
-            mid_write += writing(run)
+            mid_write += bool(temporary_files(run) - stale)
             assert max(logged_steps(run)) - newest_step(run) <= CHECKPOINT_EVERY  # at most one interval lost
         assert newest_step(run) >= resumed_from
     assert mid_write >= 2  # of the 4 SIGKILLs aimed at a write
