@@ -5,12 +5,11 @@ import math
 
 import numpy as np
 import pytest
-import warp as wp
-from newton import GeoType
+from test_scm import Bodies
 
 from warpbiped.env import EnvConfig
 from warpbiped.soil import SOIL_PRESETS, SoilParams, soil_array, soil_preset
-from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+from warpbiped.terrain import TerrainConfig
 from warpbiped.train.config import apply_overrides
 
 DT = 1e-3
@@ -54,36 +53,12 @@ def quat_product(a, b):
     )
 
 
-class Rig:
+class Rig(Bodies):
     """Kinematic boxes, one body each, one world each: body_q / body_qd set by hand, as in Newton's state."""
 
     def __init__(self, soils, half=PLATE, config=CONFIG, inv_mass=None):
         n = len(soils)
-        shapes = ContactShapes.from_arrays(
-            body=list(range(n)),
-            transform=[[0, 0, 0, 0, 0, 0, 1]] * n,
-            shape_type=[int(GeoType.BOX)] * n,
-            scale=[half] * n,
-            shape_ids=[[w] for w in range(n)],
-            device="cpu",
-            body_inv_mass=inv_mass,
-        )
-        self.terrain = Terrain(n, shapes, list(soils), config, "cpu")
-        self.q = np.tile(np.array([0, 0, 0, 0, 0, 0, 1], dtype=np.float32), (n, 1))  # (body, 7)
-        self.qd = np.zeros((n, 6), dtype=np.float32)  # (body, 6)
-        self.com = np.zeros((n, 3), dtype=np.float32)  # (body, 3)
-        self.body_f = wp.zeros(n, dtype=wp.spatial_vector, device="cpu")  # (body,)
-
-    def step(self):
-        self.body_f.zero_()
-        self.terrain.step(
-            wp.array(self.q, dtype=wp.transform, device="cpu"),
-            wp.array(self.qd, dtype=wp.spatial_vector, device="cpu"),
-            wp.array(self.com, dtype=wp.vec3, device="cpu"),
-            self.body_f,
-            DT,
-        )
-        return self.body_f.numpy()
+        super().__init__([half] * n, list(range(n)), list(soils), config, inv_mass=inv_mass)
 
     def move(self, velocity, steps=3, rotation=(0.0, 0.0, 0.0, 1.0), depth=DEPTH):
         """The plate (bottom ``depth`` below the surface) moving at ``velocity`` for ``steps`` steps; the

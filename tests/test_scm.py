@@ -21,7 +21,7 @@ COHESIVE = SoilParams(k_phi=0.2e6, k_c=2e4, n=1.1)
 class Bodies:
     """Kinematic boxes, one body each, placed by hand: arrays laid out as Newton's state."""
 
-    def __init__(self, half_extents, world_of_body, soil, config=CONFIG, shape_types=None, com=None):
+    def __init__(self, half_extents, world_of_body, soil, config=CONFIG, shape_types=None, com=None, inv_mass=None):
         n = len(half_extents)
         num_worlds = max(world_of_body) + 1
         ids = [[s for s in range(n) if world_of_body[s] == w] for w in range(num_worlds)]
@@ -33,6 +33,7 @@ class Bodies:
             scale=half_extents,
             shape_ids=ids,
             device="cpu",
+            body_inv_mass=inv_mass,
         )
         self.terrain = Terrain(num_worlds, self.shapes, soil, config, "cpu")
         self.q = np.tile(np.array([0, 0, 0, 0, 0, 0, 1], dtype=np.float32), (n, 1))
