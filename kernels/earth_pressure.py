@@ -30,6 +30,10 @@ from warpbiped.kernels.scm import (
 
 STRIPS = wp.constant(4)
 """Strips across the width of each side face, each with its own local surface and velocity."""
+strip_values = wp.types.vector(length=STRIPS, dtype=float)
+"""One value per strip (length :data:`STRIPS`)."""
+strip_points = wp.types.matrix(shape=(STRIPS, 3), dtype=float)
+"""One point [m] per strip, a row each (:data:`STRIPS` rows)."""
 MIN_REFERENCE_SPEED = wp.constant(1.0e-3)
 """Smallest mobilisation speed v_ref [m/s] (:func:`face_wrench`)."""
 
@@ -172,20 +176,26 @@ def face_wrench(
     body driven kinematically): the explicit step then cannot overshoot, and the full force does not switch
     on at the slightest forward speed and chatter.
     """
-    rankine = float(0.0)
+    forces = strip_values()  # each strip's full load [N], zero where it does not move into the soil
+    speeds = strip_values()
+    points = strip_points()
     for strip in range(STRIPS):
         load = strip_load(face, strip, grid, ground, world, motion, gradient, intercept)
         if load.speed > 0.0:
-            rankine += load.force
+            forces[strip] = load.force
+            speeds[strip] = load.speed
+            points[strip] = load.point
+    rankine = float(0.0)
+    for strip in range(STRIPS):
+        rankine += forces[strip]
     wrench = wp.spatial_vector()
     if rankine <= 0.0:
         return wrench
     reference_speed = wp.max(MIN_REFERENCE_SPEED, rankine * dt * inv_mass)
     for strip in range(STRIPS):
-        load = strip_load(face, strip, grid, ground, world, motion, gradient, intercept)
-        if load.speed > 0.0:
-            force = -load.force * wp.min(1.0, load.speed / reference_speed) * face.normal
-            wrench += wp.spatial_vector(force, wp.cross(load.point - motion.x_com, force))
+        if forces[strip] > 0.0:
+            force = -forces[strip] * wp.min(1.0, speeds[strip] / reference_speed) * face.normal
+            wrench += wp.spatial_vector(force, wp.cross(points[strip] - motion.x_com, force))
     return wrench
 
 
