@@ -14,7 +14,7 @@ from warpbiped.env import (
     RewardWeights,
     observation_names,
 )
-from warpbiped.kernels.env import OBSERVATION_TERMS
+from warpbiped.kernels.terms import OBSERVATION_TERMS
 from warpbiped.robot import JOINT_NAMES, RobotConfig
 
 

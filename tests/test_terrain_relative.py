@@ -12,7 +12,7 @@ from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, robot_state
 from warpbiped.ground import GroundConfig
-from warpbiped.kernels import env as kernels
+from warpbiped.kernels import falls, world_state
 
 SLOPE_DEG = 5.0
 
@@ -45,9 +45,12 @@ def test_a_robot_held_on_a_slope_reads_what_it_reads_on_flat_ground():
 
 @wp.kernel
 def upper_body_check(
-    tables: kernels.RobotTables, rules: kernels.EpisodeRules, state: kernels.RobotState, out: wp.array(dtype=int)
+    tables: world_state.RobotTables,
+    rules: world_state.EpisodeRules,
+    state: world_state.RobotState,
+    out: wp.array(dtype=int),
 ):
-    out[0] = int(kernels.upper_body_below_ground(tables, rules, state, 0))
+    out[0] = int(falls.upper_body_below_ground(tables, rules, state, 0))
 
 
 def test_a_thigh_below_the_soil_surface_is_a_fall_unless_it_is_in_a_rut():

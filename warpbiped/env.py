@@ -40,6 +40,7 @@ import warp as wp
 from warpbiped.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.ground import Ground, GroundConfig, ground_config
 from warpbiped.kernels import env as kernels
+from warpbiped.kernels import joint_control, terms, world_state
 from warpbiped.kernels.actuator import Actuators
 from warpbiped.kernels.scm import SoilGrid, SoilNode
 from warpbiped.model import build_model
@@ -67,21 +68,21 @@ OBSERVATION_SETS = {
     "study": ("com", "q", "qd", "com_v", "prev_action"),
     "extended": ("com", "q", "qd", "com_v", "prev_action", "torso_pitch", "torso_pitch_rate", "foot_force"),
 }
-"""Observation terms (:data:`warpbiped.kernels.env.OBSERVATION_TERMS`) of each ``EnvConfig.observation``, in order:
+"""Observation terms (:data:`warpbiped.kernels.terms.OBSERVATION_TERMS`) of each ``EnvConfig.observation``, in order:
 ``study`` is the study's 26 values, ``extended`` adds torso pitch, pitch rate and the feet's soil forces."""
 
-REWARD_TERMS = tuple(term.name for term in kernels.REWARD_TERMS)
+REWARD_TERMS = tuple(term.name for term in terms.REWARD_TERMS)
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
 
 
 def _reward_weights_class():
-    """:class:`RewardWeights`, one float field per reward term of :data:`warpbiped.kernels.env.REWARD_TERMS`."""
+    """:class:`RewardWeights`, one float field per reward term of :data:`warpbiped.kernels.terms.REWARD_TERMS`."""
     doc = "Weight of each reward term (defaults: the study's reward, forward progress with lateral and vertical\n"
     doc += "displacement penalised). reward = sum_i weight_i term_i; the terms (penalties are negative):\n\n"
-    doc += "\n".join(f"* ``{t.name}``: {t.doc}" for t in kernels.REWARD_TERMS)
+    doc += "\n".join(f"* ``{t.name}``: {t.doc}" for t in terms.REWARD_TERMS)
     cls = dataclasses.make_dataclass(
         "RewardWeights",
-        [(t.name, float, dataclasses.field(default=t.study_weight)) for t in kernels.REWARD_TERMS],
+        [(t.name, float, dataclasses.field(default=t.study_weight)) for t in terms.REWARD_TERMS],
         frozen=True,
         namespace={"__doc__": doc, "values": lambda self: [getattr(self, name) for name in REWARD_TERMS]},
     )
@@ -292,10 +293,10 @@ class EnvConfig:
         return sum(term.width for term in observation_terms(self))
 
 
-def observation_terms(config: EnvConfig) -> list[kernels.ObservationTerm]:
+def observation_terms(config: EnvConfig) -> list[terms.ObservationTerm]:
     """The observed terms of ``config``, in column order: its observation set, the gait phase whenever the gait
     clock drives the reference (``reference="gait"``), and the command when it is observed (``command.observed``)."""
-    by_name = {term.name: term for term in kernels.OBSERVATION_TERMS}
+    by_name = {term.name: term for term in terms.OBSERVATION_TERMS}
     names = OBSERVATION_SETS[config.observation] + (("gait_phase",) if config.reference == "gait" else ())
     names += ("command",) if config.command.observed else ()
     return [by_name[name] for name in names]
@@ -303,16 +304,16 @@ def observation_terms(config: EnvConfig) -> list[kernels.ObservationTerm]:
 
 def observation_names(config: EnvConfig) -> list[str]:
     """Name of each observation column, in order (``q_left_hip``, ``com_v_x``, ...)."""
-    return [name for term in observation_terms(config) for name in term.entry_names()]
+    return [name for term in observation_terms(config) for name in term.entry_names(JOINT_NAMES)]
 
 
 def observation_columns(config: EnvConfig) -> list[int]:
-    """First column of each term of :data:`warpbiped.kernels.env.OBSERVATION_TERMS`, -1 where not observed."""
+    """First column of each term of :data:`warpbiped.kernels.terms.OBSERVATION_TERMS`, -1 where not observed."""
     first, column = {}, 0
     for term in observation_terms(config):
         first[term.name] = column
         column += term.width
-    return [first.get(term.name, -1) for term in kernels.OBSERVATION_TERMS]
+    return [first.get(term.name, -1) for term in terms.OBSERVATION_TERMS]
 
 
 def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
@@ -365,9 +366,9 @@ def no_soil(device) -> SoilGrid:
     return grid
 
 
-def robot_state(state: newton.State) -> kernels.RobotState:
+def robot_state(state: newton.State) -> world_state.RobotState:
     """The Warp struct of a Newton state's body and joint arrays."""
-    r = kernels.RobotState()
+    r = world_state.RobotState()
     r.body_q, r.body_qd, r.joint_q, r.joint_qd = state.body_q, state.body_qd, state.joint_q, state.joint_qd
     return r
 
@@ -464,16 +465,16 @@ class BipedEnv:
             return draw_soils(c.soil_ranges, num_worlds, c.seed, SoleLoad.of_robot(self.robot))
         return [soil_preset(c.soil)] * num_worlds
 
-    def _make_joint_control(self) -> kernels.JointControl:
+    def _make_joint_control(self) -> joint_control.JointControl:
         c, d = self.config, self.wp_device
-        control = kernels.JointControl()
+        control = joint_control.JointControl()
         control.reference = {
-            "none": kernels.REFERENCE_NONE,
-            "stand": kernels.REFERENCE_STAND,
-            "gait": kernels.REFERENCE_GAIT,
+            "none": joint_control.REFERENCE_NONE,
+            "stand": joint_control.REFERENCE_STAND,
+            "gait": joint_control.REFERENCE_GAIT,
         }[c.reference]
         control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (7,)
-        table = kernels.GaitTable()
+        table = joint_control.GaitTable()
         q, qd, swing = np.zeros((1, 7)), np.zeros((1, 7)), np.zeros((1, 2))  # unused without a gait reference
         if c.reference == "gait":
             q, qd, swing = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
@@ -482,7 +483,7 @@ class BipedEnv:
         table.swing = wp.array(swing, dtype=float, device=d)  # (sample, 2)
         table.period = c.gait_config.period
         control.gait = table
-        g, b = c.gait_config, kernels.Balance()
+        g, b = c.gait_config, joint_control.Balance()
         b.pitch_kp, b.pitch_kd, b.placement_kv, b.world_frame = g.pitch_kp, g.pitch_kd, g.placement_kv, g.world_frame
         b.swing_lift, b.ground = g.swing_lift, self.ground.shapes
         b.link_length = 0.5 * (self.robot.thigh_length + self.robot.shank_length)
@@ -508,7 +509,7 @@ class BipedEnv:
         def table(values):
             return wp.array(np.asarray(values, dtype=np.int32), dtype=int, device=d)
 
-        t = kernels.RobotTables()
+        t = world_state.RobotTables()
         t.bodies_per_world = self.model.body_count // n
         t.pelvis, t.torso = table(ix.pelvis_body), table(ix.torso_body)  # (world,)
         t.feet = table(ix.foot_bodies)  # (world, 2)
@@ -530,7 +531,7 @@ class BipedEnv:
         self._root_z = table(root[:, 2 if free else 1])  # (world,)
 
         c = self.config
-        r = kernels.EpisodeRules()
+        r = world_state.EpisodeRules()
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
         r.ground = self.ground.shapes
@@ -542,7 +543,7 @@ class BipedEnv:
         r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (reward terms,)
         self.rules = r
 
-        e = kernels.Episodes()
+        e = world_state.Episodes()
         e.time, e.return_so_far, e.last_return, e.last_distance = (wp.zeros(n, dtype=float, device=d) for _ in range(4))
         e.count, e.length, e.last_length = (wp.zeros(n, dtype=int, device=d) for _ in range(3))
         e.com_start, e.com_prev = wp.zeros(n, dtype=wp.vec3, device=d), wp.zeros(n, dtype=wp.vec3, device=d)
@@ -560,7 +561,7 @@ class BipedEnv:
         p.start = wp.zeros((n, max(c.pushes.count, 1)), dtype=float, device=d)  # (world, push) [s]
         p.vector = wp.zeros((n, max(c.pushes.count, 1)), dtype=wp.vec3, device=d)  # (world, push) [N]
         self.pushes = p
-        k = kernels.Commands()
+        k = terms.Commands()
         k.seed, (k.low, k.high), k.sigma = c.seed, c.command.speed_range, c.command.sigma
         k.resample_steps = int(round(c.command.resample_s / c.control_dt))
         k.speed = wp.zeros(n, dtype=float, device=d)  # (world,) [m/s]
@@ -574,7 +575,7 @@ class BipedEnv:
             return wp.zeros(n, dtype=wp.bool, device=d)
 
         self.actions = floats(n, 7)  # (world, joint) the policy's actions as given
-        b = kernels.ControlBuffers()
+        b = world_state.ControlBuffers()
         b.applied, b.previous = floats(n, 7), floats(n, 7)  # (world, joint) clamped actions
         b.q_ref, b.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
         b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
@@ -614,7 +615,7 @@ class BipedEnv:
     def _physics_step(self, substep: int):
         s0, s1 = self.state_0, self.state_1
         wp.launch(
-            kernels.joint_torques,
+            joint_control.joint_torques,
             self.num_worlds,
             inputs=[
                 self.buffers,
@@ -698,7 +699,7 @@ class BipedEnv:
     def _control_step(self):
         """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
         d, n = self.wp_device, self.num_worlds
-        wp.launch(kernels.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
+        wp.launch(joint_control.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
         if self.terrain is not None:
             self.terrain.follow(self.state_0.body_q)
         for buffer in ("foot_force", "effort", "joint_power", "joint_speed_peak", "envelope_share"):

@@ -32,7 +32,7 @@ import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.ground import GroundConfig, parse_ground
-from warpbiped.kernels.env import FOOT_CONTACT_HEIGHT
+from warpbiped.kernels.terms import FOOT_CONTACT_HEIGHT
 from warpbiped.paths import json_text
 from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
 from warpbiped.soil import RIGID

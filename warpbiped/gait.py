@@ -3,7 +3,7 @@
 The env tracks it with a joint PD at the physics rate (``EnvConfig(reference="gait")`` with ``action="residual"``
 or ``"position"``, gains from :class:`GaitConfig`), reading it from a table sampled once over one period
 (:meth:`GaitReference.table`), with the balance feedback of the *Balance* fields of :class:`GaitConfig` (the
-kernel is :func:`warpbiped.kernels.env.joint_torques`).
+kernel is :func:`warpbiped.kernels.joint_control.joint_torques`).
 
 Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JOINT_NAMES` order):
 
@@ -48,10 +48,10 @@ class GaitConfig:
     near critically.
 
     The fields marked *Balance* are the reference controller's feedback on the gait
-    (:func:`warpbiped.kernels.env.balance_offsets`, :func:`~warpbiped.kernels.env.stance_hip_torque`): the
-    stance hip servoes the pelvis upright, the swing leg and torso targets are in the world frame, the swing
-    foot lands further forward the faster the robot goes (Raibert), and lifts higher the deeper the stance
-    foot sinks.
+    (:func:`warpbiped.kernels.joint_control.balance_offsets`,
+    :func:`~warpbiped.kernels.joint_control.stance_hip_torque`): the stance hip servoes the pelvis upright, the
+    swing leg and torso targets are in the world frame, the swing foot lands further forward the faster the robot
+    goes (Raibert), and lifts higher the deeper the stance foot sinks.
     """
 
     step_length: float = 0.4
