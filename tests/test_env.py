@@ -10,6 +10,7 @@ from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.robot import ActuatorConfig, RobotConfig
+from warpbiped.snapshot import rotate
 
 
 def make_env(num_worlds=1, **changes):
@@ -183,3 +184,32 @@ def test_free_root_stands():
     heights = hold_standing(env, 0.5)
     assert np.isfinite(heights).all() and heights[-1] > 0.3
     assert env.model.joint_dof_count == 7 + 6
+
+
+def test_snapshot_is_a_read_only_copy_that_goes_stale_when_the_env_steps():
+    env = make_env(num_worlds=2, gait="stand")
+    env.reset()
+    now = env.snapshot()
+    np.testing.assert_array_equal(now.body_q, env.state_0.body_q.numpy())
+    np.testing.assert_array_equal(now.world_bodies(1), env.state_0.body_q.numpy()[now.layout.bodies(1)])
+    assert not now.body_q.flags.writeable and not now.layout.foot_bodies.flags.writeable
+    np.testing.assert_array_equal(now.com_travel, np.zeros(2))  # at an episode's start
+    window = now.soil(1)
+    np.testing.assert_array_equal(window.nodes, env.terrain.nodes(1))
+    assert window.nodes.shape == (len(window.xs), len(window.ys)) == SMALL.shape
+    env.step(torch.zeros(2, 7))
+    assert now.soil(1) is window  # already read: kept
+    with pytest.raises(RuntimeError, match="stale"):
+        now.soil(0)
+    assert not np.array_equal(env.snapshot().body_q, now.body_q)
+
+
+def test_rotate_turns_vectors_by_quaternions():
+    """A quarter turn about z takes x to y; half a turn about x takes (y, z) to (-y, -z); shapes broadcast."""
+    s = np.sqrt(0.5)
+    about_z, about_x = np.array([0.0, 0.0, s, s]), np.array([1.0, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(rotate(about_z, np.array([1.0, 0.0, 0.0])), [0.0, 1.0, 0.0], atol=1e-12)
+    turned = rotate(np.stack([about_z, about_x])[:, None], np.array([[[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]] * 2))
+    np.testing.assert_allclose(
+        turned, [[[-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], [[0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]], atol=1e-12
+    )

@@ -16,12 +16,7 @@ from warpbiped.env import (
 )
 from warpbiped.kernels.terms import OBSERVATION_TERMS
 from warpbiped.robot import JOINT_NAMES, RobotConfig
-
-
-def rotate(q, v):
-    """Rotate ``v`` by the unit quaternion ``q = (x, y, z, w)``."""
-    u, w = q[:3], q[3]
-    return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
+from warpbiped.snapshot import rotate
 
 
 def host_measurements(env, world):

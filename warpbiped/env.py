@@ -46,6 +46,7 @@ from warpbiped.kernels.scm import SoilGrid, SoilNode
 from warpbiped.model import build_model
 from warpbiped.randomization import GroundRanges, SoilRanges, SoleLoad, draw_grounds, draw_soils
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.snapshot import EnvLayout, Snapshot
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
 from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
 
@@ -106,10 +107,11 @@ class PushConfig:
     """
 
     count: int = 0
+    """Random horizontal pushes per episode."""
     force: float = 50.0
-    """[N]"""
+    """Push magnitude [N]."""
     duration: float = 0.2
-    """[s]"""
+    """Push duration [s]."""
     earliest: float = 1.0
     """No push starts before this time of the episode [s]."""
 
@@ -406,6 +408,10 @@ class BipedEnv:
             actuator=config.actuator,
         )
         self.model, self.indices = biped.model, biped.indices
+        self.layout = EnvLayout.of(self.model, self.indices, sole_offset=robot.foot_size[2] / 2.0, has_soil=not rigid)
+        """Where each world's robot lives in the model (read-only; see :mod:`warpbiped.snapshot`)."""
+        self.version = 0
+        """Control steps and resets so far: a :class:`~warpbiped.snapshot.Snapshot` of an older version is stale."""
         self.state_0, self.state_1 = self.model.state(), self.model.state()
         self.control = self.model.control()
         self.initial_q = wp.clone(self.model.joint_q)
@@ -487,7 +493,7 @@ class BipedEnv:
         b.pitch_kp, b.pitch_kd, b.placement_kv, b.world_frame = g.pitch_kp, g.pitch_kd, g.placement_kv, g.world_frame
         b.swing_lift, b.ground = g.swing_lift, self.ground.shapes
         b.link_length = 0.5 * (self.robot.thigh_length + self.robot.shank_length)
-        b.sole_offset = self.robot.foot_size[2] / 2.0
+        b.sole_offset = self.layout.sole_offset
         b.rigid_ground = int(c.soil == RIGID)
         b.speed, b.leg_length = g.speed, g.hip_height - self.robot.foot_size[2]
         control.balance = b
@@ -522,7 +528,7 @@ class BipedEnv:
             [0.5 * np.asarray(size) for size in self.robot.upper_body_sizes()], dtype=wp.vec3, device=d
         )
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
-        t.sole_offset = self.robot.foot_size[2] / 2.0
+        t.sole_offset = self.layout.sole_offset
         self.tables = t
         root = ix.root_coords  # (world, 3) planar (x, z, pitch) or (world, 7) free (x, y, z, quaternion)
         free = self.config.root == "free"
@@ -728,6 +734,7 @@ class BipedEnv:
                 f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}"
             )
         self.actions_t.copy_(actions)
+        self.version += 1
         with self._ordered_streams():
             if self._graph is not None:
                 wp.capture_launch(self._graph)
@@ -752,11 +759,20 @@ class BipedEnv:
             self.noise.seed = self.commands.seed = seed
             self.episodes.count.zero_()
             self._graph = None  # the seed is baked into a captured graph
+        self.version += 1
         ended = wp.to_torch(self.ended)
         ended.copy_(torch.ones_like(ended) if mask is None else mask.to(device=self.device, dtype=torch.bool))
         with self._ordered_streams():
             self._reset_ended()
         return self.obs_t, self.info
+
+    def snapshot(self) -> Snapshot:
+        """A read-only host copy of the robots and the soil now (see :mod:`warpbiped.snapshot`)."""
+        return Snapshot(self)
+
+    def viewer_state(self) -> newton.State:
+        """Newton's state of the current step, for a Newton viewer's ``log_state`` (it reads, never writes it)."""
+        return self.state_0
 
     def push_schedule(self) -> np.ndarray:
         """The pushes of each world's current episode: ``(world, push, 4)`` rows of start time [s] and force

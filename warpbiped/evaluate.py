@@ -35,6 +35,7 @@ from warpbiped.ground import GroundConfig, parse_ground
 from warpbiped.kernels.terms import FOOT_CONTACT_HEIGHT
 from warpbiped.paths import json_text
 from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.snapshot import Snapshot, rotate
 from warpbiped.soil import RIGID
 
 SNAPSHOTS = 8
@@ -187,12 +188,11 @@ def record(
     steps = int(round(seconds / env.control_dt))
     if steps < 1:
         raise ValueError(f"seconds={seconds!r} is shorter than one control step ({env.control_dt} s)")
-    ix = env.indices
-    half_foot = env.robot.foot_size[2] / 2.0
+    layout = env.layout
     rigid = env.config.soil == RIGID
     obs, info = env.reset()
     pushes = env.push_schedule()
-    gait_offset = env.episodes.gait_offset.numpy().copy()
+    gait_offset = env.snapshot().gait_offset.copy()
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
     nonfinite = np.zeros(n, dtype=bool)
@@ -211,13 +211,13 @@ def record(
         blown_up = alive & info["nonfinite"].cpu().numpy()
         nonfinite |= blown_up
         fell |= alive & terminated.cpu().numpy()
-        body_q = env.state_0.body_q.numpy()
+        now = env.snapshot()
         # an ended world's distance is in info; a running one's from the env's centre-of-mass bookkeeping
-        com = env.episodes.com_prev.numpy()[:, 0] - env.episodes.com_start.numpy()[:, 0]
-        distance = np.where(blown_up, distance, np.where(ended, info["episode_distance_m"].cpu().numpy(), com))
-        feet = body_q[ix.foot_bodies]  # (world, foot, 7)
-        ground = env.ground.level(np.arange(n)[:, None], feet[..., 0], feet[..., 1])  # under each sole centre
-        sole_height = feet[..., 2] - half_foot - ground  # (world, foot) [m]
+        travel = now.com_travel
+        distance = np.where(blown_up, distance, np.where(ended, info["episode_distance_m"].cpu().numpy(), travel))
+        feet = now.body_q[layout.foot_bodies]  # (world, foot, 7)
+        ground = now.ground_level(np.arange(n)[:, None], feet[..., 0], feet[..., 1])  # under each sole centre
+        sole_height = feet[..., 2] - layout.sole_offset - ground  # (world, foot) [m]
         force = info["foot_force_n"].cpu().numpy().copy()  # (world, foot) [N]
         rows["time_s"].append((step + 1) * env.control_dt)
         rows["distance_m"].append(distance)
@@ -229,7 +229,7 @@ def record(
             rows[key].append(info[key].cpu().numpy().copy())
         rows["alive"].append(alive & ~blown_up)
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
-            snapshots.append(_snapshot(env, (step + 1) * env.control_dt))
+            snapshots.append(_side_view(now, (step + 1) * env.control_dt))
         if on_frame is not None:
             on_frame(alive & ~ended)
         alive &= ~ended
@@ -253,41 +253,31 @@ def record(
     )
 
 
-def _snapshot(env: BipedEnv, time_s: float) -> dict:
+def _side_view(now: Snapshot, time_s: float) -> dict:
     """World 0 from the side: each body's box outline in (x, z) and the ground profile under the left foot
     (the soil window's levels, or the rigid ground's shape)."""
-    bodies = slice(0, env.model.body_count // env.num_worlds)
-    body_q = env.state_0.body_q.numpy()[bodies]
-    shapes = [s for s in env.indices.shapes[0]]
-    scale = env.model.shape_scale.numpy()
-    shape_body = env.model.shape_body.numpy()
+    layout, body_q = now.layout, now.body_q
     outlines = []
-    for s in shapes:
-        p, q = body_q[shape_body[s], :3], body_q[shape_body[s], 3:]
-        hx, _, hz = scale[s]
+    for s in layout.shapes[0]:
+        p, q = body_q[layout.shape_body[s], :3], body_q[layout.shape_body[s], 3:]
+        hx, _, hz = layout.shape_scale[s]
         corners = np.array([[-hx, 0, -hz], [hx, 0, -hz], [hx, 0, hz], [-hx, 0, hz], [-hx, 0, -hz]])
-        outlines.append((_rotate(q, corners) + p)[:, [0, 2]])
-    foot = body_q[env.indices.foot_bodies[0, 0]]
-    if env.terrain is not None:
-        xs, ys = env.terrain.node_xy(0)
-        row = int(np.argmin(np.abs(ys - foot[1])))
-        profile = (xs, env.terrain.nodes(0)["level"][:, row].copy())
+        outlines.append((rotate(q, corners) + p)[:, [0, 2]])
+    foot = body_q[layout.foot_bodies[0, 0]]
+    soil = now.soil(0)
+    if soil is not None:
+        row = int(np.argmin(np.abs(soil.ys - foot[1])))
+        profile = (soil.xs, soil.nodes["level"][:, row].copy())
     else:
         xs = foot[0] + np.linspace(-1.0, 1.0, 201)
-        profile = (xs, env.ground.level(0, xs, foot[1]))
+        profile = (xs, now.ground_level(0, xs, foot[1]))
     return {
         "time_s": time_s,
         "outlines": outlines,
         "profile": profile,
-        "ground_z": float(env.ground.level(0, foot[0], foot[1])),
-        "soil_window": env.terrain is not None,
+        "ground_z": float(now.ground_level(0, foot[0], foot[1])),
+        "soil_window": soil is not None,
     }
-
-
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate rows of ``v`` by the unit quaternion ``q = (x, y, z, w)``."""
-    u, w = q[:3], q[3]
-    return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
 
 
 def episode_distances(rec: Recording) -> tuple[np.ndarray, np.ndarray]:

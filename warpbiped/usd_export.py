@@ -13,7 +13,7 @@ Layout, per exported world ``w``::
                                         frame's control step [N] (``env.info["foot_force_n"]``; zero on
                                         rigid ground, where it is not measured)
     /World/world_w/<body>               Xform per body, time-sampled translate (float3) and orient (quatf):
-                                        the body's world pose ``env.state_0.body_q``
+                                        the body's world pose (``env.snapshot().body_q``)
     /World/world_w/<body>/<shape>       the body's visible shapes as Gprims (a box is a Cube of size 2
                                         scaled by its half extents, as in :class:`newton.viewer.ViewerUSD`)
     /World/world_w/soil/tile_I_J        SCM soil surface: Meshes of fixed topology (quads), time-sampled
@@ -67,6 +67,7 @@ from newton import GeoType, ShapeFlags
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 from warpbiped.paths import check_output_file
+from warpbiped.snapshot import Snapshot, SoilWindow
 
 SUFFIXES = (".usd", ".usda", ".usdc")
 FOOT_FORCE_ATTRS = ("warpbiped:leftFootForce", "warpbiped:rightFootForce")
@@ -181,24 +182,23 @@ class _Tile:
 class _WorldExport:
     """The prims of one exported world and the writing of its samples."""
 
-    def __init__(self, stage: Usd.Stage, env, world: int, soil: SoilExport):
+    def __init__(self, stage: Usd.Stage, model, now: Snapshot, world: int, soil: SoilExport):
         self.world = world
         self.prim = UsdGeom.Xform.Define(stage, f"/World/world_{world}")
         self.forces = [self._force_attr(name, side) for name, side in zip(FOOT_FORCE_ATTRS, ("left", "right"))]
-        bodies_per_world = env.model.body_count // env.num_worlds
-        self.bodies = np.arange(world * bodies_per_world, (world + 1) * bodies_per_world)
-        self.body_ops = self._define_bodies(stage, env.model)
+        bodies = now.layout.bodies(world)
+        self.bodies = np.arange(bodies.start, bodies.stop)
+        self.body_ops = self._define_bodies(stage, model)
         self.sinkage_scale = soil.sinkage_scale
-        self.terrain, self.tiles = env.terrain, {}
-        if self.terrain is not None:
-            feet_y = env.state_0.body_q.numpy()[env.indices.foot_bodies[world], 1]
-            xs, ys = self.terrain.node_xy(world)
-            start = self.terrain.window_start()[world]
-            rows = start[1] + _soil_rows(ys, feet_y, soil)  # lattice j of the exported rows
-            middle = start[1] + int(np.argmin(np.abs(ys - feet_y.mean())))
+        self.tiles = {}
+        window = now.soil(world)
+        if window is not None:
+            feet_y = now.body_q[now.layout.foot_bodies[world], 1]
+            rows = window.start[1] + _soil_rows(window.ys, feet_y, soil)  # lattice j of the exported rows
+            middle = window.start[1] + int(np.argmin(np.abs(window.ys - feet_y.mean())))
             below, above = rows[rows <= middle], rows[rows >= middle]
             self.row_groups = [below, above] if len(below) > 1 and len(above) > 1 else [rows]
-            self.tile_columns = max(1, int(round(soil.tile_length / self.terrain.config.spacing)))
+            self.tile_columns = max(1, int(round(soil.tile_length / window.spacing)))
             self.scope = UsdGeom.Scope.Define(stage, self.prim.GetPath().AppendChild("soil"))
             self.stage = stage
 
@@ -224,46 +224,48 @@ class _WorldExport:
                 )
         return ops
 
-    def _window_tiles(self) -> range:
-        """Indices of the tiles that the soil window covers now (tile I holds lattice columns
+    def _window_tiles(self, window: SoilWindow) -> range:
+        """Indices of the tiles that the soil ``window`` covers (tile I holds lattice columns
         [I n, (I + 1) n], ``n`` = ``tile_columns``)."""
-        i0, n = int(self.terrain.window_start()[self.world][0]), self.tile_columns
-        return range(i0 // n, (i0 + self.terrain.nx - 1) // n + 1)
+        i0, n = int(window.start[0]), self.tile_columns
+        return range(i0 // n, (i0 + len(window.xs) - 1) // n + 1)
 
-    def define_tiles(self) -> None:
+    def define_tiles(self, now: Snapshot) -> None:
         """Define the tiles the soil window has reached (undeformed ground as their surface); outside any
         ``Sdf.ChangeBlock``, where prims cannot be defined."""
-        if self.terrain is None:
+        window = now.soil(self.world)
+        if window is None:
             return
-        for tile in self._window_tiles():
+        for tile in self._window_tiles(window):
             if tile in self.tiles:
                 continue
-            terrain, n = self.terrain, self.tile_columns
+            n = self.tile_columns
             columns = np.arange(tile * n, (tile + 1) * n + 1)
-            origin, h = terrain.config.origin, terrain.config.spacing
+            origin, h = window.origin, window.spacing
             self.tiles[tile] = []
             for j, rows in enumerate(self.row_groups):
                 gx, gy = np.meshgrid(origin[0] + h * columns, origin[1] + h * rows, indexing="ij")
                 name = f"tile_{tile:03d}_{j}" if tile >= 0 else f"tile_m{-tile:03d}_{j}"  # m: behind column 0
                 mesh = _define_grid_mesh(self.stage, self.scope.GetPath().AppendChild(name), *gx.shape)
-                z0 = terrain.ground.level(self.world, gx, gy)
+                z0 = now.ground_level(self.world, gx, gy)
                 xy = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(np.float32)
                 self.tiles[tile].append(_Tile(mesh, columns, rows, xy, z0, z0.copy()))
 
-    def write(self, frame: int, body_q: np.ndarray, foot_force: np.ndarray) -> int:
+    def write(self, frame: int, now: Snapshot, foot_force: np.ndarray) -> int:
         """Sample this world at ``frame``: all bodies' poses, the foot forces (world, 2) and the soil tiles
         that changed under its soil window. Returns the bytes written."""
-        for (translate, orient), (px, py, pz, qx, qy, qz, qw) in zip(self.body_ops, body_q[self.bodies]):
+        for (translate, orient), (px, py, pz, qx, qy, qz, qw) in zip(self.body_ops, now.body_q[self.bodies]):
             translate.Set(Gf.Vec3f(float(px), float(py), float(pz)), frame)
             orient.Set(Gf.Quatf(float(qw), float(qx), float(qy), float(qz)), frame)
         for attr, force in zip(self.forces, foot_force[self.world]):
             attr.Set(float(force), frame)
         written = SCALAR_SAMPLE_BYTES * (2 * len(self.body_ops) + len(self.forces))
-        if self.terrain is not None:
-            level = self.terrain.nodes(self.world)["level"]  # (nx, ny) from the window's first node
-            i0, j0 = self.terrain.window_start()[self.world]
+        window = now.soil(self.world)
+        if window is not None:
+            level = window.nodes["level"]  # (nx, ny) from the window's first node
+            i0, j0 = window.start
             nx, ny = level.shape
-            for tile in self._window_tiles():
+            for tile in self._window_tiles(window):
                 for part in self.tiles[tile]:
                     a, b = part.columns - i0, part.rows - j0
                     ca, cb = (a >= 0) & (a < nx), (b >= 0) & (b < ny)  # nodes inside the window
@@ -374,7 +376,8 @@ class UsdRecorder:
         self._layer = _open_layer(self.path)
         self.stage = Usd.Stage.Open(self._layer)
         self._define_stage()
-        self._exports = [_WorldExport(self.stage, env, w, soil) for w in self.worlds]
+        now = env.snapshot()
+        self._exports = [_WorldExport(self.stage, env.model, now, w, soil) for w in self.worlds]
         self._layer.Save()
         self._streams = _is_crate(self.path)
 
@@ -398,15 +401,15 @@ class UsdRecorder:
         if call % self.stride:
             return
         env, frame = self.env, self.frames
-        body_q = env.state_0.body_q.numpy()
+        now = env.snapshot()
         foot_force = env.info["foot_force_n"].cpu().numpy()
         for export in self._exports:
-            export.define_tiles()
+            export.define_tiles(now)
         with Sdf.ChangeBlock():
             for export in self._exports:
                 if active is not None and not active[export.world]:
                     continue
-                self._unsaved += export.write(frame, body_q, foot_force)
+                self._unsaved += export.write(frame, now, foot_force)
         self.stage.SetEndTimeCode(frame)
         self.frames += 1
         if self._streams and self._unsaved >= self.flush_bytes:

@@ -5,11 +5,11 @@
 and keeps every ``k``-th state as a frame, ``k`` = control rate / ``fps``. A frame holds only the small data
 its picture needs (not an image):
 
-* the 8 corners of each of world 0's boxes, world frame ``(shape, 8, 3)`` [m] (``env.state_0.body_q``
-  composed with ``model.shape_transform``, half extents ``model.shape_scale``);
-* the soil level along the node row under each foot, ``(2, points)`` [m] (``env.terrain.nodes(0)["level"]``
-  in lattice order, at ``env.terrain.node_xy(0)``, and ``env.ground.level`` for ``PROFILE_MARGIN`` beyond
-  the window's ends; on rigid ground ``env.ground.level`` alone);
+* the 8 corners of each of world 0's boxes, world frame ``(shape, 8, 3)`` [m] (the snapshot's ``body_q``
+  composed with the layout's ``shape_transform``, half extents ``shape_scale``; :mod:`warpbiped.snapshot`);
+* the soil level along the node row under each foot, ``(2, points)`` [m] (the snapshot's soil window of world
+  0, and the undeformed ground for ``PROFILE_MARGIN`` beyond the window's ends; on rigid ground the ground
+  alone);
 * for the 3/4 view, the soil surface and its sinkage within ``SURFACE_HALF_LENGTH`` of the pelvis, every
   ``SURFACE_STRIDE``-th node.
 
@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from warpbiped.paths import check_output_file
+from warpbiped.snapshot import Snapshot, rotate
 from warpbiped.usd_export import RUT, SAND, SoilExport, frame_stride
 
 SUFFIXES = (".gif", ".mp4")
@@ -109,12 +110,6 @@ def check_video(
     return path, (int(width), int(height))
 
 
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vectors ``v (n, k, 3)`` by unit quaternions ``q (n, 4) = (x, y, z, w)``."""
-    u, w = q[:, None, :3], q[:, None, 3:]
-    return v + 2.0 * w * np.cross(u, v) + 2.0 * np.cross(u, np.cross(u, v))
-
-
 def box_corners(
     body_q: np.ndarray,
     shape_body: np.ndarray,
@@ -126,9 +121,9 @@ def box_corners(
     ``X_body X_shape (±hx, ±hy, ±hz)``, bit 1 meaning +."""
     local = _SIGNS[None] * half_extents[shapes, None, :]
     x_shape = shape_transform[shapes]
-    in_body = _rotate(x_shape[:, 3:], local) + x_shape[:, None, :3]
+    in_body = rotate(x_shape[:, None, 3:], local) + x_shape[:, None, :3]
     x_body = body_q[shape_body[shapes]]
-    return _rotate(x_body[:, 3:], in_body) + x_body[:, None, :3]
+    return rotate(x_body[:, None, 3:], in_body) + x_body[:, None, :3]
 
 
 def side_sections(corners: np.ndarray) -> np.ndarray:
@@ -185,12 +180,9 @@ class VideoRecorder:
         self._forces: list[np.ndarray] = []  # (2,) per call [N]
         self._calls = 0
         self._stopped = self._closed = False
-        model = env.model
-        self._shapes = np.asarray(env.indices.shapes[0])
-        self._shape_body = model.shape_body.numpy()
-        self._shape_transform = model.shape_transform.numpy()
-        self._half_extents = model.shape_scale.numpy()
-        feet = [int(np.flatnonzero(self._shapes == s)[0]) for s in env.indices.foot_shapes[0]]
+        self._layout = layout = env.layout
+        self._shapes = layout.shapes[0]
+        feet = [int(np.flatnonzero(self._shapes == s)[0]) for s in layout.foot_shapes[0]]
         self.shape_colours = np.array([BODY] * len(self._shapes), dtype=object)
         """Fill colour of each of world 0's boxes."""
         self.shape_colours[feet] = FEET
@@ -214,20 +206,19 @@ class VideoRecorder:
             self._frames.append(self._capture(call * self.env.control_dt))
 
     def _capture(self, time_s: float) -> _Frame:
-        env, ix = self.env, self.env.indices
-        body_q = env.state_0.body_q.numpy()
-        corners = box_corners(body_q, self._shape_body, self._shape_transform, self._half_extents, self._shapes)
-        pelvis = body_q[int(ix.pelvis_body[0]), :3]
-        feet_y = body_q[ix.foot_bodies[0], 1]
-        nodes = None if env.terrain is None else env.terrain.nodes(0)  # (nx, ny) in lattice order
-        profile_x, profile_z = _profiles(env, nodes, pelvis[0], feet_y)
-        surface = _surface(env, nodes, pelvis) if self.view == "side+3d" else None
+        now, layout = self.env.snapshot(), self._layout
+        body_q = now.body_q
+        corners = box_corners(body_q, layout.shape_body, layout.shape_transform, layout.shape_scale, self._shapes)
+        pelvis = body_q[int(layout.pelvis_body[0]), :3]
+        feet_y = body_q[layout.foot_bodies[0], 1]
+        profile_x, profile_z = _profiles(now, pelvis[0], feet_y)
+        surface = _surface(now, pelvis) if self.view == "side+3d" else None
         f32 = np.float32
         return _Frame(
             time_s,
             corners.astype(f32),
             pelvis.astype(f32),
-            float(env.ground.level(0, pelvis[0], pelvis[1])),
+            float(now.ground_level(0, pelvis[0], pelvis[1])),
             profile_x.astype(f32),
             profile_z.astype(f32),
             None if surface is None else tuple(a.astype(f32) for a in surface),
@@ -258,40 +249,40 @@ class VideoRecorder:
             self.close()
 
 
-def _profiles(env, nodes: np.ndarray | None, x: float, feet_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _profiles(now: Snapshot, x: float, feet_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The side view's ground under each foot of world 0: x (points,) and level (foot, points) [m].
 
-    On soil, the window's node rows nearest each foot's y (``nodes``, lattice order), extended by
-    ``PROFILE_MARGIN`` of undeformed ground beyond the window's ends; on rigid ground the ground's shape within
-    ``PROFILE_MARGIN`` of ``x``."""
-    if nodes is None:
+    On soil, the window's node rows nearest each foot's y, extended by ``PROFILE_MARGIN`` of undeformed ground
+    beyond the window's ends; on rigid ground the ground's shape within ``PROFILE_MARGIN`` of ``x``."""
+    soil = now.soil(0)
+    if soil is None:
         px = x + np.arange(-PROFILE_MARGIN, PROFILE_MARGIN + 1e-9, PROFILE_SPACING)
-        return px, env.ground.level(0, px[None, :], feet_y[:, None])
-    xs, ys = env.terrain.node_xy(0)
-    h = env.terrain.config.spacing
+        return px, now.ground_level(0, px[None, :], feet_y[:, None])
+    xs, ys, h = soil.xs, soil.ys, soil.spacing
     extra = int(np.ceil(PROFILE_MARGIN / h))
     px = xs[0] + h * np.arange(-extra, len(xs) + extra)
-    level = env.ground.level(0, px[None, :], feet_y[:, None])
+    level = now.ground_level(0, px[None, :], feet_y[:, None])
     rows = np.argmin(np.abs(ys[:, None] - feet_y[None, :]), axis=0)
-    level[:, extra : extra + len(xs)] = nodes["level"][:, rows].T
+    level[:, extra : extra + len(xs)] = soil.nodes["level"][:, rows].T
     return px, level
 
 
-def _surface(env, nodes: np.ndarray | None, pelvis: np.ndarray) -> tuple[np.ndarray, ...]:
+def _surface(now: Snapshot, pelvis: np.ndarray) -> tuple[np.ndarray, ...]:
     """The 3/4 view's ground patch of world 0 within ``SURFACE_HALF_LENGTH`` of the pelvis along x: x (a,),
     y (b,), level (a, b) and sinkage (a, b) [m]; on soil every ``SURFACE_STRIDE``-th node of the window, on
     rigid ground (no sinkage) samples ``SURFACE_STRIDE * PROFILE_SPACING`` apart within ``SURFACE_HALF_WIDTH``
     of the pelvis across y."""
-    if nodes is None:
+    soil = now.soil(0)
+    if soil is None:
         h = SURFACE_STRIDE * PROFILE_SPACING
         sx = pelvis[0] + np.arange(-SURFACE_HALF_LENGTH, SURFACE_HALF_LENGTH + 1e-9, h)
         sy = pelvis[1] + np.arange(-SURFACE_HALF_WIDTH, SURFACE_HALF_WIDTH + 1e-9, h)
-        level = env.ground.level(0, sx[:, None], sy[None, :])
+        level = now.ground_level(0, sx[:, None], sy[None, :])
         return sx, sy, level, np.zeros_like(level)
-    xs, ys = env.terrain.node_xy(0)
+    xs, ys = soil.xs, soil.ys
     near = np.flatnonzero(np.abs(xs - pelvis[0]) <= SURFACE_HALF_LENGTH)[::SURFACE_STRIDE]
     across = np.arange(0, len(ys), SURFACE_STRIDE)
-    patch = nodes[np.ix_(near, across)]
+    patch = soil.nodes[np.ix_(near, across)]
     return xs[near], ys[across], patch["level"], patch["z0"] - patch["level"]
 
 
@@ -349,7 +340,7 @@ class _Picture:
         strip.set_xlabel("time [s]")
         strip.set_ylabel("soil force [N]")
         strip.legend(loc="upper right", ncols=2, fontsize="small")
-        if recorder.env.terrain is None:
+        if not recorder.env.layout.has_soil:
             strip.set_title("rigid ground: soil forces not measured", fontsize="small")
         self.cursor = strip.axvline(0.0, color="k", lw=0.8)
 
