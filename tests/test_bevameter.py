@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from warpbiped.cli import SOIL_OVERRIDES, main
+from warpbiped.cli import main
+from warpbiped.cli.bevameter import SOIL_OVERRIDES
 from warpbiped.soil import SOIL_PRESETS, SoilParams
 from warpbiped.values import field_docs
 

@@ -7,8 +7,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from warpbiped.cli import main
-from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.cli import build_parser, main
+from warpbiped.cli.eval import evaluated_env
+from warpbiped.env import BipedEnv, EnvConfig, PushConfig
 from warpbiped.evaluate import (
     STANCE_WEIGHT_SHARE,
     Recording,
@@ -105,6 +106,25 @@ def test_eval_without_noise_repeats_one_episode(tmp_path, capsys):
     assert table[0].split()[:2] == ["condition", "episodes"] and table[1].split()[:2] == ["rigid", "2"]
     rows = episodes(out)
     assert rows[0]["distance_m"] == rows[1]["distance_m"] and rows[0]["gait_offset_s"] == "0.0"
+
+
+def test_eval_flags_are_shorthands_of_set_and_start_from_the_defaults():
+    """Each randomisation flag gives the env --set gives; a checkpoint's own noise and pushes are not kept."""
+    parser = build_parser("eval")
+    flags = ["--seed", "3", "--reset-noise", "0.1", "--fixed-phase", "--push", "2", "--push-force", "20"]
+    sets = ["env.seed=3", "env.reset_noise_rad=0.1", "env.reset_noise_rad_s=1.0", "env.random_phase=false"]
+    sets += ["env.pushes.count=2", "env.pushes.force=20"]
+    trained = EnvConfig(seed=7, reset_noise_rad=0.3, reset_noise_rad_s=0.0, pushes=PushConfig(count=5, force=9.0))
+    given = evaluated_env(parser.parse_args(["eval", *flags]), trained)
+    assert given == evaluated_env(parser.parse_args(["eval", *(f"--set={a}" for a in sets)]), trained)
+    assert (given.seed, given.reset_noise_rad, given.reset_noise_rad_s, given.random_phase) == (3, 0.1, 1.0, False)
+    assert given.pushes == PushConfig(count=2, force=20.0)
+    plain = evaluated_env(parser.parse_args(["eval", "--seconds", "7"]), trained)
+    default = EnvConfig()
+    assert (plain.seed, plain.reset_noise_rad, plain.reset_noise_rad_s) == (0, default.reset_noise_rad, 0.5)
+    assert (plain.pushes, plain.random_phase, plain.episode_seconds) == (PushConfig(), True, 7.0)
+    with pytest.raises(ValueError, match="--push-earliest"):
+        evaluated_env(parser.parse_args(["eval", "--push", "1", "--push-earliest", "30"]), trained)
 
 
 def test_eval_bad_input_exits_2(capsys):

@@ -9,6 +9,7 @@ from pxr import Usd, UsdGeom
 
 from warpbiped.cli import main
 from warpbiped.play import SoilMeshes, check_viewer
+from warpbiped.snapshot import SoilWindow
 
 
 def test_play_writes_the_walk_to_a_usd_viewer_and_exits_0(tmp_path, capsys):
@@ -36,11 +37,10 @@ def test_play_writes_the_walk_to_a_usd_viewer_and_exits_0(tmp_path, capsys):
 def test_soil_mesh_triangles_face_up_and_cover_the_window():
     """A flat 5 x 4 window at stride 1: 2 triangles per cell, counter-clockwise from +z, points in lattice order."""
     nodes = np.zeros((5, 4), dtype=[("level", np.float32)])
-    terrain = types.SimpleNamespace(
-        nx=5, ny=4, node_xy=lambda w: (0.1 * np.arange(5), 0.1 * np.arange(4)), nodes=lambda w: nodes
-    )
-    mesh = SoilMeshes(terrain, offsets=np.array([[0.0, 1.0, 0.0]]), stride=1, device="cpu")
-    points = mesh.points(0)
+    window = SoilWindow(0.1 * np.arange(5), 0.1 * np.arange(4), nodes, np.zeros(2, int), (0.0, 0.0), 0.1)
+    now = types.SimpleNamespace(soil=lambda w: window)
+    mesh = SoilMeshes(nodes.shape, offsets=np.array([[0.0, 1.0, 0.0]]), stride=1, device="cpu")
+    points = mesh.points(now, 0)
     assert points[4 * 2 + 3] == pytest.approx([0.2, 1.3, 0.0])  # node (i, j) = (2, 3), shifted by the offset
     triangles = mesh.indices.numpy().reshape(-1, 3)
     assert len(triangles) == 2 * 4 * 3 and sorted(set(triangles.ravel())) == list(range(20))
@@ -59,6 +59,10 @@ def test_bad_viewer_and_values_exit_2(tmp_path, capsys):
     assert "play.txt" in capsys.readouterr().err
     assert main(["play", "--viewer", "null", "--controller", "policy"]) == 2
     assert "--checkpoint" in capsys.readouterr().err
+    assert main(["play", "--viewer", "null", "--set", "env.soil=mud", "--device", "cpu"]) == 2
+    assert "mud" in capsys.readouterr().err
+    assert main(["play", "--viewer", "null", "--soil", "mud", "--device", "cpu"]) == 2
+    assert "unknown soil 'mud'" in capsys.readouterr().err
     with pytest.raises(ValueError, match="vr"):
         check_viewer("vr")
     if importlib.util.find_spec("rerun") is None:

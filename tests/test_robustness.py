@@ -13,8 +13,10 @@ import pytest
 import torch
 from toy_env import ReachEnv
 
-from warpbiped import cli, memory, paths
+from warpbiped import memory, paths
+from warpbiped.cli import export as export_command
 from warpbiped.cli import main
+from warpbiped.cli import train as train_command
 from warpbiped.train.checkpoint import check_finite, list_checkpoints, load_checkpoint, save_checkpoint
 from warpbiped.train.config import LoopConfig, apply_overrides, write_json_atomic
 from warpbiped.train.ddpg import PRESETS, train
@@ -90,10 +92,10 @@ def test_a_signal_waits_for_a_write_and_an_ignored_one_stays_ignored():
 def test_an_interrupted_train_exits_128_plus_the_signal(monkeypatch, capsys):
     for name, status in [("SIGTERM", 143), ("SIGHUP", 129), (None, 130)]:
         summary = {"interrupted": True, "signal": name, "checkpoint": "run/checkpoints/checkpoint_000000000012.pt"}
-        monkeypatch.setattr(cli, "_train", lambda args, device, summary=summary: summary)
+        monkeypatch.setattr(train_command, "_train", lambda args, device, summary=summary: summary)
         assert main(["train", "--device", "cpu"]) == status
         assert "continue with --resume" in capsys.readouterr().err
-    monkeypatch.setattr(cli, "_train", lambda args, device: {"interrupted": False, "signal": None})
+    monkeypatch.setattr(train_command, "_train", lambda args, device: {"interrupted": False, "signal": None})
     assert main(["train", "--device", "cpu"]) == 0
 
 
@@ -187,7 +189,7 @@ def test_expected_failures_exit_2_with_a_message(monkeypatch, capsys, error):
     def fail(args):
         raise error
 
-    monkeypatch.setattr(cli, "_run_export", fail)
+    monkeypatch.setattr(export_command, "run", fail)
     assert main(["export", "--checkpoint", "c.pt", "--out", "p.pt"]) == 2
     assert capsys.readouterr().err.startswith("warpbiped: error: ")
 
@@ -196,7 +198,7 @@ def test_other_runtime_errors_are_not_hidden(monkeypatch):
     def fail(args):
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr(cli, "_run_export", fail)
+    monkeypatch.setattr(export_command, "run", fail)
     with pytest.raises(RuntimeError, match="a bug"):
         main(["export", "--checkpoint", "c.pt", "--out", "p.pt"])
 

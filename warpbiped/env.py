@@ -224,6 +224,8 @@ class EnvConfig:
     """With ``enabled``: each world's ground drawn from these ranges with ``seed`` at construction, instead of
     ``ground`` (SCM soil only)."""
     seed: int = 0
+    """Seed of every random draw of the env: the reset noise and gait phases, pushes, commands, and the ``random``
+    soils and grounds."""
 
     def __post_init__(self, gait):
         if gait is not None:

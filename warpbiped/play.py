@@ -3,10 +3,10 @@
 ``warpbiped play --checkpoint FILE`` (or ``--controller reference``) builds a small env (the checkpoint's
 config, or the reference gait's) and runs it until the viewer closes, ``--seconds`` of simulated time pass or
 Ctrl-C. Each control step: the policy's actions and one env step (same-step autoreset: a fallen world starts
-its next episode at once), then one viewer frame — ``begin_frame(t)``, ``log_state(env.state_0)`` (Newton
-draws the robot's shapes, and on rigid ground the ground shape), one ``log_mesh`` per world for its soil
-window (:class:`SoilMeshes`), ``end_frame()`` — then a sleep until the control period has passed (a step that
-took longer is not made up).
+its next episode at once), then one viewer frame — ``begin_frame(t)``, ``log_state(env.viewer_state())``
+(Newton draws the robot's shapes, and on rigid ground the ground shape), one ``log_mesh`` per world for its soil
+window (:class:`SoilMeshes`, from ``env.snapshot()``), ``end_frame()`` — then a sleep until the control period
+has passed (a step that took longer is not made up).
 
 Viewers (:data:`VIEWERS`; ``newton.viewer``):
 
@@ -34,6 +34,13 @@ from pathlib import Path
 
 import numpy as np
 import warp as wp
+
+from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.evaluate import reference_env_config, zero_policy
+from warpbiped.memory import check_env_fits
+from warpbiped.snapshot import Snapshot
+from warpbiped.train.algorithms import load_env_config, load_policy
+from warpbiped.train.config import apply_overrides
 
 VIEWERS = ("gl", "rerun", "usd", "null")
 MESH_STRIDE = 2
@@ -84,14 +91,15 @@ def make_viewer(name: str, usd_path: str | Path | None = None, fps: int = 50):
 class SoilMeshes:
     """Each world's soil window as one triangle mesh for a Newton viewer.
 
-    Every ``stride``-th node line of the window along x and y, in lattice order (``terrain.nodes(w)``, at
-    ``terrain.node_xy(w)``), so the triangles are fixed (two per cell, counter-clockwise seen from +z) and
-    only the points (x, y, level) [m], shifted by the world's ``offsets (world, 3)``, are sent each frame.
+    Every ``stride``-th node line of the window (``shape`` (nx, ny) nodes) along x and y, in lattice order (a
+    snapshot's :meth:`~warpbiped.snapshot.Snapshot.soil`), so the triangles are fixed (two per cell,
+    counter-clockwise seen from +z) and only the points (x, y, level) [m], shifted by the world's
+    ``offsets (world, 3)``, are sent each frame.
     """
 
-    def __init__(self, terrain, offsets: np.ndarray, stride: int = MESH_STRIDE, device=None):
-        self.terrain, self.offsets = terrain, np.asarray(offsets, dtype=np.float32)
-        self.columns, self.rows = np.arange(0, terrain.nx, stride), np.arange(0, terrain.ny, stride)
+    def __init__(self, shape: tuple[int, int], offsets: np.ndarray, stride: int = MESH_STRIDE, device=None):
+        self.offsets = np.asarray(offsets, dtype=np.float32)
+        self.columns, self.rows = np.arange(0, shape[0], stride), np.arange(0, shape[1], stride)
         a, b = len(self.columns), len(self.rows)
         i, j = np.meshgrid(np.arange(a - 1), np.arange(b - 1), indexing="ij")
         corner = (i * b + j).ravel()  # point (i, j) is i * b + j
@@ -99,19 +107,19 @@ class SoilMeshes:
         self.device = device
         self.indices = wp.array(triangles.ravel().astype(np.int32), dtype=wp.int32, device=device)
 
-    def points(self, world: int) -> np.ndarray:
-        """The mesh points of ``world``, ``(columns * rows, 3)`` [m]."""
-        xs, ys = self.terrain.node_xy(world)
-        level = self.terrain.nodes(world)["level"][np.ix_(self.columns, self.rows)]
-        gx, gy = np.meshgrid(xs[self.columns], ys[self.rows], indexing="ij")
+    def points(self, now: Snapshot, world: int) -> np.ndarray:
+        """The mesh points of ``world`` in the snapshot ``now``, ``(columns * rows, 3)`` [m]."""
+        window = now.soil(world)
+        level = window.nodes["level"][np.ix_(self.columns, self.rows)]
+        gx, gy = np.meshgrid(window.xs[self.columns], window.ys[self.rows], indexing="ij")
         return (np.stack([gx, gy, level], axis=-1).reshape(-1, 3) + self.offsets[world]).astype(np.float32)
 
-    def log(self, viewer):
-        """Send every world's mesh, ``/soil/world_<w>``, to ``viewer``."""
+    def log(self, viewer, now: Snapshot):
+        """Send every world's mesh of the snapshot ``now``, ``/soil/world_<w>``, to ``viewer``."""
         from warpbiped.usd_export import SAND
 
         for world in range(len(self.offsets)):
-            points = wp.array(self.points(world), dtype=wp.vec3, device=self.device)
+            points = wp.array(self.points(now, world), dtype=wp.vec3, device=self.device)
             viewer.log_mesh(f"/soil/world_{world}", points, self.indices, color=SAND, backface_culling=False)
 
 
@@ -122,25 +130,27 @@ def play(env, policy, viewer, seconds: float | None = None, realtime: bool = Tru
     dt = env.control_dt
     limit = math.inf if seconds is None else round(seconds / dt)
     viewer.set_model(env.model)
-    width = env.config.terrain.width if env.terrain is not None else 1.0
+    width = env.config.terrain.width if env.layout.has_soil else 1.0
     viewer.set_world_offsets((0.0, width + WORLD_GAP, 0.0))
     offsets = viewer.world_offsets.numpy()  # (world, 3)
-    soil = None if env.terrain is None else SoilMeshes(env.terrain, offsets, device=env.wp_device)
-    pelvis = int(env.indices.pelvis_body[0])
+    pelvis = int(env.layout.pelvis_body[0])
     obs, _ = env.reset()
-    x0 = float(env.state_0.body_q.numpy()[pelvis, 0])
-    _aim_camera(viewer, env, x0, offsets)
+    now = env.snapshot()
+    soil = None if now.soil(0) is None else SoilMeshes(now.soil(0).nodes.shape, offsets, device=env.wp_device)
+    x0 = float(now.body_q[pelvis, 0])
+    _aim_camera(viewer, env, now, x0, offsets)
     steps, deadline = 0, time.perf_counter()
     try:
-        _draw(viewer, env, soil, 0.0)
+        _draw(viewer, env, now, soil, 0.0)
         while steps < limit and viewer.is_running():
             if viewer.should_step():  # False while a GL viewer is paused (space), except single steps
                 obs = env.step(policy(obs))[0]
                 steps += 1
-            x = float(env.state_0.body_q.numpy()[pelvis, 0])
+            now = env.snapshot()
+            x = float(now.body_q[pelvis, 0])
             _follow(viewer, x - x0)
             x0 = x
-            _draw(viewer, env, soil, steps * dt)
+            _draw(viewer, env, now, soil, steps * dt)
             if realtime:
                 deadline = max(deadline + dt, time.perf_counter())
                 time.sleep(max(0.0, deadline - time.perf_counter()))
@@ -151,19 +161,19 @@ def play(env, policy, viewer, seconds: float | None = None, realtime: bool = Tru
     return steps
 
 
-def _draw(viewer, env, soil: SoilMeshes | None, time_s: float):
+def _draw(viewer, env, now: Snapshot, soil: SoilMeshes | None, time_s: float):
     viewer.begin_frame(time_s)
-    viewer.log_state(env.state_0)
+    viewer.log_state(env.viewer_state())
     if soil is not None:
-        soil.log(viewer)
+        soil.log(viewer, now)
     viewer.end_frame()
 
 
-def _aim_camera(viewer, env, x: float, offsets: np.ndarray):
+def _aim_camera(viewer, env, now: Snapshot, x: float, offsets: np.ndarray):
     """Put the camera at ``CAMERA_OFFSET`` from world 0's pelvis ``x``, looking at it (no-op where the viewer
     has no camera)."""
     middle_y = float(offsets[:, 1].mean())
-    ground = float(env.ground.level(0, x, 0.0))
+    ground = float(now.ground_level(0, x, 0.0))
     target = np.array([x, middle_y, ground + env.config.gait_config.hip_height])
     pos = np.array([x, middle_y, ground]) + CAMERA_OFFSET
     dx, dy, dz = target - pos
@@ -178,30 +188,21 @@ def _follow(viewer, dx: float):
         viewer.set_camera(wp.vec3(camera.pos[0] + dx, camera.pos[1], camera.pos[2]))
 
 
-def build_controller(controller: str, checkpoint: str | None, num_worlds: int, device: str, soil: str | None = None):
-    """The env of ``num_worlds`` worlds and the policy of a controller: ``reference`` (the gait's joint PD,
-    ``soil`` default soft) or ``policy`` (the checkpoint's env config, its soil unless ``soil`` is given)."""
-    import dataclasses
-
-    from warpbiped.env import BipedEnv, EnvConfig
-    from warpbiped.evaluate import reference_env_config, zero_policy
-    from warpbiped.memory import check_env_fits
-
+def build_controller(controller: str, checkpoint: str | None, num_worlds: int, device: str, assignments=()):
+    """The env of ``num_worlds`` worlds and the policy of a controller: ``reference`` (the gait's joint PD, soft
+    soil) or ``policy`` (the checkpoint's env config); the env changed by ``assignments`` (``env.FIELD=VALUE``, as
+    ``--set`` takes them)."""
     if controller == "reference":
         if checkpoint:
             raise ValueError(f"--checkpoint {checkpoint} is for --controller policy, not reference")
-        config = reference_env_config(EnvConfig(soil=soil or "soft"))
-        check_env_fits(config, num_worlds, device, "--worlds")
-        env = BipedEnv(num_worlds, device, config)
-        return env, zero_policy(env)
-    if controller != "policy":
+        config = reference_env_config(EnvConfig())
+    elif controller == "policy":
+        if not checkpoint:
+            raise ValueError("--controller policy needs --checkpoint FILE")
+        config = load_env_config(checkpoint)
+    else:
         raise ValueError(f"controller {controller!r}; choose reference or policy")
-    if not checkpoint:
-        raise ValueError("--controller policy needs --checkpoint FILE")
-    from warpbiped.train.algorithms import load_env_config, load_policy
-
-    config = load_env_config(checkpoint)
-    config = dataclasses.replace(config, soil=soil) if soil else config
+    config = apply_overrides({"env": config}, list(assignments))["env"]
     check_env_fits(config, num_worlds, device, "--worlds")
     env = BipedEnv(num_worlds, device, config)
-    return env, load_policy(checkpoint, env.device)
+    return env, zero_policy(env) if controller == "reference" else load_policy(checkpoint, env.device)

@@ -1,0 +1,40 @@
+"""``warpbiped curves``: learning curves of training runs, each seed and the seeds' mean ± std per group."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from warpbiped.paths import PLOT_SUFFIXES, check_output_file
+from warpbiped.train.curves import X_AXES, plot_curves
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--group",
+        nargs="+",
+        action="append",
+        required=True,
+        metavar=("LABEL", "RUN"),
+        help="a label and its runs (run folders or metrics.jsonl files); repeat for each group",
+    )
+    parser.add_argument("--key", default="eval/success_rate", help="evaluation column (default eval/success_rate)")
+    axes = ", ".join(f"{name} ({label})" for name, label in X_AXES.items())
+    parser.add_argument("--x", default="wall_s", help=f"the x axis: {axes}; default wall_s")
+    parser.add_argument("--title", default="", help="the plot's title")
+    parser.add_argument("--out", required=True, help="image file (.png, .svg or .pdf)")
+
+
+def run(args) -> None:
+    groups = {}
+    for label, *runs in args.group:
+        if not runs:
+            raise ValueError(f"--group {label}: give a label and at least one run")
+        files = [Path(run) / "metrics.jsonl" if Path(run).is_dir() else Path(run) for run in runs]
+        missing = [str(f) for f in files if not f.is_file()]
+        if missing:
+            raise ValueError(f"--group {label}: no metrics file {', '.join(missing)}")
+        groups[label] = files
+    out = check_output_file(args.out, "--out", PLOT_SUFFIXES)
+    plot_curves(groups, out, args.key, args.title, args.x)
+    print(f"wrote {out}")
