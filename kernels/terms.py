@@ -382,16 +382,12 @@ class RewardTerm:
     func: wp.Function
     """``(m: Measurements) -> float``, the unweighted term."""
     doc: str
-    study_weight: float = 0.0
-    """Its weight in the study's reward."""
 
 
 REWARD_TERMS = (
-    RewardTerm("forward", reward_forward, "per m/s of centre-of-mass forward speed", 1.0),
-    RewardTerm("lateral", reward_lateral, "per m of lateral centre-of-mass displacement (penalty)", 1.0),
-    RewardTerm(
-        "vertical", reward_vertical, "per m of change of the centre-of-mass height above the ground (penalty)", 1.0
-    ),
+    RewardTerm("forward", reward_forward, "per m/s of centre-of-mass forward speed"),
+    RewardTerm("lateral", reward_lateral, "per m of lateral centre-of-mass displacement (penalty)"),
+    RewardTerm("vertical", reward_vertical, "per m of change of the centre-of-mass height above the ground (penalty)"),
     RewardTerm("alive", reward_alive, "per control step survived"),
     RewardTerm("torque", reward_torque, "per unit mean squared normalised joint torque (penalty)"),
     RewardTerm("gait", reward_gait, "per rad² of mean squared deviation from the joint reference (penalty)"),

@@ -406,23 +406,53 @@ def shear_test(
     return BevameterResult(summary, series, ("displacement_m", "shear_force_n", "analytic_shear_force_n"))
 
 
-def hold_test(
-    soil,
-    lx,
-    ly,
-    pressure,
-    lateral,
-    ramp=2.0,
-    push=0.5,
-    hold=3.0,
-    travel=0.3,
-    spacing=0.01,
-    dt=1e-3,
-    device=None,
-    soil_name="custom",
-    earth_pressure=False,
-    soil_law="warpbiped",
-) -> BevameterResult:
+@dataclasses.dataclass(frozen=True)
+class PlateBench:
+    """What a plate test runs on: the soil, an ``lx`` x ``ly`` [m] plate, the node spacing [m], the time step [s],
+    the Warp device and the soil law; ``soil_name`` names the soil in the stability guard's errors."""
+
+    soil: SoilParams
+    lx: float
+    ly: float
+    spacing: float = 0.01
+    dt: float = 1e-3
+    device: str | None = None
+    soil_name: str = "custom"
+    soil_law: str = "warpbiped"
+
+
+@dataclasses.dataclass(frozen=True)
+class HoldLoad:
+    """The hold test's load and push (see :func:`hold_test`); bad values raise ValueError naming them."""
+
+    pressure: float
+    """Normal pressure of the plate's weight [Pa]."""
+    lateral: float
+    """The push, a fraction of the shear limit tau_max A."""
+    ramp: float = 2.0
+    """Time the weight is ramped on over [s]."""
+    push: float = 0.5
+    """Time the push is ramped on over [s]."""
+    hold: float = 3.0
+    """Time the full push is held [s] (at least 1: the creep rate is over the last second)."""
+    travel: float = 0.3
+    """The test stops once the plate has slid this far [m]."""
+    earth_pressure: bool = False
+    """Add the passive earth pressure on the sunk plate's leading face (the formulas are the sole's alone)."""
+
+    def __post_init__(self):
+        if not self.pressure > 0.0:
+            raise ValueError(f"normal pressure={self.pressure!r} Pa must be positive")
+        if not self.lateral >= 0.0:
+            raise ValueError(f"lateral={self.lateral!r} must be a fraction >= 0 of the shear limit")
+        if not (self.hold >= 1.0 and self.push >= 0.0 and self.ramp > 0.0 and self.travel > 0.0):
+            raise ValueError(
+                f"hold={self.hold!r} s must be >= 1 (the creep rate is over the last second); push={self.push!r} s"
+                f" >= 0, ramp={self.ramp!r} s and travel={self.travel!r} m > 0"
+            )
+
+
+def hold_test(bench: PlateBench, load: HoldLoad) -> BevameterResult:
     """Load a free plate with the weight ``pressure`` [Pa] x A, then push it along x with the force
     F = ``lateral`` x tau_max A (tau_max = c + sigma tan phi at that pressure); with the earth pressure on its
     leading face when ``earth_pressure`` (the analytic slip is the sole's alone).
@@ -433,21 +463,14 @@ def hold_test(
     summary gives the final slip, the creep rate over the last second, the plate's analytic slip
     (:func:`analytic_hold_slip`) and one node's Janosi slip (:func:`janosi_slip`).
     """
-    if pressure <= 0.0:
-        raise ValueError(f"normal pressure={pressure!r} Pa must be positive")
-    if not lateral >= 0.0:
-        raise ValueError(f"lateral={lateral!r} must be a fraction >= 0 of the shear limit")
-    if not (hold >= 1.0 and push >= 0.0 and ramp > 0.0 and travel > 0.0):
-        raise ValueError(
-            f"hold={hold!r} s must be >= 1 (the creep rate is over the last second); push={push!r} s >= 0, "
-            f"ramp={ramp!r} s and travel={travel!r} m > 0"
-        )
+    soil, lx, ly, spacing, dt = bench.soil, bench.lx, bench.ly, bench.spacing, bench.dt
+    lateral, ramp, push, hold, travel = load.lateral, load.ramp, load.push, load.hold, load.travel
     area = lx * ly
-    mass = pressure * area / GRAVITY
-    check_stability(soil, mass, area, dt, spacing, "plate", soil_name)
-    limit = shear_strength(soil, pressure) * area
+    mass = load.pressure * area / GRAVITY
+    check_stability(soil, mass, area, dt, spacing, "plate", bench.soil_name)
+    limit = shear_strength(soil, load.pressure) * area
     force = lateral * limit
-    rig = PlateRig(soil, lx, ly, spacing, travel, device, earth_pressure, soil_law=soil_law)
+    rig = PlateRig(soil, lx, ly, spacing, travel, bench.device, load.earth_pressure, soil_law=bench.soil_law)
     rig.drive(rig.start_x, rig.surface, (0.0, 0.0, 0.0))
     weight = mass * GRAVITY
     load_steps = int(math.ceil((ramp + 1.0) / dt))

@@ -76,14 +76,23 @@ REWARD_TERMS = tuple(term.name for term in terms.REWARD_TERMS)
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
 
 
+STUDY_REWARD = {"forward": 1.0, "lateral": 1.0, "vertical": 1.0}
+"""The study's reward, the default :class:`RewardWeights`: forward progress, with lateral and vertical displacement
+penalised; every other term's weight is 0."""
+
+
 def _reward_weights_class():
-    """:class:`RewardWeights`, one float field per reward term of :data:`warpbiped.kernels.terms.REWARD_TERMS`."""
-    doc = "Weight of each reward term (defaults: the study's reward, forward progress with lateral and vertical\n"
-    doc += "displacement penalised). reward = sum_i weight_i term_i; the terms (penalties are negative):\n\n"
+    """:class:`RewardWeights`, one float field per reward term of :data:`warpbiped.kernels.terms.REWARD_TERMS`,
+    its default the term's weight in :data:`STUDY_REWARD`."""
+    unknown = set(STUDY_REWARD) - set(REWARD_TERMS)
+    if unknown:
+        raise ValueError(f"STUDY_REWARD names no reward term {sorted(unknown)}; the terms: {REWARD_TERMS}")
+    doc = "Weight of each reward term (defaults: the study's reward, :data:`STUDY_REWARD`).\n"
+    doc += "reward = sum_i weight_i term_i; the terms (penalties are negative):\n\n"
     doc += "\n".join(f"* ``{t.name}``: {t.doc}" for t in terms.REWARD_TERMS)
     cls = dataclasses.make_dataclass(
         "RewardWeights",
-        [(t.name, float, dataclasses.field(default=t.study_weight)) for t in terms.REWARD_TERMS],
+        [(name, float, dataclasses.field(default=STUDY_REWARD.get(name, 0.0))) for name in REWARD_TERMS],
         frozen=True,
         namespace={"__doc__": doc, "values": lambda self: [getattr(self, name) for name in REWARD_TERMS]},
     )
@@ -511,96 +520,129 @@ class BipedEnv:
         return control
 
     def _make_buffers(self):
-        n, d = self.num_worlds, self.wp_device
-        ix = self.indices
+        """The kernels' structs and the step's outputs, each from its builder below."""
+        self.tables = self._robot_tables()
+        self._root_x, self._root_y, self._root_z = self._root_coords()
+        self.rules = self._episode_rules()
+        self.episodes = self._episodes()
+        self.noise = self._reset_noise()
+        self.pushes = self._pushes()
+        self.commands = self._commands()
+        self.buffers = self._control_buffers()
+        self._make_outputs()
+        self.info = self._info()
 
-        def table(values):
-            return wp.array(np.asarray(values, dtype=np.int32), dtype=int, device=d)
+    def _ints(self, values) -> wp.array:
+        """``values`` as an int32 Warp array on the env's device, same shape."""
+        return wp.array(np.asarray(values, dtype=np.int32), dtype=int, device=self.wp_device)
 
+    def _zeros(self, *shape, dtype=float) -> wp.array:
+        return wp.zeros(shape, dtype=dtype, device=self.wp_device)
+
+    def _robot_tables(self) -> world_state.RobotTables:
+        """Where each world's robot lives in Newton's arrays (:class:`~warpbiped.kernels.world_state.RobotTables`)."""
+        n, ix = self.num_worlds, self.indices
         t = world_state.RobotTables()
         t.bodies_per_world = self.model.body_count // n
-        t.pelvis, t.torso = table(ix.pelvis_body), table(ix.torso_body)  # (world,)
-        t.feet = table(ix.foot_bodies)  # (world, 2)
-        t.coords, t.dofs = table(ix.joint_coords), table(ix.joint_dofs)  # (world, 7)
-        t.coord_start = table(np.arange(n + 1) * (self.model.joint_coord_count // n))  # (world + 1,)
-        t.dof_start = table(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
-        t.root_forward_dof = table(ix.root_dofs[:, 0])  # (world,) planar (x, z, pitch) and free (v, omega): x first
-        t.upper_bodies = table(ix.upper_bodies)  # (world, 4) pelvis, torso, thighs
+        t.pelvis, t.torso = self._ints(ix.pelvis_body), self._ints(ix.torso_body)  # (world,)
+        t.feet = self._ints(ix.foot_bodies)  # (world, 2)
+        t.coords, t.dofs = self._ints(ix.joint_coords), self._ints(ix.joint_dofs)  # (world, 7)
+        t.coord_start = self._ints(np.arange(n + 1) * (self.model.joint_coord_count // n))  # (world + 1,)
+        t.dof_start = self._ints(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
+        t.root_forward_dof = self._ints(ix.root_dofs[:, 0])  # (world,) planar (x, z, pitch), free (v, omega): x first
+        t.upper_bodies = self._ints(ix.upper_bodies)  # (world, 4) pelvis, torso, thighs
         t.upper_half_extents = wp.array(  # (4,)
-            [0.5 * np.asarray(size) for size in self.robot.upper_body_sizes()], dtype=wp.vec3, device=d
+            [0.5 * np.asarray(size) for size in self.robot.upper_body_sizes()], dtype=wp.vec3, device=self.wp_device
         )
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
         t.sole_offset = self.layout.sole_offset
-        self.tables = t
-        root = ix.root_coords  # (world, 3) planar (x, z, pitch) or (world, 7) free (x, y, z, quaternion)
-        free = self.config.root == "free"
-        self._root_x = table(root[:, 0])  # (world,)
-        self._root_y = table(root[:, 1] if free else np.full(n, -1))  # (world,)
-        self._root_z = table(root[:, 2 if free else 1])  # (world,)
+        return t
 
+    def _root_coords(self) -> tuple[wp.array, wp.array, wp.array]:
+        """The root's x, y and z coordinates in ``joint_q``, each ``(world,)``; y is -1 for the planar root."""
+        root = self.indices.root_coords  # (world, 3) planar (x, z, pitch) or (world, 7) free (x, y, z, quaternion)
+        free = self.config.root == "free"
+        y = root[:, 1] if free else np.full(self.num_worlds, -1)
+        return self._ints(root[:, 0]), self._ints(y), self._ints(root[:, 2 if free else 1])
+
+    def _episode_rules(self) -> world_state.EpisodeRules:
         c = self.config
         r = world_state.EpisodeRules()
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
         r.ground = self.ground.shapes
-        r.soil = self.terrain.grid if self.terrain is not None else no_soil(d)
+        r.soil = self.terrain.grid if self.terrain is not None else no_soil(self.wp_device)
         r.rigid_ground = int(c.soil == RIGID)
         r.gait_period = c.gait_config.period
         r.inverse_weight = 1.0 / self.robot.weight
-        r.columns = table(observation_columns(c))  # (observation terms,)
-        r.weights = wp.array(c.rewards.values(), dtype=float, device=d)  # (reward terms,)
-        self.rules = r
+        r.columns = self._ints(observation_columns(c))  # (observation terms,)
+        r.weights = wp.array(c.rewards.values(), dtype=float, device=self.wp_device)  # (reward terms,)
+        return r
 
+    def _episodes(self) -> world_state.Episodes:
+        """Zeroed episode bookkeeping, every array ``(world,)``."""
+        n = self.num_worlds
         e = world_state.Episodes()
-        e.time, e.return_so_far, e.last_return, e.last_distance = (wp.zeros(n, dtype=float, device=d) for _ in range(4))
-        e.count, e.length, e.last_length = (wp.zeros(n, dtype=int, device=d) for _ in range(3))
-        e.com_start, e.com_prev = wp.zeros(n, dtype=wp.vec3, device=d), wp.zeros(n, dtype=wp.vec3, device=d)
-        e.gait_offset = wp.zeros(n, dtype=float, device=d)
-        e.height_start = wp.zeros(n, dtype=float, device=d)
-        self.episodes = e
+        e.time, e.return_so_far, e.last_return, e.last_distance = (self._zeros(n) for _ in range(4))
+        e.count, e.length, e.last_length = (self._zeros(n, dtype=int) for _ in range(3))
+        e.com_start, e.com_prev = self._zeros(n, dtype=wp.vec3), self._zeros(n, dtype=wp.vec3)
+        e.gait_offset, e.height_start = self._zeros(n), self._zeros(n)
+        return e
 
-        self.noise = kernels.ResetNoise()
-        self.noise.seed, self.noise.angle, self.noise.rate = c.seed, c.reset_noise_rad, c.reset_noise_rad_s
-        self.noise.random_phase = int(c.random_phase and c.reference == "gait")
+    def _reset_noise(self) -> kernels.ResetNoise:
+        c = self.config
+        noise = kernels.ResetNoise()
+        noise.seed, noise.angle, noise.rate = c.seed, c.reset_noise_rad, c.reset_noise_rad_s
+        noise.random_phase = int(c.random_phase and c.reference == "gait")
+        return noise
+
+    def _pushes(self) -> kernels.Pushes:
+        c, n = self.config, self.num_worlds
         p = kernels.Pushes()
         p.count, p.force, p.duration, p.earliest = c.pushes.count, c.pushes.force, c.pushes.duration, c.pushes.earliest
         p.slot = (c.episode_seconds - c.pushes.earliest) / max(c.pushes.count, 1)
         p.planar = int(c.root == "planar")
-        p.start = wp.zeros((n, max(c.pushes.count, 1)), dtype=float, device=d)  # (world, push) [s]
-        p.vector = wp.zeros((n, max(c.pushes.count, 1)), dtype=wp.vec3, device=d)  # (world, push) [N]
-        self.pushes = p
+        p.start = self._zeros(n, max(c.pushes.count, 1))  # (world, push) [s]
+        p.vector = self._zeros(n, max(c.pushes.count, 1), dtype=wp.vec3)  # (world, push) [N]
+        return p
+
+    def _commands(self) -> terms.Commands:
+        c, n = self.config, self.num_worlds
         k = terms.Commands()
         k.seed, (k.low, k.high), k.sigma = c.seed, c.command.speed_range, c.command.sigma
         k.resample_steps = int(round(c.command.resample_s / c.control_dt))
-        k.speed = wp.zeros(n, dtype=float, device=d)  # (world,) [m/s]
-        k.error = wp.zeros(n, dtype=float, device=d)  # (world,) [m/s]
-        self.commands = k
+        k.speed = self._zeros(n)  # (world,) [m/s]
+        k.error = self._zeros(n)  # (world,) [m/s]
+        return k
 
-        def floats(*shape):
-            return wp.zeros(shape, dtype=float, device=d)
-
-        def flags():
-            return wp.zeros(n, dtype=wp.bool, device=d)
-
-        self.actions = floats(n, 7)  # (world, joint) the policy's actions as given
+    def _control_buffers(self) -> world_state.ControlBuffers:
+        n = self.num_worlds
         b = world_state.ControlBuffers()
-        b.applied, b.previous = floats(n, 7), floats(n, 7)  # (world, joint) clamped actions
-        b.q_ref, b.qd_ref = floats(n, 7), floats(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
-        b.foot_force = floats(n, 2)  # (world, foot) mean soil normal force over a control step [N]
-        b.effort = floats(n)  # (world,) mean squared normalised torque over a control step
-        b.foot_load = floats(n, 2)  # (world, foot) soil normal force of the last physics step [N]
-        b.joint_power = floats(n, 7)  # (world, joint) mean |tau qd| over a control step [W]
-        b.joint_speed_peak = floats(n, 7)  # (world, joint) largest |qd| over a control step [rad/s]
-        b.envelope_share = floats(n)  # (world,) share of torques on the motor envelope over a control step
-        self.buffers = b
-        self.obs, self.final_obs = floats(n, self.obs_dim), floats(n, self.obs_dim)  # (world, obs)
-        self.terms = floats(n, len(REWARD_TERMS))  # (world, term)
-        self.reward = floats(n)
-        self.terminated, self.truncated, self.nonfinite, self.bad_action, self.ended = (flags() for _ in range(5))
+        b.applied, b.previous = self._zeros(n, 7), self._zeros(n, 7)  # (world, joint) clamped actions
+        b.q_ref, b.qd_ref = self._zeros(n, 7), self._zeros(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
+        b.foot_force = self._zeros(n, 2)  # (world, foot) mean soil normal force over a control step [N]
+        b.effort = self._zeros(n)  # (world,) mean squared normalised torque over a control step
+        b.foot_load = self._zeros(n, 2)  # (world, foot) soil normal force of the last physics step [N]
+        b.joint_power = self._zeros(n, 7)  # (world, joint) mean |tau qd| over a control step [W]
+        b.joint_speed_peak = self._zeros(n, 7)  # (world, joint) largest |qd| over a control step [rad/s]
+        b.envelope_share = self._zeros(n)  # (world,) share of torques on the motor envelope over a control step
+        return b
 
-        view = wp.to_torch
-        self.actions_t, self.obs_t = view(self.actions), view(self.obs)
-        self.info = {
+    def _make_outputs(self):
+        """The actions in, and the observations, rewards and flags out, of a step; their torch views."""
+        n = self.num_worlds
+        self.actions = self._zeros(n, 7)  # (world, joint) the policy's actions as given
+        self.obs, self.final_obs = self._zeros(n, self.obs_dim), self._zeros(n, self.obs_dim)  # (world, obs)
+        self.terms = self._zeros(n, len(REWARD_TERMS))  # (world, term)
+        self.reward = self._zeros(n)
+        flags = (self._zeros(n, dtype=wp.bool) for _ in range(5))
+        self.terminated, self.truncated, self.nonfinite, self.bad_action, self.ended = flags
+        self.actions_t, self.obs_t = wp.to_torch(self.actions), wp.to_torch(self.obs)
+
+    def _info(self) -> dict:
+        """The step's ``info``: zero-copy torch views of the env's arrays (see the module docstring)."""
+        view, e, b, k = wp.to_torch, self.episodes, self.buffers, self.commands
+        return {
             "final_obs": view(self.final_obs),
             "reward_terms": {name: view(self.terms)[:, i] for i, name in enumerate(REWARD_TERMS)},
             "episode_return": view(e.last_return),

@@ -100,20 +100,11 @@ def run(args) -> None:
     elif args.test == "drag":
         result = bevameter.drag_test(soil, lx, ly, args.depth, speed=args.speed, distance=args.distance, **common)
     else:
-        result = bevameter.hold_test(
-            soil,
-            lx,
-            ly,
-            args.pressure,
-            args.lateral,
-            ramp=args.ramp,
-            push=args.push,
-            hold=args.hold,
-            travel=args.travel,
-            soil_name=args.soil,
-            earth_pressure=args.earth_pressure,
-            **common,
+        bench = bevameter.PlateBench(soil, lx, ly, soil_name=args.soil, **common)
+        load = bevameter.HoldLoad(
+            args.pressure, args.lateral, args.ramp, args.push, args.hold, args.travel, args.earth_pressure
         )
+        result = bevameter.hold_test(bench, load)
     if csv:
         result.write_csv(csv)
     if plot:
