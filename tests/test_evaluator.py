@@ -34,6 +34,40 @@ def test_evaluator_counts_successes_distances_and_falls():
         Evaluator(env, seconds=0.0)
 
 
+class CommandedReachEnv(ReachEnv):
+    """ReachEnv with a commanded speed of 0.1 m/s: ``info["command_error_m_s"]`` = u - 0.1 (speed u [m/s])."""
+
+    def step(self, action):
+        out = super().step(action)
+        out[-1]["command_error_m_s"] = action[:, 0] - 0.1
+        return out
+
+
+def test_evaluator_with_tracking_counts_episodes_without_a_fall_and_pools_the_windows_error():
+    """Worlds 0..3 walk at the command (error 0), 4..5 at -0.1 m/s (error -0.2 m/s); none falls, each walks
+    0.5 m, below the success distance that tracking ignores. 50 steps of 0.1 s: 3 whole 1 s windows after the
+    first 2 s, so the pooled RMS is sqrt(2 * 3 * 0.2^2 / (6 * 3))."""
+    env = CommandedReachEnv(6)
+    evaluator = Evaluator(env, seconds=5.0, success_distance_m=1.0, tracking=True)
+
+    def policy(obs):
+        return torch.where(torch.arange(6)[:, None] < 4, 0.1, -0.1).expand(obs.shape[0], 1)
+
+    result = evaluator.run(policy)
+    assert result["success_rate"] == 1.0 and result["fall_rate"] == 0.0 and result["distance_m"] < 1.0
+    expected = math.sqrt(2 * 3 * 0.2**2 / 18)
+    assert result["tracking_rms_m_s"] == pytest.approx(expected, rel=1e-5)
+    assert evaluator.score(result) == (1.0, pytest.approx(-expected, rel=1e-5))
+    assert evaluator.describe(evaluator.score(result)) == {
+        "success_rate": 1.0,
+        "tracking_rms_m_s": pytest.approx(expected),
+    }
+    # a better tracker outranks it at the same success rate; more successes outrank any tracking
+    assert (1.0, -0.01) > evaluator.score(result) > (0.5, 0.0)
+    # every world running off (|x| > 2 m within 30 steps): no success
+    assert evaluator.run(lambda obs: torch.ones(obs.shape[0], 1))["success_rate"] == 0.0
+
+
 def test_training_with_evaluation_keeps_the_best_checkpoint_and_logs_time_to_walk(tmp_path):
     config = PRESETS["cpu"]()
     evaluator = Evaluator(ReachEnv(16), seconds=5.0, success_distance_m=0.05)

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from warpbiped.evaluate import TRACKING_SETTLE_S, TRACKING_WINDOW_S
 from warpbiped.train.loop import reset_env
 
 MARGIN_STEPS = 2
@@ -27,17 +28,30 @@ class Evaluator:
     episode still running then counts as a failure with distance 0. An episode whose state turned non-finite
     (``info["nonfinite"]`` where the env reports it, or a non-finite distance) counts as a fall with distance 0
     and in ``nonfinite_resets``.
+
+    With ``tracking`` (a commanded-speed task: the env reports ``info["command_error_m_s"]``, v_x - v_cmd per
+    control step) an episode succeeds if it reaches its time limit without a fall, whatever its distance, and the
+    result also holds ``tracking_rms_m_s``: sqrt(mean_j e_j^2) over the ``TRACKING_WINDOW_S`` means e_j of
+    v_x - v_cmd of every episode's whole windows after its first ``TRACKING_SETTLE_S`` (None without a window),
+    as :func:`warpbiped.evaluate.tracking_rms` pools them. :meth:`score` then ranks by success, then by a lower
+    tracking error.
     """
 
     walking_success_rate = WALKING_SUCCESS_RATE
 
-    def __init__(self, env, seconds: float, success_distance_m: float = 25.0, seed: int = 1_000_003):
+    def __init__(
+        self, env, seconds: float, success_distance_m: float = 25.0, seed: int = 1_000_003, tracking: bool = False
+    ):
         if not seconds > 0:
             raise ValueError(f"evaluation seconds={seconds!r} is invalid: must be > 0")
         if not success_distance_m > 0:
             raise ValueError(f"success_distance_m={success_distance_m!r} is invalid: must be > 0")
-        self.env, self.success_distance_m, self.seed = env, success_distance_m, seed
+        self.env, self.success_distance_m, self.seed, self.tracking = env, success_distance_m, seed, tracking
         self.steps = math.ceil(seconds / env.control_dt - 1e-9) + MARGIN_STEPS
+        self.window = max(round(TRACKING_WINDOW_S / env.control_dt), 1)  # control steps per tracking window
+        self.settle = round(TRACKING_SETTLE_S / env.control_dt)  # control steps left out at the start
+        self.score_names = ("success_rate", "tracking_rms_m_s" if tracking else "distance_m")
+        """Names of the two parts of :meth:`score`."""
 
     @torch.no_grad()
     def run(self, policy: Callable[[Tensor], Tensor]) -> dict:
@@ -48,7 +62,10 @@ class Evaluator:
         distance = torch.zeros(env.num_worlds, device=env.device)
         fell = torch.zeros_like(running)
         blown_up = torch.zeros_like(running)
-        for _ in range(self.steps):
+        window_error = torch.zeros_like(distance)  # (world,) sum of v_x - v_cmd over the current window [m/s]
+        squares = torch.zeros_like(distance)  # (world,) sum of the windows' squared means [m^2/s^2]
+        windows = torch.zeros_like(distance)  # (world,) whole windows counted
+        for step in range(self.steps):
             obs, _, terminated, truncated, info = env.step(policy(obs))
             ended = running & (terminated | truncated)
             final = info["episode_distance_m"].float()
@@ -56,21 +73,48 @@ class Evaluator:
             distance = torch.where(ended & ~nonfinite, final, distance)
             fell |= ended & terminated
             blown_up |= ended & nonfinite
+            if self.tracking and step >= self.settle:
+                window_error += torch.where(running, info["command_error_m_s"].float(), 0.0)
+                if (step + 1 - self.settle) % self.window == 0:
+                    whole = running & ~(ended & (terminated | nonfinite))
+                    squares += torch.where(whole, (window_error / self.window) ** 2, 0.0)
+                    windows += whole.float()
+                    window_error.zero_()
             running &= ~ended
-        success = ~running & (distance >= self.success_distance_m)
-        episodes, successes, falls, total, resets = torch.stack(
+        success = ~running & (~fell & ~blown_up if self.tracking else distance >= self.success_distance_m)
+        episodes, successes, falls, total, resets, square_sum, window_count = torch.stack(
             [
                 torch.tensor(env.num_worlds, device=env.device).float(),
                 success.sum().float(),
                 fell.sum().float(),
                 distance.sum(),
                 blown_up.sum().float(),
+                squares.sum(),
+                windows.sum(),
             ]
         ).tolist()
-        return {
+        result = {
             "episodes": int(episodes),
             "success_rate": successes / episodes,
             "distance_m": total / episodes,
             "fall_rate": falls / episodes,
             "nonfinite_resets": int(resets),
         }
+        if self.tracking:
+            result["tracking_rms_m_s"] = math.sqrt(square_sum / window_count) if window_count else None
+        return result
+
+    def score(self, result: dict) -> tuple[float, float]:
+        """Rank of an evaluation, higher is better: the success rate, then the distance (with ``tracking``: minus
+        the tracking error, -inf without one)."""
+        if self.tracking:
+            rms = result["tracking_rms_m_s"]
+            return result["success_rate"], -math.inf if rms is None else -rms
+        return result["success_rate"], result["distance_m"]
+
+    def describe(self, score: tuple[float, float]) -> dict:
+        """:meth:`score` as a dict of :attr:`score_names` (the tracking error positive again)."""
+        rank = score[1]
+        return dict(
+            zip(self.score_names, (score[0], (None if rank == -math.inf else -rank) if self.tracking else rank))
+        )

@@ -193,7 +193,8 @@ class EnvRunner:
 
 
 def better(score: tuple[float, float], best: tuple[float, float] | None) -> bool:
-    """Whether an evaluation ``(success_rate, distance_m)`` beats the best so far (success first)."""
+    """Whether an evaluation's score (``Evaluator.score``: success rate, then distance or tracking) beats the best
+    so far (success first)."""
     return best is None or score > tuple(best)
 
 
@@ -226,8 +227,8 @@ class Run:
 
     With an ``evaluator`` (rank 0; see :class:`warpbiped.train.evaluator.Evaluator`) the deterministic policy is
     evaluated at the first log row after every ``eval_every_s`` seconds of training and at the end; each result
-    is an evaluation row, and the best so far (success rate, then distance) is kept as ``checkpoints/best.pt``.
-    Evaluation time is not training time: ``wall_s`` pauses during it.
+    is an evaluation row, and the best so far (``Evaluator.score``: success rate, then distance or tracking) is
+    kept as ``checkpoints/best.pt``. Evaluation time is not training time: ``wall_s`` pauses during it.
     """
 
     def __init__(
@@ -395,7 +396,7 @@ class Run:
             row["time_to_walk_s"], row["transitions_to_walk"] = self.last_eval_wall, self.transitions
         with self.signals.held():
             self.log.write_eval(row)
-            score = (result["success_rate"], result["distance_m"])
+            score = self.evaluator.score(result)
             if better(score, self.best):
                 self.best = score
                 save_best(self.checkpoint_dir, self._checkpoint_state())
@@ -467,5 +468,5 @@ class Run:
             **{name: self.latest.get(name) for name in ("episode_return", "episode_distance_m", "fall_rate")},
             "transitions_per_s": (self.transitions - self.session_transitions) / session_s if session_s > 0 else None,
             "wall_s": wall_s,
-            "best_eval": None if self.best is None else dict(zip(("success_rate", "distance_m"), self.best)),
+            "best_eval": None if self.best is None or self.evaluator is None else self.evaluator.describe(self.best),
         }

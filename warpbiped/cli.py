@@ -235,7 +235,9 @@ def _add_train(sub):
         "--eval-distance",
         type=float,
         default=25.0,
-        help="distance an evaluation episode must walk to succeed [m] (default 25)",
+        help="distance an evaluation episode must walk to succeed [m] (default 25; not used when the command is "
+        "observed, e.g. --task command: an episode succeeds by reaching its time limit, and the best checkpoint has "
+        "the lowest speed-tracking error among the highest success rates)",
     )
     parser.set_defaults(func=_run_train)
 
@@ -313,7 +315,12 @@ def _train(args, device) -> dict:
 
         with _naming_flags({"episode_seconds": "--eval-seconds"}):
             eval_config = dataclasses.replace(env_config, episode_seconds=args.eval_seconds)
-        evaluator = Evaluator(BipedEnv(args.eval_worlds, device, eval_config), args.eval_seconds, args.eval_distance)
+        evaluator = Evaluator(
+            BipedEnv(args.eval_worlds, device, eval_config),
+            args.eval_seconds,
+            args.eval_distance,
+            tracking=env_config.command.observed,
+        )
     env = BipedEnv(num_worlds, device, env_config)
     summary = module.train(
         env,
