@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Commanded walking on one GPU (prints numbers; writes everything under OUT, default out/command_walk):
+#   train: the command task (`--task command`, residual PPO) over random soils, random ground (env.ground_ranges:
+#          flat, slopes within +-8 deg, rough fields up to 3 cm RMS) and 3 pushes of 80 N per episode, one run per
+#          seed of SEEDS (default "0 1 2"), all at once on the card, WALL seconds of training each (default 480);
+#   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition: commanded 0.5 / 1.0 / 1.5 m/s on
+#          soft soil; at 1.0 m/s slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m, the soils mid, lete_sand
+#          and soft_half_kphi, and soft soil with 3 pushes of 80 N;
+#   study: the study's setup (torque actions, its observation and reward, alive bonus) trained WALL_STUDY seconds
+#          (default 200) under the actuator model, and evaluated (10 m to succeed);
+#   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s.
+# PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
+# usage: OUT=out/command_walk [SEEDS="0 1 2"] [WALL=480] [PARTS="train eval study video"] bash benchmarks/command_walk.sh
+set -u
+OUT=${OUT:-out/command_walk}
+SEEDS=${SEEDS:-0 1 2}
+WALL=${WALL:-480}
+WALL_STUDY=${WALL_STUDY:-200}
+BEST=${BEST:-0}
+PARTS=${PARTS:-train eval}
+mkdir -p "$OUT/runs" "$OUT/eval"
+nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
+TASK="--algo ppo --gait residual --task command --soil random --set env.soil_ranges.k_phi=50000,2000000
+  --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80"
+E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
+
+train() {
+  for seed in $SEEDS; do
+    warpbiped train $TASK --seed "$seed" --eval-worlds 256 --eval-every-s 60 --eval-seconds 30 \
+      --total-steps 2000000000 --set train.max_wall_s="$WALL" --out "$OUT/runs/seed$seed" \
+      > "$OUT/train_seed$seed.log" 2>&1 &
+  done
+  wait
+  tail -n 2 "$OUT"/train_seed*.log | cut -c1-400
+}
+
+evals() {
+  for seed in $SEEDS; do
+    local c="--checkpoint $OUT/runs/seed$seed/checkpoints/best.pt" o="$OUT/eval/seed$seed"
+    warpbiped eval $E $c --soil soft --ground flat --command 0.5 1.0 1.5 --out "${o}_speeds" \
+      > "${o}_speeds.log" 2>&1 &
+    warpbiped eval $E $c --soil soft --ground slope:6 slope:-6 rough:0.02:0.5 --command 1.0 --out "${o}_grounds" \
+      > "${o}_grounds.log" 2>&1 &
+    warpbiped eval $E $c --soil mid lete_sand soft_half_kphi --ground flat --command 1.0 --out "${o}_soils" \
+      > "${o}_soils.log" 2>&1 &
+    warpbiped eval $E $c --soil soft --ground flat --command 1.0 --push 3 --push-force 80 --out "${o}_pushes" \
+      > "${o}_pushes.log" 2>&1 &
+    wait
+  done
+  for log in "$OUT"/eval/*.log; do echo "== $log"; grep -A6 "^condition\|^gait" "$log" | cut -c1-260; done
+}
+
+study() {
+  warpbiped train --algo ppo --gait off --set env.observation=study --set env.rewards.alive=1.0 \
+    --set env.episode_seconds=10 --eval-worlds 256 --eval-every-s 60 --eval-seconds 30 --eval-distance 10 \
+    --total-steps 2000000000 --set train.max_wall_s="$WALL_STUDY" --out "$OUT/runs/study" > "$OUT/train_study.log" 2>&1
+  warpbiped eval $E --checkpoint "$OUT/runs/study/checkpoints/best.pt" --success-distance 10 \
+    --out "$OUT/eval/study" > "$OUT/eval/study.log" 2>&1
+  grep -A3 "^condition\|^gait" "$OUT/eval/study.log" | cut -c1-260
+}
+
+video() {
+  warpbiped eval --controller policy --checkpoint "$OUT/runs/seed$BEST/checkpoints/best.pt" --soil soft \
+    --ground slope:6 --command 1.0 --episodes 1 --seconds 12 --seed 2 --video "$OUT/walk_slope.gif" \
+    --video-view side+3d --out "$OUT/eval/video" > "$OUT/video.log" 2>&1
+  tail -n 3 "$OUT/video.log"
+}
+
+for part in $PARTS; do
+  case $part in
+    train) train ;;
+    eval) evals ;;
+    study) study ;;
+    video) video ;;
+    *) echo "command_walk.sh: unknown part '$part' in PARTS (choose from: train eval study video)" >&2; exit 2 ;;
+  esac
+done
