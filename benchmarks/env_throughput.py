@@ -29,7 +29,7 @@ import warp as wp
 from timing import timed
 
 from warpbiped.env import SOLVERS, BipedEnv, EnvConfig
-from warpbiped.model import build_model
+from warpbiped.robot.model import build_model
 from warpbiped.train.config import apply_overrides
 
 ARTICULATION = "articulation"

@@ -23,7 +23,7 @@ from timing import timed
 
 import warpbiped  # noqa: F401  (Warp settings)
 from warpbiped.soil import soil_preset
-from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+from warpbiped.soil.terrain import ContactShapes, Terrain, TerrainConfig
 
 FOOT_HALF = (0.045, 0.03, 0.01)
 DT = 1e-3

@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.usd_export import UsdRecorder
+from warpbiped.frontends.usd_export import UsdRecorder
 
 SPEED = 0.4
 """Forward speed of the faked walk [m/s]."""

@@ -1,6 +1,6 @@
 """Warp kernels of the passive earth pressure (Rankine) on the buried side faces of the SCM box shapes.
 
-Launch code: :meth:`warpbiped.terrain.Terrain.step`. The SCM node law (:mod:`warpbiped.kernels.scm`) pushes
+Launch code: :meth:`warpbiped.soil.terrain.Terrain.step`. The SCM node law (:mod:`warpbiped.kernels.scm`) pushes
 only along vertical rays, on the faces that look down; a buried face pushed sideways into the soil meets the
 passive earth pressure at depth z below the local surface:
 

@@ -1,6 +1,6 @@
 """Warp functions of the undeformed ground: the level z0(x, y) of each world, flat, sloped or rough.
 
-Launch code and the configuration: :mod:`warpbiped.ground`. Every world has its own shape, so one batch can
+Launch code and the configuration: :mod:`warpbiped.soil.ground`. Every world has its own shape, so one batch can
 mix flat ground, slopes and rough fields:
 
     z0(x, y) = height + grade x + sum_m a_m cos(k_m . (x, y) + phi_m)

@@ -1,6 +1,6 @@
 """Warp kernels of the Soil Contact Model (SCM): ray casts, the per-node soil law, contact patches, wrenches.
 
-Only kernels and functions live here; the launch code is :mod:`warpbiped.terrain`.
+Only kernels and functions live here; the launch code is :mod:`warpbiped.soil.terrain`.
 
 Arrays are shaped by world. Each world's soil is a *soil window* of ``(nx, ny)`` nodes over an unbounded lattice:
 lattice node ``(i, j)`` sits at ``origin + (i, j) * spacing`` in the world frame, and the window holds the

@@ -12,10 +12,10 @@ import warp as wp
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.gait import GaitConfig
 from warpbiped.kernels.actuator import Actuators, motor_torque
-from warpbiped.model import build_model
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot.gait import GaitConfig
+from warpbiped.robot.model import build_model
 
 DC = ActuatorConfig()
 KNEE = JOINT_NAMES.index("left_knee")

@@ -13,9 +13,9 @@ import pytest
 import warp as wp
 from pxr import Sdf, Usd, UsdGeom, UsdPhysics
 
-from warpbiped.ground import Ground
-from warpbiped.model import add_biped, asset_path, build_model
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot.model import add_biped, asset_path, build_model
+from warpbiped.soil.ground import Ground
 
 ROBOT = RobotConfig()
 DT = 1.0e-3

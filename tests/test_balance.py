@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.evaluate import reference_env_config
-from warpbiped.gait import GaitConfig, GaitReference
+from warpbiped.frontends.evaluate import reference_env_config
+from warpbiped.robot.gait import GaitConfig, GaitReference
 
 QUIET = dict(reset_noise_rad=0.0, reset_noise_rad_s=0.0, random_phase=False)
 

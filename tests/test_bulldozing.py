@@ -8,7 +8,7 @@ import warp as wp
 from test_scm import Bodies, slow_push
 
 from warpbiped.soil import SOIL_PRESETS
-from warpbiped.terrain import BULLDOZING_MARGIN, TerrainConfig
+from warpbiped.soil.terrain import BULLDOZING_MARGIN, TerrainConfig
 
 SPACING = 0.01
 CONFIG = TerrainConfig(spacing=SPACING, length=0.5, width=0.4, origin=(0.0, 0.0))
@@ -122,7 +122,7 @@ def test_bulldozing_step_is_capturable():
     """The bulldozing step replays from a CUDA graph and gives what it gives uncaptured."""
     from newton import GeoType
 
-    from warpbiped.terrain import ContactShapes, Terrain
+    from warpbiped.soil.terrain import ContactShapes, Terrain
 
     levels = []
     for captured in (False, True):

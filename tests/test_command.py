@@ -13,10 +13,10 @@ from test_env_terms import host_measurements
 
 from warpbiped.cli import main
 from warpbiped.env import BipedEnv, CommandConfig, EnvConfig, RewardWeights, observation_names
-from warpbiped.evaluate import Condition, conditions, tracking_rms
-from warpbiped.ground import GroundConfig
-from warpbiped.randomization import GroundRanges, draw_grounds
+from warpbiped.env.randomization import GroundRanges, draw_grounds
+from warpbiped.frontends.evaluate import Condition, conditions, tracking_rms
 from warpbiped.robot import RobotConfig
+from warpbiped.soil.ground import GroundConfig
 from warpbiped.train.config import apply_overrides
 
 RESAMPLED = CommandConfig(observed=True, speed_range=(-1.0, 1.0), resample_s=0.04)

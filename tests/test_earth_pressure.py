@@ -9,7 +9,7 @@ from test_scm import Bodies
 
 from warpbiped.env import EnvConfig
 from warpbiped.soil import SOIL_PRESETS, SoilParams, soil_array, soil_preset
-from warpbiped.terrain import TerrainConfig
+from warpbiped.soil.terrain import TerrainConfig
 from warpbiped.train.config import apply_overrides
 
 DT = 1e-3

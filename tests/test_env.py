@@ -9,8 +9,8 @@ import warp as wp
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.env.snapshot import rotate
 from warpbiped.robot import ActuatorConfig, RobotConfig
-from warpbiped.snapshot import rotate
 
 
 def make_env(num_worlds=1, **changes):

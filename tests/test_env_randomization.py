@@ -8,9 +8,9 @@ import torch
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
-from warpbiped.gait import GaitReference
-from warpbiped.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, sinkage_range
+from warpbiped.env.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, sinkage_range
 from warpbiped.robot import RobotConfig
+from warpbiped.robot.gait import GaitReference
 from warpbiped.soil import SOIL_PRESETS
 
 LOAD = SoleLoad.of_robot(RobotConfig())

@@ -14,9 +14,9 @@ from warpbiped.env import (
     RewardWeights,
     observation_names,
 )
+from warpbiped.env.snapshot import rotate
 from warpbiped.kernels.terms import OBSERVATION_TERMS
 from warpbiped.robot import JOINT_NAMES, RobotConfig
-from warpbiped.snapshot import rotate
 
 
 def host_measurements(env, world):

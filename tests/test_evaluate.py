@@ -10,7 +10,7 @@ import pytest
 from warpbiped.cli import build_parser, main
 from warpbiped.cli.eval import evaluated_env
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
-from warpbiped.evaluate import (
+from warpbiped.frontends.evaluate import (
     STANCE_WEIGHT_SHARE,
     Recording,
     episode_distances,
@@ -26,8 +26,8 @@ from warpbiped.evaluate import (
     write_report,
     zero_policy,
 )
-from warpbiped.ground import GroundConfig
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.soil.ground import GroundConfig
 
 SHORT = ["eval", "--controller", "reference", "--episodes", "2", "--seconds", "0.25", "--device", "cpu"]
 

@@ -1,4 +1,4 @@
-"""Cycloid, leg kinematics, gait reference and PD tracking of :mod:`warpbiped.gait`."""
+"""Cycloid, leg kinematics, gait reference and PD tracking of :mod:`warpbiped.robot.gait`."""
 
 import math
 import warnings
@@ -6,7 +6,8 @@ import warnings
 import pytest
 import torch
 
-from warpbiped.gait import (
+from warpbiped.robot import RobotConfig
+from warpbiped.robot.gait import (
     GaitConfig,
     GaitReference,
     cycloid,
@@ -14,7 +15,6 @@ from warpbiped.gait import (
     leg_ik,
     standing_pose,
 )
-from warpbiped.robot import RobotConfig
 
 ROBOT = RobotConfig()
 THIGH, SHANK = ROBOT.thigh_length, ROBOT.shank_length

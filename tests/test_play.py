@@ -8,8 +8,8 @@ import pytest
 from pxr import Usd, UsdGeom
 
 from warpbiped.cli import main
-from warpbiped.play import SoilMeshes, check_viewer
-from warpbiped.snapshot import SoilWindow
+from warpbiped.env.snapshot import SoilWindow
+from warpbiped.frontends.play import SoilMeshes, check_viewer
 
 
 def test_play_writes_the_walk_to_a_usd_viewer_and_exits_0(tmp_path, capsys):

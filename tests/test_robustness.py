@@ -13,10 +13,11 @@ import pytest
 import torch
 from toy_env import ReachEnv
 
-from warpbiped import memory, paths
+from warpbiped import paths
 from warpbiped.cli import export as export_command
 from warpbiped.cli import main
 from warpbiped.cli import train as train_command
+from warpbiped.env import memory
 from warpbiped.train.checkpoint import check_finite, list_checkpoints, load_checkpoint, save_checkpoint
 from warpbiped.train.config import LoopConfig, apply_overrides, write_json_atomic
 from warpbiped.train.ddpg import PRESETS, train

@@ -9,7 +9,7 @@ import warp as wp
 from newton import GeoType
 
 from warpbiped.soil import SOIL_PRESETS, SoilParams, soil_preset
-from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+from warpbiped.soil.terrain import ContactShapes, Terrain, TerrainConfig
 
 DT = 1e-3
 SPACING = 0.01
@@ -446,7 +446,7 @@ def test_zero_total_modulus_raises():
 def test_cpu_and_cuda_agree():
     results = []
     for device in ("cpu", "cuda:0"):
-        from warpbiped import bevameter
+        from warpbiped.soil import bevameter
 
         results.append(bevameter.sinkage_test(COHESIVE, 0.09, 0.06, depth=0.02, device=device).series["pressure_pa"])
     np.testing.assert_allclose(results[0], results[1], rtol=1e-4)

@@ -14,7 +14,7 @@ from warpbiped.soil import (
     check_stability,
     explicit_step_limit,
 )
-from warpbiped.terrain import footprint_area
+from warpbiped.soil.terrain import footprint_area
 
 FOOT_AREA = 0.09 * 0.06
 """The biped's 9 x 6 cm sole [m^2]."""

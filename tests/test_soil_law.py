@@ -12,7 +12,7 @@ from test_scm import CONFIG, DT, SPACING, Bodies, plate_centre, slow_push
 from warpbiped.cli import main
 from warpbiped.env import EnvConfig
 from warpbiped.soil import SOIL_PRESETS
-from warpbiped.terrain import SOIL_LAWS, TerrainConfig
+from warpbiped.soil.terrain import SOIL_LAWS, TerrainConfig
 from warpbiped.train.config import apply_overrides
 
 SOIL = SOIL_PRESETS["mid"]

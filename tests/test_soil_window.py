@@ -11,10 +11,10 @@ import warp as wp
 from newton import GeoType
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.ground import Ground, GroundConfig
 from warpbiped.kernels import bevameter as plate_kernels
 from warpbiped.soil import SOIL_PRESETS
-from warpbiped.terrain import MAX_WINDOW_SHIFT, ContactShapes, Terrain, TerrainConfig
+from warpbiped.soil.ground import Ground, GroundConfig
+from warpbiped.soil.terrain import MAX_WINDOW_SHIFT, ContactShapes, Terrain, TerrainConfig
 
 DT = 1e-3
 HALF = (0.045, 0.03, 0.01)

@@ -11,8 +11,8 @@ import warp as wp
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, robot_state
-from warpbiped.ground import GroundConfig
 from warpbiped.kernels import falls, world_state
+from warpbiped.soil.ground import GroundConfig
 
 SLOPE_DEG = 5.0
 

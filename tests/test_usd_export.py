@@ -11,8 +11,8 @@ from small import SMALL
 
 from warpbiped.cli import main
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.evaluate import reference_env_config
-from warpbiped.usd_export import FOOT_FORCE_ATTRS, UsdRecorder
+from warpbiped.frontends.evaluate import reference_env_config
+from warpbiped.frontends.usd_export import FOOT_FORCE_ATTRS, UsdRecorder
 
 STEPS = 12
 """Control steps recorded (after the reset); the reference gait is in single support by then."""

@@ -16,8 +16,8 @@ from small import SMALL
 
 from warpbiped.cli import main
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.evaluate import reference_env_config
-from warpbiped.video import VideoRecorder, box_corners, check_video_path, side_sections
+from warpbiped.frontends.evaluate import reference_env_config
+from warpbiped.frontends.video import VideoRecorder, box_corners, check_video_path, side_sections
 
 STEPS = 6
 """Control steps recorded after the reset (7 calls of record_frame, then one with world 0 inactive)."""

@@ -16,8 +16,8 @@ import tempfile
 import warp as wp
 from warp._src import build, context
 
-from warpbiped import terrain
 from warpbiped.kernels import scm
+from warpbiped.soil import terrain
 
 EIATTR_REGCOUNT = 0x2F
 EIATTR_FRAME_SIZE = 0x11

@@ -1,7 +1,7 @@
 """Write the default biped (:class:`warpbiped.robot.RobotConfig`) as the packaged UsdPhysics asset.
 
 Usage: ``python tools/make_asset.py [OUT]`` (default ``assets/biped7.usda``). The stage's layout is
-described in :mod:`warpbiped.asset`; the output is deterministic.
+described in :mod:`warpbiped.robot.asset`; the output is deterministic.
 """
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from warpbiped.asset import make_stage
 from warpbiped.robot import RobotConfig
+from warpbiped.robot.asset import make_stage
 
 DEFAULT_OUT = Path(__file__).resolve().parents[1] / "assets" / "biped7.usda"
 

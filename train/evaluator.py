@@ -8,7 +8,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from warpbiped.evaluate import TRACKING_SETTLE_S, TRACKING_WINDOW_S
+from warpbiped.frontends.evaluate import TRACKING_SETTLE_S, TRACKING_WINDOW_S
 from warpbiped.train.loop import reset_env
 
 MARGIN_STEPS = 2
@@ -33,8 +33,8 @@ class Evaluator:
     control step) an episode succeeds if it reaches its time limit without a fall, whatever its distance, and the
     result also holds ``tracking_rms_m_s``: sqrt(mean_j e_j^2) over the ``TRACKING_WINDOW_S`` means e_j of
     v_x - v_cmd of every episode's whole windows after its first ``TRACKING_SETTLE_S`` (None without a window),
-    as :func:`warpbiped.evaluate.tracking_rms` pools them. :meth:`score` then ranks by success, then by a lower
-    tracking error.
+    as :func:`warpbiped.frontends.evaluate.tracking_rms` pools them. :meth:`score` then ranks by success, then by a
+    lower tracking error.
     """
 
     walking_success_rate = WALKING_SUCCESS_RATE

@@ -63,10 +63,11 @@ class GaitLog:
     """Control step [s]."""
     stance_force_n: float | None
     """A foot is in stance while its soil normal force exceeds this [N]
-    (:data:`~warpbiped.evaluate.STANCE_WEIGHT_SHARE` of the weight); None on rigid ground, which reports no soil
-    forces: no flight share."""
+    (:data:`~warpbiped.frontends.evaluate.STANCE_WEIGHT_SHARE` of the weight); None on rigid ground, which reports no
+    soil forces: no flight share."""
     omega_0_rad_s: Tensor
-    """No-load speed of each joint's motor, ``(joint,)`` [rad/s] (:func:`~warpbiped.evaluate.motor_no_load_speeds`)."""
+    """No-load speed of each joint's motor, ``(joint,)`` [rad/s]
+    (:func:`~warpbiped.frontends.evaluate.motor_no_load_speeds`)."""
     tracking: bool = False
     """Log the tracking error |v_x - v_cmd| (the env observes its command: ``EnvConfig.command.observed``)."""
 
@@ -79,7 +80,7 @@ def gait_log(env) -> GaitLog | None:
     env_module = sys.modules.get("warpbiped.env")
     if env_module is None or not isinstance(env, env_module.BipedEnv):
         return None
-    from warpbiped.evaluate import STANCE_WEIGHT_SHARE, motor_no_load_speeds
+    from warpbiped.frontends.evaluate import STANCE_WEIGHT_SHARE, motor_no_load_speeds
     from warpbiped.soil import RIGID
 
     return GaitLog(

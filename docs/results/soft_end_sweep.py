@@ -13,8 +13,8 @@ import argparse
 import dataclasses
 
 from warpbiped.env import BipedEnv
-from warpbiped.evaluate import metrics, record
-from warpbiped.randomization import SoleLoad
+from warpbiped.env.randomization import SoleLoad
+from warpbiped.frontends.evaluate import metrics, record
 from warpbiped.soil import soil_preset
 from warpbiped.train.algorithms import load_env_config, load_policy
 

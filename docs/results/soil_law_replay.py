@@ -21,7 +21,7 @@ import warp as wp
 
 from warpbiped.env import BipedEnv
 from warpbiped.soil import soil_preset
-from warpbiped.terrain import SOIL_LAWS, ContactShapes, Terrain
+from warpbiped.soil.terrain import SOIL_LAWS, ContactShapes, Terrain
 from warpbiped.train.algorithms import load_env_config, load_policy
 from warpbiped.train.config import apply_overrides
 

@@ -12,7 +12,7 @@ start state is set identically in both after the reset
 (--start gait: the gait's joint rates at t = 0 and the walking speed forward, the new version's own start;
 --start rest: all rates zero, the old version's own start).
 
-Slip: as HEAD's warpbiped.evaluate.stance_slips (copied below): a stance is a run of control steps where a
+Slip: as HEAD's warpbiped.frontends.evaluate.stance_slips (copied below): a stance is a run of control steps where a
 foot's mean soil normal force exceeds STANCE_WEIGHT_SHARE * robot weight, in a world's first episode; slip is
 the horizontal distance the foot body's (sole centre's) xy moved between the stance's first and last step;
 stances still on at the end of the recording are not counted.
@@ -31,7 +31,7 @@ import torch
 
 import warpbiped
 
-STANCE_WEIGHT_SHARE = 0.2  # HEAD's warpbiped.evaluate.STANCE_WEIGHT_SHARE
+STANCE_WEIGHT_SHARE = 0.2  # HEAD's warpbiped.frontends.evaluate.STANCE_WEIGHT_SHARE
 
 
 def stance_slips(foot_force_n, alive, foot_xy_m, weight, table=None):
@@ -86,7 +86,7 @@ def main():
     import warp as wp
 
     from warpbiped.env import BipedEnv, EnvConfig
-    from warpbiped.gait import GaitConfig, GaitReference
+    from warpbiped.robot.gait import GaitConfig, GaitReference
 
     wp.config.quiet = True
     gait_fields = {f.name for f in dataclasses.fields(GaitConfig)}

@@ -1,14 +1,13 @@
-"""``warpbiped bevameter``: the virtual plate tests on the SCM soil (:mod:`warpbiped.bevameter`)."""
+"""``warpbiped bevameter``: the virtual plate tests on the SCM soil (:mod:`warpbiped.soil.bevameter`)."""
 
 from __future__ import annotations
 
 import argparse
 
-from warpbiped import bevameter
 from warpbiped.cli.common import check_numbers, soil_help
 from warpbiped.paths import PLOT_SUFFIXES, check_output_file, json_text
-from warpbiped.soil import SoilParams, soil_preset
-from warpbiped.terrain import SOIL_LAWS, TerrainConfig
+from warpbiped.soil import SoilParams, bevameter, soil_preset
+from warpbiped.soil.terrain import SOIL_LAWS, TerrainConfig
 from warpbiped.values import field_docs
 
 SOIL_OVERRIDES = {

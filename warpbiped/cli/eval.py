@@ -1,5 +1,5 @@
 """``warpbiped eval``: randomised episodes of a controller on each condition, metrics, plots, and optionally a USD
-file and a video of the run (:mod:`warpbiped.evaluate`).
+file and a video of the run (:mod:`warpbiped.frontends.evaluate`).
 
 The env's randomisation flags (seed, reset noise, gait phase, pushes) are shorthands of ``--set env.FIELD=VALUE``
 (:data:`ENV_FLAGS`). Unless set, those fields take :class:`~warpbiped.env.EnvConfig`'s defaults, also for a
@@ -27,7 +27,8 @@ from warpbiped.cli.common import (
     soil_help,
 )
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.evaluate import (
+from warpbiped.env.memory import check_env_fits
+from warpbiped.frontends.evaluate import (
     Condition,
     conditions,
     evaluate,
@@ -36,12 +37,11 @@ from warpbiped.evaluate import (
     write_report,
     zero_policy,
 )
-from warpbiped.memory import check_env_fits
+from warpbiped.frontends.usd_export import UsdRecorder, check_usd_path, check_worlds
+from warpbiped.frontends.video import VideoRecorder, check_video
 from warpbiped.paths import check_output_folder
 from warpbiped.train.algorithms import load_env_config, load_policy
 from warpbiped.train.config import apply_overrides
-from warpbiped.usd_export import UsdRecorder, check_usd_path, check_worlds
-from warpbiped.video import VideoRecorder, check_video
 
 RATE_NOISE_PER_RAD = EnvConfig.reset_noise_rad_s / EnvConfig.reset_noise_rad
 """``--reset-noise`` given alone scales the rate noise with it by the defaults' ratio [1/s]."""

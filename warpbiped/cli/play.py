@@ -1,4 +1,4 @@
-"""``warpbiped play``: a controller run in real time in one of Newton's viewers (:mod:`warpbiped.play`)."""
+"""``warpbiped play``: a controller run in real time in one of Newton's viewers (:mod:`warpbiped.frontends.play`)."""
 
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ from warpbiped.cli.common import (
     naming_flags,
     soil_help,
 )
-from warpbiped.play import VIEWERS, build_controller, check_viewer, default_viewer, make_viewer, play
-from warpbiped.usd_export import check_usd_path
+from warpbiped.frontends.play import VIEWERS, build_controller, check_viewer, default_viewer, make_viewer, play
+from warpbiped.frontends.usd_export import check_usd_path
 
 ENV_FLAGS = (EnvFlag("--soil", "soil", str, help_note=f"({soil_help()}, rigid or random)"),)
 """The play's shorthands of ``--set env.FIELD=VALUE`` (the soil: the checkpoint's, or soft for the reference)."""

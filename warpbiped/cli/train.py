@@ -11,7 +11,7 @@ import torch.distributed
 
 from warpbiped.cli.common import check_numbers, default_device, naming_flags, soil_help
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.memory import check_env_fits
+from warpbiped.env.memory import check_env_fits
 from warpbiped.paths import check_output_folder, json_text
 from warpbiped.train import distributed
 from warpbiped.train.algorithms import ALGORITHMS, algorithm_module

@@ -1,13 +1,13 @@
 """The 7-link biped as a UsdPhysics stage built from :class:`warpbiped.robot.RobotConfig`.
 
 :func:`make_stage` builds it in memory: ``tools/make_asset.py`` writes the default robot's stage as the
-packaged ``assets/biped7.usda``, and :func:`warpbiped.model.add_biped` builds the stage of any other
+packaged ``assets/biped7.usda``, and :func:`warpbiped.robot.model.add_biped` builds the stage of any other
 :class:`RobotConfig`, so that the simulated robot is always the configured one.
 
 Layout of the written stage (Z up, metres, kilograms):
 
 * ``/biped``: an Xform with ``PhysicsArticulationRootAPI``. It carries no root joint: the loader
-  (:func:`warpbiped.model.add_biped`) adds the planar or free one.
+  (:func:`warpbiped.robot.model.add_biped`) adds the planar or free one.
 * ``/biped/<body>``: one Xform per rigid body with ``PhysicsRigidBodyAPI`` and ``PhysicsMassAPI``
   (mass [kg], centre of mass at the body origin, diagonal box inertia [kg·m²]). Its origin is the
   box centre in the neutral pose: standing straight, flat feet, soles at z = 0. Its child

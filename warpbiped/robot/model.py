@@ -24,9 +24,9 @@ import numpy as np
 import warp as wp
 from pxr import Sdf, Usd, UsdPhysics
 
-from .asset import make_stage
-from .ground import Ground, add_rigid_ground
-from .robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot.asset import make_stage
+from warpbiped.soil.ground import Ground, add_rigid_ground
 
 ASSET_NAME = "biped7.usda"
 PELVIS = "pelvis"
@@ -172,7 +172,7 @@ def add_biped(
 
     Without ``path`` the biped is ``robot`` with ``actuator``'s torque limits: the packaged asset when the robot
     and the peak torques are the defaults, else a stage built from them in memory
-    (:func:`warpbiped.asset.make_stage`), so that masses, sizes, limits and torques always match the config the
+    (:func:`warpbiped.robot.asset.make_stage`), so that masses, sizes, limits and torques always match the config the
     env reads.
 
     The actuated joints get ``robot``'s armature [kg·m²] and damping [N·m·s/rad], and joint stops of its
@@ -266,7 +266,7 @@ def build_model(
         num_worlds: Number of worlds, one biped each.
         device: Device of the model (default: Warp's default device).
         root: ``"planar"`` or ``"free"``, see :func:`add_biped`.
-        ground: A shared :class:`~warpbiped.ground.Ground` to add as rigid ground for all worlds (the
+        ground: A shared :class:`~warpbiped.soil.ground.Ground` to add as rigid ground for all worlds (the
             "rigid" soil: a plane or a height field), or None for no ground shape (SCM soil).
         robot: The robot.
         actuator: The joint motors (their peak torques are the joints' effort limits).

@@ -54,7 +54,7 @@ class EnvLayout:
     @classmethod
     def of(cls, model, indices, sole_offset: float, has_soil: bool) -> EnvLayout:
         """The layout of a Newton ``model`` of many worlds with the per-world ``indices``
-        (:class:`~warpbiped.model.BipedIndices`)."""
+        (:class:`~warpbiped.robot.model.BipedIndices`)."""
         return cls(
             bodies_per_world=model.body_count // model.world_count,
             pelvis_body=_read_only(indices.pelvis_body),

@@ -2,7 +2,7 @@
 
 ``EnvConfig(soil="random")`` draws each world's :class:`~warpbiped.soil.SoilParams` at construction from
 ``EnvConfig.soil_ranges`` with the env's seed (:func:`draw_soils`); the soil of a world then stays fixed. Likewise
-``EnvConfig.ground_ranges`` with ``enabled`` draws each world's :class:`~warpbiped.ground.GroundConfig` (flat, a
+``EnvConfig.ground_ranges`` with ``enabled`` draws each world's :class:`~warpbiped.soil.ground.GroundConfig` (flat, a
 slope or a rough field: :func:`draw_grounds`).
 
 Drawn independently, the parameters make soft soil rare: a sole sinks deep only where k_φ is low, k_c near 0
@@ -18,8 +18,8 @@ import math
 
 import numpy as np
 
-from warpbiped.ground import GROUND_KINDS, MAX_SLOPE_DEG, GroundConfig
 from warpbiped.soil import SoilParams, plate_width, static_sinkage
+from warpbiped.soil.ground import GROUND_KINDS, MAX_SLOPE_DEG, GroundConfig
 
 LOG_UNIFORM = ("k_phi", "janosi", "elastic")
 """Parameters drawn log-uniformly (scale-like moduli); the others are drawn uniformly."""

@@ -36,9 +36,9 @@ import numpy as np
 import warp as wp
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.evaluate import reference_env_config, zero_policy
-from warpbiped.memory import check_env_fits
-from warpbiped.snapshot import Snapshot
+from warpbiped.env.memory import check_env_fits
+from warpbiped.env.snapshot import Snapshot
+from warpbiped.frontends.evaluate import reference_env_config, zero_policy
 from warpbiped.train.algorithms import load_env_config, load_policy
 from warpbiped.train.config import apply_overrides
 
@@ -82,7 +82,7 @@ def make_viewer(name: str, usd_path: str | Path | None = None, fps: int = 50):
     if name == "rerun":
         return newton.viewer.ViewerRerun()
     if name == "usd":
-        from warpbiped.usd_export import check_usd_path
+        from warpbiped.frontends.usd_export import check_usd_path
 
         return newton.viewer.ViewerUSD(str(check_usd_path(usd_path)), fps=fps, num_frames=None)
     return newton.viewer.ViewerNull(num_frames=sys.maxsize)  # play() decides when to stop
@@ -92,7 +92,7 @@ class SoilMeshes:
     """Each world's soil window as one triangle mesh for a Newton viewer.
 
     Every ``stride``-th node line of the window (``shape`` (nx, ny) nodes) along x and y, in lattice order (a
-    snapshot's :meth:`~warpbiped.snapshot.Snapshot.soil`), so the triangles are fixed (two per cell,
+    snapshot's :meth:`~warpbiped.env.snapshot.Snapshot.soil`), so the triangles are fixed (two per cell,
     counter-clockwise seen from +z) and only the points (x, y, level) [m], shifted by the world's
     ``offsets (world, 3)``, are sent each frame.
     """
@@ -116,7 +116,7 @@ class SoilMeshes:
 
     def log(self, viewer, now: Snapshot):
         """Send every world's mesh of the snapshot ``now``, ``/soil/world_<w>``, to ``viewer``."""
-        from warpbiped.usd_export import SAND
+        from warpbiped.frontends.usd_export import SAND
 
         for world in range(len(self.offsets)):
             points = wp.array(self.points(now, world), dtype=wp.vec3, device=self.device)

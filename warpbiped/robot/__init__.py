@@ -17,6 +17,10 @@ Sign: a positive angle about +y turns +z towards +x, so a positive hip angle swi
 (foot to -x), a positive knee angle bends the knee (foot to -x relative to the thigh, the natural
 direction), and a positive ankle angle turns +x towards -z: it lowers the toe. A sole is level when
 ``pelvis pitch + hip + knee + ankle = 0``.
+
+The sub-package ``warpbiped.robot`` is the robot and its model: these numbers, :mod:`~warpbiped.robot.asset`
+(its UsdPhysics stage), :mod:`~warpbiped.robot.model` (the stage in Newton, many worlds) and
+:mod:`~warpbiped.robot.gait` (the reference gait).
 """
 
 from __future__ import annotations

@@ -66,8 +66,8 @@ import numpy as np
 from newton import GeoType, ShapeFlags
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
+from warpbiped.env.snapshot import Snapshot, SoilWindow
 from warpbiped.paths import check_output_file
-from warpbiped.snapshot import Snapshot, SoilWindow
 
 SUFFIXES = (".usd", ".usda", ".usdc")
 FOOT_FORCE_ATTRS = ("warpbiped:leftFootForce", "warpbiped:rightFootForce")

@@ -12,7 +12,7 @@ A rigid box plate (``lx`` x ``ly`` [m], 2 cm thick) on one world of soil:
 
 The sunk plate of the shear and hold tests meets the earth pressure on its buried leading face too; their
 formulas are those of the sole alone, so they run without it unless asked (``earth_pressure``). Every test runs
-our soil law or, with ``soil_law="chrono"``, Chrono's (:attr:`~warpbiped.terrain.TerrainConfig.soil_law`).
+our soil law or, with ``soil_law="chrono"``, Chrono's (:attr:`~warpbiped.soil.terrain.TerrainConfig.soil_law`).
 
 Each returns a :class:`BevameterResult`: a JSON-ready summary (measured, analytic and relative error) and
 the time series. The analytic formulas are the functions ``analytic_*`` below.
@@ -29,11 +29,11 @@ import numpy as np
 import warp as wp
 from newton import GeoType
 
+from warpbiped.env.memory import check_fits
 from warpbiped.kernels import bevameter as kernels
-from warpbiped.memory import check_fits
 from warpbiped.robot import GRAVITY
 from warpbiped.soil import SoilParams, check_stability, plate_width
-from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig
+from warpbiped.soil.terrain import ContactShapes, Terrain, TerrainConfig
 
 PLATE_THICKNESS = 0.02
 """Plate thickness [m]."""
@@ -144,7 +144,8 @@ class PlateRig:
 
     The plate lies flat (``lx`` along x, ``ly`` along y, :data:`PLATE_THICKNESS` thick), or, ``upright``, stands
     on an ``ly`` edge: ``lx`` tall, ``ly`` wide along y, the thickness along x. ``earth_pressure`` and ``soil_law``
-    set :attr:`~warpbiped.terrain.TerrainConfig.earth_pressure` and :attr:`~warpbiped.terrain.TerrainConfig.soil_law`.
+    set :attr:`~warpbiped.soil.terrain.TerrainConfig.earth_pressure` and
+    :attr:`~warpbiped.soil.terrain.TerrainConfig.soil_law`.
     """
 
     def __init__(
@@ -530,7 +531,7 @@ def drag_test(
 
     The plate is placed at its depth in one step and moves kinematically, so the force is mobilised fully for
     speed >= 1 mm/s. Measured alone: the rig's terrain runs without earth pressure, which is added into an
-    array of its own after each step (:meth:`~warpbiped.terrain.Terrain.add_earth_pressure`); ``drag_force_n``
+    array of its own after each step (:meth:`~warpbiped.soil.terrain.Terrain.add_earth_pressure`); ``drag_force_n``
     adds the SCM's shear on the buried bottom edge to it.
     """
     if not 0.0 < depth <= lx:

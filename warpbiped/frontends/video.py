@@ -1,12 +1,12 @@
 """Video of a run: world 0 seen from the side over its deforming soil, the feet's soil forces in a strip below.
 
 ``VideoRecorder(path, env, fps=25, view="side", size=None, title="")`` is called once per control step
-(:meth:`VideoRecorder.record_frame`, e.g. as the ``on_frame`` callback of :func:`warpbiped.evaluate.record`)
+(:meth:`VideoRecorder.record_frame`, e.g. as the ``on_frame`` callback of :func:`warpbiped.frontends.evaluate.record`)
 and keeps every ``k``-th state as a frame, ``k`` = control rate / ``fps``. A frame holds only the small data
 its picture needs (not an image):
 
 * the 8 corners of each of world 0's boxes, world frame ``(shape, 8, 3)`` [m] (the snapshot's ``body_q``
-  composed with the layout's ``shape_transform``, half extents ``shape_scale``; :mod:`warpbiped.snapshot`);
+  composed with the layout's ``shape_transform``, half extents ``shape_scale``; :mod:`warpbiped.env.snapshot`);
 * the soil level along the node row under each foot, ``(2, points)`` [m] (the snapshot's soil window of world
   0, and the undeformed ground for ``PROFILE_MARGIN`` beyond the window's ends; on rigid ground the ground
   alone);
@@ -38,9 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
+from warpbiped.env.snapshot import Snapshot, rotate
+from warpbiped.frontends.usd_export import RUT, SAND, SoilExport, frame_stride
 from warpbiped.paths import check_output_file
-from warpbiped.snapshot import Snapshot, rotate
-from warpbiped.usd_export import RUT, SAND, SoilExport, frame_stride
 
 SUFFIXES = (".gif", ".mp4")
 VIEWS = ("side", "side+3d")

@@ -10,7 +10,7 @@ Each world's soil is a fixed-size window of nodes on an unbounded lattice, store
 :mod:`warpbiped.kernels.scm`). :meth:`Terrain.follow` moves every window towards its anchor body (the env's
 pelvis), recycling the rows that fall behind as fresh soil ahead; :meth:`Terrain.reset` restores the masked
 worlds' soil around their anchors. Memory per world is constant, however far the robot walks. A node's
-undeformed level comes from the world's :class:`~warpbiped.ground.Ground` at the node's position.
+undeformed level comes from the world's :class:`~warpbiped.soil.ground.Ground` at the node's position.
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ import numpy as np
 import warp as wp
 from newton import GeoType
 
-from warpbiped.ground import Ground, GroundConfig
 from warpbiped.kernels import earth_pressure, scm
 from warpbiped.soil import SoilParams, any_bulldozing, any_cohesive, repose_slopes, soil_array
+from warpbiped.soil.ground import Ground, GroundConfig
 
 BLOCK_DIM = 32
 """Threads per shape window on CUDA: one warp (a foot's window has about 54 nodes at the default grid, so
@@ -229,7 +229,7 @@ class Terrain:
     """Deformable SCM soil of ``num_worlds`` worlds, each a window of ``(nx, ny)`` nodes.
 
     ``soil`` is one :class:`SoilParams` for all worlds or one per world; ``ground`` the undeformed ground (a
-    :class:`~warpbiped.ground.Ground`, or what it takes: one :class:`~warpbiped.ground.GroundConfig` or a
+    :class:`~warpbiped.soil.ground.Ground`, or what it takes: one :class:`~warpbiped.soil.ground.GroundConfig` or a
     sequence). ``anchor_bodies (world,)`` are the bodies the windows follow (:meth:`follow`, :meth:`reset`
     with ``body_q``); without them every window stays where it starts, at ``config.origin``.
     """

@@ -23,6 +23,10 @@ device, without a host round trip) and flagged in ``info["bad_action"]``; a wron
 One control step applies the actions and runs ``control_dt / physics_dt`` physics steps of: clear body
 forces, SCM wrenches into ``state.body_f``, Newton solver step. On CUDA the whole control step, resets
 included, is captured once as a CUDA graph and replayed.
+
+The sub-package ``warpbiped.env`` is the environment: :class:`BipedEnv` and :class:`EnvConfig` here,
+:mod:`~warpbiped.env.snapshot` (what the front-ends read of it), :mod:`~warpbiped.env.randomization` (per-world
+soils and grounds) and :mod:`~warpbiped.env.memory` (whether a batch fits the device).
 """
 
 from __future__ import annotations
@@ -37,18 +41,18 @@ import numpy as np
 import torch
 import warp as wp
 
-from warpbiped.gait import GaitConfig, GaitReference, standing_pose
-from warpbiped.ground import Ground, GroundConfig, ground_config
+from warpbiped.env.randomization import GroundRanges, SoilRanges, SoleLoad, draw_grounds, draw_soils
+from warpbiped.env.snapshot import EnvLayout, Snapshot
 from warpbiped.kernels import env as kernels
 from warpbiped.kernels import joint_control, terms, world_state
 from warpbiped.kernels.actuator import Actuators
 from warpbiped.kernels.scm import SoilGrid, SoilNode
-from warpbiped.model import build_model
-from warpbiped.randomization import GroundRanges, SoilRanges, SoleLoad, draw_grounds, draw_soils
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
-from warpbiped.snapshot import EnvLayout, Snapshot
+from warpbiped.robot.gait import GaitConfig, GaitReference, standing_pose
+from warpbiped.robot.model import build_model
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
-from warpbiped.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
+from warpbiped.soil.ground import Ground, GroundConfig, ground_config
+from warpbiped.soil.terrain import ContactShapes, Terrain, TerrainConfig, footprint_area
 
 SOLVERS = ("mujoco", "featherstone")
 ACTION_MODES = ("torque", "position", "residual")
@@ -420,9 +424,9 @@ class BipedEnv:
         )
         self.model, self.indices = biped.model, biped.indices
         self.layout = EnvLayout.of(self.model, self.indices, sole_offset=robot.foot_size[2] / 2.0, has_soil=not rigid)
-        """Where each world's robot lives in the model (read-only; see :mod:`warpbiped.snapshot`)."""
+        """Where each world's robot lives in the model (read-only; see :mod:`warpbiped.env.snapshot`)."""
         self.version = 0
-        """Control steps and resets so far: a :class:`~warpbiped.snapshot.Snapshot` of an older version is stale."""
+        """Control steps and resets so far: a :class:`~warpbiped.env.snapshot.Snapshot` of an older version is stale."""
         self.state_0, self.state_1 = self.model.state(), self.model.state()
         self.control = self.model.control()
         self.initial_q = wp.clone(self.model.joint_q)
@@ -811,7 +815,7 @@ class BipedEnv:
         return self.obs_t, self.info
 
     def snapshot(self) -> Snapshot:
-        """A read-only host copy of the robots and the soil now (see :mod:`warpbiped.snapshot`)."""
+        """A read-only host copy of the robots and the soil now (see :mod:`warpbiped.env.snapshot`)."""
         return Snapshot(self)
 
     def viewer_state(self) -> newton.State:

@@ -2,6 +2,10 @@
 
 One :class:`SoilParams` describes one soil. A batch of worlds may hold different soils:
 :func:`soil_array` packs one entry per world into a Warp array of shape ``(world,)``.
+
+The sub-package ``warpbiped.soil`` is the soil and the ground: these parameters, :mod:`~warpbiped.soil.ground`
+(the undeformed ground per world), :mod:`~warpbiped.soil.terrain` (the soil windows and the launch code of an SCM
+step) and :mod:`~warpbiped.soil.bevameter` (the plate tests).
 """
 
 from __future__ import annotations

@@ -31,12 +31,12 @@ import numpy as np
 import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.ground import GroundConfig, parse_ground
+from warpbiped.env.snapshot import Snapshot, rotate
 from warpbiped.kernels.terms import FOOT_CONTACT_HEIGHT
 from warpbiped.paths import json_text
 from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
-from warpbiped.snapshot import Snapshot, rotate
 from warpbiped.soil import RIGID
+from warpbiped.soil.ground import GroundConfig, parse_ground
 
 SNAPSHOTS = 8
 """Side-view snapshots in ``snapshots.png``, evenly spread over world 0's first episode."""
@@ -69,7 +69,8 @@ class Condition:
 
     soil: str
     ground: str | None = None
-    """A :func:`~warpbiped.ground.parse_ground` spec, or ``random`` (``ground_ranges`` enabled); None: the env's."""
+    """A :func:`~warpbiped.soil.ground.parse_ground` spec, or ``random`` (``ground_ranges`` enabled); None: the
+    env's."""
     command: float | None = None
     """The commanded forward speed of every episode [m/s]; None: the env's commands (``EnvConfig.command``)."""
 
@@ -182,7 +183,7 @@ def record(
     A world whose state turns non-finite ends its episode at the last finite step: its distance is the one
     before, and the step's readings are masked out. ``on_frame(active)``, if given, is called after the reset
     and after every control step with the worlds still in their first episode, ``(world,)`` bool (e.g.
-    :meth:`UsdRecorder.record_frame <warpbiped.usd_export.UsdRecorder.record_frame>`).
+    :meth:`UsdRecorder.record_frame <warpbiped.frontends.usd_export.UsdRecorder.record_frame>`).
     """
     n = env.num_worlds
     steps = int(round(seconds / env.control_dt))
