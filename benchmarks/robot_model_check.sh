@@ -29,9 +29,9 @@ check() {  # name checkpoint [eval flags...]: before and after, one after the ot
   warpbiped eval $E --checkpoint "$checkpoint" $OFF --out "$OUT/eval/${name}_before" "$@" > "$OUT/eval_${name}_before.log" 2>&1
   warpbiped eval $E --checkpoint "$checkpoint" --out "$OUT/eval/${name}_after" "$@" > "$OUT/eval_${name}_after.log" 2>&1
 }
-check soft_seed0 docs/results/ppo_residual_soft_seed0.pt &
-check random_seed1 docs/results/ppo_residual_random_kphi5e4_seed1.pt --soil soft lete_sand &
-check study_alive docs/results/ppo_study_torque_alive.pt --success-distance 10 &
+check soft_seed0 docs/results/runs/ppo_residual_soft_seed0/checkpoint.pt &
+check random_seed1 docs/results/runs/ppo_residual_random_kphi5e4_seed1/checkpoint.pt --soil soft lete_sand &
+check study_alive docs/results/runs/ppo_study_torque_alive/checkpoint.pt --success-distance 10 &
 wait
 tail -n 7 "$OUT"/eval_*.log | cut -c1-220
 

@@ -1,7 +1,7 @@
 """Success rate per soil of the soft-only and the soil-randomised policies: ``four_soils_h100.png``.
 
-Reads the ``warpbiped eval ... --soil soft mid lete_sand soft_half_kphi --episodes 256`` results in this folder
-(``*_four_soils.json``, ``soils.<name>.success_rate``) and draws one group of bars per soil, one bar per policy.
+Reads the ``warpbiped eval ... --soil soft mid lete_sand soft_half_kphi --episodes 256`` results of the runs
+(``runs/<run>/eval_four_soils.json``, ``soils.<name>.success_rate``) and draws one group of bars per soil, one bar per policy.
 Run from anywhere: ``python docs/results/four_soils.py``.
 """
 
@@ -16,20 +16,20 @@ import numpy as np
 
 HERE = Path(__file__).parent
 POLICIES = {
-    "PPO, soft only": "ppo_soft_policy_four_soils.json",
-    "TD3, soft only": "td3_soft_policy_four_soils.json",
-    "PPO, random: each parameter drawn": "ppo_random_soil_policy_four_soils.json",
-    "TD3, random: each parameter drawn": "td3_random_soil_policy_four_soils.json",
-    "PPO, random: sinkage spread": "ppo_random_sinkage_policy_four_soils.json",
-    "PPO, random: sinkage spread, k_phi <= 2e6": "ppo_random_sinkage_kphi2e6_policy_four_soils.json",
-    "PPO, random: sinkage spread, k_phi 5e4...2e6, seed 0": "ppo_random_kphi5e4_seed0_policy_four_soils.json",
-    "PPO, random: sinkage spread, k_phi 5e4...2e6, seed 1": "ppo_random_kphi5e4_seed1_policy_four_soils.json",
+    "PPO, soft only": "ppo_residual_soft_seed0",
+    "TD3, soft only": "td3_residual_soft_seed0",
+    "PPO, random: each parameter drawn": "ppo_residual_random_soil",
+    "TD3, random: each parameter drawn": "td3_residual_random_soil",
+    "PPO, random: sinkage spread": "ppo_residual_random_sinkage",
+    "PPO, random: sinkage spread, k_phi <= 2e6": "ppo_residual_random_sinkage_kphi2e6",
+    "PPO, random: sinkage spread, k_phi 5e4...2e6, seed 0": "ppo_residual_random_kphi5e4_seed0",
+    "PPO, random: sinkage spread, k_phi 5e4...2e6, seed 1": "ppo_residual_random_kphi5e4_seed1",
 }
-"""Bar label -> eval result file."""
+"""Bar label -> run folder under ``runs/``."""
 
 
 def main():
-    results = {label: json.loads((HERE / name).read_text()) for label, name in POLICIES.items()}
+    results = {label: json.loads((HERE / "runs" / run / "eval_four_soils.json").read_text()) for label, run in POLICIES.items()}
     soils = list(next(iter(results.values()))["soils"])
     width = 0.8 / len(results)
     fig, ax = plt.subplots(figsize=(11, 4))

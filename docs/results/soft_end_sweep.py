@@ -6,7 +6,7 @@ robot's sole on that soil, the share of episodes walking at least ``--success-di
 the mean distance, the share of episodes that fall, and the soles' measured depth below the undeformed ground (mean
 and peak over the steps before a fall).
 
-    python docs/results/soft_end_sweep.py --checkpoint docs/results/ppo_residual_random_kphi5e4_seed1.pt
+    python docs/results/soft_end_sweep.py --checkpoint docs/results/runs/ppo_residual_random_kphi5e4_seed1/checkpoint.pt
 """
 
 import argparse
