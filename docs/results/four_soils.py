@@ -1,7 +1,8 @@
 """Success rate per soil of the soft-only and the soil-randomised policies: ``four_soils_h100.png``.
 
 Reads the ``warpbiped eval ... --soil soft mid lete_sand soft_half_kphi --episodes 256`` results of the runs
-(``runs/<run>/eval_four_soils.json``, ``soils.<name>.success_rate``) and draws one group of bars per soil, one bar per policy.
+(``runs/<run>/eval_four_soils.json``, ``soils.<name>.success_rate``) and draws one group of bars per soil, one bar
+per policy.
 Run from anywhere: ``python docs/results/four_soils.py``.
 """
 
@@ -15,7 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 HERE = Path(__file__).parent
-POLICIES = {
+RUNS = {
     "PPO, soft only": "ppo_residual_soft_seed0",
     "TD3, soft only": "td3_residual_soft_seed0",
     "PPO, random: each parameter drawn": "ppo_residual_random_soil",
@@ -29,7 +30,9 @@ POLICIES = {
 
 
 def main():
-    results = {label: json.loads((HERE / "runs" / run / "eval_four_soils.json").read_text()) for label, run in POLICIES.items()}
+    results = {
+        label: json.loads((HERE / "runs" / run / "eval_four_soils.json").read_text()) for label, run in RUNS.items()
+    }
     soils = list(next(iter(results.values()))["soils"])
     width = 0.8 / len(results)
     fig, ax = plt.subplots(figsize=(11, 4))

@@ -1,4 +1,4 @@
-"""A walk replayed kinematically through both soil laws, ours and Chrono's (docs/soil.md, "Soil law: ours and Chrono's").
+"""A walk replayed kinematically through both soil laws, ours and Chrono's (docs/soil.md, "Soil law: ...").
 
 With ``--checkpoint``, records the policy's walk on one world of its soil under our law (the feet's and shanks'
 poses and twists at each physics step) into ``--recording``; then moves the feet and shanks along the recording
@@ -7,8 +7,8 @@ them: per footfall (a foot's contacts less than ``--gap`` apart) the vertical, b
 (F_x > 0) and suction (F_z < 0) impulses, per shank stance the same, at each reversal of a loaded foot's slip the
 delay until F_x opposes the new slip, and the ruts. Prints one JSON object. The numbers of docs/soil.md:
 ``python docs/results/soil_law_replay.py --recording docs/results/soil_law_walk.npz`` (3 s of
-``runs/ppo_residual_soft_seed0/checkpoint.pt`` on soft soil, recorded on the robot model before its DC-motor actuators, on which
-it walks; it falls within a second on the present one).
+``runs/ppo_residual_soft_seed0/checkpoint.pt`` on soft soil, recorded on the robot model before its DC-motor
+actuators, on which it walks; it falls within a second on the present one).
 """
 
 import argparse
