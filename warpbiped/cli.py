@@ -185,7 +185,7 @@ def _add_train(sub):
         choices=sorted(TASKS),
         default="study",
         help="the env's task, its changes applied before --set: study (the study's, the default) or command "
-        "(commanded walking: a commanded forward speed observed and tracked; README, Commanded walking)",
+        "(commanded walking: a commanded forward speed observed and tracked; docs/training.md, Commanded walking)",
     )
     parser.add_argument(
         "--gait",

@@ -167,7 +167,7 @@ class EnvConfig:
     root: str = "planar"
     """``planar`` (x, z, pitch) or ``free`` (6 DOF)."""
     solver: str = "mujoco"
-    """``mujoco`` (MuJoCo Warp) or ``featherstone`` (see the README for the measurement behind the default)."""
+    """``mujoco`` (MuJoCo Warp) or ``featherstone`` (docs/benchmarks.md, Solver choice: why it is the default)."""
     physics_dt: float = 1e-3
     """Physics step [s]; the soil's elastic stiffness limits the explicit SCM coupling to about this."""
     control_dt: float = 0.02

@@ -46,7 +46,7 @@ EROSION_SWEEPS = 2
 """Relaxation sweeps towards the repose angle per step when some soil bulldozes, each over the four classes of
 grid edges (Chrono's erosion iterations)."""
 SOIL_LAWS = {"warpbiped": scm.WarpbipedSoilLaw, "chrono": scm.ChronoSoilLaw}
-"""The soil laws by :attr:`TerrainConfig.soil_law` name, as the kernels' struct types (see the README, "Soil law:
+"""The soil laws by :attr:`TerrainConfig.soil_law` name, as the kernels' struct types (see docs/soil.md, "Soil law:
 ours and Chrono's")."""
 
 

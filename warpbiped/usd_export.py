@@ -48,7 +48,7 @@ A ``.usda`` text file cannot be appended to: its samples stay in memory until :m
 memory than the text they become).
 
 ``python benchmarks/usd_export_memory.py`` measures the recorder's memory over a long faked walk (the
-README's USD section has the numbers).
+numbers are in docs/benchmarks.md).
 
 Newton's :class:`newton.viewer.ViewerUSD` is not used for the bodies: it writes one prim per *shape*
 under ``/root`` (shape world poses, not body transforms), lays all worlds out in one scene with its
