@@ -56,8 +56,11 @@ def strict_json(text: str):
 # 1. Signals
 # ---------------------------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP", "SIGINT"])
-def test_a_signal_writes_a_checkpoint_and_the_run_resumes_from_it(tmp_path, name):
+def test_a_signal_writes_a_checkpoint_and_the_run_resumes_from_it(tmp_path, name, request):
     number = signal.Signals[name]
+    if signal.getsignal(number) is signal.SIG_IGN:  # under nohup, where a run leaves the ignored signal ignored
+        signal.signal(number, signal.SIG_DFL)
+        request.addfinalizer(lambda: signal.signal(number, signal.SIG_IGN))
     before = signal.getsignal(number)
     summary = fit(SignalledEnv(2, at=13, signal_number=number), tmp_path, steps=40)
     assert summary["interrupted"] and summary["signal"] == name and summary["env_steps"] == 12
