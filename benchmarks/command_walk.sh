@@ -45,8 +45,8 @@ evals() {
       > "${o}_soils.log" 2>&1 &
     warpbiped eval $E $c --soil soft --ground flat --command 1.0 --push 3 --push-force 80 --out "${o}_pushes" \
       > "${o}_pushes.log" 2>&1 &
-    wait
   done
+  wait
   for log in "$OUT"/eval/*.log; do echo "== $log"; grep -A6 "^condition\|^gait" "$log" | cut -c1-260; done
 }
 
