@@ -3,8 +3,13 @@ resets, pushes and the feet's soil forces.
 
 Launch code: :mod:`warpbiped.env`. Every kernel runs one thread per world; arrays are ``(world, ...)``. What they
 compose: :mod:`~warpbiped.kernels.world_state` (the structs), :mod:`~warpbiped.kernels.terms`,
-:mod:`~warpbiped.kernels.falls` and :mod:`~warpbiped.kernels.joint_control`.
+:mod:`~warpbiped.kernels.falls` and :mod:`~warpbiped.kernels.joint_control`. The kernels that loop over the
+actuated joints or measure a world are generated per :class:`~warpbiped.kernels.world_state.JointLayout`
+(:func:`episode_kernels`).
 """
+
+import dataclasses
+import functools
 
 import warp as wp
 
@@ -17,12 +22,12 @@ from warpbiped.kernels.joint_control import (
     gait_value,
     reference_angle,
 )
-from warpbiped.kernels.terms import REWARD_TERMS, Commands, forward_speed, measure, write_observation
+from warpbiped.kernels.terms import REWARD_TERMS, Commands, forward_speed, measurement_funcs
 from warpbiped.kernels.world_state import (
-    NUM_JOINTS,
     ControlBuffers,
     EpisodeRules,
     Episodes,
+    JointLayout,
     RobotState,
     RobotTables,
     centre_of_mass,
@@ -76,121 +81,11 @@ def accumulate_foot_forces(
 
 
 @wp.kernel
-def finish_control_step(
-    tables: RobotTables,
-    rules: EpisodeRules,
-    episodes: Episodes,
-    state: RobotState,
-    buffers: ControlBuffers,
-    commands: Commands,
-    obs: wp.array2d(dtype=float),
-    terms: wp.array2d(dtype=float),
-    reward: wp.array(dtype=float),
-    terminated: wp.array(dtype=wp.bool),
-    truncated: wp.array(dtype=wp.bool),
-    nonfinite: wp.array(dtype=wp.bool),
-):
-    """Observation, weighted reward terms, and the episode's end, after the physics steps of one control step.
-
-    terms[i] = w_i term_i(m) (see :data:`~warpbiped.kernels.terms.REWARD_TERMS`), reward = sum_i terms[i]; all zero
-    when the observation is not finite. Terminated: the robot has fallen (:func:`~warpbiped.kernels.falls.fallen`) or
-    its state is not finite (``nonfinite``). Truncated: the episode's time is up. The command of the coming step is
-    stored in ``commands.speed`` (and observed), v_x - v_cmd of this one in ``commands.error``.
-    """
-    world = wp.tid()
-    time = episodes.time[world] + rules.control_dt
-    episodes.time[world] = time
-    episodes.length[world] = episodes.length[world] + 1
-    m = measure(tables, rules, episodes, state, buffers, commands, world)
-    commands.speed[world] = m.next_command
-    commands.error[world] = forward_speed(m) - m.command
-    finite = write_observation(m, rules, world, obs)
-    total = float(0.0)
-    for i in range(wp.static(len(REWARD_TERMS))):
-        term = rules.weights[i] * wp.static(REWARD_TERMS[i].func)(m)
-        if not finite:
-            term = 0.0
-        terms[world, i] = term
-        total += term
-    reward[world] = total
-
-    done = fallen(tables, rules, state, world) or not finite
-    terminated[world] = done
-    truncated[world] = (not done) and time >= rules.episode_seconds - 0.5 * rules.control_dt
-    nonfinite[world] = not finite
-    episodes.com_prev[world] = m.com
-    episodes.return_so_far[world] = episodes.return_so_far[world] + total
-    if done or truncated[world]:
-        episodes.last_return[world] = episodes.return_so_far[world]
-        episodes.last_length[world] = episodes.length[world]
-        episodes.last_distance[world] = m.com[0] - m.com_start[0]
-
-
-@wp.kernel
 def episode_ends(
     terminated: wp.array(dtype=wp.bool), truncated: wp.array(dtype=wp.bool), ended: wp.array(dtype=wp.bool)
 ):
     world = wp.tid()
     ended[world] = terminated[world] or truncated[world]
-
-
-@wp.kernel
-def reset_joints(
-    ended: wp.array(dtype=wp.bool),
-    tables: RobotTables,
-    control: JointControl,
-    noise: ResetNoise,
-    pushes: Pushes,
-    episodes: Episodes,
-    initial_q: wp.array(dtype=float),
-    joint_q: wp.array(dtype=float),
-    joint_qd: wp.array(dtype=float),
-    buffers: ControlBuffers,
-):
-    """Ended worlds, from the random stream of (seed, world, episode count), in this order:
-
-    1. the gait clock's start ``gait_offset`` (uniform in [0, period) with ``random_phase``, else 0);
-    2. q <- q_initial, the actuated joints at the reference pose of that start (the gait at ``gait_offset``, the
-       standing pose, or q_initial) + uniform noise in +-``noise.angle`` [rad]; qd <- 0, with a gait its joint
-       rates and the walking speed forward, + uniform noise in +-``noise.rate`` [rad/s] on the actuated joints;
-       actions <- 0;
-    3. the episode's pushes (see :class:`Pushes`).
-    """
-    world = wp.tid()
-    if not ended[world]:
-        return
-    rng = episode_stream(noise.seed, world, episodes.count[world])
-    offset = float(0.0)
-    if noise.random_phase != 0:
-        offset = control.gait.period * wp.randf(rng)
-    episodes.gait_offset[world] = offset
-    for c in range(tables.coord_start[world], tables.coord_start[world + 1]):
-        joint_q[c] = initial_q[c]
-    for d in range(tables.dof_start[world], tables.dof_start[world + 1]):
-        joint_qd[d] = 0.0
-    if control.reference == REFERENCE_GAIT:
-        joint_qd[tables.root_forward_dof[world]] = control.balance.speed
-    for k in range(NUM_JOINTS):
-        c = tables.coords[world, k]
-        rate = float(0.0)
-        if control.reference != REFERENCE_NONE:
-            joint_q[c] = reference_angle(control, offset, k)
-        if control.reference == REFERENCE_GAIT:
-            rate = gait_value(control.gait.qd, control.gait, offset, k)
-        joint_q[c] += noise.angle * (2.0 * wp.randf(rng) - 1.0)
-        joint_qd[tables.dofs[world, k]] = rate + noise.rate * (2.0 * wp.randf(rng) - 1.0)
-        buffers.applied[world, k] = 0.0
-        buffers.previous[world, k] = 0.0
-    for p in range(pushes.count):
-        pushes.start[world, p] = pushes.earliest + (float(p) + wp.randf(rng)) * pushes.slot
-        direction = wp.vec3(1.0, 0.0, 0.0)
-        if pushes.planar != 0:
-            if wp.randf(rng) < 0.5:
-                direction = wp.vec3(-1.0, 0.0, 0.0)
-        else:
-            angle = 2.0 * wp.pi * wp.randf(rng)
-            direction = wp.vec3(wp.cos(angle), wp.sin(angle), 0.0)
-        pushes.vector[world, p] = pushes.force * direction
 
 
 @wp.kernel
@@ -214,39 +109,6 @@ def apply_pushes(
 
 
 @wp.kernel
-def begin_episodes(
-    ended: wp.array(dtype=wp.bool),
-    tables: RobotTables,
-    rules: EpisodeRules,
-    episodes: Episodes,
-    state: RobotState,
-    buffers: ControlBuffers,
-    commands: Commands,
-    obs: wp.array2d(dtype=float),
-):
-    """Ended (just reset) worlds: zero the episode counters, remember the start, draw the first command, write the
-    first observation."""
-    world = wp.tid()
-    if not ended[world]:
-        return
-    com = wp.spatial_top(centre_of_mass(tables, state, world))
-    episodes.com_start[world] = com
-    episodes.com_prev[world] = com
-    episodes.height_start[world] = com[2] - ground_level(rules.ground, world, com[0], com[1])
-    episodes.time[world] = 0.0
-    episodes.return_so_far[world] = 0.0
-    episodes.length[world] = 0
-    episodes.count[world] = episodes.count[world] + 1
-    for foot in range(2):
-        buffers.foot_force[world, foot] = 0.0
-        buffers.foot_load[world, foot] = 0.0
-    buffers.effort[world] = 0.0
-    m = measure(tables, rules, episodes, state, buffers, commands, world)
-    commands.speed[world] = m.next_command
-    write_observation(m, rules, world, obs)
-
-
-@wp.kernel
 def stand_on_ground(
     ended: wp.array(dtype=wp.bool),
     ground: GroundShapes,
@@ -264,3 +126,164 @@ def stand_on_ground(
     if root_y[world] >= 0:
         y = joint_q[root_y[world]]
     joint_q[root_z[world]] += ground_level(ground, world, joint_q[root_x[world]], y)
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeKernels:
+    """The episode kernels of one joint layout (:func:`episode_kernels`)."""
+
+    finish_control_step: wp.Kernel
+    reset_joints: wp.Kernel
+    begin_episodes: wp.Kernel
+
+
+@functools.cache
+def episode_kernels(layout: JointLayout) -> EpisodeKernels:
+    """The episode kernels of a robot of ``layout`` (``layout.count`` actuated joints; its measurements from
+    :func:`~warpbiped.kernels.terms.measurement_funcs`)."""
+    joints = layout.count
+    funcs = measurement_funcs(layout)
+    measure, write_observation = funcs.measure, funcs.write_observation
+
+    @wp.kernel(module="unique")
+    def finish_control_step(
+        tables: RobotTables,
+        rules: EpisodeRules,
+        episodes: Episodes,
+        state: RobotState,
+        buffers: ControlBuffers,
+        commands: Commands,
+        obs: wp.array2d(dtype=float),
+        terms: wp.array2d(dtype=float),
+        reward: wp.array(dtype=float),
+        terminated: wp.array(dtype=wp.bool),
+        truncated: wp.array(dtype=wp.bool),
+        nonfinite: wp.array(dtype=wp.bool),
+    ):
+        """Observation, weighted reward terms, and the episode's end, after the physics steps of one control step.
+
+        terms[i] = w_i term_i(m) (see :data:`~warpbiped.kernels.terms.REWARD_TERMS`), reward = sum_i terms[i]; all
+        zero when the observation is not finite. Terminated: the robot has fallen
+        (:func:`~warpbiped.kernels.falls.fallen`) or its state is not finite (``nonfinite``). Truncated: the episode's
+        time is up. The command of the coming step is stored in ``commands.speed`` (and observed), v_x - v_cmd of this
+        one in ``commands.error``.
+        """
+        world = wp.tid()
+        time = episodes.time[world] + rules.control_dt
+        episodes.time[world] = time
+        episodes.length[world] = episodes.length[world] + 1
+        m = measure(tables, rules, episodes, state, buffers, commands, world)
+        commands.speed[world] = m.next_command
+        commands.error[world] = forward_speed(m) - m.command
+        finite = write_observation(m, rules, world, obs)
+        total = float(0.0)
+        for i in range(wp.static(len(REWARD_TERMS))):
+            term = rules.weights[i] * wp.static(REWARD_TERMS[i].func)(m)
+            if not finite:
+                term = 0.0
+            terms[world, i] = term
+            total += term
+        reward[world] = total
+
+        done = fallen(tables, rules, state, world) or not finite
+        terminated[world] = done
+        truncated[world] = (not done) and time >= rules.episode_seconds - 0.5 * rules.control_dt
+        nonfinite[world] = not finite
+        episodes.com_prev[world] = m.com
+        episodes.return_so_far[world] = episodes.return_so_far[world] + total
+        if done or truncated[world]:
+            episodes.last_return[world] = episodes.return_so_far[world]
+            episodes.last_length[world] = episodes.length[world]
+            episodes.last_distance[world] = m.com[0] - m.com_start[0]
+
+    @wp.kernel(module="unique")
+    def reset_joints(
+        ended: wp.array(dtype=wp.bool),
+        tables: RobotTables,
+        control: JointControl,
+        noise: ResetNoise,
+        pushes: Pushes,
+        episodes: Episodes,
+        initial_q: wp.array(dtype=float),
+        joint_q: wp.array(dtype=float),
+        joint_qd: wp.array(dtype=float),
+        buffers: ControlBuffers,
+    ):
+        """Ended worlds, from the random stream of (seed, world, episode count), in this order:
+
+        1. the gait clock's start ``gait_offset`` (uniform in [0, period) with ``random_phase``, else 0);
+        2. q <- q_initial, the actuated joints at the reference pose of that start (the gait at ``gait_offset``, the
+           standing pose, or q_initial) + uniform noise in +-``noise.angle`` [rad]; qd <- 0, with a gait its joint
+           rates and the walking speed forward, + uniform noise in +-``noise.rate`` [rad/s] on the actuated joints;
+           actions <- 0;
+        3. the episode's pushes (see :class:`Pushes`).
+        """
+        world = wp.tid()
+        if not ended[world]:
+            return
+        rng = episode_stream(noise.seed, world, episodes.count[world])
+        offset = float(0.0)
+        if noise.random_phase != 0:
+            offset = control.gait.period * wp.randf(rng)
+        episodes.gait_offset[world] = offset
+        for c in range(tables.coord_start[world], tables.coord_start[world + 1]):
+            joint_q[c] = initial_q[c]
+        for d in range(tables.dof_start[world], tables.dof_start[world + 1]):
+            joint_qd[d] = 0.0
+        if control.reference == REFERENCE_GAIT:
+            joint_qd[tables.root_forward_dof[world]] = control.balance.speed
+        for k in range(joints):
+            c = tables.coords[world, k]
+            rate = float(0.0)
+            if control.reference != REFERENCE_NONE:
+                joint_q[c] = reference_angle(control, offset, k)
+            if control.reference == REFERENCE_GAIT:
+                rate = gait_value(control.gait.qd, control.gait, offset, k)
+            joint_q[c] += noise.angle * (2.0 * wp.randf(rng) - 1.0)
+            joint_qd[tables.dofs[world, k]] = rate + noise.rate * (2.0 * wp.randf(rng) - 1.0)
+            buffers.applied[world, k] = 0.0
+            buffers.previous[world, k] = 0.0
+        for p in range(pushes.count):
+            pushes.start[world, p] = pushes.earliest + (float(p) + wp.randf(rng)) * pushes.slot
+            direction = wp.vec3(1.0, 0.0, 0.0)
+            if pushes.planar != 0:
+                if wp.randf(rng) < 0.5:
+                    direction = wp.vec3(-1.0, 0.0, 0.0)
+            else:
+                angle = 2.0 * wp.pi * wp.randf(rng)
+                direction = wp.vec3(wp.cos(angle), wp.sin(angle), 0.0)
+            pushes.vector[world, p] = pushes.force * direction
+
+    @wp.kernel(module="unique")
+    def begin_episodes(
+        ended: wp.array(dtype=wp.bool),
+        tables: RobotTables,
+        rules: EpisodeRules,
+        episodes: Episodes,
+        state: RobotState,
+        buffers: ControlBuffers,
+        commands: Commands,
+        obs: wp.array2d(dtype=float),
+    ):
+        """Ended (just reset) worlds: zero the episode counters, remember the start, draw the first command, write the
+        first observation."""
+        world = wp.tid()
+        if not ended[world]:
+            return
+        com = wp.spatial_top(centre_of_mass(tables, state, world))
+        episodes.com_start[world] = com
+        episodes.com_prev[world] = com
+        episodes.height_start[world] = com[2] - ground_level(rules.ground, world, com[0], com[1])
+        episodes.time[world] = 0.0
+        episodes.return_so_far[world] = 0.0
+        episodes.length[world] = 0
+        episodes.count[world] = episodes.count[world] + 1
+        for foot in range(2):
+            buffers.foot_force[world, foot] = 0.0
+            buffers.foot_load[world, foot] = 0.0
+        buffers.effort[world] = 0.0
+        m = measure(tables, rules, episodes, state, buffers, commands, world)
+        commands.speed[world] = m.next_command
+        write_observation(m, rules, world, obs)
+
+    return EpisodeKernels(finish_control_step, reset_joints, begin_episodes)

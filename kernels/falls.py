@@ -1,5 +1,5 @@
-"""When a world's robot has fallen: its pelvis too low or its torso tilted too far, or a corner of its upper body
-below the local surface (ruts included)."""
+"""When a world's robot has fallen: its pelvis too low, its torso tilted or its pelvis rolled too far, or a corner of
+its upper body below the local surface (ruts included)."""
 
 import warp as wp
 
@@ -37,11 +37,16 @@ def upper_body_below_ground(tables: RobotTables, rules: EpisodeRules, state: Rob
 @wp.func
 def fallen(tables: RobotTables, rules: EpisodeRules, state: RobotState, world: int) -> bool:
     """The robot has fallen: its pelvis is less than ``fall_height`` above the undeformed ground under it, its torso
-    is tilted past the limit (up_z < ``fall_cos_tilt``), or a corner of its upper body is below the local surface
+    is tilted past the limit (up_z < ``fall_cos_tilt``), its pelvis rolled past ``fall_roll`` (|atan2(-up_y, up_z)|
+    of the pelvis' up axis > ``fall_roll``), or a corner of its upper body is below the local surface
     (:func:`upper_body_below_ground`)."""
-    pelvis = wp.transform_get_translation(state.body_q[tables.pelvis[world]])
+    pose = state.body_q[tables.pelvis[world]]
+    pelvis = wp.transform_get_translation(pose)
     if pelvis[2] - ground_level(rules.ground, world, pelvis[0], pelvis[1]) < rules.fall_height:
         return True
     if torso_up(tables, state.body_q, world)[2] < rules.fall_cos_tilt:
+        return True
+    up = wp.quat_rotate(wp.transform_get_rotation(pose), wp.vec3(0.0, 0.0, 1.0))
+    if wp.abs(wp.atan2(-up[1], up[2])) > rules.fall_roll:
         return True
     return upper_body_below_ground(tables, rules, state, world)

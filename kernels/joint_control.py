@@ -1,5 +1,11 @@
 """Joint control: the policy's actions and the joint reference (standing pose or gait, with the reference
-controller's balance feedback) to the motor torques of every physics step."""
+controller's balance feedback) to the motor torques of every physics step.
+
+The kernels that hold a joint vector or index a leg's joints are generated per
+:class:`~warpbiped.kernels.world_state.JointLayout` (:func:`joint_control_kernels`)."""
+
+import dataclasses
+import functools
 
 import warp as wp
 
@@ -7,13 +13,13 @@ from warpbiped.kernels.actuator import Actuators, motor_torque
 from warpbiped.kernels.ground import GroundShapes, ground_level
 from warpbiped.kernels.terms import FOOT_CONTACT_HEIGHT, FOOT_LOADED_FORCE
 from warpbiped.kernels.world_state import (
-    NUM_JOINTS,
     ControlBuffers,
     Episodes,
+    JointLayout,
     RobotState,
     RobotTables,
     centre_of_mass,
-    vec7,
+    joint_vector_type,
 )
 
 REFERENCE_NONE = wp.constant(0)
@@ -29,9 +35,9 @@ class GaitTable:
     """The reference gait sampled at ``samples`` evenly spaced times over one period (linearly interpolated)."""
 
     q: wp.array2d(dtype=float)
-    """Joint angles [rad], ``(sample, 7)``."""
+    """Joint angles [rad], ``(sample, joint)``."""
     qd: wp.array2d(dtype=float)
-    """Joint rates [rad/s], ``(sample, 7)``."""
+    """Joint rates [rad/s], ``(sample, joint)``."""
     swing: wp.array2d(dtype=float)
     """Each leg's swing phase in [0, 1) while it swings, -1 in stance, ``(sample, 2)``."""
     period: float
@@ -74,34 +80,19 @@ class JointControl:
     reference: int
     """``REFERENCE_NONE``, ``REFERENCE_STAND`` or ``REFERENCE_GAIT``."""
     stand: wp.array(dtype=float)
-    """Standing pose [rad], ``(7,)``."""
+    """Standing pose [rad], ``(joint,)``."""
     gait: GaitTable
     balance: Balance
     actuators: Actuators
     """The joint motors: their peak torques scale the actions, their envelope clips every torque."""
     kp: wp.array(dtype=float)
-    """PD stiffness [N·m/rad], ``(7,)``; zero: no PD."""
+    """PD stiffness [N·m/rad], ``(joint,)``; zero: no PD."""
     kd: wp.array(dtype=float)
-    """PD damping [N·m·s/rad], ``(7,)``."""
+    """PD damping [N·m·s/rad], ``(joint,)``."""
     torque_scale: float
     """1 when actions are (residual) normalised torques, else 0."""
     angle_scale: float
     """Joint-angle offset per unit action [rad] when actions are position targets, else 0."""
-
-
-@wp.kernel
-def clamp_actions(actions: wp.array2d(dtype=float), buffers: ControlBuffers, bad_action: wp.array(dtype=wp.bool)):
-    """a_prev <- a; a_k <- clamp(a_k, -1, 1); a non-finite a_k is zeroed and the world flagged."""
-    world = wp.tid()
-    bad = bool(False)
-    for k in range(NUM_JOINTS):
-        a = actions[world, k]
-        if not wp.isfinite(a):
-            a = 0.0
-            bad = True
-        buffers.previous[world, k] = buffers.applied[world, k]
-        buffers.applied[world, k] = wp.clamp(a, -1.0, 1.0)
-    bad_action[world] = bad
 
 
 @wp.func
@@ -133,39 +124,6 @@ def pelvis_pitch(tables: RobotTables, state: RobotState, world: int) -> wp.vec2:
 
 
 @wp.func
-def balance_offsets(control: JointControl, tables: RobotTables, state: RobotState, world: int, time: float) -> vec7:
-    """Joint-angle offsets [rad] of the balance feedback, with the pelvis pitch theta and the centre-of-mass speed
-    error e = v_x - v_gait:
-
-    * torso: -c theta (c = ``world_frame``: the torso's target is upright in the world);
-    * swing leg, at swing phase u, w = (1 - cos(pi u)) / 2: hip - c theta - w k_v e / l, ankle - (that hip
-      offset) (Raibert's foot placement: the foot lands k_v e further forward, the sole level);
-    * swing leg: shortened by dl = k_z s (1 - cos(2 pi u)) / 2, s the other sole's depth below the ground,
-      k_z = ``swing_lift`` (it clears the rim of its rut): knee + dk, hip - dk / 2, ankle - dk / 2 with
-      dk = dl / (l sin(knee_ref / 2)) (two equal links: the ankle moves towards the hip, the sole stays level).
-    """
-    b = control.balance
-    theta = pelvis_pitch(tables, state, world)[0]
-    error = wp.spatial_bottom(centre_of_mass(tables, state, world))[0] - b.speed
-    offset = vec7()
-    offset[0] = -b.world_frame * theta
-    for leg in range(2):
-        u = swing_progress(control.gait, time, leg)
-        if u >= 0.0:
-            w = 0.5 * (1.0 - wp.cos(wp.pi * u))
-            hip = -b.world_frame * theta - w * b.placement_kv * error / b.leg_length
-            stance = wp.transform_get_translation(state.body_q[tables.feet[world, 1 - leg]])
-            depth = ground_level(b.ground, world, stance[0], stance[1]) - (stance[2] - b.sole_offset)
-            lift = b.swing_lift * wp.max(depth, 0.0) * 0.5 * (1.0 - wp.cos(2.0 * wp.pi * u))
-            knee_ref = wp.max(reference_angle(control, time, 2 + 3 * leg), 0.3)
-            bend = lift / (b.link_length * wp.sin(0.5 * knee_ref))
-            offset[1 + 3 * leg] = hip - 0.5 * bend
-            offset[2 + 3 * leg] = bend
-            offset[3 + 3 * leg] = -(hip + 0.5 * bend)
-    return offset
-
-
-@wp.func
 def foot_loaded(
     control: JointControl, tables: RobotTables, state: RobotState, buffers: ControlBuffers, world: int, foot: int
 ) -> bool:
@@ -179,18 +137,6 @@ def foot_loaded(
 
 
 @wp.func
-def stance_hip_torque(
-    control: JointControl, tables: RobotTables, state: RobotState, world: int, tau: vec7, swing_leg: int
-) -> float:
-    """Torque [N m] of the stance hip in single support that servoes the pelvis upright: the pelvis gets
-    -kp theta - kd omega from the joints it carries, so tau_stance = kp theta + kd omega - tau_swing hip - tau_torso
-    (each joint's torque acts -tau on its parent, the pelvis)."""
-    b = control.balance
-    pitch = pelvis_pitch(tables, state, world)
-    return b.pitch_kp * pitch[0] + b.pitch_kd * pitch[1] - tau[1 + 3 * swing_leg] - tau[0]
-
-
-@wp.func
 def reference_angle(control: JointControl, time: float, k: int) -> float:
     """q_ref,k [rad] at gait time ``time``: 0, the standing pose, or the gait."""
     if control.reference == REFERENCE_GAIT:
@@ -200,72 +146,150 @@ def reference_angle(control: JointControl, time: float, k: int) -> float:
     return 0.0
 
 
-@wp.kernel
-def joint_torques(
-    buffers: ControlBuffers,
-    tables: RobotTables,
-    control: JointControl,
-    episodes: Episodes,
-    substep_time: float,
-    step_weight: float,
-    state: RobotState,
-    joint_f: wp.array(dtype=float),
-):
-    """Each physics step, at gait time t_g = time + substep_time + gait_offset:
+@dataclasses.dataclass(frozen=True)
+class JointControlKernels:
+    """The joint-control kernels of one joint layout (:func:`joint_control_kernels`)."""
 
-    tau_cmd,k = clamp(kp_k (q_ref,k + s_q a_k - q_k) + kd_k (qd_ref,k - qd_k) + s_tau a_k tau_peak,k, +-tau_peak,k)
-    tau_k = the motor envelope at qd_k applied to tau_cmd,k (:func:`~warpbiped.kernels.actuator.motor_torque`)
+    clamp_actions: wp.Kernel
+    joint_torques: wp.Kernel
 
-    with s_tau = ``torque_scale``, s_q = ``angle_scale`` (torque actions: kp = kd = 0, s_tau = 1; position: s_q =
-    action scale; residual: s_tau = 1). With w = ``step_weight`` = 1 / substeps, over the control step:
-    ``effort += w mean_k (tau_k / tau_peak,k)^2``, ``joint_power_k += w |tau_k qd_k|``, ``envelope_share += w
-    mean_k on_envelope_k``, ``joint_speed_peak_k = max(joint_speed_peak_k, |qd_k|)``. The reference is stored in
-    ``buffers.q_ref``, ``qd_ref``.
-    """
-    world = wp.tid()
-    time = episodes.time[world] + substep_time + episodes.gait_offset[world]
-    feedback = vec7()
-    swing_leg = int(-1)  # the leg in swing while the other stands alone (single support)
-    if control.reference == REFERENCE_GAIT:
-        feedback = balance_offsets(control, tables, state, world, time)
+
+@functools.cache
+def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
+    """The joint-control kernels of a robot of ``layout``: its joint vectors ``layout.count`` long, a leg's hip,
+    knee and ankle pitch joints at ``layout.hip``, ``knee``, ``ankle`` (left) plus ``leg_stride`` (right); the
+    torso is joint 0. Joints without a part in the balance feedback (roll joints) track q_ref alone."""
+    joints = layout.count
+    hip_joint, knee_joint, ankle_joint, leg_stride = layout.hip, layout.knee, layout.ankle, layout.leg_stride
+    JointVector = joint_vector_type(joints)
+
+    @wp.kernel(module="unique")
+    def clamp_actions(actions: wp.array2d(dtype=float), buffers: ControlBuffers, bad_action: wp.array(dtype=wp.bool)):
+        """a_prev <- a; a_k <- clamp(a_k, -1, 1); a non-finite a_k is zeroed and the world flagged."""
+        world = wp.tid()
+        bad = bool(False)
+        for k in range(joints):
+            a = actions[world, k]
+            if not wp.isfinite(a):
+                a = 0.0
+                bad = True
+            buffers.previous[world, k] = buffers.applied[world, k]
+            buffers.applied[world, k] = wp.clamp(a, -1.0, 1.0)
+        bad_action[world] = bad
+
+    @wp.func
+    def balance_offsets(
+        control: JointControl, tables: RobotTables, state: RobotState, world: int, time: float
+    ) -> JointVector:
+        """Joint-angle offsets [rad] of the balance feedback, with the pelvis pitch theta and the centre-of-mass speed
+        error e = v_x - v_gait:
+
+        * torso: -c theta (c = ``world_frame``: the torso's target is upright in the world);
+        * swing leg, at swing phase u, w = (1 - cos(pi u)) / 2: hip - c theta - w k_v e / l, ankle - (that hip
+          offset) (Raibert's foot placement: the foot lands k_v e further forward, the sole level);
+        * swing leg: shortened by dl = k_z s (1 - cos(2 pi u)) / 2, s the other sole's depth below the ground,
+          k_z = ``swing_lift`` (it clears the rim of its rut): knee + dk, hip - dk / 2, ankle - dk / 2 with
+          dk = dl / (l sin(knee_ref / 2)) (two equal links: the ankle moves towards the hip, the sole stays level).
+        """
+        b = control.balance
+        theta = pelvis_pitch(tables, state, world)[0]
+        error = wp.spatial_bottom(centre_of_mass(tables, state, world))[0] - b.speed
+        offset = JointVector()
+        offset[0] = -b.world_frame * theta
         for leg in range(2):
-            if swing_progress(control.gait, time, leg) >= 0.0:
-                swing_leg = leg
-    tau = vec7()
-    for k in range(NUM_JOINTS):
-        c = tables.coords[world, k]
-        d = tables.dofs[world, k]
-        limit = control.actuators.tau_peak[k]
-        a = buffers.applied[world, k]
-        q_ref = reference_angle(control, time, k) + feedback[k]
-        qd_ref = float(0.0)
-        if control.reference == REFERENCE_GAIT:
-            qd_ref = gait_value(control.gait.qd, control.gait, time, k)
-        pd = control.kp[k] * (q_ref + control.angle_scale * a - state.joint_q[c])
-        pd += control.kd[k] * (qd_ref - state.joint_qd[d])
-        tau[k] = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)
-        buffers.q_ref[world, k] = q_ref
-        buffers.qd_ref[world, k] = qd_ref
-    if (
-        swing_leg >= 0
-        and control.balance.pitch_kp > 0.0
-        and foot_loaded(control, tables, state, buffers, world, 1 - swing_leg)
+            u = swing_progress(control.gait, time, leg)
+            if u >= 0.0:
+                w = 0.5 * (1.0 - wp.cos(wp.pi * u))
+                hip = -b.world_frame * theta - w * b.placement_kv * error / b.leg_length
+                stance = wp.transform_get_translation(state.body_q[tables.feet[world, 1 - leg]])
+                depth = ground_level(b.ground, world, stance[0], stance[1]) - (stance[2] - b.sole_offset)
+                lift = b.swing_lift * wp.max(depth, 0.0) * 0.5 * (1.0 - wp.cos(2.0 * wp.pi * u))
+                knee_ref = wp.max(reference_angle(control, time, knee_joint + leg_stride * leg), 0.3)
+                bend = lift / (b.link_length * wp.sin(0.5 * knee_ref))
+                offset[hip_joint + leg_stride * leg] = hip - 0.5 * bend
+                offset[knee_joint + leg_stride * leg] = bend
+                offset[ankle_joint + leg_stride * leg] = -(hip + 0.5 * bend)
+        return offset
+
+    @wp.func
+    def stance_hip_torque(
+        control: JointControl, tables: RobotTables, state: RobotState, world: int, tau: JointVector, swing_leg: int
+    ) -> float:
+        """Torque [N m] of the stance hip in single support that servoes the pelvis upright: the pelvis gets
+        -kp theta - kd omega from the joints it carries, so tau_stance = kp theta + kd omega - tau_swing hip - tau_torso
+        (each joint's torque acts -tau on its parent, the pelvis)."""
+        b = control.balance
+        pitch = pelvis_pitch(tables, state, world)
+        return b.pitch_kp * pitch[0] + b.pitch_kd * pitch[1] - tau[hip_joint + leg_stride * swing_leg] - tau[0]
+
+    @wp.kernel(module="unique")
+    def joint_torques(
+        buffers: ControlBuffers,
+        tables: RobotTables,
+        control: JointControl,
+        episodes: Episodes,
+        substep_time: float,
+        step_weight: float,
+        state: RobotState,
+        joint_f: wp.array(dtype=float),
     ):
-        k = 4 - 3 * swing_leg  # the stance hip
-        servo = stance_hip_torque(control, tables, state, world, tau, swing_leg)
-        limit = control.actuators.tau_peak[k]
-        tau[k] = wp.clamp(servo + control.torque_scale * buffers.applied[world, k] * limit, -limit, limit)
-    effort = float(0.0)
-    on_envelope = float(0.0)
-    for k in range(NUM_JOINTS):
-        d = tables.dofs[world, k]
-        qd = state.joint_qd[d]
-        motor = motor_torque(control.actuators, k, tau[k], qd)
-        joint_f[d] = motor[0]
-        normalised = motor[0] / control.actuators.tau_peak[k]
-        effort += normalised * normalised
-        on_envelope += motor[1]
-        buffers.joint_power[world, k] += step_weight * wp.abs(motor[0] * qd)
-        buffers.joint_speed_peak[world, k] = wp.max(buffers.joint_speed_peak[world, k], wp.abs(qd))
-    buffers.effort[world] += step_weight * effort / float(NUM_JOINTS)
-    buffers.envelope_share[world] += step_weight * on_envelope / float(NUM_JOINTS)
+        """Each physics step, at gait time t_g = time + substep_time + gait_offset:
+
+        tau_cmd,k = clamp(kp_k (q_ref,k + s_q a_k - q_k) + kd_k (qd_ref,k - qd_k) + s_tau a_k tau_peak,k, +-tau_peak,k)
+        tau_k = the motor envelope at qd_k applied to tau_cmd,k (:func:`~warpbiped.kernels.actuator.motor_torque`)
+
+        with s_tau = ``torque_scale``, s_q = ``angle_scale`` (torque actions: kp = kd = 0, s_tau = 1; position: s_q =
+        action scale; residual: s_tau = 1). With w = ``step_weight`` = 1 / substeps, over the control step:
+        ``effort += w mean_k (tau_k / tau_peak,k)^2``, ``joint_power_k += w |tau_k qd_k|``, ``envelope_share += w
+        mean_k on_envelope_k``, ``joint_speed_peak_k = max(joint_speed_peak_k, |qd_k|)``. The reference is stored in
+        ``buffers.q_ref``, ``qd_ref``.
+        """
+        world = wp.tid()
+        time = episodes.time[world] + substep_time + episodes.gait_offset[world]
+        feedback = JointVector()
+        swing_leg = int(-1)  # the leg in swing while the other stands alone (single support)
+        if control.reference == REFERENCE_GAIT:
+            feedback = balance_offsets(control, tables, state, world, time)
+            for leg in range(2):
+                if swing_progress(control.gait, time, leg) >= 0.0:
+                    swing_leg = leg
+        tau = JointVector()
+        for k in range(joints):
+            c = tables.coords[world, k]
+            d = tables.dofs[world, k]
+            limit = control.actuators.tau_peak[k]
+            a = buffers.applied[world, k]
+            q_ref = reference_angle(control, time, k) + feedback[k]
+            qd_ref = float(0.0)
+            if control.reference == REFERENCE_GAIT:
+                qd_ref = gait_value(control.gait.qd, control.gait, time, k)
+            pd = control.kp[k] * (q_ref + control.angle_scale * a - state.joint_q[c])
+            pd += control.kd[k] * (qd_ref - state.joint_qd[d])
+            tau[k] = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)
+            buffers.q_ref[world, k] = q_ref
+            buffers.qd_ref[world, k] = qd_ref
+        if (
+            swing_leg >= 0
+            and control.balance.pitch_kp > 0.0
+            and foot_loaded(control, tables, state, buffers, world, 1 - swing_leg)
+        ):
+            k = hip_joint + leg_stride * (1 - swing_leg)  # the stance hip
+            servo = stance_hip_torque(control, tables, state, world, tau, swing_leg)
+            limit = control.actuators.tau_peak[k]
+            tau[k] = wp.clamp(servo + control.torque_scale * buffers.applied[world, k] * limit, -limit, limit)
+        effort = float(0.0)
+        on_envelope = float(0.0)
+        for k in range(joints):
+            d = tables.dofs[world, k]
+            qd = state.joint_qd[d]
+            motor = motor_torque(control.actuators, k, tau[k], qd)
+            joint_f[d] = motor[0]
+            normalised = motor[0] / control.actuators.tau_peak[k]
+            effort += normalised * normalised
+            on_envelope += motor[1]
+            buffers.joint_power[world, k] += step_weight * wp.abs(motor[0] * qd)
+            buffers.joint_speed_peak[world, k] = wp.max(buffers.joint_speed_peak[world, k], wp.abs(qd))
+        buffers.effort[world] += step_weight * effort / float(joints)
+        buffers.envelope_share[world] += step_weight * on_envelope / float(joints)
+
+    return JointControlKernels(clamp_actions, joint_torques)

@@ -3,26 +3,29 @@
 Observation and reward terms are declared once, in :data:`OBSERVATION_TERMS` and :data:`REWARD_TERMS`: each names a
 term, its width and the ``wp.func`` that computes it from the world's :class:`Measurements`. The kernels loop over
 these tables at code-generation time (``wp.static``), so the columns of the observation, the reward weights and the
-names of :mod:`warpbiped.env` all follow from them.
+names of :mod:`warpbiped.env` all follow from them. The term functions are generic in the :class:`Measurements`
+they read (``m: Any``); the struct and the functions that fill and write it depend on the robot's joint count and
+are generated per :class:`~warpbiped.kernels.world_state.JointLayout` (:func:`measurement_funcs`).
 """
 
 import dataclasses
+import functools
+from typing import Any
 
 import warp as wp
 
 from warpbiped.kernels.ground import ground_level
 from warpbiped.kernels.world_state import (
-    NUM_JOINTS,
     ControlBuffers,
     EpisodeRules,
     Episodes,
+    JointLayout,
     RobotState,
     RobotTables,
     centre_of_mass,
     episode_stream,
-    joint_vector,
+    joint_vector_type,
     torso_up,
-    vec7,
 )
 
 FOOT_LOADED_FORCE = wp.constant(1.0)
@@ -56,58 +59,6 @@ class Commands:
     """v_x - v_cmd over the last control step [m/s], ``(world,)``."""
 
 
-@wp.struct
-class Measurements:
-    """What the observation and reward terms read: one world after a control step (world frame, SI units)."""
-
-    com: wp.vec3
-    """Centre of mass x_c [m]."""
-    com_velocity: wp.vec3
-    """Centre-of-mass velocity v_c [m/s]."""
-    com_start: wp.vec3
-    """x_c at the episode's start [m]."""
-    height: float
-    """Centre-of-mass height above the undeformed ground under it, h = z_c - z0(x_c, y_c) [m]."""
-    height_start: float
-    """h at the episode's start [m]."""
-    com_prev: wp.vec3
-    """x_c one control step ago [m]."""
-    torso_up: wp.vec3
-    """The torso's up axis."""
-    torso_pitch_rate: float
-    """Torso angular velocity about +y [rad/s]."""
-    q: vec7
-    """Joint angles [rad]."""
-    qd: vec7
-    """Joint rates [rad/s]."""
-    q_ref: vec7
-    """Joint-angle reference [rad]."""
-    action: vec7
-    """This control step's clamped action."""
-    previous_action: vec7
-    """The previous control step's clamped action."""
-    effort: float
-    """Mean squared normalised joint torque over the control step."""
-    foot_force: wp.vec2
-    """Mean soil normal force on the left and right foot [N]."""
-    foot_slip: float
-    """sum over loaded feet of the squared horizontal foot speed [m²/s²]."""
-    gait_phase: float
-    """2 pi (time + gait_offset) / period [rad]."""
-    power: float
-    """Mean total mechanical power P = sum_k |tau_k qd_k| over the control step [W]."""
-    flight: float
-    """1 when neither foot is loaded (see :func:`measure`), else 0."""
-    command: float
-    """Commanded forward speed v_cmd over the control step [m/s]."""
-    next_command: float
-    """v_cmd of the coming control step [m/s] (the observed one)."""
-    tracking_sigma: float
-    """Width of the tracking term [m/s]."""
-    control_dt: float
-    inverse_weight: float
-
-
 @wp.func
 def command_speed(commands: Commands, world: int, episode: int, steps: int) -> float:
     """v_cmd [m/s] of ``world``'s episode ``episode`` after ``steps`` control steps: low + (high - low) u, u uniform
@@ -117,73 +68,11 @@ def command_speed(commands: Commands, world: int, episode: int, steps: int) -> f
     return commands.low + (commands.high - commands.low) * wp.randf(rng)
 
 
-@wp.func
-def measure(
-    tables: RobotTables,
-    rules: EpisodeRules,
-    episodes: Episodes,
-    state: RobotState,
-    buffers: ControlBuffers,
-    commands: Commands,
-    world: int,
-):
-    """The :class:`Measurements` of one world. A foot is loaded when its mean soil normal force over the control
-    step exceeds ``FOOT_LOADED_FORCE`` (on rigid ground: its sole is within ``FOOT_CONTACT_HEIGHT`` of the ground).
-    The coming step's command is the draw after the episode's ``length`` control steps so far, from the stream of
-    its reset draws (episode ``count - 1``)."""
-    m = Measurements()
-    com = centre_of_mass(tables, state, world)
-    m.com = wp.spatial_top(com)
-    m.com_velocity = wp.spatial_bottom(com)
-    m.com_start = episodes.com_start[world]
-    m.height = m.com[2] - ground_level(rules.ground, world, m.com[0], m.com[1])
-    m.height_start = episodes.height_start[world]
-    m.com_prev = episodes.com_prev[world]
-    m.torso_up = torso_up(tables, state.body_q, world)
-    m.torso_pitch_rate = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
-    q = vec7()
-    qd = vec7()
-    for k in range(NUM_JOINTS):
-        q[k] = state.joint_q[tables.coords[world, k]]
-        qd[k] = state.joint_qd[tables.dofs[world, k]]
-    m.q = q
-    m.qd = qd
-    m.q_ref = joint_vector(buffers.q_ref, world)
-    m.action = joint_vector(buffers.applied, world)
-    m.previous_action = joint_vector(buffers.previous, world)
-    m.effort = buffers.effort[world]
-    m.foot_force = wp.vec2(buffers.foot_force[world, 0], buffers.foot_force[world, 1])
-    slip = float(0.0)
-    flight = float(1.0)
-    for f in range(2):
-        foot = tables.feet[world, f]
-        p = wp.transform_get_translation(state.body_q[foot])
-        sole = p[2] - tables.sole_offset - ground_level(rules.ground, world, p[0], p[1])
-        loaded = m.foot_force[f] > FOOT_LOADED_FORCE or (rules.rigid_ground != 0 and sole < FOOT_CONTACT_HEIGHT)
-        v = wp.spatial_top(state.body_qd[foot])
-        if loaded:
-            slip += v[0] * v[0] + v[1] * v[1]
-            flight = 0.0
-    m.foot_slip = slip
-    m.flight = flight
-    m.gait_phase = 2.0 * wp.pi * (episodes.time[world] + episodes.gait_offset[world]) / rules.gait_period
-    power = float(0.0)
-    for k in range(NUM_JOINTS):
-        power += buffers.joint_power[world, k]
-    m.power = power
-    m.command = commands.speed[world]
-    m.next_command = command_speed(commands, world, episodes.count[world] - 1, episodes.length[world])
-    m.tracking_sigma = commands.sigma
-    m.control_dt = rules.control_dt
-    m.inverse_weight = rules.inverse_weight
-    return m
-
-
 # ---------------------------------------------------------------- observation terms: (m, entry k) -> value
 
 
 @wp.func
-def observe_com_offset(m: Measurements, k: int) -> float:
+def observe_com_offset(m: Any, k: int) -> float:
     """[y_c - y_c,0, h - h_0] [m]: lateral displacement, and the change of the height h above the local
     undeformed ground."""
     if k == 0:
@@ -192,44 +81,61 @@ def observe_com_offset(m: Measurements, k: int) -> float:
 
 
 @wp.func
-def observe_q(m: Measurements, k: int) -> float:
+def observe_q(m: Any, k: int) -> float:
     return m.q[k]
 
 
 @wp.func
-def observe_qd(m: Measurements, k: int) -> float:
+def observe_qd(m: Any, k: int) -> float:
     return m.qd[k]
 
 
 @wp.func
-def observe_com_velocity(m: Measurements, k: int) -> float:
+def observe_com_velocity(m: Any, k: int) -> float:
     return m.com_velocity[k]
 
 
 @wp.func
-def observe_action(m: Measurements, k: int) -> float:
+def observe_action(m: Any, k: int) -> float:
     return m.action[k]
 
 
 @wp.func
-def observe_torso_pitch(m: Measurements, k: int) -> float:
+def observe_torso_pitch(m: Any, k: int) -> float:
     """atan2(up_x, up_z) [rad]: positive leans forward."""
     return wp.atan2(m.torso_up[0], m.torso_up[2])
 
 
 @wp.func
-def observe_torso_pitch_rate(m: Measurements, k: int) -> float:
+def observe_torso_pitch_rate(m: Any, k: int) -> float:
     return m.torso_pitch_rate
 
 
 @wp.func
-def observe_foot_force(m: Measurements, k: int) -> float:
+def pelvis_roll(m: Any) -> float:
+    """atan2(-up_y, up_z) of the pelvis [rad]: its roll about +x, + leans right (towards -y)."""
+    return wp.atan2(-m.pelvis_up[1], m.pelvis_up[2])
+
+
+@wp.func
+def observe_pelvis_roll(m: Any, k: int) -> float:
+    """:func:`pelvis_roll` [rad]."""
+    return pelvis_roll(m)
+
+
+@wp.func
+def observe_pelvis_roll_rate(m: Any, k: int) -> float:
+    return m.pelvis_roll_rate
+
+
+@wp.func
+def observe_foot_force(m: Any, k: int) -> float:
     """Soil normal force / (M g)."""
     return m.foot_force[k] * m.inverse_weight
 
 
 @wp.func
-def observe_gait_phase(m: Measurements, k: int) -> float:
+def observe_gait_phase(m: Any, k: int) -> float:
     """[sin, cos] of the gait phase."""
     if k == 0:
         return wp.sin(m.gait_phase)
@@ -237,7 +143,7 @@ def observe_gait_phase(m: Measurements, k: int) -> float:
 
 
 @wp.func
-def observe_command(m: Measurements, k: int) -> float:
+def observe_command(m: Any, k: int) -> float:
     return m.next_command
 
 
@@ -248,19 +154,17 @@ class ObservationTerm:
 
     name: str
     func: wp.Function
-    """``(m: Measurements, k: int) -> float``: entry k of the term."""
+    """``(m: Any, k: int) -> float``: entry k of the term."""
     doc: str
     labels: tuple[str, ...] = ()
     per_joint: bool = False
 
-    @property
-    def width(self) -> int:
-        return NUM_JOINTS if self.per_joint else max(len(self.labels), 1)
+    def width(self, joint_count: int) -> int:
+        """Columns of the term for a robot of ``joint_count`` actuated joints."""
+        return joint_count if self.per_joint else max(len(self.labels), 1)
 
     def entry_names(self, joint_names: tuple[str, ...]) -> list[str]:
-        """The entries' names; ``joint_names`` (``NUM_JOINTS`` of them) label a ``per_joint`` term."""
-        if len(joint_names) != NUM_JOINTS:
-            raise ValueError(f"joint_names={joint_names!r} must name the {NUM_JOINTS} actuated joints")
+        """The entries' names; the robot's ``joint_names`` label a ``per_joint`` term."""
         labels = joint_names if self.per_joint else self.labels
         return [f"{self.name}_{label}" for label in labels] if labels else [self.name]
 
@@ -279,6 +183,8 @@ OBSERVATION_TERMS = (
     ObservationTerm("prev_action", observe_action, "the last clamped action", per_joint=True),
     ObservationTerm("torso_pitch", observe_torso_pitch, "torso pitch from vertical [rad], + leans forward"),
     ObservationTerm("torso_pitch_rate", observe_torso_pitch_rate, "torso pitch rate [rad/s]"),
+    ObservationTerm("pelvis_roll", observe_pelvis_roll, "pelvis (root) roll from vertical [rad], + leans right"),
+    ObservationTerm("pelvis_roll_rate", observe_pelvis_roll_rate, "pelvis (root) roll rate [rad/s]"),
     ObservationTerm(
         "foot_force", observe_foot_force, "soil normal force on each foot [body weights]", ("left", "right")
     ),
@@ -294,82 +200,89 @@ OBSERVATION_TERMS = (
 
 
 @wp.func
-def forward_speed(m: Measurements) -> float:
+def forward_speed(m: Any) -> float:
     """v_x = (x_c - x_c,prev) / dt_control [m/s]: the centre of mass's forward speed over the control step."""
     return (m.com[0] - m.com_prev[0]) / m.control_dt
 
 
 @wp.func
-def reward_forward(m: Measurements) -> float:
+def reward_forward(m: Any) -> float:
     """v_x [m/s] (:func:`forward_speed`)."""
     return forward_speed(m)
 
 
 @wp.func
-def reward_lateral(m: Measurements) -> float:
+def reward_lateral(m: Any) -> float:
     """-|y_c - y_c,0| [m]."""
     return -wp.abs(m.com[1] - m.com_start[1])
 
 
 @wp.func
-def reward_vertical(m: Measurements) -> float:
+def reward_vertical(m: Any) -> float:
     """-|h - h_0| [m], h the centre-of-mass height above the local undeformed ground."""
     return -wp.abs(m.height - m.height_start)
 
 
 @wp.func
-def reward_alive(m: Measurements) -> float:
+def reward_alive(m: Any) -> float:
     return 1.0
 
 
 @wp.func
-def reward_torque(m: Measurements) -> float:
+def reward_torque(m: Any) -> float:
     """-mean over the control step of mean_k (tau_k / tau_max,k)^2."""
     return -m.effort
 
 
 @wp.func
-def reward_gait(m: Measurements) -> float:
+def reward_gait(m: Any) -> float:
     """-mean_k (q_k - q_ref,k)^2 [rad^2]."""
     e = m.q - m.q_ref
-    return -wp.dot(e, e) / float(NUM_JOINTS)
+    return -wp.dot(e, e) / float(len(e))
 
 
 @wp.func
-def reward_action_rate(m: Measurements) -> float:
+def reward_action_rate(m: Any) -> float:
     """-mean_k (a_k - a_prev,k)^2."""
     e = m.action - m.previous_action
-    return -wp.dot(e, e) / float(NUM_JOINTS)
+    return -wp.dot(e, e) / float(len(e))
 
 
 @wp.func
-def reward_foot_slip(m: Measurements) -> float:
+def reward_foot_slip(m: Any) -> float:
     """-sum over loaded feet of |v_xy|^2 [m²/s²]."""
     return -m.foot_slip
 
 
 @wp.func
-def reward_orientation(m: Measurements) -> float:
+def reward_orientation(m: Any) -> float:
     """-(up_x^2 + up_y^2) of the torso: -sin^2 of its tilt."""
     return -(m.torso_up[0] * m.torso_up[0] + m.torso_up[1] * m.torso_up[1])
 
 
 @wp.func
-def reward_tracking(m: Measurements) -> float:
+def reward_roll(m: Any) -> float:
+    """-phi^2 [rad^2], phi the pelvis roll (:func:`pelvis_roll`)."""
+    roll = pelvis_roll(m)
+    return -roll * roll
+
+
+@wp.func
+def reward_tracking(m: Any) -> float:
     """exp(-(v_x - v_cmd)^2 / sigma^2), in (0, 1]."""
     e = forward_speed(m) - m.command
     return wp.exp(-e * e / (m.tracking_sigma * m.tracking_sigma))
 
 
 @wp.func
-def reward_power(m: Measurements) -> float:
+def reward_power(m: Any) -> float:
     """-P / (M g max(|v_cmd|, ``COT_SPEED_FLOOR``)): the cost of transport the mean mechanical power
     P = sum_k |tau_k qd_k| over the control step would have at the commanded speed (penalty)."""
     return -m.power * m.inverse_weight / wp.max(wp.abs(m.command), COT_SPEED_FLOOR)
 
 
 @wp.func
-def reward_flight(m: Measurements) -> float:
+def reward_flight(m: Any) -> float:
     """-1 when neither foot is loaded over the control step, else 0."""
     return -m.flight
 
@@ -380,7 +293,7 @@ class RewardTerm:
 
     name: str
     func: wp.Function
-    """``(m: Measurements) -> float``, the unweighted term."""
+    """``(m: Any) -> float``, the unweighted term."""
     doc: str
 
 
@@ -394,6 +307,7 @@ REWARD_TERMS = (
     RewardTerm("action_rate", reward_action_rate, "per unit mean squared action change (penalty)"),
     RewardTerm("foot_slip", reward_foot_slip, "per m²/s² of squared horizontal speed of loaded feet (penalty)"),
     RewardTerm("orientation", reward_orientation, "per unit sin² of the torso tilt (penalty)"),
+    RewardTerm("roll", reward_roll, "per rad² of squared pelvis roll (penalty; a robot with roll joints)"),
     RewardTerm("tracking", reward_tracking, "per unit exp(-(v_x - v_cmd)² / sigma²), the commanded speed's tracking"),
     RewardTerm(
         "power", reward_power, f"per unit mean mechanical power / (M g max(|v_cmd|, {COT_SPEED_FLOOR} m/s)) (penalty)"
@@ -403,22 +317,169 @@ REWARD_TERMS = (
 """Every reward term, in the order of ``EpisodeRules.weights`` and ``info["reward_terms"]``."""
 
 
-@wp.func
-def write_observation(m: Measurements, rules: EpisodeRules, world: int, obs: wp.array2d(dtype=float)):
-    """obs[world, columns[t] + k] = term_t(m, k) for every observed term t (see :data:`OBSERVATION_TERMS`).
+# ---------------------------------------------------------------- generated per joint layout
 
-    Returns False when any entry is not finite (the row is then zeroed).
-    """
-    finite = bool(True)
-    for t in range(wp.static(len(OBSERVATION_TERMS))):
-        column = rules.columns[t]
-        if column >= 0:
-            for k in range(wp.static(OBSERVATION_TERMS[t].width)):
-                value = wp.static(OBSERVATION_TERMS[t].func)(m, k)
-                if not wp.isfinite(value):
-                    finite = False
-                obs[world, column + k] = value
-    if not finite:
-        for k in range(obs.shape[1]):
-            obs[world, k] = 0.0
-    return finite
+
+@dataclasses.dataclass(frozen=True)
+class MeasurementFuncs:
+    """The :class:`Measurements` struct of one joint layout and the functions that fill and write it."""
+
+    Measurements: type
+    measure: wp.Function
+    write_observation: wp.Function
+
+
+@functools.cache
+def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
+    """The :class:`MeasurementFuncs` of a robot of ``layout`` (its joint vectors ``layout.count`` long)."""
+    joints = layout.count
+    JointVector = joint_vector_type(joints)
+
+    @wp.struct
+    class Measurements:
+        """What the observation and reward terms read: one world after a control step (world frame, SI units)."""
+
+        com: wp.vec3
+        """Centre of mass x_c [m]."""
+        com_velocity: wp.vec3
+        """Centre-of-mass velocity v_c [m/s]."""
+        com_start: wp.vec3
+        """x_c at the episode's start [m]."""
+        height: float
+        """Centre-of-mass height above the undeformed ground under it, h = z_c - z0(x_c, y_c) [m]."""
+        height_start: float
+        """h at the episode's start [m]."""
+        com_prev: wp.vec3
+        """x_c one control step ago [m]."""
+        torso_up: wp.vec3
+        """The torso's up axis."""
+        torso_pitch_rate: float
+        """Torso angular velocity about +y [rad/s]."""
+        pelvis_up: wp.vec3
+        """The pelvis' up axis."""
+        pelvis_roll_rate: float
+        """Pelvis angular velocity about +x [rad/s]."""
+        q: JointVector
+        """Joint angles [rad]."""
+        qd: JointVector
+        """Joint rates [rad/s]."""
+        q_ref: JointVector
+        """Joint-angle reference [rad]."""
+        action: JointVector
+        """This control step's clamped action."""
+        previous_action: JointVector
+        """The previous control step's clamped action."""
+        effort: float
+        """Mean squared normalised joint torque over the control step."""
+        foot_force: wp.vec2
+        """Mean soil normal force on the left and right foot [N]."""
+        foot_slip: float
+        """sum over loaded feet of the squared horizontal foot speed [m²/s²]."""
+        gait_phase: float
+        """2 pi (time + gait_offset) / period [rad]."""
+        power: float
+        """Mean total mechanical power P = sum_k |tau_k qd_k| over the control step [W]."""
+        flight: float
+        """1 when neither foot is loaded (see :func:`measure`), else 0."""
+        command: float
+        """Commanded forward speed v_cmd over the control step [m/s]."""
+        next_command: float
+        """v_cmd of the coming control step [m/s] (the observed one)."""
+        tracking_sigma: float
+        """Width of the tracking term [m/s]."""
+        control_dt: float
+        inverse_weight: float
+
+    @wp.func
+    def joint_vector(values: wp.array2d(dtype=float), world: int):
+        """Row ``world`` of a ``(world, joint)`` array as a joint vector."""
+        v = JointVector()
+        for k in range(joints):
+            v[k] = values[world, k]
+        return v
+
+    @wp.func
+    def measure(
+        tables: RobotTables,
+        rules: EpisodeRules,
+        episodes: Episodes,
+        state: RobotState,
+        buffers: ControlBuffers,
+        commands: Commands,
+        world: int,
+    ):
+        """The :class:`Measurements` of one world. A foot is loaded when its mean soil normal force over the
+        control step exceeds ``FOOT_LOADED_FORCE`` (on rigid ground: its sole is within ``FOOT_CONTACT_HEIGHT`` of
+        the ground). The coming step's command is the draw after the episode's ``length`` control steps so far,
+        from the stream of its reset draws (episode ``count - 1``)."""
+        m = Measurements()
+        com = centre_of_mass(tables, state, world)
+        m.com = wp.spatial_top(com)
+        m.com_velocity = wp.spatial_bottom(com)
+        m.com_start = episodes.com_start[world]
+        m.height = m.com[2] - ground_level(rules.ground, world, m.com[0], m.com[1])
+        m.height_start = episodes.height_start[world]
+        m.com_prev = episodes.com_prev[world]
+        m.torso_up = torso_up(tables, state.body_q, world)
+        m.torso_pitch_rate = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
+        pelvis = tables.pelvis[world]
+        m.pelvis_up = wp.quat_rotate(wp.transform_get_rotation(state.body_q[pelvis]), wp.vec3(0.0, 0.0, 1.0))
+        m.pelvis_roll_rate = wp.spatial_bottom(state.body_qd[pelvis])[0]
+        q = JointVector()
+        qd = JointVector()
+        for k in range(joints):
+            q[k] = state.joint_q[tables.coords[world, k]]
+            qd[k] = state.joint_qd[tables.dofs[world, k]]
+        m.q = q
+        m.qd = qd
+        m.q_ref = joint_vector(buffers.q_ref, world)
+        m.action = joint_vector(buffers.applied, world)
+        m.previous_action = joint_vector(buffers.previous, world)
+        m.effort = buffers.effort[world]
+        m.foot_force = wp.vec2(buffers.foot_force[world, 0], buffers.foot_force[world, 1])
+        slip = float(0.0)
+        flight = float(1.0)
+        for f in range(2):
+            foot = tables.feet[world, f]
+            p = wp.transform_get_translation(state.body_q[foot])
+            sole = p[2] - tables.sole_offset - ground_level(rules.ground, world, p[0], p[1])
+            loaded = m.foot_force[f] > FOOT_LOADED_FORCE or (rules.rigid_ground != 0 and sole < FOOT_CONTACT_HEIGHT)
+            v = wp.spatial_top(state.body_qd[foot])
+            if loaded:
+                slip += v[0] * v[0] + v[1] * v[1]
+                flight = 0.0
+        m.foot_slip = slip
+        m.flight = flight
+        m.gait_phase = 2.0 * wp.pi * (episodes.time[world] + episodes.gait_offset[world]) / rules.gait_period
+        power = float(0.0)
+        for k in range(joints):
+            power += buffers.joint_power[world, k]
+        m.power = power
+        m.command = commands.speed[world]
+        m.next_command = command_speed(commands, world, episodes.count[world] - 1, episodes.length[world])
+        m.tracking_sigma = commands.sigma
+        m.control_dt = rules.control_dt
+        m.inverse_weight = rules.inverse_weight
+        return m
+
+    @wp.func
+    def write_observation(m: Measurements, rules: EpisodeRules, world: int, obs: wp.array2d(dtype=float)):
+        """obs[world, columns[t] + k] = term_t(m, k) for every observed term t (see :data:`OBSERVATION_TERMS`).
+
+        Returns False when any entry is not finite (the row is then zeroed).
+        """
+        finite = bool(True)
+        for t in range(wp.static(len(OBSERVATION_TERMS))):
+            column = rules.columns[t]
+            if column >= 0:
+                for k in range(wp.static(OBSERVATION_TERMS[t].width(joints))):
+                    value = wp.static(OBSERVATION_TERMS[t].func)(m, k)
+                    if not wp.isfinite(value):
+                        finite = False
+                    obs[world, column + k] = value
+        if not finite:
+            for k in range(obs.shape[1]):
+                obs[world, k] = 0.0
+        return finite
+
+    return MeasurementFuncs(Measurements, measure, write_observation)

@@ -1,19 +1,45 @@
 """What every env kernel reads of a world: where its robot lives in Newton's arrays, its state, its episode
-bookkeeping, the control step's buffers and the episode's rules (arrays ``(world, ...)``).
+bookkeeping, the control step's buffers and the episode's rules (arrays ``(world, ...)``), and the robot's
+:class:`JointLayout`, for which the joint-count dependent kernels are generated.
 
 The env's kernels are split by job: :mod:`~warpbiped.kernels.terms` (measurements, observation and reward terms),
 :mod:`~warpbiped.kernels.falls` (when a robot has fallen), :mod:`~warpbiped.kernels.joint_control` (actions and the
 joint reference to joint torques) and :mod:`~warpbiped.kernels.env` (the episode kernels that compose them).
 """
 
+import dataclasses
+import functools
+
 import warp as wp
 
 from warpbiped.kernels.ground import GroundShapes
 from warpbiped.kernels.scm import SoilGrid
 
-NUM_JOINTS = wp.constant(7)
-vec7 = wp.types.vector(length=7, dtype=float)
-"""One value per actuated joint, in :data:`~warpbiped.robot.JOINT_NAMES` order."""
+
+@dataclasses.dataclass(frozen=True)
+class JointLayout:
+    """A robot's actuated joints as the kernels see them: how many, and where each leg's pitch joints sit in the
+    joint vector. The joint-count dependent structs, functions and kernels are generated once per layout (each
+    factory is cached on it, its kernels a module of their own), so a robot's kernels loop over its joints with
+    compile-time bounds."""
+
+    count: int
+    """Actuated joints."""
+    hip: int
+    """Index of the left hip pitch joint; the right leg's joint is ``leg_stride`` further."""
+    knee: int
+    """Index of the left knee."""
+    ankle: int
+    """Index of the left ankle pitch joint."""
+    leg_stride: int
+    """Index offset from a left leg's joint to the right leg's same joint (the joints per leg)."""
+
+
+@functools.cache
+def joint_vector_type(count: int):
+    """The Warp vector of one value per actuated joint, in the robot's joint order: ``wp.types.vector(length=count,
+    dtype=float)``, one type per count."""
+    return wp.types.vector(length=count, dtype=float)
 
 
 @wp.struct
@@ -28,9 +54,9 @@ class RobotTables:
     feet: wp.array2d(dtype=int)
     """Left and right foot bodies, ``(world, 2)``."""
     coords: wp.array2d(dtype=int)
-    """``joint_q`` index of each actuated joint, ``(world, 7)``."""
+    """``joint_q`` index of each actuated joint, ``(world, joint)``."""
     dofs: wp.array2d(dtype=int)
-    """``joint_qd``/``joint_f`` index of each actuated joint, ``(world, 7)``."""
+    """``joint_qd``/``joint_f`` index of each actuated joint, ``(world, joint)``."""
     coord_start: wp.array(dtype=int)
     """First ``joint_q`` index of each world, ``(world + 1,)``."""
     dof_start: wp.array(dtype=int)
@@ -90,13 +116,13 @@ class ControlBuffers:
     """What one control step applies and accumulates, per world."""
 
     applied: wp.array2d(dtype=float)
-    """This control step's actions, clamped to [-1, 1], ``(world, 7)``."""
+    """This control step's actions, clamped to [-1, 1], ``(world, joint)``."""
     previous: wp.array2d(dtype=float)
-    """The previous control step's clamped actions (zero at an episode's start), ``(world, 7)``."""
+    """The previous control step's clamped actions (zero at an episode's start), ``(world, joint)``."""
     q_ref: wp.array2d(dtype=float)
-    """Joint-angle reference of the last physics step [rad], ``(world, 7)``."""
+    """Joint-angle reference of the last physics step [rad], ``(world, joint)``."""
     qd_ref: wp.array2d(dtype=float)
-    """Joint-rate reference of the last physics step [rad/s], ``(world, 7)``."""
+    """Joint-rate reference of the last physics step [rad/s], ``(world, joint)``."""
     foot_force: wp.array2d(dtype=float)
     """Mean soil normal force on each foot over the control step [N], ``(world, 2)``."""
     effort: wp.array(dtype=float)
@@ -104,9 +130,9 @@ class ControlBuffers:
     foot_load: wp.array2d(dtype=float)
     """Soil normal force on each foot in the last physics step [N], ``(world, 2)``."""
     joint_power: wp.array2d(dtype=float)
-    """Mean mechanical power |tau_k qd_k| of each joint over the control step [W], ``(world, 7)``."""
+    """Mean mechanical power |tau_k qd_k| of each joint over the control step [W], ``(world, joint)``."""
     joint_speed_peak: wp.array2d(dtype=float)
-    """Largest |qd_k| of each joint over the control step's physics steps [rad/s], ``(world, 7)``."""
+    """Largest |qd_k| of each joint over the control step's physics steps [rad/s], ``(world, joint)``."""
     envelope_share: wp.array(dtype=float)
     """Share of the control step's (physics step, joint) torques that the motor envelope cut or that sat on it,
     ``(world,)``."""
@@ -122,6 +148,8 @@ class EpisodeRules:
     fallen too when a corner of the pelvis, torso or a thigh is below the local surface (:func:`local_surface`)."""
     fall_cos_tilt: float
     """cos of the torso tilt past which the robot has fallen."""
+    fall_roll: float
+    """Pelvis roll [rad] past which the robot has fallen (inf: no roll rule)."""
     ground: GroundShapes
     """The undeformed ground of every world."""
     soil: SoilGrid
@@ -160,15 +188,6 @@ def centre_of_mass(tables: RobotTables, state: RobotState, world: int):
 def torso_up(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: int):
     """The torso's up axis in the world frame."""
     return wp.quat_rotate(wp.transform_get_rotation(body_q[tables.torso[world]]), wp.vec3(0.0, 0.0, 1.0))
-
-
-@wp.func
-def joint_vector(values: wp.array2d(dtype=float), world: int):
-    """Row ``world`` of a ``(world, 7)`` array as a :data:`vec7`."""
-    v = vec7()
-    for k in range(NUM_JOINTS):
-        v[k] = values[world, k]
-    return v
 
 
 @wp.func

@@ -153,6 +153,9 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         command_m_s=np.zeros((steps, worlds)),
         command_error_m_s=np.zeros((steps, worlds)),
         alive=np.ones((steps, worlds), bool),
+        pelvis_roll_rad=np.zeros((steps, worlds)),
+        pelvis_yaw_rad=np.zeros((steps, worlds)),
+        pelvis_drift_m=np.zeros((steps, worlds)),
         fell=np.zeros(worlds, bool),
         nonfinite=np.zeros(worlds, bool),
         omega_0_rad_s=np.array(ActuatorConfig().no_load_speeds()),
@@ -160,6 +163,8 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         pushes=np.zeros((worlds, 0, 4)),
         gait_offset_s=np.zeros(worlds),
         grounds=[GroundConfig()] * worlds,
+        joint_names=JOINT_NAMES,
+        free_root=False,
     )
     return Recording(**(values | fields))
 

@@ -41,15 +41,20 @@ def escape(text: str) -> str:
 
 
 def observation_table() -> str:
-    from warpbiped.env import OBSERVATION_SETS
+    """The terms' rows; widths and columns of the default robot, a ``per_joint`` term's width per robot, a robot's
+    own terms (``ROBOT_OBSERVATIONS``) marked with its name."""
+    from warpbiped.env import OBSERVATION_SETS, ROBOT_OBSERVATIONS
     from warpbiped.kernels.terms import OBSERVATION_TERMS
-    from warpbiped.robot import JOINT_NAMES
+    from warpbiped.robot import JOINT_NAMES, ROBOT_JOINTS
 
     rows = []
     for term in OBSERVATION_TERMS:
         sets = [name for name, terms in OBSERVATION_SETS.items() if term.name in terms]
+        sets += [f"appended ({robot})" for robot, terms in ROBOT_OBSERVATIONS.items() if term.name in terms]
         columns = ", ".join(f"`{name}`" for name in term.entry_names(JOINT_NAMES))
-        rows.append([f"`{term.name}`", str(term.width), columns, escape(term.doc), ", ".join(sets) or "appended"])
+        widths = sorted({term.width(len(joints)) for joints in ROBOT_JOINTS.values()})
+        width = " / ".join(map(str, widths)) if term.per_joint else str(widths[0])
+        rows.append([f"`{term.name}`", width, columns, escape(term.doc), ", ".join(sets) or "appended"])
     return markdown_table(["term", "width", "columns", "what", "`EnvConfig.observation`"], rows)
 
 

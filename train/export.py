@@ -34,10 +34,12 @@ def action_scaling(env_config: dict | None) -> str:
     """What an action in [-1, 1] means to the env the policy was trained in."""
     if env_config is None:
         return "actions in [-1, 1] (the env's own scaling; the checkpoint holds no env config)"
-    from warpbiped.robot import JOINT_NAMES, ActuatorConfig
+    from warpbiped.robot import ActuatorConfig, RobotConfig
 
+    robot = RobotConfig(name=env_config.get("robot", RobotConfig.name))
     peaks = ActuatorConfig(**{k: tuple(v) for k, v in env_config.get("actuator", {}).items() if k == "tau_peak"})
-    limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(JOINT_NAMES, peaks.peak_torques(), strict=True))
+    torques = zip(robot.joint_names, peaks.peak_torques(robot), strict=True)
+    limits = ", ".join(f"{name} {limit:g}" for name, limit in torques)
     base = (
         " added to the reference gait's joint PD torques (gait residual)"
         if env_config.get("gait") == "residual"
@@ -55,10 +57,10 @@ def metadata(checkpoint: str | os.PathLike) -> dict:
     env_config = state.get("env_config")
     if env_config is not None:
         from warpbiped.env import observation_names
-        from warpbiped.robot import JOINT_NAMES
         from warpbiped.train.algorithms import load_env_config
 
-        obs_names, action_names = observation_names(load_env_config(checkpoint)), list(JOINT_NAMES)
+        trained = load_env_config(checkpoint)
+        obs_names, action_names = observation_names(trained), list(trained.joint_names)
     else:
         obs_names = [f"obs_{i}" for i in range(state["obs_dim"])]
         action_names = [f"action_{i}" for i in range(state["action_dim"])]

@@ -86,7 +86,7 @@ def gait_log(env) -> GaitLog | None:
     return GaitLog(
         control_dt=env.control_dt,
         stance_force_n=None if env.config.soil == RIGID else STANCE_WEIGHT_SHARE * env.robot.weight,
-        omega_0_rad_s=torch.tensor(motor_no_load_speeds(env.config.actuator), device=env.device),
+        omega_0_rad_s=torch.tensor(motor_no_load_speeds(env.config.actuator, env.robot), device=env.device),
         tracking=env.config.command.observed,
     )
 

@@ -47,7 +47,7 @@ from warpbiped.kernels import env as kernels
 from warpbiped.kernels import joint_control, terms, world_state
 from warpbiped.kernels.actuator import Actuators
 from warpbiped.kernels.scm import SoilGrid, SoilNode
-from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot import ROBOT_JOINTS, ROBOT_ROOTS, ActuatorConfig, RobotConfig, check_robot
 from warpbiped.robot.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.robot.model import build_model
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
@@ -75,6 +75,9 @@ OBSERVATION_SETS = {
 }
 """Observation terms (:data:`warpbiped.kernels.terms.OBSERVATION_TERMS`) of each ``EnvConfig.observation``, in order:
 ``study`` is the study's 26 values, ``extended`` adds torso pitch, pitch rate and the feet's soil forces."""
+ROBOT_OBSERVATIONS = {"biped7": (), "biped11": ("pelvis_roll", "pelvis_roll_rate")}
+"""Observation terms each robot appends to either set (after it, before the gait phase): ``biped11``, whose legs roll
+the pelvis, observes its roll and roll rate."""
 
 REWARD_TERMS = tuple(term.name for term in terms.REWARD_TERMS)
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
@@ -180,8 +183,12 @@ class EnvConfig:
     ``random`` (one soil per world drawn from ``soil_ranges`` with ``seed`` at construction)."""
     soil_ranges: SoilRanges = SoilRanges()
     """Ranges of the ``random`` soil's parameters."""
-    root: str = "planar"
-    """``planar`` (x, z, pitch) or ``free`` (6 DOF)."""
+    robot: str = "biped7"
+    """The robot variant (:data:`~warpbiped.robot.ROBOTS`): ``biped7`` (7 pitch joints, the study's) or ``biped11``
+    (with hip and ankle roll)."""
+    root: str | None = None
+    """``planar`` (x, z, pitch) or ``free`` (6 DOF); None: the robot's default (:data:`~warpbiped.robot.ROBOT_ROOTS`:
+    planar for ``biped7``, free for ``biped11``)."""
     solver: str = "mujoco"
     """``mujoco`` (MuJoCo Warp) or ``featherstone`` (docs/benchmarks.md, Solver choice: why it is the default)."""
     physics_dt: float = 1e-3
@@ -197,6 +204,9 @@ class EnvConfig:
     is 0.48 m; on one foot in ``soft`` soil about 0.48 - 0.19 m)."""
     fall_tilt_deg: float = 60.0
     """Torso tilt from vertical [deg] past which the robot has fallen."""
+    fall_roll_deg: float = 30.0
+    """Pelvis roll [deg] past which a robot with roll joints (``biped11``) has fallen; ``biped7`` has no roll rule
+    (its tilt rule holds)."""
     reset_noise_rad: float = 0.05
     """Half-width of the uniform noise on the actuated joint angles at each reset [rad]."""
     reset_noise_rad_s: float = 0.5
@@ -241,6 +251,9 @@ class EnvConfig:
     soils and grounds."""
 
     def __post_init__(self, gait):
+        check_robot(self.robot)
+        if self.root is None:
+            object.__setattr__(self, "root", ROBOT_ROOTS[self.robot])
         if gait is not None:
             if gait not in GAIT_MODES:
                 raise ValueError(f"env gait={gait!r}; choose one of {tuple(GAIT_MODES)}")
@@ -276,8 +289,9 @@ class EnvConfig:
             )
         if not (math.isfinite(self.fall_height) and self.fall_height > 0.0):
             raise ValueError(f"env fall_height={self.fall_height!r} must be a finite height > 0 [m]")
-        if not (0.0 < self.fall_tilt_deg < 90.0):
-            raise ValueError(f"env fall_tilt_deg={self.fall_tilt_deg!r} must be in (0, 90) [deg]")
+        for name in ("fall_tilt_deg", "fall_roll_deg"):
+            if not (0.0 < getattr(self, name) < 90.0):
+                raise ValueError(f"env {name}={getattr(self, name)!r} must be in (0, 90) [deg]")
         for name, weight in zip(REWARD_TERMS, self.rewards.values()):
             if not (math.isfinite(weight) and abs(weight) <= float(np.finfo(np.float32).max)):
                 raise ValueError(f"env rewards.{name}={weight!r} must be finite in float32, the kernels' precision")
@@ -306,22 +320,29 @@ class EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
     @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The robot's actuated joints, in the order of actions and observations."""
+        return tuple(joint.name for joint in ROBOT_JOINTS[self.robot])
+
+    @property
     def obs_dim(self) -> int:
-        return sum(term.width for term in observation_terms(self))
+        return sum(term.width(len(self.joint_names)) for term in observation_terms(self))
 
 
 def observation_terms(config: EnvConfig) -> list[terms.ObservationTerm]:
-    """The observed terms of ``config``, in column order: its observation set, the gait phase whenever the gait
-    clock drives the reference (``reference="gait"``), and the command when it is observed (``command.observed``)."""
+    """The observed terms of ``config``, in column order: its observation set, the robot's own terms
+    (:data:`ROBOT_OBSERVATIONS`), the gait phase whenever the gait clock drives the reference
+    (``reference="gait"``), and the command when it is observed (``command.observed``)."""
     by_name = {term.name: term for term in terms.OBSERVATION_TERMS}
-    names = OBSERVATION_SETS[config.observation] + (("gait_phase",) if config.reference == "gait" else ())
+    names = OBSERVATION_SETS[config.observation] + ROBOT_OBSERVATIONS[config.robot]
+    names += ("gait_phase",) if config.reference == "gait" else ()
     names += ("command",) if config.command.observed else ()
     return [by_name[name] for name in names]
 
 
 def observation_names(config: EnvConfig) -> list[str]:
     """Name of each observation column, in order (``q_left_hip``, ``com_v_x``, ...)."""
-    return [name for term in observation_terms(config) for name in term.entry_names(JOINT_NAMES)]
+    return [name for term in observation_terms(config) for name in term.entry_names(config.joint_names)]
 
 
 def observation_columns(config: EnvConfig) -> list[int]:
@@ -329,8 +350,21 @@ def observation_columns(config: EnvConfig) -> list[int]:
     first, column = {}, 0
     for term in observation_terms(config):
         first[term.name] = column
-        column += term.width
+        column += term.width(len(config.joint_names))
     return [first.get(term.name, -1) for term in terms.OBSERVATION_TERMS]
+
+
+def joint_layout(robot: RobotConfig) -> world_state.JointLayout:
+    """The kernels' :class:`~warpbiped.kernels.world_state.JointLayout` of ``robot``: its joint count and where its
+    left leg's pitch joints sit, the right leg's a leg's joints further."""
+    names = robot.joint_names
+    return world_state.JointLayout(
+        count=len(names),
+        hip=names.index("left_hip"),
+        knee=names.index("left_knee"),
+        ankle=names.index("left_ankle"),
+        leg_stride=names.index("right_hip") - names.index("left_hip"),
+    )
 
 
 def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
@@ -353,7 +387,7 @@ def check_gait_speeds(gait: GaitConfig, robot: RobotConfig, actuator: ActuatorCo
     """Raise ValueError when a joint's no-load speed omega_0 is below the reference gait's own peak rate of that
     joint: its motors could not move the robot along the reference."""
     _, qd, _ = GaitReference(gait, robot).table(GAIT_TABLE_SAMPLES)
-    for name, peak, omega_0 in zip(JOINT_NAMES, np.abs(qd).max(axis=0), actuator.no_load_speeds()):
+    for name, peak, omega_0 in zip(robot.joint_names, np.abs(qd).max(axis=0), actuator.no_load_speeds(robot)):
         if omega_0 < peak:
             raise ValueError(
                 f"actuator omega_0 of the {name} joint = {omega_0:g} rad/s is below the reference gait's peak rate of"
@@ -393,16 +427,21 @@ def robot_state(state: newton.State) -> world_state.RobotState:
 class BipedEnv:
     """``num_worlds`` bipeds stepping in parallel on ``device`` (see the module docstring)."""
 
-    def __init__(
-        self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig = RobotConfig()
-    ):
+    def __init__(self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig | None = None):
+        """``robot``: the robot's numbers, its variant ``config.robot`` (default: that variant's defaults)."""
         if num_worlds < 1:
             raise ValueError(f"num_worlds={num_worlds} must be at least 1")
+        robot = robot or RobotConfig(name=config.robot)
+        if robot.name != config.robot:
+            raise ValueError(f"RobotConfig name={robot.name!r} is not the env's robot={config.robot!r}")
         self.config, self.robot, self.num_worlds = config, robot, num_worlds
         self.wp_device = wp.get_device(device)
         self.device = wp.device_to_torch(self.wp_device)
         self.control_dt = config.control_dt
-        self.obs_dim, self.action_dim = config.obs_dim, len(JOINT_NAMES)
+        self.obs_dim, self.action_dim = config.obs_dim, len(robot.joints)
+        layout = joint_layout(robot)
+        self._joint_kernels = joint_control.joint_control_kernels(layout)
+        self._episode_kernels = kernels.episode_kernels(layout)
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (self.action_dim,), np.float32)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, num_worlds)
@@ -494,13 +533,14 @@ class BipedEnv:
             "stand": joint_control.REFERENCE_STAND,
             "gait": joint_control.REFERENCE_GAIT,
         }[c.reference]
-        control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (7,)
+        joints = self.action_dim
+        control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (joint,)
         table = joint_control.GaitTable()
-        q, qd, swing = np.zeros((1, 7)), np.zeros((1, 7)), np.zeros((1, 2))  # unused without a gait reference
+        q, qd, swing = np.zeros((1, joints)), np.zeros((1, joints)), np.zeros((1, 2))  # unused without a gait reference
         if c.reference == "gait":
             q, qd, swing = GaitReference(c.gait_config, self.robot).table(GAIT_TABLE_SAMPLES)
-        table.q = wp.array(q, dtype=float, device=d)  # (sample, 7)
-        table.qd = wp.array(qd, dtype=float, device=d)  # (sample, 7)
+        table.q = wp.array(q, dtype=float, device=d)  # (sample, joint)
+        table.qd = wp.array(qd, dtype=float, device=d)  # (sample, joint)
         table.swing = wp.array(swing, dtype=float, device=d)  # (sample, 2)
         table.period = c.gait_config.period
         control.gait = table
@@ -512,13 +552,14 @@ class BipedEnv:
         b.rigid_ground = int(c.soil == RIGID)
         b.speed, b.leg_length = g.speed, g.hip_height - self.robot.foot_size[2]
         control.balance = b
-        kp, kd = c.gait_config.gains() if c.action != "torque" else ([0.0] * 7, [0.0] * 7)
+        kp, kd = c.gait_config.gains(self.robot) if c.action != "torque" else ([0.0] * joints, [0.0] * joints)
         a = Actuators()
-        a.tau_peak = wp.array(c.actuator.peak_torques(), dtype=float, device=d)  # (7,)
-        a.inverse_omega_0 = wp.array([1.0 / w for w in c.actuator.no_load_speeds()], dtype=float, device=d)  # (7,)
+        a.tau_peak = wp.array(c.actuator.peak_torques(self.robot), dtype=float, device=d)  # (joint,)
+        inverse_omega_0 = [1.0 / w for w in c.actuator.no_load_speeds(self.robot)]
+        a.inverse_omega_0 = wp.array(inverse_omega_0, dtype=float, device=d)  # (joint,)
         control.actuators = a
-        control.kp = wp.array(kp, dtype=float, device=d)  # (7,)
-        control.kd = wp.array(kd, dtype=float, device=d)  # (7,)
+        control.kp = wp.array(kp, dtype=float, device=d)  # (joint,)
+        control.kd = wp.array(kd, dtype=float, device=d)  # (joint,)
         control.torque_scale = 0.0 if c.action == "position" else 1.0
         control.angle_scale = c.action_scale if c.action == "position" else 0.0
         return control
@@ -550,7 +591,7 @@ class BipedEnv:
         t.bodies_per_world = self.model.body_count // n
         t.pelvis, t.torso = self._ints(ix.pelvis_body), self._ints(ix.torso_body)  # (world,)
         t.feet = self._ints(ix.foot_bodies)  # (world, 2)
-        t.coords, t.dofs = self._ints(ix.joint_coords), self._ints(ix.joint_dofs)  # (world, 7)
+        t.coords, t.dofs = self._ints(ix.joint_coords), self._ints(ix.joint_dofs)  # (world, joint)
         t.coord_start = self._ints(np.arange(n + 1) * (self.model.joint_coord_count // n))  # (world + 1,)
         t.dof_start = self._ints(np.arange(n + 1) * (self.model.joint_dof_count // n))  # (world + 1,)
         t.root_forward_dof = self._ints(ix.root_dofs[:, 0])  # (world,) planar (x, z, pitch), free (v, omega): x first
@@ -574,6 +615,7 @@ class BipedEnv:
         r = world_state.EpisodeRules()
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
+        r.fall_roll = math.radians(c.fall_roll_deg) if self.robot.has_roll else math.inf
         r.ground = self.ground.shapes
         r.soil = self.terrain.grid if self.terrain is not None else no_soil(self.wp_device)
         r.rigid_ground = int(c.soil == RIGID)
@@ -620,22 +662,22 @@ class BipedEnv:
         return k
 
     def _control_buffers(self) -> world_state.ControlBuffers:
-        n = self.num_worlds
+        n, joints = self.num_worlds, self.action_dim
         b = world_state.ControlBuffers()
-        b.applied, b.previous = self._zeros(n, 7), self._zeros(n, 7)  # (world, joint) clamped actions
-        b.q_ref, b.qd_ref = self._zeros(n, 7), self._zeros(n, 7)  # (world, joint) PD / reward reference [rad, rad/s]
+        b.applied, b.previous = self._zeros(n, joints), self._zeros(n, joints)  # (world, joint) clamped actions
+        b.q_ref, b.qd_ref = self._zeros(n, joints), self._zeros(n, joints)  # (world, joint) PD/reward reference
         b.foot_force = self._zeros(n, 2)  # (world, foot) mean soil normal force over a control step [N]
         b.effort = self._zeros(n)  # (world,) mean squared normalised torque over a control step
         b.foot_load = self._zeros(n, 2)  # (world, foot) soil normal force of the last physics step [N]
-        b.joint_power = self._zeros(n, 7)  # (world, joint) mean |tau qd| over a control step [W]
-        b.joint_speed_peak = self._zeros(n, 7)  # (world, joint) largest |qd| over a control step [rad/s]
+        b.joint_power = self._zeros(n, joints)  # (world, joint) mean |tau qd| over a control step [W]
+        b.joint_speed_peak = self._zeros(n, joints)  # (world, joint) largest |qd| over a control step [rad/s]
         b.envelope_share = self._zeros(n)  # (world,) share of torques on the motor envelope over a control step
         return b
 
     def _make_outputs(self):
         """The actions in, and the observations, rewards and flags out, of a step; their torch views."""
         n = self.num_worlds
-        self.actions = self._zeros(n, 7)  # (world, joint) the policy's actions as given
+        self.actions = self._zeros(n, self.action_dim)  # (world, joint) the policy's actions as given
         self.obs, self.final_obs = self._zeros(n, self.obs_dim), self._zeros(n, self.obs_dim)  # (world, obs)
         self.terms = self._zeros(n, len(REWARD_TERMS))  # (world, term)
         self.reward = self._zeros(n)
@@ -669,7 +711,7 @@ class BipedEnv:
     def _physics_step(self, substep: int):
         s0, s1 = self.state_0, self.state_1
         wp.launch(
-            joint_control.joint_torques,
+            self._joint_kernels.joint_torques,
             self.num_worlds,
             inputs=[
                 self.buffers,
@@ -709,7 +751,7 @@ class BipedEnv:
         d, n = self.wp_device, self.num_worlds
         s = self.state_0
         wp.launch(
-            kernels.reset_joints,
+            self._episode_kernels.reset_joints,
             n,
             inputs=[
                 self.ended,
@@ -735,7 +777,7 @@ class BipedEnv:
         if self.terrain is not None:
             self.terrain.reset(self.ended, s.body_q)
         wp.launch(
-            kernels.begin_episodes,
+            self._episode_kernels.begin_episodes,
             n,
             inputs=[
                 self.ended,
@@ -753,7 +795,7 @@ class BipedEnv:
     def _control_step(self):
         """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
         d, n = self.wp_device, self.num_worlds
-        wp.launch(joint_control.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
+        wp.launch(self._joint_kernels.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
         if self.terrain is not None:
             self.terrain.follow(self.state_0.body_q)
         for buffer in ("foot_force", "effort", "joint_power", "joint_speed_peak", "envelope_share"):
@@ -765,7 +807,7 @@ class BipedEnv:
             self.state_0, self.state_1 = self.state_1, self.state_0
         s = self.state_0
         wp.launch(
-            kernels.finish_control_step,
+            self._episode_kernels.finish_control_step,
             n,
             inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.buffers, self.commands],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
@@ -776,7 +818,7 @@ class BipedEnv:
         self._reset_ended()
 
     def step(self, actions: torch.Tensor):
-        """Apply ``actions (world, 7)`` in [-1, 1] for one control step; see the module docstring."""
+        """Apply ``actions (world, joint)`` in [-1, 1] for one control step; see the module docstring."""
         if tuple(actions.shape) != (self.num_worlds, self.action_dim):
             raise ValueError(
                 f"actions must have shape ({self.num_worlds}, {self.action_dim}), got {tuple(actions.shape)}"

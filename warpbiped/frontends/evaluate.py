@@ -34,7 +34,7 @@ from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.env.snapshot import Snapshot, rotate
 from warpbiped.kernels.terms import FOOT_CONTACT_HEIGHT
 from warpbiped.paths import json_text
-from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot import GRAVITY, ActuatorConfig, RobotConfig
 from warpbiped.soil import RIGID
 from warpbiped.soil.ground import GroundConfig, parse_ground
 
@@ -137,6 +137,12 @@ class Recording:
     alive: np.ndarray
     """True while the world's first episode runs, ``(step, world)``; False at the step its state turned
     non-finite."""
+    pelvis_roll_rad: np.ndarray
+    """Pelvis roll atan2(2 (w x + y z), 1 - 2 (x² + y²)) of its quaternion (x, y, z, w), ``(step, world)`` [rad]."""
+    pelvis_yaw_rad: np.ndarray
+    """Pelvis yaw atan2(2 (w z + x y), 1 - 2 (y² + z²)), ``(step, world)`` [rad]."""
+    pelvis_drift_m: np.ndarray
+    """Pelvis y since the episode's start (lateral drift), ``(step, world)`` [m]."""
     fell: np.ndarray
     """Whether each world's episode ended in a fall (a non-finite state included), ``(world,)``."""
     nonfinite: np.ndarray
@@ -150,6 +156,10 @@ class Recording:
     """Each world's initial gait clock [s], ``(world,)``."""
     grounds: list[GroundConfig]
     """Each world's ground."""
+    joint_names: tuple[str, ...]
+    """The robot's joints, in the order of the ``(..., joint)`` arrays."""
+    free_root: bool
+    """The robot has a free (6-DOF) root: its roll, yaw and lateral drift are measured (:func:`frontal_summary`)."""
 
 
 def reference_env_config(config: EnvConfig) -> EnvConfig:
@@ -166,10 +176,19 @@ def feet_loaded(foot_force_n: np.ndarray, sole_height_m: np.ndarray, weight: flo
     return foot_force_n > STANCE_WEIGHT_SHARE * weight
 
 
-def motor_no_load_speeds(actuator: ActuatorConfig) -> list[float]:
-    """omega_0 [rad/s] of each joint's motor in :data:`JOINT_NAMES` order, also for the ``ideal`` model (which
+def motor_no_load_speeds(actuator: ActuatorConfig, robot: RobotConfig) -> list[float]:
+    """omega_0 [rad/s] of each of ``robot``'s joint motors, in its joint order, also for the ``ideal`` model (which
     does not apply it: there the joint speeds are compared with what a DC motor would have to reach)."""
-    return dataclasses.replace(actuator, model="dc_motor").no_load_speeds()
+    return dataclasses.replace(actuator, model="dc_motor").no_load_speeds(robot)
+
+
+def pelvis_angles(quaternion: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(roll, yaw) [rad] of quaternions ``(..., 4)`` (x, y, z, w): roll = atan2(2 (w x + y z), 1 - 2 (x² + y²)),
+    yaw = atan2(2 (w z + x y), 1 - 2 (y² + z²)) (the z-y-x Euler angles)."""
+    x, y, z, w = np.moveaxis(quaternion, -1, 0)
+    return np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y)), np.arctan2(
+        2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)
+    )
 
 
 def record(
@@ -193,7 +212,9 @@ def record(
     rigid = env.config.soil == RIGID
     obs, info = env.reset()
     pushes = env.push_schedule()
-    gait_offset = env.snapshot().gait_offset.copy()
+    start = env.snapshot()
+    gait_offset = start.gait_offset.copy()
+    pelvis_y0 = start.body_q[layout.pelvis_body, 1].copy()  # (world,) [m]
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
     nonfinite = np.zeros(n, dtype=bool)
@@ -202,7 +223,7 @@ def record(
         on_frame(alive.copy())
     readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "foot_xy_m")
     readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_m_s", "command_error_m_s")
-    readings += ("alive",)
+    readings += ("alive", "pelvis_roll_rad", "pelvis_yaw_rad", "pelvis_drift_m")
     rows = {key: [] for key in readings}
     snapshots = []
     for step in range(steps):
@@ -229,6 +250,11 @@ def record(
         for key in ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_error_m_s"):
             rows[key].append(info[key].cpu().numpy().copy())
         rows["alive"].append(alive & ~blown_up)
+        pelvis = now.body_q[layout.pelvis_body]  # (world, 7)
+        roll, yaw = pelvis_angles(pelvis[:, 3:])
+        rows["pelvis_roll_rad"].append(roll)
+        rows["pelvis_yaw_rad"].append(yaw)
+        rows["pelvis_drift_m"].append(pelvis[:, 1] - pelvis_y0)
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
             snapshots.append(_side_view(now, (step + 1) * env.control_dt))
         if on_frame is not None:
@@ -246,11 +272,13 @@ def record(
         **recorded,
         fell=fell,
         nonfinite=nonfinite,
-        omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator)),
+        omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator, env.robot)),
         snapshots=[snapshots[i] for i in chosen],
         pushes=pushes,
         gait_offset_s=gait_offset,
         grounds=list(env.ground.configs),
+        joint_names=env.robot.joint_names,
+        free_root=env.config.root == "free",
     )
 
 
@@ -477,7 +505,7 @@ def gait_summary(gait: EpisodeGait, omega_0_rad_s: np.ndarray, robot: RobotConfi
     joints = {
         name: {"omega_0_rad_s": float(omega_0_rad_s[k])}
         | {f.name.removeprefix("joint_"): distribution(getattr(gait, f.name)[:, k]) for f in _gait_fields("joint")}
-        for k, name in enumerate(JOINT_NAMES)
+        for k, name in enumerate(robot.joint_names)
     }
     feet = {
         f.name: {foot: distribution(getattr(gait, f.name)[:, i]) for i, foot in enumerate(FEET)}
@@ -492,7 +520,7 @@ def gait_summary(gait: EpisodeGait, omega_0_rad_s: np.ndarray, robot: RobotConfi
     }
 
 
-def gait_columns(gait: EpisodeGait, world: int) -> dict:
+def gait_columns(gait: EpisodeGait, world: int, joint_names: tuple[str, ...]) -> dict:
     """The ``episodes.csv`` columns of one episode's gait: ``measure``, ``measure_left`` / ``_right`` per foot,
     ``JOINT_measure`` per joint (``joint_`` dropped); empty where undefined."""
     columns = {f.name: getattr(gait, f.name)[world] for f in _gait_fields(None)}
@@ -500,8 +528,26 @@ def gait_columns(gait: EpisodeGait, world: int) -> dict:
         columns |= {f"{f.name}_{foot}": getattr(gait, f.name)[world, i] for i, foot in enumerate(FEET)}
     for f in _gait_fields("joint"):
         short = f.name.removeprefix("joint_")
-        columns |= {f"{name}_{short}": getattr(gait, f.name)[world, k] for k, name in enumerate(JOINT_NAMES)}
+        columns |= {f"{name}_{short}": getattr(gait, f.name)[world, k] for k, name in enumerate(joint_names)}
     return {name: float(value) if np.isfinite(value) else "" for name, value in columns.items()}
+
+
+def frontal_excursions(rec: Recording) -> dict[str, np.ndarray]:
+    """Each episode's frontal-plane excursions, ``(world,)`` (NaN for an episode without a step): the peak |roll|
+    and |yaw| of the pelvis [deg] and the final |y| drift of the pelvis since the start [m]."""
+    steps = rec.alive.sum(axis=0)
+    final = np.array([abs(rec.pelvis_drift_m[k - 1, w]) if k else np.nan for w, k in enumerate(steps)])
+    return {
+        "roll_peak_deg": np.degrees(_over_episode(np.abs(rec.pelvis_roll_rad), rec.alive, _peak)),
+        "yaw_peak_deg": np.degrees(_over_episode(np.abs(rec.pelvis_yaw_rad), rec.alive, _peak)),
+        "lateral_drift_m": final,
+    }
+
+
+def frontal_summary(rec: Recording) -> dict:
+    """The ``frontal`` block of :func:`metrics` (a free root only): the :func:`distribution` of each of
+    :func:`frontal_excursions`."""
+    return {name: distribution(values) for name, values in frontal_excursions(rec).items()}
 
 
 def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCESS_DISTANCE) -> dict:
@@ -541,7 +587,7 @@ def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCES
         "duration_s": {"mean": float(duration.mean()), "min": float(duration.min())},
         "pushes": sum(len(p) for p in pushes_applied(rec, duration)),
         "gait": gait_summary(gait, rec.omega_0_rad_s, robot),
-    }
+    } | ({"frontal": frontal_summary(rec)} if rec.free_root else {})
 
 
 def ground_columns(ground: GroundConfig) -> dict:
@@ -560,6 +606,7 @@ def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
     """One row per episode (world) of ``episodes.csv``."""
     distance, duration = episode_distances(rec)
     gait = episode_gait(rec, env.robot)
+    frontal = frontal_excursions(rec) if rec.free_root else {}
     rows = []
     for w, world_pushes in enumerate(pushes_applied(rec, duration)):
         soil = env.soils[w] if env.soils is not None else None
@@ -577,7 +624,8 @@ def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
                 "pushes": len(world_pushes),
                 "push_times_s": ";".join(f"{p[0]:.3f}" for p in world_pushes),
                 "push_forces_n": ";".join(f"{p[1]:.1f} {p[2]:.1f} {p[3]:.1f}" for p in world_pushes),
-                **gait_columns(gait, w),
+                **gait_columns(gait, w, rec.joint_names),
+                **{name: float(values[w]) if np.isfinite(values[w]) else "" for name, values in frontal.items()},
                 **ground_columns(rec.grounds[w]),
                 **{name: getattr(soil, name) if soil is not None else "" for name in SOIL_COLUMNS},
             }

@@ -1,4 +1,4 @@
-"""The 7-link flat-foot biped: its numbers (one source for the asset, the gait and the env).
+"""The 7-link flat-foot biped: its numbers (one source for the asset, the gait and the env), and its robot variants.
 
 Bodies (masses from the source study; geometry ours where the study is silent), all boxes:
 
@@ -12,11 +12,17 @@ shank ×2   2.5     0.05 × 0.05 × 0.23                           knee, at thig
 foot ×2    1.0     0.09 × 0.06 × 0.02 (sole)                    ankle, at shank bottom = foot top
 ========== ======= ============================================ ==============================
 
-Every joint is revolute about +y (the lateral axis). Zero angles = standing straight with flat feet.
+Two robot variants (:data:`ROBOTS`, ``RobotConfig.name``) share these links and masses. ``biped7``'s joints are
+all revolute about +y (the lateral axis). ``biped11`` adds a hip roll (pelvis to thigh) and an ankle roll (shank to
+foot) to each leg, about +x (forward); each roll joint sits at its pitch joint, the two axes crossing, so no link is
+added (in Newton the pair is one 2-DOF joint: pitch, then roll about the pitched forward axis).
+Zero angles = standing straight with flat feet.
+
 Sign: a positive angle about +y turns +z towards +x, so a positive hip angle swings the leg *backwards*
 (foot to -x), a positive knee angle bends the knee (foot to -x relative to the thigh, the natural
 direction), and a positive ankle angle turns +x towards -z: it lowers the toe. A sole is level when
-``pelvis pitch + hip + knee + ankle = 0``.
+``pelvis pitch + hip + knee + ankle = 0``. A positive roll angle about +x turns +z towards -y: a positive hip roll
+swings the leg to the right (foot to -y), a positive ankle roll lowers the sole's left edge.
 
 The sub-package ``warpbiped.robot`` is the robot and its model: these numbers, :mod:`~warpbiped.robot.asset`
 (its UsdPhysics stage), :mod:`~warpbiped.robot.model` (the stage in Newton, many worlds) and
@@ -36,14 +42,63 @@ GRAVITY = 9.81
 MUJOCO_LIMIT_DMAX = 0.95
 """The impedance d_max of MuJoCo's joint limits (``solimp[1]``, Newton's default)."""
 
-JOINT_NAMES = ("torso", "left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "right_ankle")
-"""The 7 actuated joints, in the order of actions and observations."""
+JOINT_CLASSES = ("torso", "hip", "knee", "ankle")
+"""The joint classes: torso pitch, and per leg the hip, knee and ankle segments. A segment's roll joint belongs to
+its class (the same motor class and PD gains as its pitch joint: :class:`ActuatorConfig`,
+:meth:`~warpbiped.robot.gait.GaitConfig.gains`)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class JointSpec:
+    """One actuated revolute joint."""
+
+    name: str
+    joint_class: str
+    """Its class in :data:`JOINT_CLASSES`."""
+    axis: str
+    """``y`` (pitch, the lateral axis) or ``x`` (roll, the forward axis)."""
+    side: str = ""
+    """``left`` or ``right`` for a leg's joint, empty for the torso."""
+
+
+def _leg(side: str, roll: bool) -> tuple[JointSpec, ...]:
+    """A leg's joints from the pelvis down: (hip roll), hip, knee, ankle, (ankle roll)."""
+    pitch = tuple(JointSpec(f"{side}_{c}", c, "y", side) for c in ("hip", "knee", "ankle"))
+    if not roll:
+        return pitch
+    hip_roll, ankle_roll = (
+        JointSpec(f"{side}_hip_roll", "hip", "x", side),
+        JointSpec(f"{side}_ankle_roll", "ankle", "x", side),
+    )
+    return (hip_roll, *pitch, ankle_roll)
+
+
+ROBOT_JOINTS = {
+    name: (JointSpec("torso", "torso", "y"), *_leg("left", roll), *_leg("right", roll))
+    for name, roll in (("biped7", False), ("biped11", True))
+}
+"""The actuated joints of each robot variant, in the order of actions and observations."""
+ROBOTS = tuple(ROBOT_JOINTS)
+"""The robot variants: ``biped7`` (the default, the study's robot) and ``biped11`` (with hip and ankle roll)."""
+ROBOT_ROOTS = {"biped7": "planar", "biped11": "free"}
+"""The default root joint of each robot (``EnvConfig.root``)."""
+
+JOINT_NAMES = tuple(joint.name for joint in ROBOT_JOINTS["biped7"])
+"""The 7 actuated joints of the default robot, ``biped7``, in the order of actions and observations."""
+
+
+def check_robot(name: str) -> None:
+    """Raise ValueError unless ``name`` is a robot of :data:`ROBOTS`."""
+    if name not in ROBOTS:
+        raise ValueError(f"robot={name!r}; choose one of {ROBOTS}")
 
 
 @dataclasses.dataclass(frozen=True)
 class RobotConfig:
-    """Geometry, inertia and actuation of the biped (SI units; joint limits in degrees)."""
+    """Geometry, inertia and joints of the biped (SI units; joint limits in degrees)."""
 
+    name: str = "biped7"
+    """The robot variant (:data:`ROBOTS`): which joints it has (:data:`ROBOT_JOINTS`)."""
     pelvis_mass: float = 1.5
     torso_mass: float = 4.0
     thigh_mass: float = 2.5
@@ -67,6 +122,10 @@ class RobotConfig:
     ankle_limit_deg: tuple[float, float] = (-45.0, 45.0)
     """Ankle range [deg]: 45 deg of plantarflexion (toe down, +; a human's: 50) and of dorsiflexion (toe up, -;
     a human's: 20 to 30; the flat-foot reference gait needs 40)."""
+    hip_roll_limit_deg: tuple[float, float] = (-30.0, 30.0)
+    """Hip roll range [deg] (``biped11``): 30 deg of abduction and of adduction (a human's: 45 / 30)."""
+    ankle_roll_limit_deg: tuple[float, float] = (-25.0, 25.0)
+    """Ankle roll range [deg] (``biped11``): 25 deg of inversion and of eversion (a human's: 30 / 20)."""
     joint_stop_stiffness: float = 1.0e4
     """Stiffness k of the one-sided spring of each joint stop [N·m/rad]; its damping is critical for the inertia
     behind the stop (:meth:`joint_stop_damping`)."""
@@ -74,6 +133,28 @@ class RobotConfig:
     """Rotor inertia added to each joint [kg·m²] (keeps the explicit step stiff-stable)."""
     joint_damping: float = 0.5
     """Passive viscous joint damping [N·m·s/rad]."""
+
+    def __post_init__(self):
+        check_robot(self.name)
+
+    @property
+    def joints(self) -> tuple[JointSpec, ...]:
+        """The actuated joints (:data:`ROBOT_JOINTS` of ``name``), in the order of actions and observations."""
+        return ROBOT_JOINTS[self.name]
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(joint.name for joint in self.joints)
+
+    @property
+    def joint_classes(self) -> tuple[str, ...]:
+        """The class (:data:`JOINT_CLASSES`) of each joint, in :attr:`joints` order."""
+        return tuple(joint.joint_class for joint in self.joints)
+
+    @property
+    def has_roll(self) -> bool:
+        """The robot has roll joints (``biped11``)."""
+        return any(joint.axis == "x" for joint in self.joints)
 
     @property
     def hip_spacing(self) -> float:
@@ -106,9 +187,16 @@ class RobotConfig:
         return self.thigh_length + self.shank_length + self.foot_size[2]
 
     def joint_limits_deg(self) -> list[tuple[float, float]]:
-        """(lower, upper) of each joint in :data:`JOINT_NAMES` order [deg]."""
-        leg = [self.hip_limit_deg, self.knee_limit_deg, self.ankle_limit_deg]
-        return [self.torso_limit_deg, *leg, *leg]
+        """(lower, upper) of each joint in :attr:`joints` order [deg]."""
+        limits = {
+            ("torso", "y"): self.torso_limit_deg,
+            ("hip", "y"): self.hip_limit_deg,
+            ("knee", "y"): self.knee_limit_deg,
+            ("ankle", "y"): self.ankle_limit_deg,
+            ("hip", "x"): self.hip_roll_limit_deg,
+            ("ankle", "x"): self.ankle_roll_limit_deg,
+        }
+        return [limits[joint.joint_class, joint.axis] for joint in self.joints]
 
     def upper_body_sizes(self) -> list[tuple[float, float, float]]:
         """Box sizes (x, y, z) [m] of the pelvis, torso and the two thighs (the bodies that must stay above the
@@ -117,26 +205,31 @@ class RobotConfig:
         return [self.pelvis_size, self.torso_size, thigh, thigh]
 
     def joint_stop_inertia(self) -> list[float]:
-        """Moment of inertia [kg·m²] about each joint's axis (in :data:`JOINT_NAMES` order) of the links it
-        turns, straight and with the parent held: the torso about its pitch joint, the thigh, shank and foot about
-        the hip, the shank and foot about the knee, the foot about the ankle (boxes, parallel-axis theorem), plus
-        the rotor's ``joint_armature``."""
+        """Moment of inertia [kg·m²] about each joint's axis (in :attr:`joints` order) of the links it turns,
+        straight and with the parent held: the torso about its pitch joint, the thigh, shank and foot about the hip,
+        the shank and foot about the knee, the foot about the ankle (boxes, parallel-axis theorem: m (a² + c²) / 12
+        + m d², a the box's size across the axis and the leg, c along the leg, d the offset along it), plus the
+        rotor's ``joint_armature``. A roll joint (about x) sees the same boxes with their y sizes across."""
 
-        def box(mass, size_x, size_z, offset_z):
-            return mass * (size_x * size_x + size_z * size_z) / 12.0 + mass * offset_z * offset_z
+        def box(mass, size_across, size_z, offset_z):
+            return mass * (size_across * size_across + size_z * size_z) / 12.0 + mass * offset_z * offset_z
 
         t, s, f = self.thigh_length, self.shank_length, self.foot_size
         leg = self.leg_thickness
-        foot = box(self.foot_mass, f[0], f[2], 0.5 * f[2])
-        ankle = foot
-        knee = box(self.shank_mass, leg, s, 0.5 * s) + box(self.foot_mass, f[0], f[2], s + 0.5 * f[2])
-        hip = (
-            box(self.thigh_mass, leg, t, 0.5 * t)
-            + box(self.shank_mass, leg, s, t + 0.5 * s)
-            + box(self.foot_mass, f[0], f[2], t + s + 0.5 * f[2])
-        )
-        torso = box(self.torso_mass, self.torso_size[0], self.torso_size[2], 0.5 * self.torso_size[2])
-        return [self.joint_armature + inertia for inertia in (torso, hip, knee, ankle, hip, knee, ankle)]
+        inertia = {}
+        for axis, across in (("y", 0), ("x", 1)):  # a pitch joint turns the x sizes about y, a roll joint the y sizes
+            foot_across = f[across]
+            inertia["ankle", axis] = box(self.foot_mass, foot_across, f[2], 0.5 * f[2])
+            inertia["knee", axis] = box(self.shank_mass, leg, s, 0.5 * s) + box(
+                self.foot_mass, foot_across, f[2], s + 0.5 * f[2]
+            )
+            inertia["hip", axis] = (
+                box(self.thigh_mass, leg, t, 0.5 * t)
+                + box(self.shank_mass, leg, s, t + 0.5 * s)
+                + box(self.foot_mass, foot_across, f[2], t + s + 0.5 * f[2])
+            )
+        inertia["torso", "y"] = box(self.torso_mass, self.torso_size[0], self.torso_size[2], 0.5 * self.torso_size[2])
+        return [self.joint_armature + inertia[joint.joint_class, joint.axis] for joint in self.joints]
 
     def joint_stop_damping(self) -> list[float]:
         """Damping c = 2 sqrt(k I / (1 - d_max)) [N·m·s/rad] of each joint stop (k = ``joint_stop_stiffness``, I
@@ -152,9 +245,6 @@ class RobotConfig:
     def joint_limits_rad(self) -> list[tuple[float, float]]:
         return [(math.radians(lo), math.radians(hi)) for lo, hi in self.joint_limits_deg()]
 
-
-JOINT_CLASSES = ("torso", "hip", "knee", "ankle")
-"""The joint classes an :class:`ActuatorConfig` sizes: torso pitch, and per leg hip, knee, ankle."""
 
 ACTUATOR_MODELS = ("dc_motor", "ideal")
 """``ActuatorConfig.model``: the DC-motor torque-speed envelope, or the box clip at the peak torque alone."""
@@ -184,7 +274,8 @@ class ActuatorConfig:
 
     (Isaac Lab's ``DCMotor`` clip). ``ideal``: the box clip +-tau_peak at any speed (the study's robot).
 
-    Values per joint class (:data:`JOINT_CLASSES`: torso, hip, knee, ankle). The default is one motor class, a
+    Values per joint class (:data:`JOINT_CLASSES`: torso, hip, knee, ankle; ``biped11``'s hip and ankle roll joints
+    have the motors of their segment's class, the hip's and the ankle's). The default is one motor class, a
     7520-class actuator of 88 N·m peak and 32 rad/s no-load speed, geared to each joint's peak torque (80 N·m at
     hip and knee, 40 N·m at torso and ankle): omega_0 = 32 x 88 / tau_peak, i.e. 35.2 and 70.4 rad/s. The
     rotor inertia is :attr:`RobotConfig.joint_armature`.
@@ -208,20 +299,23 @@ class ActuatorConfig:
                 if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                     raise ValueError(f"actuator {name} of the {joint}={value!r} must be finite and > 0")
 
-    def _per_joint(self, values) -> list[float]:
-        torso, hip, knee, ankle = (float(v) for v in values)
-        return [torso, hip, knee, ankle, hip, knee, ankle]
+    def _per_joint(self, values, robot: RobotConfig) -> list[float]:
+        """``values`` (one per joint class) of each of ``robot``'s joints, in its joint order."""
+        by_class = dict(zip(JOINT_CLASSES, (float(v) for v in values), strict=True))
+        return [by_class[joint_class] for joint_class in robot.joint_classes]
 
-    def peak_torques(self) -> list[float]:
-        """tau_peak of each joint in :data:`JOINT_NAMES` order [N·m]."""
-        return self._per_joint(self.tau_peak)
+    def peak_torques(self, robot: RobotConfig = RobotConfig()) -> list[float]:
+        """tau_peak of each of ``robot``'s joints, in its joint order [N·m]."""
+        return self._per_joint(self.tau_peak, robot)
 
-    def no_load_speeds(self) -> list[float]:
-        """omega_0 of each joint in :data:`JOINT_NAMES` order [rad/s]; infinite for ``ideal``."""
-        return self._per_joint(self.omega_0) if self.model == "dc_motor" else [math.inf] * len(JOINT_NAMES)
+    def no_load_speeds(self, robot: RobotConfig = RobotConfig()) -> list[float]:
+        """omega_0 of each of ``robot``'s joints, in its joint order [rad/s]; infinite for ``ideal``."""
+        if self.model != "dc_motor":
+            return [math.inf] * len(robot.joints)
+        return self._per_joint(self.omega_0, robot)
 
-    def torque_bounds(self, qd):
-        """(tau_min, tau_max) [N·m] at joint rates ``qd`` [rad/s], numpy arrays shaped like ``qd (..., 7)``."""
-        peak = np.asarray(self.peak_torques())
-        ratio = np.asarray(qd) / np.asarray(self.no_load_speeds())
+    def torque_bounds(self, qd, robot: RobotConfig = RobotConfig()):
+        """(tau_min, tau_max) [N·m] at joint rates ``qd`` [rad/s], numpy arrays shaped like ``qd (..., joint)``."""
+        peak = np.asarray(self.peak_torques(robot))
+        ratio = np.asarray(qd) / np.asarray(self.no_load_speeds(robot))
         return np.clip(peak * (-1.0 - ratio), -peak, 0.0), np.clip(peak * (1.0 - ratio), 0.0, peak)

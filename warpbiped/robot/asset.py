@@ -1,8 +1,9 @@
-"""The 7-link biped as a UsdPhysics stage built from :class:`warpbiped.robot.RobotConfig`.
+"""The biped as a UsdPhysics stage built from :class:`warpbiped.robot.RobotConfig`.
 
-:func:`make_stage` builds it in memory: ``tools/make_asset.py`` writes the default robot's stage as the
-packaged ``assets/biped7.usda``, and :func:`warpbiped.robot.model.add_biped` builds the stage of any other
-:class:`RobotConfig`, so that the simulated robot is always the configured one.
+:func:`make_stage` builds it in memory: ``tools/make_asset.py`` writes each robot variant's default stage as the
+packaged ``assets/<robot>.usda`` (``biped7.usda``, ``biped11.usda``), and
+:func:`warpbiped.robot.model.add_biped` builds the stage of any other :class:`RobotConfig`, so that the simulated
+robot is always the configured one.
 
 Layout of the written stage (Z up, metres, kilograms):
 
@@ -12,8 +13,11 @@ Layout of the written stage (Z up, metres, kilograms):
   (mass [kg], centre of mass at the body origin, diagonal box inertia [kg·m²]). Its origin is the
   box centre in the neutral pose: standing straight, flat feet, soles at z = 0. Its child
   ``collision`` is a unit ``Cube`` scaled to the box size with ``PhysicsCollisionAPI``.
-* ``/biped/joints/<name>``: a ``PhysicsRevoluteJoint`` per entry of :data:`~warpbiped.robot.JOINT_NAMES`,
-  axis Y, limits in degrees, ``localPos0``/``localPos1`` at the joint location in the parent/child frame.
+* ``/biped/joints/<name>``: a ``PhysicsRevoluteJoint`` per joint of :attr:`RobotConfig.joints`, in that order,
+  axis Y (pitch) or X (roll), limits in degrees, ``localPos0``/``localPos1`` at the joint location in the
+  parent/child frame. A roll joint shares its pitch joint's bodies and location: Newton merges the two revolute
+  prims of one body pair into one 2-DOF D6 joint, pitch first, then roll about the pitched forward axis (at the hip
+  and at the ankle alike).
   The torque limit [N·m] is the ``maxForce`` of an angular ``PhysicsDriveAPI`` of type ``force``
   with zero stiffness and damping: Newton reads it as the joint effort limit and, the gains being
   zero, treats the joint as torque-driven (``JointTargetMode.EFFORT``); the drive adds no stiffness.
@@ -27,7 +31,7 @@ import dataclasses
 
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
-from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot import ActuatorConfig, RobotConfig
 
 ROOT = "/biped"
 
@@ -47,7 +51,7 @@ class Body:
 
 @dataclasses.dataclass(frozen=True)
 class Joint:
-    """A revolute joint about +y in the neutral pose."""
+    """A revolute joint about +y (pitch) or +x (roll) in the neutral pose."""
 
     name: str
     parent: str
@@ -57,6 +61,8 @@ class Joint:
     limit_deg: tuple[float, float]
     torque: float
     """Torque limit [N·m]."""
+    axis: str
+    """``y`` or ``x``."""
 
 
 def rounded(values) -> tuple[float, ...]:
@@ -71,9 +77,8 @@ def box_inertia(mass: float, size: tuple[float, float, float]) -> tuple[float, f
 
 
 def layout(robot: RobotConfig, actuator: ActuatorConfig) -> tuple[list[Body], list[Joint]]:
-    """Bodies and joints of the neutral pose; joints in :data:`JOINT_NAMES` order, each with its actuator's peak
-    torque."""
-    torso_torque, hip_torque, knee_torque, ankle_torque = actuator.tau_peak
+    """Bodies and joints of the neutral pose; joints in :attr:`RobotConfig.joints` order, each with its actuator's
+    peak torque."""
     hip_z = robot.standing_hip_height
     knee_z = hip_z - robot.thigh_length
     ankle_z = robot.foot_size[2]
@@ -83,7 +88,7 @@ def layout(robot: RobotConfig, actuator: ActuatorConfig) -> tuple[list[Body], li
         Body("pelvis", robot.pelvis_mass, robot.pelvis_size, (0.0, 0.0, hip_z)),
         Body("torso", robot.torso_mass, robot.torso_size, (0.0, 0.0, torso_z + 0.5 * robot.torso_size[2])),
     ]
-    joints = [Joint("torso", "pelvis", "torso", (0.0, 0.0, torso_z), robot.torso_limit_deg, torso_torque)]
+    places = {("", "torso"): ("pelvis", "torso", (0.0, 0.0, torso_z))}  # (side, class) -> parent, child, position
     for side, sign in (("left", 1.0), ("right", -1.0)):
         y = 0.5 * sign * robot.hip_spacing
         thigh, shank, foot = f"{side}_thigh", f"{side}_shank", f"{side}_foot"
@@ -92,12 +97,15 @@ def layout(robot: RobotConfig, actuator: ActuatorConfig) -> tuple[list[Body], li
             Body(shank, robot.shank_mass, (*leg, robot.shank_length), (0.0, y, knee_z - 0.5 * robot.shank_length)),
             Body(foot, robot.foot_mass, robot.foot_size, (0.0, y, 0.5 * ankle_z)),
         ]
-        joints += [
-            Joint(f"{side}_hip", "pelvis", thigh, (0.0, y, hip_z), robot.hip_limit_deg, hip_torque),
-            Joint(f"{side}_knee", thigh, shank, (0.0, y, knee_z), robot.knee_limit_deg, knee_torque),
-            Joint(f"{side}_ankle", shank, foot, (0.0, y, ankle_z), robot.ankle_limit_deg, ankle_torque),
-        ]
-    assert tuple(j.name for j in joints) == JOINT_NAMES
+        places[side, "hip"] = ("pelvis", thigh, (0.0, y, hip_z))
+        places[side, "knee"] = (thigh, shank, (0.0, y, knee_z))
+        places[side, "ankle"] = (shank, foot, (0.0, y, ankle_z))
+    joints = [
+        Joint(spec.name, *places[spec.side, spec.joint_class], limit, torque, spec.axis)
+        for spec, limit, torque in zip(
+            robot.joints, robot.joint_limits_deg(), actuator.peak_torques(robot), strict=True
+        )
+    ]
     return bodies, joints
 
 
@@ -118,7 +126,7 @@ def define_body(stage: Usd.Stage, body: Body) -> None:
 
 
 def define_joint(stage: Usd.Stage, joint: Joint, centers: dict[str, tuple[float, float, float]]) -> None:
-    """Author a torque-driven revolute joint about +y between two bodies."""
+    """Author a torque-driven revolute joint about its axis between two bodies."""
 
     def local_pos(body: str) -> Gf.Vec3f:
         return Gf.Vec3f(*rounded(p - c for p, c in zip(joint.position, centers[body], strict=True)))
@@ -130,7 +138,7 @@ def define_joint(stage: Usd.Stage, joint: Joint, centers: dict[str, tuple[float,
     rev.CreateLocalPos1Attr(local_pos(joint.child))
     rev.CreateLocalRot0Attr(Gf.Quatf(1.0))
     rev.CreateLocalRot1Attr(Gf.Quatf(1.0))
-    rev.CreateAxisAttr(UsdPhysics.Tokens.y)
+    rev.CreateAxisAttr(UsdPhysics.Tokens.y if joint.axis == "y" else UsdPhysics.Tokens.x)
     rev.CreateLowerLimitAttr(joint.limit_deg[0])
     rev.CreateUpperLimitAttr(joint.limit_deg[1])
     drive = UsdPhysics.DriveAPI.Apply(rev.GetPrim(), UsdPhysics.Tokens.angular)

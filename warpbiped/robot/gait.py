@@ -5,7 +5,7 @@ or ``"position"``, gains from :class:`GaitConfig`), reading it from a table samp
 (:meth:`GaitReference.table`), with the balance feedback of the *Balance* fields of :class:`GaitConfig` (the
 kernel is :func:`warpbiped.kernels.joint_control.joint_torques`).
 
-Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JOINT_NAMES` order):
+Frames and timing (SI units, angles in rad, joints in :attr:`~warpbiped.robot.RobotConfig.joints` order):
 
 * Leg kinematics live in the sagittal plane of one hip: ``x`` forward, ``z`` up, origin at the hip joint.
   A leg's pitch angles add up along the chain ``pelvis pitch → hip → knee → ankle`` (all about +y, see
@@ -17,6 +17,7 @@ Frames and timing (SI units, angles in rad, joints in :data:`~warpbiped.robot.JO
   level pelvis. A swing ankle follows :func:`cycloid` over the ground, so it travels ``S`` (the stride) and
   lifts ``H``; a stance ankle rests on the ground and moves backwards under the hip at ``v``, from ``E / 2``
   ahead to ``E / 2`` behind, ``E = v · (2 T − T_sw)``.
+* The gait is sagittal: a robot's roll joints (``biped11``) are held at 0, with no lateral weight shift.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import warnings
 import numpy as np
 import torch
 
-from warpbiped.robot import JOINT_NAMES, RobotConfig
+from warpbiped.robot import JOINT_CLASSES, RobotConfig
 
 REACH_MARGIN = 1e-6
 """Distance [m] kept from the edges of a leg's workspace by :func:`leg_ik`."""
@@ -112,9 +113,10 @@ class GaitConfig:
         """Distance E [m] a stance ankle moves backwards relative to the hip, ``v (2 T − T_sw)``."""
         return self.speed * (self.period - self.swing_duration)
 
-    def gains(self) -> tuple[list[float], list[float]]:
-        """(kp, kd) of each joint in :data:`~warpbiped.robot.JOINT_NAMES` order."""
-        return [self.kp[0], *self.kp[1:], *self.kp[1:]], [self.kd[0], *self.kd[1:], *self.kd[1:]]
+    def gains(self, robot: RobotConfig = RobotConfig()) -> tuple[list[float], list[float]]:
+        """(kp, kd) of each of ``robot``'s joints, in its joint order (a roll joint has its segment's gains)."""
+        kp, kd = dict(zip(JOINT_CLASSES, self.kp, strict=True)), dict(zip(JOINT_CLASSES, self.kd, strict=True))
+        return [kp[c] for c in robot.joint_classes], [kd[c] for c in robot.joint_classes]
 
 
 def cycloid(u, length, height):
@@ -177,28 +179,33 @@ def _leg_angles(x, z, thigh, shank, pitch):
     return thigh_pitch - pitch, knee, -(thigh_pitch + knee)
 
 
-def _joint_vector(torso, hip, knee, ankle):
-    """Stack a torso angle ``(...)`` and per-leg angles ``(..., 2)`` [left, right] into ``(..., 7)``."""
-    legs = torch.stack((hip, knee, ankle), dim=-1).flatten(-2)
-    return torch.cat((torso.unsqueeze(-1), legs), dim=-1)
+def _joint_vector(robot: RobotConfig, torso, hip, knee, ankle):
+    """Place a torso angle ``(...)`` and per-leg pitch angles ``(..., 2)`` [left, right] into ``robot``'s joint
+    vector ``(..., joint)``; its roll joints are 0."""
+    pitch = {("", "torso"): torso}
+    for leg, side in enumerate(("left", "right")):
+        pitch |= {(side, "hip"): hip[..., leg], (side, "knee"): knee[..., leg], (side, "ankle"): ankle[..., leg]}
+    zero = torch.zeros_like(torso)
+    return torch.stack([pitch[j.side, j.joint_class] if j.axis == "y" else zero for j in robot.joints], dim=-1)
 
 
 def standing_pose(crouch: float = 0.0, robot: RobotConfig | None = None) -> torch.Tensor:
-    """Joint angles ``(7,)`` [rad] of standing still, feet flat under the hips, torso upright.
+    """Joint angles ``(joint,)`` [rad] of standing still, feet flat under the hips, torso upright.
 
     ``crouch`` [m] lowers the hips below straight-leg standing by bending the knees; 0 gives the zero pose.
     """
     robot = robot or RobotConfig()
     if crouch == 0.0:
-        return torch.zeros(len(JOINT_NAMES))
+        return torch.zeros(len(robot.joints))
     leg_length = robot.thigh_length + robot.shank_length
     ankle_z = torch.full((2,), crouch - leg_length)
     hip, knee, ankle = leg_ik(torch.zeros(2), ankle_z, robot.thigh_length, robot.shank_length)
-    return _joint_vector(torch.zeros(()), hip, knee, ankle)
+    return _joint_vector(robot, torch.zeros(()), hip, knee, ankle)
 
 
 class GaitReference:
-    """Joint-angle and joint-velocity references ``(world, 7)`` of the walking gait at each world's own time ``t``."""
+    """Joint-angle and joint-velocity references ``(world, joint)`` of the walking gait at each world's own time
+    ``t``."""
 
     def __init__(self, gait: GaitConfig | None = None, robot: RobotConfig | None = None):
         self.gait = gait or GaitConfig()
@@ -239,19 +246,21 @@ class GaitReference:
         return torch.where(u < 1.0, u, torch.full_like(u, -1.0))
 
     def positions(self, t: torch.Tensor) -> torch.Tensor:
-        """Reference joint angles ``(..., 7)`` [rad] at times ``t`` ``(...)`` [s]: level pelvis, feet flat."""
+        """Reference joint angles ``(..., joint)`` [rad] at times ``t`` ``(...)`` [s]: level pelvis, feet flat, roll
+        joints at 0."""
         x, z = self.ankle_targets(t)
         hip, knee, ankle = _leg_angles(x, z, self.robot.thigh_length, self.robot.shank_length, 0.0)
-        return _joint_vector(torch.full_like(t, self.gait.torso_pitch), hip, knee, ankle)
+        return _joint_vector(self.robot, torch.full_like(t, self.gait.torso_pitch), hip, knee, ankle)
 
     def table(self, samples: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Joint angles and rates ``(samples, 7)`` and :meth:`swing_progress` ``(samples, 2)`` at
+        """Joint angles and rates ``(samples, joint)`` and :meth:`swing_progress` ``(samples, 2)`` at
         ``t_i = i · period / samples``: the env's device table."""
         t = torch.arange(samples, dtype=torch.float64) * (self.gait.period / samples)
         return self.positions(t).numpy(), self.velocities(t).numpy(), self.swing_progress(t).numpy()
 
     def velocities(self, t: torch.Tensor) -> torch.Tensor:
-        """Reference joint velocities ``(..., 7)`` [rad/s]: ``(q(t + h) − q(t − h)) / (2 h)``, ``h = VELOCITY_STEP``.
+        """Reference joint velocities ``(..., joint)`` [rad/s]: ``(q(t + h) − q(t − h)) / (2 h)``,
+        ``h = VELOCITY_STEP``.
 
         ``t`` is first taken modulo the period, so the step ``h`` stays resolved in float32 at any time.
         """

@@ -1,7 +1,8 @@
 """Load the biped asset into Newton and build the many-world model.
 
-The asset (``assets/biped7.usda``, written by ``tools/make_asset.py``) holds the 7 torque-driven revolute
-joints but no root joint; :func:`add_biped` adds one:
+The asset (``assets/<robot>.usda``, written by ``tools/make_asset.py``) holds the robot's torque-driven revolute
+joints (7 for ``biped7``; 11 for ``biped11``, whose roll and pitch prims of one body pair Newton merges into a 2-DOF
+D6 joint) but no root joint; :func:`add_biped` adds one:
 
 * ``"planar"``: a D6 joint with linear axes x (forward) and z (up) and angular axis y (pitch), 3 DOF.
   Newton has no planar joint type; a D6 joint runs on both :class:`newton.solvers.SolverFeatherstone`
@@ -24,11 +25,10 @@ import numpy as np
 import warp as wp
 from pxr import Sdf, Usd, UsdPhysics
 
-from warpbiped.robot import GRAVITY, JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot import GRAVITY, ActuatorConfig, RobotConfig
 from warpbiped.robot.asset import make_stage
 from warpbiped.soil.ground import Ground, add_rigid_ground
 
-ASSET_NAME = "biped7.usda"
 PELVIS = "pelvis"
 TORSO = "torso"
 FEET = ("left_foot", "right_foot")
@@ -51,9 +51,9 @@ def _planar_root() -> dict:
     }
 
 
-def asset_path() -> Path:
-    """Path of the packaged biped asset."""
-    return Path(str(importlib.resources.files("warpbiped.assets").joinpath(ASSET_NAME)))
+def asset_path(robot: str = "biped7") -> Path:
+    """Path of the packaged asset of the robot variant ``robot`` (:data:`~warpbiped.robot.ROBOTS`)."""
+    return Path(str(importlib.resources.files("warpbiped.assets").joinpath(f"{robot}.usda")))
 
 
 def _index_field(kind: str):
@@ -77,9 +77,10 @@ class BipedIndices:
     upper_bodies: np.ndarray = _index_field("body")
     """Body indices of :data:`UPPER_BODIES` (pelvis, torso, thighs), shape ``(4,)``."""
     joint_coords: np.ndarray = _index_field("coord")
-    """Indices into ``joint_q`` of the actuated joints in :data:`JOINT_NAMES` order, shape ``(7,)``."""
+    """Indices into ``joint_q`` of the actuated joints in :attr:`RobotConfig.joints` order, shape ``(joint,)``."""
     joint_dofs: np.ndarray = _index_field("dof")
-    """Indices into ``joint_qd``/``joint_f`` of the actuated joints in :data:`JOINT_NAMES` order, shape ``(7,)``."""
+    """Indices into ``joint_qd``/``joint_f`` of the actuated joints in :attr:`RobotConfig.joints` order, shape
+    ``(joint,)``."""
     root_coords: np.ndarray = _index_field("coord")
     """Indices into ``joint_q`` of the root joint, shape ``(3,)`` planar or ``(7,)`` free."""
     root_dofs: np.ndarray = _index_field("dof")
@@ -124,7 +125,7 @@ class BipedModel:
         return self.model.world_count
 
 
-def _validate_stage(stage: Usd.Stage, path: Path) -> None:
+def _validate_stage(stage: Usd.Stage, path: Path, joint_names: tuple[str, ...]) -> None:
     """Check the structure :func:`add_biped` relies on.
 
     Raises:
@@ -147,9 +148,9 @@ def _validate_stage(stage: Usd.Stage, path: Path) -> None:
             if len(targets) != 1 or targets[0] not in bodies:
                 raise ValueError(f"{path}: joint {joint.GetPath()}: {rel.GetName()} must target one rigid body")
     revolute = [str(joint.GetPath()) for joint in joints if joint.GetPrim().IsA(UsdPhysics.RevoluteJoint)]
-    if len(revolute) != len(JOINT_NAMES):
-        raise ValueError(f"{path}: articulation {root} needs {len(JOINT_NAMES)} revolute joints, has {revolute}")
-    missing_joints = sorted(set(JOINT_NAMES) - {Sdf.Path(p).name for p in revolute})
+    if len(revolute) != len(joint_names):
+        raise ValueError(f"{path}: articulation {root} needs {len(joint_names)} revolute joints, has {revolute}")
+    missing_joints = sorted(set(joint_names) - {Sdf.Path(p).name for p in revolute})
     if missing_joints:
         raise ValueError(f"{path}: articulation {root} lacks revolute joints {missing_joints}, has {revolute}")
 
@@ -161,6 +162,17 @@ def _joint_ranges(builder: newton.ModelBuilder, joint: int) -> tuple[range, rang
     return range(q0, q0 + coords), range(qd0, qd0 + dofs)
 
 
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0)}
+
+
+def _axis_offset(builder: newton.ModelBuilder, joint: int, axis: str) -> int:
+    """Offset within ``joint``'s DOFs (and, its DOFs all angles, its coordinates) of its DOF about ``axis``: 0 for
+    a revolute joint, the matching axis of a merged roll-and-pitch D6 joint."""
+    _, dofs = _joint_ranges(builder, joint)
+    axes = [tuple(builder.joint_axis[d]) for d in dofs]
+    return next(i for i, a in enumerate(axes) if np.allclose(a, AXES[axis]))
+
+
 def add_biped(
     builder: newton.ModelBuilder,
     path: str | Path | None = None,
@@ -170,10 +182,10 @@ def add_biped(
 ) -> BipedIndices:
     """Add one biped from a USD asset to ``builder`` with a planar or free root joint.
 
-    Without ``path`` the biped is ``robot`` with ``actuator``'s torque limits: the packaged asset when the robot
-    and the peak torques are the defaults, else a stage built from them in memory
-    (:func:`warpbiped.robot.asset.make_stage`), so that masses, sizes, limits and torques always match the config the
-    env reads.
+    Without ``path`` the biped is ``robot`` with ``actuator``'s torque limits: its variant's packaged
+    asset (:func:`asset_path`) when the robot's other fields and the peak torques are the defaults, else a stage built
+    from them in memory (:func:`warpbiped.robot.asset.make_stage`), so that masses, sizes, limits and torques always
+    match the config the env reads.
 
     The actuated joints get ``robot``'s armature [kg·m²] and damping [N·m·s/rad], and joint stops of its
     stiffness with critical damping (:meth:`RobotConfig.joint_stop_damping`); the root joint has none of them.
@@ -200,14 +212,14 @@ def add_biped(
         raise ValueError(f"root must be one of {ROOTS}, got {root!r}")
     if builder.up_axis != newton.Axis.Z:
         raise ValueError(f"the biped needs a Z-up builder, got up axis {builder.up_axis}")
-    if path is None and (robot != RobotConfig() or actuator.tau_peak != ActuatorConfig().tau_peak):
+    if path is None and (robot != RobotConfig(name=robot.name) or actuator.tau_peak != ActuatorConfig().tau_peak):
         stage, path = make_stage(robot, actuator), Path(f"<stage built from {robot}, {actuator}>")
     else:
-        path = Path(path) if path is not None else asset_path()
+        path = Path(path) if path is not None else asset_path(robot.name)
         if not path.is_file():
             raise FileNotFoundError(f"biped asset not found: {path}")
         stage = Usd.Stage.Open(str(path))
-    _validate_stage(stage, path)
+    _validate_stage(stage, path, robot.joint_names)
     base = {"base_joint": _planar_root()} if root == "planar" else {"floating": True}
     result = builder.add_usd(stage, **base)
 
@@ -220,9 +232,11 @@ def add_biped(
         # Make the coordinates absolute: joint frame at the world origin, pelvis height in z.
         builder.joint_X_p[root_joint] = wp.transform_identity()
         builder.joint_q[root_coords[1]] = float(builder.body_q[pelvis].p[2])
-    actuated = [joints[name] for name in JOINT_NAMES]
-    for joint, stop_damping in zip(actuated, robot.joint_stop_damping()):
-        dof = builder.joint_qd_start[joint]
+    actuated = [joints[spec.name] for spec in robot.joints]
+    offsets = [_axis_offset(builder, joint, spec.axis) for joint, spec in zip(actuated, robot.joints, strict=True)]
+    coords = [builder.joint_q_start[j] + offset for j, offset in zip(actuated, offsets, strict=True)]
+    dofs = [builder.joint_qd_start[j] + offset for j, offset in zip(actuated, offsets, strict=True)]
+    for dof, stop_damping in zip(dofs, robot.joint_stop_damping(), strict=True):
         builder.joint_armature[dof] = robot.joint_armature
         builder.joint_damping[dof] = robot.joint_damping
         builder.joint_limit_ke[dof] = robot.joint_stop_stiffness
@@ -240,8 +254,8 @@ def add_biped(
         torso_body=np.array(bodies[TORSO]),
         foot_bodies=np.array(foot_bodies),
         upper_bodies=np.array([bodies[name] for name in UPPER_BODIES]),
-        joint_coords=np.array([builder.joint_q_start[j] for j in actuated]),
-        joint_dofs=np.array([builder.joint_qd_start[j] for j in actuated]),
+        joint_coords=np.array(coords),
+        joint_dofs=np.array(dofs),
         root_coords=np.array(root_coords),
         root_dofs=np.array(root_dofs),
         shapes=np.array(shapes),
