@@ -13,7 +13,7 @@ import pytest
 import warp as wp
 from pxr import Sdf, Usd, UsdGeom, UsdPhysics
 
-from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot import JOINT_NAMES, ROBOTS, ActuatorConfig, RobotConfig
 from warpbiped.robot.model import add_biped, asset_path, build_model
 from warpbiped.soil.ground import Ground
 
@@ -41,11 +41,11 @@ def box_corners(model: newton.Model, state: newton.State, shape: int) -> np.ndar
     return np.array([wp.transform_point(world_tf, wp.vec3(*(np.array(s) * half))) for s in signs])
 
 
-def test_asset_is_up_to_date(tmp_path):
-    out = tmp_path / "biped7.usda"
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_asset_is_up_to_date(tmp_path, robot):
     tool = Path(__file__).resolve().parents[1] / "tools" / "make_asset.py"
-    subprocess.run([sys.executable, str(tool), str(out)], check=True, capture_output=True)
-    assert out.read_text() == asset_path().read_text()
+    subprocess.run([sys.executable, str(tool), str(tmp_path)], check=True, capture_output=True)
+    assert (tmp_path / f"{robot}.usda").read_text() == asset_path(robot).read_text()
 
 
 def test_stage_metadata():

@@ -35,6 +35,7 @@ from warpbiped.train import distributed
 from warpbiped.train.checkpoint import (
     FOLDER,
     check_compatible,
+    check_robot,
     list_checkpoints,
     load_newest_readable,
     save_best,
@@ -262,6 +263,8 @@ class Run:
             num_worlds=self.num_worlds,
         )
         self.record = run_record(algorithm, config, env_config, loop, self.num_worlds, self.world_size)
+        self.robot = None if env_config is None else env_config.robot
+        """The env's robot (a resumed checkpoint must have been trained on it); None without an env config."""
         self.saved, resumed_from = distributed.on_main(lambda: self._prepare(resume))
         self.resumed_from = None if resumed_from is None else Path(resumed_from)
         saved = self.saved or {}
@@ -292,6 +295,8 @@ class Run:
             if not list_checkpoints(self.checkpoint_dir):
                 raise FileNotFoundError(f"--resume: {self.checkpoint_dir} holds no checkpoint to resume from")
             resumed_from, saved, passed_over = load_newest_readable(self.checkpoint_dir)
+            if self.robot is not None:
+                check_robot(resumed_from, saved, self.robot)
             check_compatible(resumed_from, saved, self.identity)
             if config_path.exists():
                 check_resume_record(config_path, self.record)

@@ -40,6 +40,7 @@ from warpbiped.env.memory import check_env_fits
 from warpbiped.env.snapshot import Snapshot
 from warpbiped.frontends.evaluate import reference_env_config, zero_policy
 from warpbiped.train.algorithms import load_env_config, load_policy
+from warpbiped.train.checkpoint import check_robot, load_checkpoint
 from warpbiped.train.config import apply_overrides
 
 VIEWERS = ("gl", "rerun", "usd", "null")
@@ -203,6 +204,8 @@ def build_controller(controller: str, checkpoint: str | None, num_worlds: int, d
     else:
         raise ValueError(f"controller {controller!r}; choose reference or policy")
     config = apply_overrides({"env": config}, list(assignments))["env"]
+    if controller == "policy":
+        check_robot(checkpoint, load_checkpoint(checkpoint), config.robot)
     check_env_fits(config, num_worlds, device, "--worlds")
     env = BipedEnv(num_worlds, device, config)
     return env, zero_policy(env) if controller == "reference" else load_policy(checkpoint, env.device)

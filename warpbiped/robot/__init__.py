@@ -21,8 +21,9 @@ Zero angles = standing straight with flat feet.
 Sign: a positive angle about +y turns +z towards +x, so a positive hip angle swings the leg *backwards*
 (foot to -x), a positive knee angle bends the knee (foot to -x relative to the thigh, the natural
 direction), and a positive ankle angle turns +x towards -z: it lowers the toe. A sole is level when
-``pelvis pitch + hip + knee + ankle = 0``. A positive roll angle about +x turns +z towards -y: a positive hip roll
-swings the leg to the right (foot to -y), a positive ankle roll lowers the sole's left edge.
+``pelvis pitch + hip + knee + ankle = 0``. A positive roll angle about +x turns +z towards -y (and -z towards +y): a
+positive hip roll swings the foot to +y (the left leg out, the right leg in), a positive ankle roll lowers the sole's
+right edge.
 
 The sub-package ``warpbiped.robot`` is the robot and its model: these numbers, :mod:`~warpbiped.robot.asset`
 (its UsdPhysics stage), :mod:`~warpbiped.robot.model` (the stage in Newton, many worlds) and

@@ -1,0 +1,183 @@
+"""The frontal-plane biped ``biped11`` (hip and ankle roll on each leg): its asset and Newton model, the env on it,
+the robot switch's errors, and its reference gait and eval measures (CPU, small)."""
+
+from __future__ import annotations
+
+import math
+
+import newton
+import numpy as np
+import pytest
+import torch
+from test_evaluate import synthetic
+
+from warpbiped.cli import main
+from warpbiped.env import BipedEnv, EnvConfig, observation_names
+from warpbiped.env.snapshot import rotate
+from warpbiped.frontends.evaluate import metrics
+from warpbiped.frontends.play import build_controller
+from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
+from warpbiped.robot.gait import GaitReference, standing_pose
+from warpbiped.robot.model import build_model
+from warpbiped.train.checkpoint import CheckpointError, check_robot
+
+ROBOT = RobotConfig(name="biped11")
+ROLL_JOINTS = ("left_hip_roll", "left_ankle_roll", "right_hip_roll", "right_ankle_roll")
+CHECKPOINT = "docs/results/runs/ppo_residual_soft_seed0/checkpoint.pt"
+"""A committed biped7 checkpoint."""
+
+
+@pytest.fixture(scope="module")
+def free():
+    return build_model(1, device="cpu", root="free", robot=ROBOT)
+
+
+def test_joint_tables():
+    """11 joints: biped7's pitch joints in biped7's order around the roll joints; roll limits and motor classes."""
+    names = ROBOT.joint_names
+    assert len(names) == 11 and set(names) - set(ROLL_JOINTS) == set(JOINT_NAMES)
+    assert [n for n in names if n not in ROLL_JOINTS] == list(JOINT_NAMES)
+    limits = dict(zip(names, ROBOT.joint_limits_deg(), strict=True))
+    assert limits["left_hip_roll"] == limits["right_hip_roll"] == ROBOT.hip_roll_limit_deg == (-30.0, 30.0)
+    assert limits["left_ankle_roll"] == ROBOT.ankle_roll_limit_deg == (-25.0, 25.0)
+    peaks = dict(zip(names, ActuatorConfig().peak_torques(ROBOT), strict=True))
+    speeds = dict(zip(names, ActuatorConfig().no_load_speeds(ROBOT), strict=True))
+    for side in ("left", "right"):  # a roll joint has its segment's pitch motor
+        for segment in ("hip", "ankle"):
+            assert peaks[f"{side}_{segment}_roll"] == peaks[f"{side}_{segment}"]
+            assert speeds[f"{side}_{segment}_roll"] == speeds[f"{side}_{segment}"]
+    # The hip roll turns the same boxes as the hip pitch, the foot across its width instead of its length.
+    inertia = dict(zip(names, ROBOT.joint_stop_inertia(), strict=True))
+    f = ROBOT.foot_size
+    narrower = ROBOT.foot_mass * (f[0] ** 2 - f[1] ** 2) / 12.0
+    assert inertia["left_hip"] - inertia["left_hip_roll"] == pytest.approx(narrower)
+    assert inertia["left_ankle"] - inertia["left_ankle_roll"] == pytest.approx(narrower)
+
+
+def test_model_matches_the_config(free):
+    """biped7's bodies and masses, and per actuated DOF its axis, limits, effort limit and stop damping."""
+    model, ix = free.model, free.indices
+    biped7 = build_model(1, device="cpu", root="free").model
+    assert model.body_label == biped7.body_label
+    np.testing.assert_array_equal(model.body_mass.numpy(), biped7.body_mass.numpy())
+    assert model.body_mass.numpy().sum() == pytest.approx(ROBOT.total_mass)
+    dofs = ix.joint_dofs[0]
+    assert len(set(dofs)) == 11 and model.joint_dof_count == 6 + 11
+    axes = {"y": [0.0, 1.0, 0.0], "x": [1.0, 0.0, 0.0]}
+    np.testing.assert_allclose(model.joint_axis.numpy()[dofs], [axes[j.axis] for j in ROBOT.joints])
+    lower, upper = np.array(ROBOT.joint_limits_rad()).T
+    np.testing.assert_allclose(model.joint_limit_lower.numpy()[dofs], lower, rtol=1e-6)
+    np.testing.assert_allclose(model.joint_limit_upper.numpy()[dofs], upper, rtol=1e-6)
+    np.testing.assert_allclose(model.joint_effort_limit.numpy()[dofs], ActuatorConfig().peak_torques(ROBOT))
+    np.testing.assert_allclose(model.joint_limit_kd.numpy()[dofs], ROBOT.joint_stop_damping(), rtol=1e-6)
+    np.testing.assert_array_equal(ix.joint_coords[0] - ix.root_coords[0, -1], dofs - ix.root_dofs[0, -1])
+
+
+def test_hip_roll_torque_rolls_the_leg_out_to_its_side(free):
+    """Weightless, at rest, a torque tau on the left hip roll alone: q_roll'' = (M^-1)_kk tau >= tau / M_kk (M the
+    joint-space inertia, positive definite; M_kk the leg's inertia about the joint axis, ``joint_stop_inertia``), so
+    after t the angle is at least tau t^2 / (2 M_kk), less the joint damping's share (< 1 %: 0.5 N·m·s/rad against
+    tau at under 3 rad/s). In the pelvis frame the foot's centre swings to +y (for the left leg: out) by
+    l sin(q_roll), l the hip-to-foot-centre distance; the pelvis rolls the other way."""
+    model, ix = free.model, free.indices
+    model.gravity.assign(np.zeros((model.gravity.shape[0], 3), dtype=np.float32))
+    solver = newton.solvers.SolverMuJoCo(model, use_mujoco_cpu=False, disable_contacts=True)
+    state_0, state_1, control = model.state(), model.state(), model.control()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, state_0)
+    k, tau, dt, steps = ROBOT.joint_names.index("left_hip_roll"), 4.0, 1e-3, 60
+    joint_f = np.zeros(model.joint_dof_count, dtype=np.float32)
+    joint_f[ix.joint_dofs[0, k]] = tau
+    control.joint_f.assign(joint_f)
+    foot_y0 = 0.5 * ROBOT.hip_spacing
+    for _ in range(steps):
+        solver.step(state_0, state_1, control, None, dt)
+        state_0, state_1 = state_1, state_0
+    q = state_0.joint_q.numpy()[ix.joint_coords[0, k]]
+    lower_bound = tau * (steps * dt) ** 2 / (2.0 * ROBOT.joint_stop_inertia()[k])
+    assert q > 0.95 * lower_bound
+    body_q = state_0.body_q.numpy()
+    pelvis, foot = body_q[ix.pelvis_body[0]], body_q[ix.foot_bodies[0, 0]]
+    inverse = pelvis[3:] * np.array([-1.0, -1.0, -1.0, 1.0])
+    relative = rotate(inverse, (foot[:3] - pelvis[:3])[None])[0]  # the foot in the pelvis frame (hip at y0, z = 0)
+    reach = ROBOT.thigh_length + ROBOT.shank_length + 0.5 * ROBOT.foot_size[2]  # hip to the foot's centre
+    assert relative[1] - foot_y0 == pytest.approx(reach * math.sin(q), rel=1e-3)
+    assert pelvis[3] < 0.0  # the pelvis' quaternion x, sin(roll / 2): it rolls the other way
+
+
+def test_env_steps_finite_with_random_actions():
+    config = EnvConfig(robot="biped11", gait="residual")
+    env = BipedEnv(3, "cpu", config)
+    assert env.config.root == "free" and env.action_dim == 11
+    names = observation_names(config)
+    assert env.obs_dim == len(names) and {"pelvis_roll", "pelvis_roll_rate", "q_left_hip_roll"} <= set(names)
+    obs, _ = env.reset()
+    generator = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        obs, reward, terminated, truncated, info = env.step(2.0 * torch.rand(3, 11, generator=generator) - 1.0)
+        assert torch.isfinite(obs).all() and torch.isfinite(reward).all()
+        assert not info["nonfinite"].any() and info["joint_power_w"].shape == (3, 11)
+    roll = obs[:, names.index("pelvis_roll")]
+    assert roll.abs().max() > 0.0  # the random roll torques roll the pelvis
+    assert "roll" in info["reward_terms"] and info["reward_terms"]["roll"].abs().sum() == 0.0  # its weight is 0
+
+
+def test_reference_gait_holds_the_roll_joints_at_zero():
+    t = torch.linspace(0.0, 0.8, 17, dtype=torch.float64)
+    biped7, biped11 = GaitReference(robot=RobotConfig()), GaitReference(robot=ROBOT)
+    pitch = [ROBOT.joint_names.index(name) for name in JOINT_NAMES]
+    roll = [ROBOT.joint_names.index(name) for name in ROLL_JOINTS]
+    q = biped11.positions(t)
+    torch.testing.assert_close(q[:, pitch], biped7.positions(t), rtol=0.0, atol=0.0)
+    assert not q[:, roll].any() and not biped11.velocities(t)[:, roll].any()
+    crouched = standing_pose(0.03, ROBOT)
+    torch.testing.assert_close(crouched[pitch], standing_pose(0.03), rtol=0.0, atol=0.0)
+
+
+def test_frontal_measures_of_a_free_root():
+    """Peak |roll| and |yaw| and the final |y| drift of each episode, from the recorded pelvis."""
+    steps, worlds = 4, 2
+    roll = np.array([[0.1, -0.3], [-0.2, 0.1], [0.05, 0.0], [0.0, 0.0]])
+    drift = np.array([[0.0, 0.0], [0.1, -0.1], [-0.2, -0.3], [0.5, 0.5]])
+    alive = np.ones((steps, worlds), bool)
+    alive[3:, 0] = False  # world 0's episode has 3 steps
+    rec = synthetic(steps, worlds, pelvis_roll_rad=roll, pelvis_drift_m=drift, alive=alive, free_root=True)
+    frontal = metrics(rec, RobotConfig())["frontal"]
+    assert frontal["roll_peak_deg"]["max"] == pytest.approx(math.degrees(0.3))
+    assert frontal["roll_peak_deg"]["mean"] == pytest.approx(math.degrees(0.25))
+    assert frontal["yaw_peak_deg"]["max"] == 0.0
+    assert frontal["lateral_drift_m"]["mean"] == pytest.approx(0.35)  # |-0.2| and |0.5|
+    assert "frontal" not in metrics(synthetic(steps, worlds), RobotConfig())
+
+
+def test_an_unknown_robot_is_an_error_naming_it(capsys):
+    with pytest.raises(ValueError, match="biped9"):
+        EnvConfig(robot="biped9")
+    with pytest.raises(ValueError, match="biped9"):
+        RobotConfig(name="biped9")
+    with pytest.raises(ValueError, match="biped11.*biped7"):
+        BipedEnv(1, "cpu", EnvConfig(), robot=ROBOT)
+    assert main(["eval", "--episodes", "1", "--seconds", "0.1", "--device", "cpu", "--set", "env.robot=biped9"]) == 2
+    assert "biped9" in capsys.readouterr().err
+
+
+def test_a_checkpoint_of_one_robot_is_refused_on_the_other(tmp_path, capsys):
+    check_robot("old.pt", {"env_config": {"soil": "soft"}}, "biped7")  # from before the robot variants: biped7
+    with pytest.raises(CheckpointError, match="'biped11'.*'biped7'"):
+        check_robot("b11.pt", {"env_config": {"robot": "biped11"}}, "biped7")
+    args = ["--checkpoint", CHECKPOINT, "--episodes", "1", "--seconds", "0.1", "--device", "cpu"]
+    status = main(["eval", "--controller", "policy", *args, "--out", str(tmp_path), "--set", "env.robot=biped11"])
+    assert status == 2
+    error = capsys.readouterr().err
+    assert "trained on robot 'biped7'" in error and "robot 'biped11'" in error
+
+
+def test_train_runs_on_biped11(tmp_path, capsys):
+    run = tmp_path / "run"
+    args = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--algo", "ppo", "--out", str(run)]
+    assert main([*args, "--set", "env.robot=biped11", "--set", "algo.num_mini_batches=2"]) == 0
+    capsys.readouterr()
+    (checkpoint,) = sorted((run / "checkpoints").glob("*.pt"))[-1:]
+    env, policy = build_controller("policy", str(checkpoint), 1, "cpu")  # play on the robot it was trained on
+    assert env.config.robot == "biped11" and policy(env.reset()[0]).shape == (1, 11)
+    with pytest.raises(CheckpointError, match="'biped11'.*'biped7'"):
+        build_controller("policy", str(checkpoint), 1, "cpu", ["env.robot=biped7"])
