@@ -4,8 +4,9 @@ the contact-free articulation alone, in one run.
     python benchmarks/env_throughput.py --device cpu --worlds 4 --seconds 10 --solvers mujoco featherstone
     python benchmarks/env_throughput.py --device cuda:0 --worlds 4096 16384 --profile
     python benchmarks/env_throughput.py --device cuda:0 --worlds 4096 --set env.terrain.earth_pressure=false
+    python benchmarks/env_throughput.py --device cuda:0 --worlds 4096 --soils soft --robots biped7 biped11
 
-For every (solver, soil, worlds): ``gait="stand"`` (joint PD at the physics rate holding the neutral pose,
+For every (robot, solver, soil, worlds): ``gait="stand"`` (joint PD at the physics rate holding the neutral pose,
 zero residual torques) for ``--seconds`` of simulated time, then one JSON line: whether every world stayed
 finite and standing, the pelvis drop (sinkage), the soil memory per world and physics world-steps per second
 (worlds x physics steps / wall time, after a warm-up control step; on CUDA the control step is a replayed
@@ -13,7 +14,8 @@ CUDA graph). Soil ``articulation`` is the floor under all of them: the solver st
 contact and no soil (free fall, no env bookkeeping), same worlds, same physics step, also as a graph.
 ``--profile`` adds the per-kernel GPU times of one uncaptured control step (the largest first). ``--set
 env.FIELD=VALUE`` changes the env as ``warpbiped train --set`` does (e.g. the model's switches, to measure what a
-model feature costs in the same run); each line names its changes.
+model feature costs in the same run); each line names its changes. ``--robots`` measures each robot variant
+(``env.robot``, each with its default root) in the same run; each line names its robot.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import warp as wp
 from timing import timed
 
 from warpbiped.env import SOLVERS, BipedEnv, EnvConfig
+from warpbiped.robot import ROBOTS, RobotConfig
 from warpbiped.robot.model import build_model
 from warpbiped.train.config import apply_overrides
 
@@ -49,8 +52,11 @@ def kernel_profile(step, device, top: int = 12) -> list[tuple[str, float]]:
     return [(name, round(ms, 4)) for name, ms in totals.most_common(top)]
 
 
-def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile: bool, changes: list[str]) -> dict:
+def run_env(
+    robot: str, solver: str, soil: str, worlds: int, seconds: float, device, profile: bool, changes: list[str]
+) -> dict:
     config = EnvConfig(
+        robot=robot,
         soil=soil,
         solver=solver,
         gait="stand",
@@ -61,7 +67,7 @@ def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile
     config = apply_overrides({"env": config}, changes)["env"]
     env = BipedEnv(worlds, device, config)
     env.reset()
-    zeros = torch.zeros(worlds, 7, device=env.device)
+    zeros = torch.zeros(worlds, env.action_dim, device=env.device)
     pelvis = torch.as_tensor(env.indices.pelvis_body, device=env.device).long()
     start = wp.to_torch(env.state_0.body_q)[pelvis, 2].clone()
     env.step(zeros)  # warm-up: compiles, captures the graph on CUDA
@@ -77,6 +83,7 @@ def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile
     elapsed = time.perf_counter() - began
     height = wp.to_torch(env.state_0.body_q)[pelvis, 2]
     return {
+        "robot": robot,
         "solver": solver,
         "soil": soil,
         "worlds": worlds,
@@ -91,11 +98,11 @@ def run_env(solver: str, soil: str, worlds: int, seconds: float, device, profile
     }
 
 
-def run_articulation(solver: str, worlds: int, seconds: float, device, profile: bool) -> dict:
+def run_articulation(robot: str, solver: str, worlds: int, seconds: float, device, profile: bool) -> dict:
     """The solver alone on the robots, no contacts (the env's physics step without soil, ground or env
     kernels)."""
-    config = EnvConfig(solver=solver)
-    model = build_model(worlds, device, root=config.root).model
+    config = EnvConfig(robot=robot, solver=solver)
+    model = build_model(worlds, device, root=config.root_joint, robot=RobotConfig(name=robot)).model
     if solver == "mujoco":
         solver_ = newton.solvers.SolverMuJoCo(
             model, use_mujoco_cpu=False, use_mujoco_contacts=True, disable_contacts=True
@@ -116,6 +123,7 @@ def run_articulation(solver: str, worlds: int, seconds: float, device, profile: 
     steps = int(round(seconds / config.control_dt))
     elapsed = timed(control_step, steps, device)
     return {
+        "robot": robot,
         "solver": solver,
         "soil": ARTICULATION,
         "worlds": worlds,
@@ -137,20 +145,22 @@ def main():
         default=["soft", "rigid", ARTICULATION],
         help=f"soft, mid, lete_sand, rigid and/or {ARTICULATION} (the contact-free solver alone)",
     )
+    parser.add_argument("--robots", nargs="+", default=["biped7"], choices=list(ROBOTS), help="robot variants")
     parser.add_argument("--profile", action="store_true", help="per-kernel GPU times of one control step")
     parser.add_argument("--set", action="append", default=[], metavar="env.FIELD=VALUE", help="change the env")
     args = parser.parse_args()
     device = wp.get_device(args.device)
     name = torch.cuda.get_device_name(device.ordinal) if device.is_cuda else "cpu"
     print(f"# {name} ({device.alias})", flush=True)
-    for worlds in args.worlds:
-        for solver in args.solvers:
-            for soil in args.soils:
-                if soil == ARTICULATION:
-                    result = run_articulation(solver, worlds, args.seconds, device, args.profile)
-                else:
-                    result = run_env(solver, soil, worlds, args.seconds, device, args.profile, args.set)
-                print(json.dumps({"device": name, **result}), flush=True)
+    for robot in args.robots:
+        for worlds in args.worlds:
+            for solver in args.solvers:
+                for soil in args.soils:
+                    if soil == ARTICULATION:
+                        result = run_articulation(robot, solver, worlds, args.seconds, device, args.profile)
+                    else:
+                        result = run_env(robot, solver, soil, worlds, args.seconds, device, args.profile, args.set)
+                    print(json.dumps({"device": name, **result}), flush=True)
 
 
 if __name__ == "__main__":

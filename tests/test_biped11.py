@@ -3,16 +3,19 @@ the robot switch's errors, and its reference gait and eval measures (CPU, small)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import newton
 import numpy as np
 import pytest
 import torch
+from small import SMALL
+from test_env_terms import expected_observation
 from test_evaluate import synthetic
 
 from warpbiped.cli import main
-from warpbiped.env import BipedEnv, EnvConfig, observation_names
+from warpbiped.env import BipedEnv, EnvConfig, RewardWeights, observation_names
 from warpbiped.env.snapshot import rotate
 from warpbiped.frontends.evaluate import metrics
 from warpbiped.frontends.play import build_controller
@@ -105,20 +108,30 @@ def test_hip_roll_torque_rolls_the_leg_out_to_its_side(free):
 
 
 def test_env_steps_finite_with_random_actions():
-    config = EnvConfig(robot="biped11", gait="residual")
+    """Random actions on soft soil: finite; then every named column holds its quantity (as for biped7,
+    ``test_env_terms``) and the ``roll`` term is its weight times -(pelvis roll)^2."""
+    config = EnvConfig(robot="biped11", gait="residual", rewards=RewardWeights(roll=2.0), terrain=SMALL)
     env = BipedEnv(3, "cpu", config)
-    assert env.config.root == "free" and env.action_dim == 11
+    assert env.config.root_joint == "free" and env.action_dim == 11
+    assert dataclasses.replace(EnvConfig(), robot="biped11").root_joint == "free"  # as --set env.robot=biped11 does
     names = observation_names(config)
     assert env.obs_dim == len(names) and {"pelvis_roll", "pelvis_roll_rate", "q_left_hip_roll"} <= set(names)
     obs, _ = env.reset()
+    com_start = env.episodes.com_start.numpy().copy()
     generator = torch.Generator().manual_seed(0)
     for _ in range(5):
-        obs, reward, terminated, truncated, info = env.step(2.0 * torch.rand(3, 11, generator=generator) - 1.0)
+        actions = 2.0 * torch.rand(3, 11, generator=generator) - 1.0
+        obs, reward, terminated, truncated, info = env.step(actions)
         assert torch.isfinite(obs).all() and torch.isfinite(reward).all()
         assert not info["nonfinite"].any() and info["joint_power_w"].shape == (3, 11)
+    assert not (terminated | truncated).any()
+    for world in range(3):
+        expected = expected_observation(env, world, actions[world].numpy(), com_start[world])
+        for name in set(names) - {"gait_phase_sin", "gait_phase_cos"}:
+            assert obs[world, names.index(name)].item() == pytest.approx(expected[name], rel=1e-4, abs=1e-5), name
     roll = obs[:, names.index("pelvis_roll")]
-    assert roll.abs().max() > 0.0  # the random roll torques roll the pelvis
-    assert "roll" in info["reward_terms"] and info["reward_terms"]["roll"].abs().sum() == 0.0  # its weight is 0
+    assert roll.abs().max() > 1e-3  # the random roll torques roll the pelvis
+    torch.testing.assert_close(info["reward_terms"]["roll"], -2.0 * roll**2)
 
 
 def test_reference_gait_holds_the_roll_joints_at_zero():

@@ -30,12 +30,15 @@ def host_measurements(env, world):
     points = np.array([rotate(q[3:], c) + q[:3] for q, c in zip(body_q[bodies], com_local)])
     torso = ix.torso_body[world]
     up = rotate(body_q[torso, 3:], np.array([0.0, 0.0, 1.0]))
+    pelvis = ix.pelvis_body[world]
     feet = ix.foot_bodies[world]
     return {
         "com": (mass[:, None] * points).sum(0) / mass.sum(),
         "com_v": (mass[:, None] * body_qd[bodies, :3]).sum(0) / mass.sum(),
         "up": up,
         "pitch_rate": body_qd[torso, 4],
+        "pelvis_up": rotate(body_q[pelvis, 3:], np.array([0.0, 0.0, 1.0])),
+        "pelvis_roll_rate": body_qd[pelvis, 3],
         "q": env.state_0.joint_q.numpy()[ix.joint_coords[world]],
         "qd": env.state_0.joint_qd.numpy()[ix.joint_dofs[world]],
         "foot_v": body_qd[feet, :3],
@@ -44,16 +47,20 @@ def host_measurements(env, world):
 
 
 def expected_observation(env, world, action, com_start):
+    """Each observation column's value (of ``env.robot``'s joints; its pelvis roll terms where it has them)."""
     m = host_measurements(env, world)
     values = {"com_y": m["com"][1] - com_start[1], "com_z": m["com"][2] - com_start[2]}
     for axis, value in zip("xyz", m["com_v"]):
         values[f"com_v_{axis}"] = value
-    for k, joint in enumerate(JOINT_NAMES):
+    for k, joint in enumerate(env.robot.joint_names):
         values[f"q_{joint}"], values[f"qd_{joint}"], values[f"prev_action_{joint}"] = m["q"][k], m["qd"][k], action[k]
     values["torso_pitch"] = np.arctan2(m["up"][0], m["up"][2])
     values["torso_pitch_rate"] = m["pitch_rate"]
     force = env.info["foot_force_n"][world].numpy() / RobotConfig().weight
     values["foot_force_left"], values["foot_force_right"] = force
+    if env.robot.has_roll:
+        values["pelvis_roll"] = np.arctan2(-m["pelvis_up"][1], m["pelvis_up"][2])
+        values["pelvis_roll_rate"] = m["pelvis_roll_rate"]
     return values
 
 
@@ -122,6 +129,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
         "tracking": np.exp(-(((m["com"][0] - com_prev[0]) / env.control_dt - command) ** 2) / 0.5**2),
         "power": -info["joint_power_w"][0].sum().item() / (RobotConfig().weight * max(abs(command), 0.5)),
         "flight": -float(not loaded.any()),
+        "roll": -(np.arctan2(-m["pelvis_up"][1], m["pelvis_up"][2]) ** 2),  # planar root: 0
     }
     assert sorted(raw) == sorted(REWARD_TERMS)
     assert loaded.any() and raw["foot_slip"] < 0 and raw["orientation"] < 0

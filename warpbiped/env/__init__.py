@@ -252,8 +252,6 @@ class EnvConfig:
 
     def __post_init__(self, gait):
         check_robot(self.robot)
-        if self.root is None:
-            object.__setattr__(self, "root", ROBOT_ROOTS[self.robot])
         if gait is not None:
             if gait not in GAIT_MODES:
                 raise ValueError(f"env gait={gait!r}; choose one of {tuple(GAIT_MODES)}")
@@ -306,7 +304,7 @@ class EnvConfig:
             ("observation", self.observation, tuple(OBSERVATION_SETS)),
             ("action", self.action, ACTION_MODES),
             ("reference", self.reference, REFERENCES),
-            ("root", self.root, ("planar", "free")),
+            ("root", self.root, (None, "planar", "free")),
         ):
             if value not in allowed:
                 raise ValueError(f"env {name}={value!r}; choose one of {allowed}")
@@ -318,6 +316,11 @@ class EnvConfig:
     @property
     def substeps(self) -> int:
         return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def root_joint(self) -> str:
+        """The root joint: ``root``, or the robot's default (:data:`~warpbiped.robot.ROBOT_ROOTS`)."""
+        return self.root or ROBOT_ROOTS[self.robot]
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -456,7 +459,7 @@ class BipedEnv:
         biped = build_model(
             num_worlds,
             self.wp_device,
-            root=config.root,
+            root=config.root_joint,
             ground=self.ground if rigid else None,
             robot=robot,
             actuator=config.actuator,
@@ -497,7 +500,7 @@ class BipedEnv:
         self.joint_control = self._make_joint_control()
         if config.reference == "gait":  # the gait keeps the hips at its height: soles on the ground
             q0 = self.initial_q.numpy()
-            q0[self.indices.root_coords[:, 1 if config.root == "planar" else 2]] = config.gait_config.hip_height
+            q0[self.indices.root_coords[:, 1 if config.root_joint == "planar" else 2]] = config.gait_config.hip_height
             self.initial_q.assign(q0)
         self._graph = None
 
@@ -606,7 +609,7 @@ class BipedEnv:
     def _root_coords(self) -> tuple[wp.array, wp.array, wp.array]:
         """The root's x, y and z coordinates in ``joint_q``, each ``(world,)``; y is -1 for the planar root."""
         root = self.indices.root_coords  # (world, 3) planar (x, z, pitch) or (world, 7) free (x, y, z, quaternion)
-        free = self.config.root == "free"
+        free = self.config.root_joint == "free"
         y = root[:, 1] if free else np.full(self.num_worlds, -1)
         return self._ints(root[:, 0]), self._ints(y), self._ints(root[:, 2 if free else 1])
 
@@ -647,7 +650,7 @@ class BipedEnv:
         p = kernels.Pushes()
         p.count, p.force, p.duration, p.earliest = c.pushes.count, c.pushes.force, c.pushes.duration, c.pushes.earliest
         p.slot = (c.episode_seconds - c.pushes.earliest) / max(c.pushes.count, 1)
-        p.planar = int(c.root == "planar")
+        p.planar = int(c.root_joint == "planar")
         p.start = self._zeros(n, max(c.pushes.count, 1))  # (world, push) [s]
         p.vector = self._zeros(n, max(c.pushes.count, 1), dtype=wp.vec3)  # (world, push) [N]
         return p

@@ -278,7 +278,7 @@ def record(
         gait_offset_s=gait_offset,
         grounds=list(env.ground.configs),
         joint_names=env.robot.joint_names,
-        free_root=env.config.root == "free",
+        free_root=env.config.root_joint == "free",
     )
 
 
