@@ -138,9 +138,10 @@ class Recording:
     """True while the world's first episode runs, ``(step, world)``; False at the step its state turned
     non-finite."""
     pelvis_roll_rad: np.ndarray
-    """Pelvis roll atan2(2 (w x + y z), 1 - 2 (x² + y²)) of its quaternion (x, y, z, w), ``(step, world)`` [rad]."""
+    """Pelvis roll (:func:`pelvis_angles`), ``(step, world)`` [rad]; at an episode's last step, which the env has
+    already reset to the next episode's start, the step before's (likewise the yaw and drift)."""
     pelvis_yaw_rad: np.ndarray
-    """Pelvis yaw atan2(2 (w z + x y), 1 - 2 (y² + z²)), ``(step, world)`` [rad]."""
+    """Pelvis yaw (:func:`pelvis_angles`), ``(step, world)`` [rad]."""
     pelvis_drift_m: np.ndarray
     """Pelvis y since the episode's start (lateral drift), ``(step, world)`` [m]."""
     fell: np.ndarray
@@ -215,6 +216,7 @@ def record(
     start = env.snapshot()
     gait_offset = start.gait_offset.copy()
     pelvis_y0 = start.body_q[layout.pelvis_body, 1].copy()  # (world,) [m]
+    frontal = np.zeros((3, n))  # (roll, yaw, drift) of the pelvis at the last step before any reset
     alive = np.ones(n, dtype=bool)
     fell = np.zeros(n, dtype=bool)
     nonfinite = np.zeros(n, dtype=bool)
@@ -251,10 +253,9 @@ def record(
             rows[key].append(info[key].cpu().numpy().copy())
         rows["alive"].append(alive & ~blown_up)
         pelvis = now.body_q[layout.pelvis_body]  # (world, 7)
-        roll, yaw = pelvis_angles(pelvis[:, 3:])
-        rows["pelvis_roll_rad"].append(roll)
-        rows["pelvis_yaw_rad"].append(yaw)
-        rows["pelvis_drift_m"].append(pelvis[:, 1] - pelvis_y0)
+        frontal = np.where(ended, frontal, (*pelvis_angles(pelvis[:, 3:]), pelvis[:, 1] - pelvis_y0))
+        for key, values in zip(("pelvis_roll_rad", "pelvis_yaw_rad", "pelvis_drift_m"), frontal, strict=True):
+            rows[key].append(values)
         if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
             snapshots.append(_side_view(now, (step + 1) * env.control_dt))
         if on_frame is not None:
