@@ -17,7 +17,7 @@ from test_evaluate import synthetic
 from warpbiped.cli import main
 from warpbiped.env import BipedEnv, EnvConfig, RewardWeights, observation_names
 from warpbiped.env.snapshot import rotate
-from warpbiped.frontends.evaluate import metrics
+from warpbiped.frontends.evaluate import metrics, record, reference_env_config, zero_policy
 from warpbiped.frontends.play import build_controller
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 from warpbiped.robot.gait import GaitReference, standing_pose
@@ -194,3 +194,17 @@ def test_train_runs_on_biped11(tmp_path, capsys):
     assert env.config.robot == "biped11" and policy(env.reset()[0]).shape == (1, 11)
     with pytest.raises(CheckpointError, match="'biped11'.*'biped7'"):
         build_controller("policy", str(checkpoint), 1, "cpu", ["env.robot=biped7"])
+
+
+def test_reference_controller_on_a_free_root_records_its_frontal_excursions():
+    """The sagittal reference gait does not balance biped11 sideways: on soft soil it falls within a second; the
+    frontal measures read the fall's last finite pose (the ended step, already reset by the env, repeats it)."""
+    env = BipedEnv(1, "cpu", reference_env_config(EnvConfig(robot="biped11")))
+    rec = record(env, zero_policy(env), seconds=1.0)
+    steps = rec.alive[:, 0].sum()
+    assert rec.fell[0] and 1 < steps < 50
+    for values in (rec.pelvis_roll_rad, rec.pelvis_yaw_rad, rec.pelvis_drift_m):
+        assert values[steps - 1, 0] == values[steps - 2, 0] != 0.0
+    frontal = metrics(rec, env.robot)["frontal"]
+    assert frontal["roll_peak_deg"]["max"] == pytest.approx(np.degrees(np.abs(rec.pelvis_roll_rad[:steps, 0]).max()))
+    assert frontal["lateral_drift_m"]["max"] == pytest.approx(abs(rec.pelvis_drift_m[steps - 1, 0]))
