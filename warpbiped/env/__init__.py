@@ -4,7 +4,8 @@ Conventions follow Gymnasium's vector environments:
 
 * ``reset(seed=None, mask=None) -> (obs, info)``, ``step(actions) -> (obs, reward, terminated, truncated, info)``,
   every value a torch tensor on the env's device shaped ``(world, ...)``;
-* ``terminated``: the robot fell (pelvis too low, torso tilted too far) or its state turned non-finite;
+* ``terminated``: the robot fell (pelvis too low, torso tilted too far, ``biped11``'s pelvis rolled too far) or its
+  state turned non-finite;
   ``truncated``: the episode's time limit;
 * **same-step autoreset**: a world whose episode ended in this step is reset inside the same step; the
   returned ``obs`` row is already the first observation of its next episode, and ``info["final_obs"]``
@@ -47,7 +48,7 @@ from warpbiped.kernels import env as kernels
 from warpbiped.kernels import joint_control, terms, world_state
 from warpbiped.kernels.actuator import Actuators
 from warpbiped.kernels.scm import SoilGrid, SoilNode
-from warpbiped.robot import ROBOT_JOINTS, ROBOT_ROOTS, ActuatorConfig, RobotConfig, check_robot
+from warpbiped.robot import ROBOT_ROOTS, ActuatorConfig, RobotConfig, check_robot
 from warpbiped.robot.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.robot.model import build_model
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
@@ -324,8 +325,8 @@ class EnvConfig:
 
     @property
     def joint_names(self) -> tuple[str, ...]:
-        """The robot's actuated joints, in the order of actions and observations."""
-        return tuple(joint.name for joint in ROBOT_JOINTS[self.robot])
+        """The robot's actuated joints, in the order of actions and observations (:attr:`RobotConfig.joint_names`)."""
+        return RobotConfig(name=self.robot).joint_names
 
     @property
     def obs_dim(self) -> int:
