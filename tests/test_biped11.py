@@ -194,6 +194,9 @@ def test_train_runs_on_biped11(tmp_path, capsys):
     assert env.config.robot == "biped11" and policy(env.reset()[0]).shape == (1, 11)
     with pytest.raises(CheckpointError, match="'biped11'.*'biped7'"):
         build_controller("policy", str(checkpoint), 1, "cpu", ["env.robot=biped7"])
+    assert main([*args, "--resume", "--set", "algo.num_mini_batches=2"]) == 2  # resumed on biped7
+    error = capsys.readouterr().err
+    assert "trained on robot 'biped11'" in error and "robot 'biped7'" in error
 
 
 def test_reference_controller_on_a_free_root_records_its_frontal_excursions():
