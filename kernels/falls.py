@@ -5,7 +5,7 @@ import warp as wp
 
 from warpbiped.kernels.earth_pressure import surface_level
 from warpbiped.kernels.ground import ground_level
-from warpbiped.kernels.world_state import EpisodeRules, RobotState, RobotTables, torso_up
+from warpbiped.kernels.world_state import EpisodeRules, RobotState, RobotTables, pelvis_up, roll_angle, torso_up
 
 
 @wp.func
@@ -37,16 +37,14 @@ def upper_body_below_ground(tables: RobotTables, rules: EpisodeRules, state: Rob
 @wp.func
 def fallen(tables: RobotTables, rules: EpisodeRules, state: RobotState, world: int) -> bool:
     """The robot has fallen: its pelvis is less than ``fall_height`` above the undeformed ground under it, its torso
-    is tilted past the limit (up_z < ``fall_cos_tilt``), its pelvis rolled past ``fall_roll`` (|atan2(-up_y, up_z)|
-    of the pelvis' up axis > ``fall_roll``), or a corner of its upper body is below the local surface
+    is tilted past the limit (up_z < ``fall_cos_tilt``), its pelvis rolled past ``fall_roll``
+    (:func:`~warpbiped.kernels.world_state.roll_angle`), or a corner of its upper body is below the local surface
     (:func:`upper_body_below_ground`)."""
-    pose = state.body_q[tables.pelvis[world]]
-    pelvis = wp.transform_get_translation(pose)
+    pelvis = wp.transform_get_translation(state.body_q[tables.pelvis[world]])
     if pelvis[2] - ground_level(rules.ground, world, pelvis[0], pelvis[1]) < rules.fall_height:
         return True
     if torso_up(tables, state.body_q, world)[2] < rules.fall_cos_tilt:
         return True
-    up = wp.quat_rotate(wp.transform_get_rotation(pose), wp.vec3(0.0, 0.0, 1.0))
-    if wp.abs(wp.atan2(-up[1], up[2])) > rules.fall_roll:
+    if wp.abs(roll_angle(pelvis_up(tables, state.body_q, world))) > rules.fall_roll:
         return True
     return upper_body_below_ground(tables, rules, state, world)

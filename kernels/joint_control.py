@@ -20,6 +20,7 @@ from warpbiped.kernels.world_state import (
     RobotTables,
     centre_of_mass,
     joint_vector_type,
+    pelvis_up,
 )
 
 REFERENCE_NONE = wp.constant(0)
@@ -118,9 +119,8 @@ def swing_progress(gait: GaitTable, time: float, leg: int) -> float:
 @wp.func
 def pelvis_pitch(tables: RobotTables, state: RobotState, world: int) -> wp.vec2:
     """(theta, omega): the pelvis pitch atan2(up_x, up_z) [rad] (+ leans forward) and its rate [rad/s]."""
-    pelvis = tables.pelvis[world]
-    up = wp.quat_rotate(wp.transform_get_rotation(state.body_q[pelvis]), wp.vec3(0.0, 0.0, 1.0))
-    return wp.vec2(wp.atan2(up[0], up[2]), wp.spatial_bottom(state.body_qd[pelvis])[1])
+    up = pelvis_up(tables, state.body_q, world)
+    return wp.vec2(wp.atan2(up[0], up[2]), wp.spatial_bottom(state.body_qd[tables.pelvis[world]])[1])
 
 
 @wp.func

@@ -25,6 +25,8 @@ from warpbiped.kernels.world_state import (
     centre_of_mass,
     episode_stream,
     joint_vector_type,
+    pelvis_up,
+    roll_angle,
     torso_up,
 )
 
@@ -112,15 +114,9 @@ def observe_torso_pitch_rate(m: Any, k: int) -> float:
 
 
 @wp.func
-def pelvis_roll(m: Any) -> float:
-    """atan2(-up_y, up_z) of the pelvis [rad]: its roll about +x, + leans right (towards -y)."""
-    return wp.atan2(-m.pelvis_up[1], m.pelvis_up[2])
-
-
-@wp.func
 def observe_pelvis_roll(m: Any, k: int) -> float:
-    """:func:`pelvis_roll` [rad]."""
-    return pelvis_roll(m)
+    """:func:`~warpbiped.kernels.world_state.roll_angle` of the pelvis [rad], + leans right."""
+    return roll_angle(m.pelvis_up)
 
 
 @wp.func
@@ -262,8 +258,8 @@ def reward_orientation(m: Any) -> float:
 
 @wp.func
 def reward_roll(m: Any) -> float:
-    """-phi^2 [rad^2], phi the pelvis roll (:func:`pelvis_roll`)."""
-    roll = pelvis_roll(m)
+    """-phi^2 [rad^2], phi the pelvis roll (:func:`~warpbiped.kernels.world_state.roll_angle`)."""
+    roll = roll_angle(m.pelvis_up)
     return -roll * roll
 
 
@@ -422,9 +418,8 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         m.com_prev = episodes.com_prev[world]
         m.torso_up = torso_up(tables, state.body_q, world)
         m.torso_pitch_rate = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
-        pelvis = tables.pelvis[world]
-        m.pelvis_up = wp.quat_rotate(wp.transform_get_rotation(state.body_q[pelvis]), wp.vec3(0.0, 0.0, 1.0))
-        m.pelvis_roll_rate = wp.spatial_bottom(state.body_qd[pelvis])[0]
+        m.pelvis_up = pelvis_up(tables, state.body_q, world)
+        m.pelvis_roll_rate = wp.spatial_bottom(state.body_qd[tables.pelvis[world]])[0]
         q = JointVector()
         qd = JointVector()
         for k in range(joints):

@@ -191,6 +191,18 @@ def torso_up(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: i
 
 
 @wp.func
+def pelvis_up(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: int):
+    """The pelvis' up axis in the world frame."""
+    return wp.quat_rotate(wp.transform_get_rotation(body_q[tables.pelvis[world]]), wp.vec3(0.0, 0.0, 1.0))
+
+
+@wp.func
+def roll_angle(up: wp.vec3) -> float:
+    """atan2(-up_y, up_z) [rad]: the roll about +x of a body whose up axis is ``up``, + leans right (towards -y)."""
+    return wp.atan2(-up[1], up[2])
+
+
+@wp.func
 def episode_stream(seed: int, world: int, episode: int):
     """The random stream of ``world``'s episode ``episode`` (its reset draws)."""
     return wp.rand_init(seed, world * EPISODE_STREAMS + episode)
