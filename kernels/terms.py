@@ -1,11 +1,11 @@
 """Measurements of a world after a control step, and the observation and reward terms computed from them.
 
 Observation and reward terms are declared once, in :data:`OBSERVATION_TERMS` and :data:`REWARD_TERMS`: each names a
-term, its width and the ``wp.func`` that computes it from the world's :class:`Measurements`. The kernels loop over
-these tables at code-generation time (``wp.static``), so the columns of the observation, the reward weights and the
-names of :mod:`warpbiped.env` all follow from them. The term functions are generic in the :class:`Measurements`
-they read (``m: Any``); the struct and the functions that fill and write it depend on the robot's joint count and
-are generated per :class:`~warpbiped.kernels.world_state.JointLayout` (:func:`measurement_funcs`).
+term, its width and the ``wp.func`` that computes it from the world's measurements (a ``Measurements`` struct).
+The kernels loop over these tables at code-generation time (``wp.static``), so the columns of the observation, the
+reward weights and the names of :mod:`warpbiped.env` all follow from them. The term functions are generic in the
+``Measurements`` they read (``m: Any``): the struct and the functions that fill and write it depend on the robot's
+joint count and are generated per :class:`~warpbiped.kernels.world_state.JointLayout` (:func:`measurement_funcs`).
 """
 
 import dataclasses
