@@ -134,6 +134,25 @@ def test_env_steps_finite_with_random_actions():
     torch.testing.assert_close(info["reward_terms"]["roll"], -2.0 * roll**2)
 
 
+def test_a_pelvis_rolled_past_the_limit_has_fallen():
+    """The roll rule: with a limit of 0.03 deg the random actions' roll (above 1e-3 rad) ends the episodes, each at
+    its first step past it; biped7 has no roll rule unless it is set."""
+    limit = math.radians(0.03)
+    env = BipedEnv(3, "cpu", EnvConfig(robot="biped11", gait="residual", terrain=SMALL, fall_roll_deg=0.03))
+    column = observation_names(env.config).index("pelvis_roll")
+    env.reset()
+    generator = torch.Generator().manual_seed(0)
+    rolled = torch.zeros(3, dtype=torch.bool)
+    for _ in range(5):
+        _, _, terminated, _, info = env.step(2.0 * torch.rand(3, 11, generator=generator) - 1.0)
+        past = info["final_obs"][:, column].abs() > limit
+        assert torch.equal(terminated & ~rolled, past & ~rolled)  # its first step past the limit ends it
+        rolled |= past
+    assert rolled.all()
+    assert BipedEnv(1, "cpu", EnvConfig()).rules.fall_roll == math.inf
+    assert BipedEnv(1, "cpu", EnvConfig(root="free", fall_roll_deg=45.0)).rules.fall_roll == pytest.approx(math.pi / 4)
+
+
 def test_reference_gait_holds_the_roll_joints_at_zero():
     t = torch.linspace(0.0, 0.8, 17, dtype=torch.float64)
     biped7, biped11 = GaitReference(robot=RobotConfig()), GaitReference(robot=ROBOT)

@@ -79,6 +79,9 @@ OBSERVATION_SETS = {
 ROBOT_OBSERVATIONS = {"biped7": (), "biped11": ("pelvis_roll", "pelvis_roll_rate")}
 """Observation terms each robot appends to either set (after it, before the gait phase): ``biped11``, whose legs roll
 the pelvis, observes its roll and roll rate."""
+ROBOT_FALL_ROLL_DEG = {"biped7": None, "biped11": 30.0}
+"""Each robot's default ``EnvConfig.fall_roll_deg`` [deg]: ``biped11``'s pelvis falls past 30 deg of roll;
+``biped7`` has no roll rule (its torso tilt rule holds)."""
 
 REWARD_TERMS = tuple(term.name for term in terms.REWARD_TERMS)
 """Names of the reward terms, in the order of ``info["reward_terms"]``."""
@@ -205,9 +208,9 @@ class EnvConfig:
     is 0.48 m; on one foot in ``soft`` soil about 0.48 - 0.19 m)."""
     fall_tilt_deg: float = 60.0
     """Torso tilt from vertical [deg] past which the robot has fallen."""
-    fall_roll_deg: float = 30.0
-    """Pelvis roll [deg] past which a robot with roll joints (``biped11``) has fallen; ``biped7`` has no roll rule
-    (its tilt rule holds)."""
+    fall_roll_deg: float | None = None
+    """Pelvis roll [deg] past which the robot has fallen (a free root; the planar one cannot roll); None: the
+    robot's default (:data:`ROBOT_FALL_ROLL_DEG`: 30 for ``biped11``, no roll rule for ``biped7``)."""
     reset_noise_rad: float = 0.05
     """Half-width of the uniform noise on the actuated joint angles at each reset [rad]."""
     reset_noise_rad_s: float = 0.5
@@ -289,8 +292,9 @@ class EnvConfig:
         if not (math.isfinite(self.fall_height) and self.fall_height > 0.0):
             raise ValueError(f"env fall_height={self.fall_height!r} must be a finite height > 0 [m]")
         for name in ("fall_tilt_deg", "fall_roll_deg"):
-            if not (0.0 < getattr(self, name) < 90.0):
-                raise ValueError(f"env {name}={getattr(self, name)!r} must be in (0, 90) [deg]")
+            value = getattr(self, name)
+            if value is not None and not (0.0 < value < 90.0):  # fall_roll_deg None: the robot's default
+                raise ValueError(f"env {name}={value!r} must be in (0, 90) [deg]")
         for name, weight in zip(REWARD_TERMS, self.rewards.values()):
             if not (math.isfinite(weight) and abs(weight) <= float(np.finfo(np.float32).max)):
                 raise ValueError(f"env rewards.{name}={weight!r} must be finite in float32, the kernels' precision")
@@ -619,7 +623,8 @@ class BipedEnv:
         r = world_state.EpisodeRules()
         r.control_dt, r.episode_seconds = c.control_dt, c.episode_seconds
         r.fall_height, r.fall_cos_tilt = c.fall_height, math.cos(math.radians(c.fall_tilt_deg))
-        r.fall_roll = math.radians(c.fall_roll_deg) if self.robot.has_roll else math.inf
+        roll = c.fall_roll_deg if c.fall_roll_deg is not None else ROBOT_FALL_ROLL_DEG[c.robot]
+        r.fall_roll = math.inf if roll is None else math.radians(roll)
         r.ground = self.ground.shapes
         r.soil = self.terrain.grid if self.terrain is not None else no_soil(self.wp_device)
         r.rigid_ground = int(c.soil == RIGID)
