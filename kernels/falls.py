@@ -1,11 +1,11 @@
-"""When a world's robot has fallen: its pelvis too low or its torso tilted too far, or a corner of its upper body
-below the local surface (ruts included)."""
+"""When a world's robot has fallen: its pelvis too low, its torso tilted or its pelvis rolled too far, or a corner of
+its upper body below the local surface (ruts included)."""
 
 import warp as wp
 
 from warpbiped.kernels.earth_pressure import surface_level
 from warpbiped.kernels.ground import ground_level
-from warpbiped.kernels.world_state import EpisodeRules, RobotState, RobotTables, torso_up
+from warpbiped.kernels.world_state import EpisodeRules, RobotState, RobotTables, pelvis_up, roll_angle, torso_up
 
 
 @wp.func
@@ -37,11 +37,14 @@ def upper_body_below_ground(tables: RobotTables, rules: EpisodeRules, state: Rob
 @wp.func
 def fallen(tables: RobotTables, rules: EpisodeRules, state: RobotState, world: int) -> bool:
     """The robot has fallen: its pelvis is less than ``fall_height`` above the undeformed ground under it, its torso
-    is tilted past the limit (up_z < ``fall_cos_tilt``), or a corner of its upper body is below the local surface
+    is tilted past the limit (up_z < ``fall_cos_tilt``), its pelvis rolled past ``fall_roll``
+    (:func:`~warpbiped.kernels.world_state.roll_angle`), or a corner of its upper body is below the local surface
     (:func:`upper_body_below_ground`)."""
     pelvis = wp.transform_get_translation(state.body_q[tables.pelvis[world]])
     if pelvis[2] - ground_level(rules.ground, world, pelvis[0], pelvis[1]) < rules.fall_height:
         return True
     if torso_up(tables, state.body_q, world)[2] < rules.fall_cos_tilt:
+        return True
+    if wp.abs(roll_angle(pelvis_up(tables, state.body_q, world))) > rules.fall_roll:
         return True
     return upper_body_below_ground(tables, rules, state, world)
