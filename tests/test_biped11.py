@@ -22,7 +22,7 @@ from warpbiped.frontends.play import build_controller
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 from warpbiped.robot.gait import GaitReference, standing_pose
 from warpbiped.robot.model import build_model
-from warpbiped.train.checkpoint import CheckpointError, check_robot
+from warpbiped.train.checkpoint import CheckpointError, check_trained_robot, trained_robot
 
 ROBOT = RobotConfig(name="biped11")
 ROLL_JOINTS = ("left_hip_roll", "left_ankle_roll", "right_hip_roll", "right_ankle_roll")
@@ -193,9 +193,12 @@ def test_an_unknown_robot_is_an_error_naming_it(capsys):
 
 
 def test_a_checkpoint_of_one_robot_is_refused_on_the_other(tmp_path, capsys):
-    check_robot("old.pt", {"env_config": {"soil": "soft"}}, "biped7")  # from before the robot variants: biped7
+    assert trained_robot({"env_config": {"soil": "soft"}}) == "biped7"  # from before the robot variants
+    assert trained_robot({"obs_dim": 30}) is None  # no env config: no robot named
+    check_trained_robot("old.pt", "biped7", "biped7")
+    check_trained_robot("bare.pt", None, "biped11")
     with pytest.raises(CheckpointError, match="'biped11'.*'biped7'"):
-        check_robot("b11.pt", {"env_config": {"robot": "biped11"}}, "biped7")
+        check_trained_robot("b11.pt", trained_robot({"env_config": {"robot": "biped11"}}), "biped7")
     args = ["--checkpoint", CHECKPOINT, "--episodes", "1", "--seconds", "0.1", "--device", "cpu"]
     status = main(["eval", "--controller", "policy", *args, "--out", str(tmp_path), "--set", "env.robot=biped11"])
     assert status == 2

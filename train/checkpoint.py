@@ -167,15 +167,19 @@ def load_newest_readable(folder: str | os.PathLike) -> tuple[Path, dict, list[tu
     raise CheckpointError(f"no checkpoint in {folder} reads: " + "; ".join(reason for _, reason in passed_over))
 
 
-def check_robot(path: str | os.PathLike, state: dict, robot: str) -> None:
-    """Raise :class:`CheckpointError` naming both robots unless the checkpoint ``state`` was trained on ``robot``
-    (its env config's ``robot``; ``biped7`` in a checkpoint from before the robot variants). A checkpoint without
-    an env config names no robot and passes."""
+def trained_robot(state: dict) -> str | None:
+    """The robot a checkpoint ``state`` was trained on: its env config's ``robot`` (``biped7`` in a checkpoint from
+    before the robot variants); None without an env config."""
     from warpbiped.robot import RobotConfig
 
     env_config = state.get("env_config")
-    trained = env_config.get("robot", RobotConfig.name) if isinstance(env_config, dict) else robot
-    if trained != robot:
+    return env_config.get("robot", RobotConfig.name) if isinstance(env_config, dict) else None
+
+
+def check_trained_robot(path: str | os.PathLike, trained: str | None, robot: str) -> None:
+    """Raise :class:`CheckpointError` naming both robots unless the checkpoint at ``path``, trained on the robot
+    ``trained`` (:func:`trained_robot`; None: the checkpoint names none, and passes), is used on ``robot``."""
+    if trained is not None and trained != robot:
         raise CheckpointError(
             f"checkpoint {path} was trained on robot {trained!r}, not on this env's robot {robot!r} "
             f"(env.robot={robot}): its policy cannot drive another robot"

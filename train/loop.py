@@ -35,11 +35,12 @@ from warpbiped.train import distributed
 from warpbiped.train.checkpoint import (
     FOLDER,
     check_compatible,
-    check_robot,
+    check_trained_robot,
     list_checkpoints,
     load_newest_readable,
     save_best,
     save_checkpoint,
+    trained_robot,
 )
 from warpbiped.train.config import (
     CONFIG_FILE,
@@ -296,7 +297,7 @@ class Run:
                 raise FileNotFoundError(f"--resume: {self.checkpoint_dir} holds no checkpoint to resume from")
             resumed_from, saved, passed_over = load_newest_readable(self.checkpoint_dir)
             if self.robot is not None:
-                check_robot(resumed_from, saved, self.robot)
+                check_trained_robot(resumed_from, trained_robot(saved), self.robot)
             check_compatible(resumed_from, saved, self.identity)
             if config_path.exists():
                 check_resume_record(config_path, self.record)

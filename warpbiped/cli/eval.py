@@ -41,7 +41,7 @@ from warpbiped.frontends.usd_export import UsdRecorder, check_usd_path, check_wo
 from warpbiped.frontends.video import VideoRecorder, check_video
 from warpbiped.paths import check_output_folder
 from warpbiped.train.algorithms import load_env_config, load_policy
-from warpbiped.train.checkpoint import check_robot, load_checkpoint
+from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
 
 RATE_NOISE_PER_RAD = EnvConfig.reset_noise_rad_s / EnvConfig.reset_noise_rad
@@ -205,11 +205,11 @@ def run(args) -> None:
     chosen = controller(args)
     usd = _check_outputs(args, evaluated)
     device = default_device(args.device)
-    base = load_env_config(args.checkpoint) if chosen == "policy" else reference_env_config(EnvConfig())
+    trained = load_env_config(args.checkpoint) if chosen == "policy" else reference_env_config(EnvConfig())
     policy = load_policy(args.checkpoint, device) if chosen == "policy" else None
-    base = evaluated_env(args, base)
+    base = evaluated_env(args, trained)
     if chosen == "policy":
-        check_robot(args.checkpoint, load_checkpoint(args.checkpoint), base.robot)
+        check_trained_robot(args.checkpoint, trained.robot, base.robot)
     with naming_flags({"ground": "--ground", "ground_ranges.enabled": "--ground random", "speed_range": "--command"}):
         configs = [condition.env_config(base) for condition in evaluated]  # all validated before any run
     for config in configs:

@@ -48,7 +48,7 @@ from warpbiped.kernels import env as kernels
 from warpbiped.kernels import joint_control, terms, world_state
 from warpbiped.kernels.actuator import Actuators
 from warpbiped.kernels.scm import SoilGrid, SoilNode
-from warpbiped.robot import ROBOT_ROOTS, ActuatorConfig, RobotConfig, check_robot
+from warpbiped.robot import ROBOT_ROOTS, ActuatorConfig, RobotConfig, check_robot_name
 from warpbiped.robot.gait import GaitConfig, GaitReference, standing_pose
 from warpbiped.robot.model import build_model
 from warpbiped.soil import RIGID, SoilParams, check_stability, soil_preset
@@ -255,7 +255,7 @@ class EnvConfig:
     soils and grounds."""
 
     def __post_init__(self, gait):
-        check_robot(self.robot)
+        check_robot_name(self.robot)
         if gait is not None:
             if gait not in GAIT_MODES:
                 raise ValueError(f"env gait={gait!r}; choose one of {tuple(GAIT_MODES)}")

@@ -40,7 +40,7 @@ from warpbiped.env.memory import check_env_fits
 from warpbiped.env.snapshot import Snapshot
 from warpbiped.frontends.evaluate import reference_env_config, zero_policy
 from warpbiped.train.algorithms import load_env_config, load_policy
-from warpbiped.train.checkpoint import check_robot, load_checkpoint
+from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
 
 VIEWERS = ("gl", "rerun", "usd", "null")
@@ -196,16 +196,16 @@ def build_controller(controller: str, checkpoint: str | None, num_worlds: int, d
     if controller == "reference":
         if checkpoint:
             raise ValueError(f"--checkpoint {checkpoint} is for --controller policy, not reference")
-        config = reference_env_config(EnvConfig())
+        trained = reference_env_config(EnvConfig())
     elif controller == "policy":
         if not checkpoint:
             raise ValueError("--controller policy needs --checkpoint FILE")
-        config = load_env_config(checkpoint)
+        trained = load_env_config(checkpoint)
     else:
         raise ValueError(f"controller {controller!r}; choose reference or policy")
-    config = apply_overrides({"env": config}, list(assignments))["env"]
+    config = apply_overrides({"env": trained}, list(assignments))["env"]
     if controller == "policy":
-        check_robot(checkpoint, load_checkpoint(checkpoint), config.robot)
+        check_trained_robot(checkpoint, trained.robot, config.robot)
     check_env_fits(config, num_worlds, device, "--worlds")
     env = BipedEnv(num_worlds, device, config)
     return env, zero_policy(env) if controller == "reference" else load_policy(checkpoint, env.device)

@@ -88,7 +88,7 @@ JOINT_NAMES = tuple(joint.name for joint in ROBOT_JOINTS["biped7"])
 """The 7 actuated joints of the default robot, ``biped7``, in the order of actions and observations."""
 
 
-def check_robot(name: str) -> None:
+def check_robot_name(name: str) -> None:
     """Raise ValueError unless ``name`` is a robot of :data:`ROBOTS`."""
     if name not in ROBOTS:
         raise ValueError(f"robot={name!r}; choose one of {ROBOTS}")
@@ -136,7 +136,7 @@ class RobotConfig:
     """Passive viscous joint damping [N·m·s/rad]."""
 
     def __post_init__(self):
-        check_robot(self.name)
+        check_robot_name(self.name)
 
     @property
     def joints(self) -> tuple[JointSpec, ...]:
