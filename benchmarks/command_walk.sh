@@ -2,7 +2,8 @@
 # Commanded walking on one GPU (prints numbers; writes everything under OUT, default out/command_walk):
 #   train: the command task (`--task command`, residual PPO) over random soils, random ground (env.ground_ranges:
 #          flat, slopes within +-8 deg, rough fields up to 3 cm RMS) and 3 pushes of 80 N per episode, one run per
-#          seed of SEEDS (default "0 1 2"), all at once on the card, WALL seconds of training each (default 480);
+#          seed of SEEDS (default "0 1 2"), all at once on the card, WALL seconds of training each (default 480;
+#          the evaluations every 60 s during training come on top of it);
 #   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition: commanded 0.5 / 1.0 / 1.5 m/s on
 #          soft soil; at 1.0 m/s slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m, the soils mid, lete_sand
 #          and soft_half_kphi, and soft soil with 3 pushes of 80 N;

@@ -6,7 +6,8 @@
 #   2. the committed checkpoints re-evaluated: 256 randomised 30 s episodes each, before (ideal actuator, no earth
 #      pressure) and after (the defaults);
 #   3. the soft-soil residual PPO walker trained under our soil law and Chrono's (WALL seconds each, sharing the
-#      card), each best checkpoint evaluated under both laws.
+#      card; the evaluations every 30 s during training come on top of WALL), each best checkpoint evaluated under
+#      both laws.
 # PARTS names the parts to run, of "bench eval laws" (the default: all three, in that order).
 # usage: OUT=out/robot_model [OLD=../old OLD_SITE=/tmp/site_old] [WALL=150] [PARTS="bench eval laws"] bash benchmarks/robot_model_check.sh
 set -u

@@ -217,38 +217,69 @@ def four_soils_table(runs: dict) -> str:
     return markdown_table(["run", "setup", *soils], rows)
 
 
+GAIT_HEADER = ["success", "falls", "distance [m]", "speed [m/s]", "Fr", "flight", "peak \\|q̇\\|/ω₀ (max)"]
+GAIT_HEADER += ["power mean / peak [W]", "CoT", "on envelope"]
+
+
+def gait_cells(soil: dict) -> list[str]:
+    """A condition's outcome and gait: success, falls, mean distance, then medians over episodes (the peak joint
+    speed share: its largest)."""
+    gait = soil["gait"]
+    median = {key: value["median"] for key, value in gait.items() if isinstance(value, dict) and "median" in value}
+    return [
+        percent(soil["success_rate"]),
+        percent(soil["fall_rate"]),
+        f"{soil['distance_m']['mean']:.1f}",
+        f"{median['speed_m_s']:.2f}",
+        f"{median['froude']:.2f}",
+        f"{median['flight_share']:.2f}",
+        f"{gait['speed_peak_share']['max']:.2f}",
+        f"{median['power_mean_w']:.0f} / {median['power_peak_w']:.0f}",
+        f"{median['cost_of_transport']:.1f}",
+        f"{median['envelope_share']:.2f}",
+    ]
+
+
+def episodes_cell(run: dict, file: str, result: dict) -> str:
+    """``256, NVIDIA H100 80GB HBM3``: the evaluation's episode count and where it ran."""
+    return f"{result['episodes']}, {run['run']['evals'][file]['card']}"
+
+
 def robot_model_table(runs: dict) -> str:
+    """The committed checkpoints under the robot model: ``eval_robot_model_{before,after}_WHERE.json``."""
     rows = []
     for name, run in runs.items():
-        for model in ("before", "after"):
-            result = run["evals"].get(f"eval_robot_model_{model}_cpu16.json")
-            if result is None:
+        for file, result in run["evals"].items():
+            found = re.fullmatch(r"eval_robot_model_(before|after)_(\w+)\.json", file)
+            if found is None:
                 continue
             for soil_name, soil in result["soils"].items():
-                gait = soil["gait"]
-                median = {
-                    key: value["median"] for key, value in gait.items() if isinstance(value, dict) and "median" in value
-                }
                 rows.append(
                     [
                         link(name),
                         soil_name,
-                        model,
+                        found.group(1),
+                        episodes_cell(run, file, result),
                         f"{result['success_distance_m']:g} m",
-                        percent(soil["success_rate"]),
-                        percent(soil["fall_rate"]),
-                        f"{soil['distance_m']['mean']:.1f}",
-                        f"{median['speed_m_s']:.2f}",
-                        f"{median['froude']:.2f}",
-                        f"{median['flight_share']:.2f}",
-                        f"{gait['speed_peak_share']['max']:.2f}",
-                        f"{median['power_mean_w']:.0f} / {median['power_peak_w']:.0f}",
-                        f"{median['cost_of_transport']:.1f}",
-                        f"{median['envelope_share']:.2f}",
+                        *gait_cells(soil),
                     ]
                 )
-    header = ["run", "soil", "model", "success: ≥", "success", "falls", "distance [m]", "speed [m/s]", "Fr", "flight"]
-    return markdown_table([*header, "peak \\|q̇\\|/ω₀ (max)", "power mean / peak [W]", "CoT", "on envelope"], rows)
+    rows.sort(key=lambda row: (row[0], row[3], row[2] != "before"))
+    return markdown_table(["run", "soil", "model", "episodes, where", "success: ≥", *GAIT_HEADER], rows)
+
+
+def soil_laws_table(runs: dict) -> str:
+    """The soft walkers trained under each soil law, evaluated under each: ``eval_law_LAW_WHERE.json``."""
+    rows = []
+    for name, run in runs.items():
+        for file, result in run["evals"].items():
+            found = re.fullmatch(r"eval_law_(\w+?)_(\w+)\.json", file)
+            if found is None:
+                continue
+            trained = run["config"]["env"]["terrain"]["soil_law"]
+            for soil in result["soils"].values():
+                rows.append([link(name), trained, found.group(1), episodes_cell(run, file, result), *gait_cells(soil)])
+    return markdown_table(["run", "trained under", "evaluated under", "episodes, where", *GAIT_HEADER], rows)
 
 
 def page_tables() -> dict[Path, dict[str, str]]:
@@ -262,6 +293,7 @@ def page_tables() -> dict[Path, dict[str, str]]:
             "residual_soft": residual_soft_table(runs),
             "four_soils": four_soils_table(runs),
             "robot_model": robot_model_table(runs),
+            "soil_laws": soil_laws_table(runs),
         },
     }
 
