@@ -9,7 +9,7 @@ from pxr import Usd, UsdGeom
 
 from warpbiped.cli import main
 from warpbiped.env.snapshot import SoilWindow
-from warpbiped.frontends.play import SoilMeshes, check_viewer
+from warpbiped.frontends.play import SoilMeshes, build_controller, check_viewer
 
 
 def test_play_writes_the_walk_to_a_usd_viewer_and_exits_0(tmp_path, capsys):
@@ -63,6 +63,10 @@ def test_bad_viewer_and_values_exit_2(tmp_path, capsys):
     assert "mud" in capsys.readouterr().err
     assert main(["play", "--viewer", "null", "--soil", "mud", "--device", "cpu"]) == 2
     assert "unknown soil 'mud'" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="x.pt is for --controller policy"):
+        build_controller("reference", "x.pt", 1, "cpu")
+    with pytest.raises(ValueError, match="'mpc'; choose reference or policy"):
+        build_controller("mpc", None, 1, "cpu")
     with pytest.raises(ValueError, match="vr"):
         check_viewer("vr")
     if importlib.util.find_spec("rerun") is None:

@@ -12,6 +12,7 @@ import typing
 import warp as wp
 
 from warpbiped.env import EnvConfig
+from warpbiped.frontends.evaluate import CONTROLLERS, check_controller
 from warpbiped.soil import SOIL_PRESETS
 from warpbiped.values import field_docs
 
@@ -54,7 +55,7 @@ def add_controller_arguments(parser: argparse.ArgumentParser) -> None:
     """``--controller`` and ``--checkpoint`` (see :func:`controller`)."""
     parser.add_argument(
         "--controller",
-        choices=["reference", "policy"],
+        choices=CONTROLLERS,
         help="reference: the gait's joint PD (the default without --checkpoint); policy: a trained checkpoint "
         "(the default with --checkpoint)",
     )
@@ -65,10 +66,7 @@ def controller(args) -> str:
     """``--controller``, by default policy with a ``--checkpoint`` and reference without; a checkpoint given to
     the reference controller, or none to the policy, is refused."""
     chosen = args.controller or ("policy" if args.checkpoint else "reference")
-    if chosen == "reference" and args.checkpoint:
-        raise ValueError(f"--checkpoint {args.checkpoint} is for --controller policy, not reference")
-    if chosen == "policy" and not args.checkpoint:
-        raise ValueError("--controller policy needs --checkpoint FILE")
+    check_controller(chosen, args.checkpoint)
     return chosen
 
 

@@ -163,6 +163,21 @@ class Recording:
     """The robot has a free (6-DOF) root: its roll, yaw and lateral drift are measured (:func:`frontal_summary`)."""
 
 
+CONTROLLERS = ("reference", "policy")
+"""What drives the joints: the reference gait's joint PD alone, or a checkpoint's policy."""
+
+
+def check_controller(controller: str, checkpoint: str | None) -> None:
+    """A ``ValueError`` naming the value unless ``controller`` is one of :data:`CONTROLLERS` with a checkpoint given
+    exactly when it is ``policy``."""
+    if controller not in CONTROLLERS:
+        raise ValueError(f"controller {controller!r}; choose reference or policy")
+    if controller == "reference" and checkpoint:
+        raise ValueError(f"--checkpoint {checkpoint} is for --controller policy, not reference")
+    if controller == "policy" and not checkpoint:
+        raise ValueError("--controller policy needs --checkpoint FILE")
+
+
 def reference_env_config(config: EnvConfig) -> EnvConfig:
     """The env of the ``reference`` controller: the gait's joint PD with zero residual torques."""
     return dataclasses.replace(config, action="residual", reference="gait")

@@ -38,7 +38,7 @@ import warp as wp
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.env.memory import check_env_fits
 from warpbiped.env.snapshot import Snapshot
-from warpbiped.frontends.evaluate import reference_env_config, zero_policy
+from warpbiped.frontends.evaluate import check_controller, reference_env_config, zero_policy
 from warpbiped.train.algorithms import load_env_config, load_policy
 from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
@@ -193,16 +193,8 @@ def build_controller(controller: str, checkpoint: str | None, num_worlds: int, d
     """The env of ``num_worlds`` worlds and the policy of a controller: ``reference`` (the gait's joint PD, soft
     soil) or ``policy`` (the checkpoint's env config); the env changed by ``assignments`` (``env.FIELD=VALUE``, as
     ``--set`` takes them)."""
-    if controller == "reference":
-        if checkpoint:
-            raise ValueError(f"--checkpoint {checkpoint} is for --controller policy, not reference")
-        trained = reference_env_config(EnvConfig())
-    elif controller == "policy":
-        if not checkpoint:
-            raise ValueError("--controller policy needs --checkpoint FILE")
-        trained = load_env_config(checkpoint)
-    else:
-        raise ValueError(f"controller {controller!r}; choose reference or policy")
+    check_controller(controller, checkpoint)
+    trained = reference_env_config(EnvConfig()) if controller == "reference" else load_env_config(checkpoint)
     config = apply_overrides({"env": trained}, list(assignments))["env"]
     if controller == "policy":
         check_trained_robot(checkpoint, trained.robot, config.robot)
