@@ -245,25 +245,22 @@ def episodes_cell(run: dict, file: str, result: dict) -> str:
     return f"{result['episodes']}, {run['run']['evals'][file]['card']}"
 
 
+def matching_evals(runs: dict, pattern: str):
+    """(run name, run, file, evaluation, match) of every evaluation file whose name matches ``pattern``."""
+    for name, run in runs.items():
+        for file, result in run["evals"].items():
+            found = re.fullmatch(pattern, file)
+            if found is not None:
+                yield name, run, file, result, found
+
+
 def robot_model_table(runs: dict) -> str:
     """The committed checkpoints under the robot model: ``eval_robot_model_{before,after}_WHERE.json``."""
     rows = []
-    for name, run in runs.items():
-        for file, result in run["evals"].items():
-            found = re.fullmatch(r"eval_robot_model_(before|after)_(\w+)\.json", file)
-            if found is None:
-                continue
-            for soil_name, soil in result["soils"].items():
-                rows.append(
-                    [
-                        link(name),
-                        soil_name,
-                        found.group(1),
-                        episodes_cell(run, file, result),
-                        f"{result['success_distance_m']:g} m",
-                        *gait_cells(soil),
-                    ]
-                )
+    for name, run, file, result, found in matching_evals(runs, r"eval_robot_model_(before|after)_(\w+)\.json"):
+        where, success = episodes_cell(run, file, result), f"{result['success_distance_m']:g} m"
+        for soil_name, soil in result["soils"].items():
+            rows.append([link(name), soil_name, found.group(1), where, success, *gait_cells(soil)])
     rows.sort(key=lambda row: (row[0], row[3], row[2] != "before"))
     return markdown_table(["run", "soil", "model", "episodes, where", "success: ≥", *GAIT_HEADER], rows)
 
@@ -271,14 +268,10 @@ def robot_model_table(runs: dict) -> str:
 def soil_laws_table(runs: dict) -> str:
     """The soft walkers trained under each soil law, evaluated under each: ``eval_law_LAW_WHERE.json``."""
     rows = []
-    for name, run in runs.items():
-        for file, result in run["evals"].items():
-            found = re.fullmatch(r"eval_law_(\w+?)_(\w+)\.json", file)
-            if found is None:
-                continue
-            trained = run["config"]["env"]["terrain"]["soil_law"]
-            for soil in result["soils"].values():
-                rows.append([link(name), trained, found.group(1), episodes_cell(run, file, result), *gait_cells(soil)])
+    for name, run, file, result, found in matching_evals(runs, r"eval_law_(\w+?)_(\w+)\.json"):
+        trained = run["config"]["env"]["terrain"]["soil_law"]
+        for soil in result["soils"].values():
+            rows.append([link(name), trained, found.group(1), episodes_cell(run, file, result), *gait_cells(soil)])
     return markdown_table(["run", "trained under", "evaluated under", "episodes, where", *GAIT_HEADER], rows)
 
 
