@@ -25,9 +25,11 @@ from warpbiped.kernels.world_state import (
     centre_of_mass,
     episode_stream,
     joint_vector_type,
+    pelvis_forward,
     pelvis_up,
     roll_angle,
     torso_up,
+    yaw_angle,
 )
 
 FOOT_LOADED_FORCE = wp.constant(1.0)
@@ -125,6 +127,17 @@ def observe_pelvis_roll_rate(m: Any, k: int) -> float:
 
 
 @wp.func
+def observe_pelvis_yaw(m: Any, k: int) -> float:
+    """:func:`~warpbiped.kernels.world_state.yaw_angle` of the pelvis [rad], + turned left."""
+    return yaw_angle(m.pelvis_forward)
+
+
+@wp.func
+def observe_pelvis_yaw_rate(m: Any, k: int) -> float:
+    return m.pelvis_yaw_rate
+
+
+@wp.func
 def observe_foot_force(m: Any, k: int) -> float:
     """Soil normal force / (M g)."""
     return m.foot_force[k] * m.inverse_weight
@@ -181,6 +194,8 @@ OBSERVATION_TERMS = (
     ObservationTerm("torso_pitch_rate", observe_torso_pitch_rate, "torso pitch rate [rad/s]"),
     ObservationTerm("pelvis_roll", observe_pelvis_roll, "pelvis (root) roll from vertical [rad], + leans right"),
     ObservationTerm("pelvis_roll_rate", observe_pelvis_roll_rate, "pelvis (root) roll rate [rad/s]"),
+    ObservationTerm("pelvis_yaw", observe_pelvis_yaw, "pelvis (root) heading from the world's +x [rad], + turned left"),
+    ObservationTerm("pelvis_yaw_rate", observe_pelvis_yaw_rate, "pelvis (root) yaw rate about the vertical [rad/s]"),
     ObservationTerm(
         "foot_force", observe_foot_force, "soil normal force on each foot [body weights]", ("left", "right")
     ),
@@ -264,6 +279,13 @@ def reward_roll(m: Any) -> float:
 
 
 @wp.func
+def reward_yaw(m: Any) -> float:
+    """-psi^2 [rad^2], psi the pelvis heading (:func:`~warpbiped.kernels.world_state.yaw_angle`)."""
+    yaw = yaw_angle(m.pelvis_forward)
+    return -yaw * yaw
+
+
+@wp.func
 def reward_tracking(m: Any) -> float:
     """exp(-(v_x - v_cmd)^2 / sigma^2), in (0, 1]."""
     e = forward_speed(m) - m.command
@@ -304,6 +326,7 @@ REWARD_TERMS = (
     RewardTerm("foot_slip", reward_foot_slip, "per m²/s² of squared horizontal speed of loaded feet (penalty)"),
     RewardTerm("orientation", reward_orientation, "per unit sin² of the torso tilt (penalty)"),
     RewardTerm("roll", reward_roll, "per rad² of squared pelvis roll (penalty; a robot with roll joints)"),
+    RewardTerm("yaw", reward_yaw, "per rad² of squared pelvis heading off +x (penalty; a robot with a free root)"),
     RewardTerm("tracking", reward_tracking, "per unit exp(-(v_x - v_cmd)² / sigma²), the commanded speed's tracking"),
     RewardTerm(
         "power", reward_power, f"per unit mean mechanical power / (M g max(|v_cmd|, {COT_SPEED_FLOOR} m/s)) (penalty)"
@@ -355,6 +378,10 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         """The pelvis' up axis."""
         pelvis_roll_rate: float
         """Pelvis angular velocity about +x [rad/s]."""
+        pelvis_forward: wp.vec3
+        """The pelvis' forward axis."""
+        pelvis_yaw_rate: float
+        """Pelvis angular velocity about +z [rad/s]."""
         q: JointVector
         """Joint angles [rad]."""
         qd: JointVector
@@ -419,7 +446,10 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         m.torso_up = torso_up(tables, state.body_q, world)
         m.torso_pitch_rate = wp.spatial_bottom(state.body_qd[tables.torso[world]])[1]
         m.pelvis_up = pelvis_up(tables, state.body_q, world)
-        m.pelvis_roll_rate = wp.spatial_bottom(state.body_qd[tables.pelvis[world]])[0]
+        pelvis_omega = wp.spatial_bottom(state.body_qd[tables.pelvis[world]])
+        m.pelvis_roll_rate = pelvis_omega[0]
+        m.pelvis_forward = pelvis_forward(tables, state.body_q, world)
+        m.pelvis_yaw_rate = pelvis_omega[2]
         q = JointVector()
         qd = JointVector()
         for k in range(joints):

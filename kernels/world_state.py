@@ -197,6 +197,19 @@ def pelvis_up(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: 
 
 
 @wp.func
+def pelvis_forward(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: int):
+    """The pelvis' forward axis in the world frame."""
+    return wp.quat_rotate(wp.transform_get_rotation(body_q[tables.pelvis[world]]), wp.vec3(1.0, 0.0, 0.0))
+
+
+@wp.func
+def yaw_angle(forward: wp.vec3) -> float:
+    """atan2(forward_y, forward_x) [rad]: the heading of a body whose forward axis is ``forward``, + turned left
+    (towards +y) from the world's +x (the z-y-x Euler yaw)."""
+    return wp.atan2(forward[1], forward[0])
+
+
+@wp.func
 def roll_angle(up: wp.vec3) -> float:
     """atan2(-up_y, up_z) [rad]: the roll about +x of a body whose up axis is ``up``, + leans right (towards -y)."""
     return wp.atan2(-up[1], up[2])

@@ -109,13 +109,14 @@ def test_hip_roll_torque_rolls_the_leg_out_to_its_side(free):
 
 def test_env_steps_finite_with_random_actions():
     """Random actions on soft soil: finite; then every named column holds its quantity (as for biped7,
-    ``test_env_terms``) and the ``roll`` term is its weight times -(pelvis roll)^2."""
-    config = EnvConfig(robot="biped11", gait="residual", rewards=RewardWeights(roll=2.0), terrain=SMALL)
+    ``test_env_terms``), the ``roll`` term is its weight times -(pelvis roll)^2 and the ``yaw`` term its weight times
+    -(pelvis heading)^2."""
+    config = EnvConfig(robot="biped11", gait="residual", rewards=RewardWeights(roll=2.0, yaw=3.0), terrain=SMALL)
     env = BipedEnv(3, "cpu", config)
     assert env.config.root_joint == "free" and env.action_dim == 11
     assert dataclasses.replace(EnvConfig(), robot="biped11").root_joint == "free"  # as --set env.robot=biped11 does
     names = observation_names(config)
-    assert env.obs_dim == len(names) and {"pelvis_roll", "pelvis_roll_rate", "q_left_hip_roll"} <= set(names)
+    assert env.obs_dim == len(names) and {"pelvis_roll", "pelvis_yaw_rate", "q_left_hip_roll"} <= set(names)
     obs, _ = env.reset()
     com_start = env.episodes.com_start.numpy().copy()
     generator = torch.Generator().manual_seed(0)
@@ -132,6 +133,9 @@ def test_env_steps_finite_with_random_actions():
     roll = obs[:, names.index("pelvis_roll")]
     assert roll.abs().max() > 1e-3  # the random roll torques roll the pelvis
     torch.testing.assert_close(info["reward_terms"]["roll"], -2.0 * roll**2)
+    yaw = obs[:, names.index("pelvis_yaw")]
+    assert yaw.abs().max() > 1e-3  # and turn it
+    torch.testing.assert_close(info["reward_terms"]["yaw"], -3.0 * yaw**2)
 
 
 def test_a_pelvis_rolled_past_the_limit_has_fallen():

@@ -39,6 +39,8 @@ def host_measurements(env, world):
         "pitch_rate": body_qd[torso, 4],
         "pelvis_up": rotate(body_q[pelvis, 3:], np.array([0.0, 0.0, 1.0])),
         "pelvis_roll_rate": body_qd[pelvis, 3],
+        "pelvis_forward": rotate(body_q[pelvis, 3:], np.array([1.0, 0.0, 0.0])),
+        "pelvis_yaw_rate": body_qd[pelvis, 5],
         "q": env.state_0.joint_q.numpy()[ix.joint_coords[world]],
         "qd": env.state_0.joint_qd.numpy()[ix.joint_dofs[world]],
         "foot_v": body_qd[feet, :3],
@@ -47,7 +49,7 @@ def host_measurements(env, world):
 
 
 def expected_observation(env, world, action, com_start):
-    """Each observation column's value (of ``env.robot``'s joints; its pelvis roll terms where it has them)."""
+    """Each observation column's value (of ``env.robot``'s joints; its pelvis roll and yaw terms where it has them)."""
     m = host_measurements(env, world)
     values = {"com_y": m["com"][1] - com_start[1], "com_z": m["com"][2] - com_start[2]}
     for axis, value in zip("xyz", m["com_v"]):
@@ -61,6 +63,8 @@ def expected_observation(env, world, action, com_start):
     if env.robot.has_roll:
         values["pelvis_roll"] = np.arctan2(-m["pelvis_up"][1], m["pelvis_up"][2])
         values["pelvis_roll_rate"] = m["pelvis_roll_rate"]
+        values["pelvis_yaw"] = np.arctan2(m["pelvis_forward"][1], m["pelvis_forward"][0])
+        values["pelvis_yaw_rate"] = m["pelvis_yaw_rate"]
     return values
 
 
@@ -130,6 +134,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
         "power": -info["joint_power_w"][0].sum().item() / (RobotConfig().weight * max(abs(command), 0.5)),
         "flight": -float(not loaded.any()),
         "roll": -(np.arctan2(-m["pelvis_up"][1], m["pelvis_up"][2]) ** 2),  # planar root: 0
+        "yaw": -(np.arctan2(m["pelvis_forward"][1], m["pelvis_forward"][0]) ** 2),  # planar root: 0
     }
     assert sorted(raw) == sorted(REWARD_TERMS)
     assert loaded.any() and raw["foot_slip"] < 0 and raw["orientation"] < 0

@@ -76,9 +76,9 @@ OBSERVATION_SETS = {
 }
 """Observation terms (:data:`warpbiped.kernels.terms.OBSERVATION_TERMS`) of each ``EnvConfig.observation``, in order:
 ``study`` is the study's 26 values, ``extended`` adds torso pitch, pitch rate and the feet's soil forces."""
-ROBOT_OBSERVATIONS = {"biped7": (), "biped11": ("pelvis_roll", "pelvis_roll_rate")}
+ROBOT_OBSERVATIONS = {"biped7": (), "biped11": ("pelvis_roll", "pelvis_roll_rate", "pelvis_yaw", "pelvis_yaw_rate")}
 """Observation terms each robot appends to either set (after it, before the gait phase): ``biped11``, whose legs roll
-the pelvis, observes its roll and roll rate."""
+the pelvis and whose free root turns, observes its roll, heading and their rates."""
 ROBOT_FALL_ROLL_DEG = {"biped7": None, "biped11": 30.0}
 """Each robot's default ``EnvConfig.fall_roll_deg`` [deg]: ``biped11``'s pelvis falls past 30 deg of roll;
 ``biped7`` has no roll rule (its torso tilt rule holds)."""
