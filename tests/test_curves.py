@@ -6,26 +6,34 @@ import numpy as np
 import pytest
 
 from warpbiped.cli import main
-from warpbiped.train.curves import band_limits, eval_curve, on_grid, seed_band, stack_runs
+from warpbiped.train.curves import band_limits, run_curve, on_grid, seed_band, stack_runs
 
 
 def write_run(folder, evals):
     folder.mkdir()
-    rows = [{"row": "train", "wall_s": 0.5, "transitions": 10}]
+    rows = [{"row": "train", "wall_s": 0.5, "env_step": 50, "episode_length": 7.0}]
     rows += [{"row": "eval", "wall_s": t, "env_step": 100 * t, "eval/success_rate": v} for t, v in evals]
     (folder / "metrics.jsonl").write_text("".join(json.dumps(row) + "\n" for row in rows))
     return folder
 
 
 def test_curve_is_held_at_its_latest_evaluation(tmp_path):
-    wall, value = eval_curve(write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5), (5.0, 1.0)]) / "metrics.jsonl")
+    wall, value = run_curve(write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5), (5.0, 1.0)]) / "metrics.jsonl")
     np.testing.assert_array_equal(wall, [1.0, 3.0, 5.0])
     held = on_grid(wall, value, np.array([0.0, 1.0, 2.9, 3.0, 4.0, 6.0]))
     np.testing.assert_array_equal(held, [np.nan, 0.0, 0.0, 0.5, 0.5, 1.0])
 
 
+def test_curve_of_a_training_column_reads_the_training_rows(tmp_path):
+    steps, value = run_curve(write_run(tmp_path / "a", [(1.0, 0.0)]) / "metrics.jsonl", "episode_length", "env_step")
+    np.testing.assert_array_equal(steps, [50.0])
+    np.testing.assert_array_equal(value, [7.0])
+    with pytest.raises(ValueError, match="no train row with 'tracking_error_m_s'"):
+        run_curve(tmp_path / "a" / "metrics.jsonl", "tracking_error_m_s")
+
+
 def test_curve_against_env_steps_reads_their_column(tmp_path):
-    steps, value = eval_curve(write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5)]) / "metrics.jsonl", x="env_step")
+    steps, value = run_curve(write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5)]) / "metrics.jsonl", x="env_step")
     np.testing.assert_array_equal(steps, [100.0, 300.0])
     np.testing.assert_array_equal(value, [0.0, 0.5])
 
@@ -61,7 +69,7 @@ def test_cli_draws_groups_and_names_bad_runs(tmp_path, capsys):
     no_eval.mkdir()
     (no_eval / "metrics.jsonl").write_text(json.dumps({"row": "train", "wall_s": 1.0}) + "\n")
     assert main(["curves", "--group", "x", str(no_eval), "--out", str(out)]) == 2
-    assert "no evaluation row" in capsys.readouterr().err
+    assert "no eval row" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["curves", "--out", str(out)])  # --group is required
 

@@ -1,5 +1,6 @@
-"""Learning curves over training seeds: each run's evaluation rows of ``metrics.jsonl`` on a common grid of
-training wall time or of env steps (:data:`X_AXES`), and their mean ± std band (``warpbiped curves`` draws them)."""
+"""Learning curves over training seeds: one column of each run's ``metrics.jsonl`` (of its evaluation rows, or of its
+training rows) on a common grid of training wall time or of env steps (:data:`X_AXES`), and their mean ± std band
+(``warpbiped curves`` draws them)."""
 
 from __future__ import annotations
 
@@ -15,17 +16,20 @@ that each had the same kind of card to themselves; env steps (each one transitio
 ``updates_per_step`` updates) compare runs that shared a card or ran on different kinds."""
 
 
-def eval_curve(
+def run_curve(
     metrics_file: str | Path, key: str = "eval/success_rate", x: str = "wall_s"
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(x, value) of the evaluation rows of one run's ``metrics.jsonl``, in order, ``x`` one of :data:`X_AXES`;
-    raises ``ValueError`` naming the file when it holds no evaluation row with ``key``."""
+    """(x, value) of column ``key`` of one run's ``metrics.jsonl``, in order, ``x`` one of :data:`X_AXES`: of its
+    evaluation rows for an ``eval/...`` key, else of its training rows (``episode_length``, ``tracking_error_m_s``,
+    ...); raises ``ValueError`` naming the file when no such row has ``key``."""
     if x not in X_AXES:
         raise ValueError(f"--x={x!r}: the x axis is one of {', '.join(X_AXES)}")
+    kind = "eval" if key.startswith("eval/") else "train"
     rows = [json.loads(line) for line in Path(metrics_file).read_text().splitlines() if line.strip()]
-    points = [(row[x], row[key]) for row in rows if row.get("row") == "eval" and row.get(key) is not None]
+    points = [(row[x], row[key]) for row in rows if row.get("row") == kind and row.get(key) is not None]
     if not points:
-        raise ValueError(f"{metrics_file}: no evaluation row with {key!r} (train with --eval-worlds)")
+        hint = " (train with --eval-worlds)" if kind == "eval" else ""
+        raise ValueError(f"{metrics_file}: no {kind} row with {key!r}{hint}")
     position, value = np.array(points, dtype=float).T
     return position, value
 
@@ -74,7 +78,7 @@ def plot_curves(
     fig, ax = plt.subplots(figsize=(10, 4))
     colors = itertools.cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
     for (label, files), color in zip(groups.items(), colors):
-        curves = [eval_curve(f, key, x) for f in files]
+        curves = [run_curve(f, key, x) for f in files]
         grid = np.linspace(0.0, max(position[-1] for position, _ in curves), 200)
         stacked = stack_runs(curves, grid)
         mean, std = seed_band(stacked)

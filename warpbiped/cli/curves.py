@@ -18,7 +18,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar=("LABEL", "RUN"),
         help="a label and its runs (run folders or metrics.jsonl files); repeat for each group",
     )
-    parser.add_argument("--key", default="eval/success_rate", help="evaluation column (default eval/success_rate)")
+    parser.add_argument(
+        "--key",
+        default="eval/success_rate",
+        help="the column: of the evaluation rows (eval/..., default eval/success_rate) or of the training rows"
+        " (episode_length, tracking_error_m_s, ...)",
+    )
     axes = ", ".join(f"{name} ({label})" for name, label in X_AXES.items())
     parser.add_argument("--x", default="wall_s", help=f"the x axis: {axes}; default wall_s")
     parser.add_argument("--title", default="", help="the plot's title")
