@@ -1,4 +1,5 @@
-"""Learning curves over seeds: evaluation rows held on a grid, the seeds' band, the CLI's plot and its errors."""
+"""Learning curves over seeds: evaluation or training rows held on a grid, the seeds' band, the CLI's plot and its
+errors."""
 
 import json
 
@@ -6,7 +7,7 @@ import numpy as np
 import pytest
 
 from warpbiped.cli import main
-from warpbiped.train.curves import band_limits, run_curve, on_grid, seed_band, stack_runs
+from warpbiped.train.curves import band_limits, on_grid, run_curve, seed_band, stack_runs
 
 
 def write_run(folder, evals):
