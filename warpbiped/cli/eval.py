@@ -31,16 +31,16 @@ from warpbiped.env.memory import check_env_fits
 from warpbiped.frontends.evaluate import (
     Condition,
     conditions,
+    controller_env_config,
     evaluate,
     format_table,
-    reference_env_config,
     write_report,
     zero_policy,
 )
 from warpbiped.frontends.usd_export import UsdRecorder, check_usd_path, check_worlds
 from warpbiped.frontends.video import VideoRecorder, check_video
 from warpbiped.paths import check_output_folder
-from warpbiped.train.algorithms import load_env_config, load_policy
+from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
 
@@ -205,7 +205,7 @@ def run(args) -> None:
     chosen = controller(args)
     usd = _check_outputs(args, evaluated)
     device = default_device(args.device)
-    trained = load_env_config(args.checkpoint) if chosen == "policy" else reference_env_config(EnvConfig())
+    trained = controller_env_config(chosen, args.checkpoint)
     policy = load_policy(args.checkpoint, device) if chosen == "policy" else None
     base = evaluated_env(args, trained)
     if chosen == "policy":

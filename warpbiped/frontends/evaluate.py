@@ -37,6 +37,7 @@ from warpbiped.paths import json_text
 from warpbiped.robot import GRAVITY, ActuatorConfig, RobotConfig
 from warpbiped.soil import RIGID
 from warpbiped.soil.ground import GroundConfig, parse_ground
+from warpbiped.train.algorithms import load_env_config
 
 SNAPSHOTS = 8
 """Side-view snapshots in ``snapshots.png``, evenly spread over world 0's first episode."""
@@ -181,6 +182,14 @@ def check_controller(controller: str, checkpoint: str | None) -> None:
 def reference_env_config(config: EnvConfig) -> EnvConfig:
     """The env of the ``reference`` controller: the gait's joint PD with zero residual torques."""
     return dataclasses.replace(config, action="residual", reference="gait")
+
+
+def controller_env_config(controller: str, checkpoint: str | None) -> EnvConfig:
+    """The env a controller (checked by :func:`check_controller`) was made for: the checkpoint's for ``policy``,
+    the reference gait's on the default env for ``reference``."""
+    if controller == "policy":
+        return load_env_config(checkpoint)
+    return reference_env_config(EnvConfig())
 
 
 def feet_loaded(foot_force_n: np.ndarray, sole_height_m: np.ndarray, weight: float, rigid: bool) -> np.ndarray:

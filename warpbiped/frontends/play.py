@@ -35,11 +35,11 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.env import BipedEnv
 from warpbiped.env.memory import check_env_fits
 from warpbiped.env.snapshot import Snapshot
-from warpbiped.frontends.evaluate import check_controller, reference_env_config, zero_policy
-from warpbiped.train.algorithms import load_env_config, load_policy
+from warpbiped.frontends.evaluate import check_controller, controller_env_config, zero_policy
+from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
 
@@ -194,7 +194,7 @@ def build_controller(controller: str, checkpoint: str | None, num_worlds: int, d
     soil) or ``policy`` (the checkpoint's env config); the env changed by ``assignments`` (``env.FIELD=VALUE``, as
     ``--set`` takes them)."""
     check_controller(controller, checkpoint)
-    trained = reference_env_config(EnvConfig()) if controller == "reference" else load_env_config(checkpoint)
+    trained = controller_env_config(controller, checkpoint)
     config = apply_overrides({"env": trained}, list(assignments))["env"]
     if controller == "policy":
         check_trained_robot(checkpoint, trained.robot, config.robot)
