@@ -30,21 +30,16 @@ CHECK_OBSERVATIONS = 512
 """Observations the export check runs through both models."""
 
 
-def action_scaling(env_config: dict | None) -> str:
-    """What an action in [-1, 1] means to the env the policy was trained in."""
-    if env_config is None:
+def action_scaling(trained) -> str:
+    """What an action in [-1, 1] means to ``trained``, the :class:`~warpbiped.env.EnvConfig` the policy was trained
+    in (None: the checkpoint holds no env config)."""
+    if trained is None:
         return "actions in [-1, 1] (the env's own scaling; the checkpoint holds no env config)"
-    from warpbiped.robot import ActuatorConfig, RobotConfig
+    from warpbiped.robot import RobotConfig
 
-    robot = RobotConfig(name=env_config.get("robot", RobotConfig.name))
-    peaks = ActuatorConfig(**{k: tuple(v) for k, v in env_config.get("actuator", {}).items() if k == "tau_peak"})
-    torques = zip(robot.joint_names, peaks.peak_torques(robot), strict=True)
-    limits = ", ".join(f"{name} {limit:g}" for name, limit in torques)
-    base = (
-        " added to the reference gait's joint PD torques (gait residual)"
-        if env_config.get("gait") == "residual"
-        else ""
-    )
+    peaks = trained.actuator.peak_torques(RobotConfig(name=trained.robot))
+    limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(trained.joint_names, peaks, strict=True))
+    base = " added to the reference gait's joint PD torques (gait residual)" if trained.gait == "residual" else ""
     return (
         f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}; see env_config "
         f"for the action mode"
@@ -62,6 +57,7 @@ def metadata(checkpoint: str | os.PathLike) -> dict:
         trained = load_env_config(checkpoint)
         obs_names, action_names = observation_names(trained), list(trained.joint_names)
     else:
+        trained = None
         obs_names = [f"obs_{i}" for i in range(state["obs_dim"])]
         action_names = [f"action_{i}" for i in range(state["action_dim"])]
     if (len(obs_names), len(action_names)) != (state["obs_dim"], state["action_dim"]):
@@ -75,7 +71,7 @@ def metadata(checkpoint: str | os.PathLike) -> dict:
         "env_step": state["env_step"],
         "observation_names": obs_names,
         "action_names": action_names,
-        "action_scaling": action_scaling(env_config),
+        "action_scaling": action_scaling(trained),
         "env_config": env_config,
     }
 
