@@ -12,8 +12,10 @@ import torch
 from toy_env import ReachEnv
 
 from warpbiped.cli import main
+from warpbiped.env import EnvConfig
 from warpbiped.train.algorithms import algorithm_module, load_policy
 from warpbiped.train.config import LoopConfig
+from warpbiped.train.export import action_scaling
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch.jit.load
 
@@ -87,3 +89,13 @@ def test_export_never_replaces_a_checkpoint(checkpoints, tmp_path, capsys):
         assert named in capsys.readouterr().err
     assert checkpoint.read_bytes() == before and not checkpoint.with_name("policy.pt").exists()
     load_policy(checkpoint, "cpu")  # still a checkpoint
+
+
+def test_action_scaling_names_each_joints_limit_and_the_residual_base():
+    """The metadata's action scaling: each joint's torque limit, in the robot's joint order, and the reference gait's
+    PD base of a residual policy (``gait`` is a constructor shorthand, not a stored field)."""
+    residual = action_scaling(EnvConfig(gait="residual"))
+    assert "left_hip 80, left_knee 80, left_ankle 40" in residual and "(gait residual)" in residual
+    assert "(gait residual)" not in action_scaling(EnvConfig(gait="off"))
+    assert "left_hip_roll 80" in action_scaling(EnvConfig(robot="biped11", gait="residual"))
+    assert "no env config" in action_scaling(None)

@@ -39,7 +39,8 @@ def action_scaling(trained) -> str:
 
     peaks = trained.actuator.peak_torques(RobotConfig(name=trained.robot))
     limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(trained.joint_names, peaks, strict=True))
-    base = " added to the reference gait's joint PD torques (gait residual)" if trained.gait == "residual" else ""
+    residual = trained.action == "residual" and trained.reference == "gait"
+    base = " added to the reference gait's joint PD torques (gait residual)" if residual else ""
     return (
         f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}; see env_config "
         f"for the action mode"
