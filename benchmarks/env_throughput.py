@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import itertools
 import json
 import time
 
@@ -152,15 +153,12 @@ def main():
     device = wp.get_device(args.device)
     name = torch.cuda.get_device_name(device.ordinal) if device.is_cuda else "cpu"
     print(f"# {name} ({device.alias})", flush=True)
-    for robot in args.robots:
-        for worlds in args.worlds:
-            for solver in args.solvers:
-                for soil in args.soils:
-                    if soil == ARTICULATION:
-                        result = run_articulation(robot, solver, worlds, args.seconds, device, args.profile)
-                    else:
-                        result = run_env(robot, solver, soil, worlds, args.seconds, device, args.profile, args.set)
-                    print(json.dumps({"device": name, **result}), flush=True)
+    for robot, worlds, solver, soil in itertools.product(args.robots, args.worlds, args.solvers, args.soils):
+        if soil == ARTICULATION:
+            result = run_articulation(robot, solver, worlds, args.seconds, device, args.profile)
+        else:
+            result = run_env(robot, solver, soil, worlds, args.seconds, device, args.profile, args.set)
+        print(json.dumps({"device": name, **result}), flush=True)
 
 
 if __name__ == "__main__":
