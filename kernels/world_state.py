@@ -185,21 +185,27 @@ def centre_of_mass(tables: RobotTables, state: RobotState, world: int):
 
 
 @wp.func
+def body_axis(body_q: wp.array(dtype=wp.transform), body: int, axis: wp.vec3):
+    """The body-frame ``axis`` of ``body`` in the world frame."""
+    return wp.quat_rotate(wp.transform_get_rotation(body_q[body]), axis)
+
+
+@wp.func
 def torso_up(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: int):
     """The torso's up axis in the world frame."""
-    return wp.quat_rotate(wp.transform_get_rotation(body_q[tables.torso[world]]), wp.vec3(0.0, 0.0, 1.0))
+    return body_axis(body_q, tables.torso[world], wp.vec3(0.0, 0.0, 1.0))
 
 
 @wp.func
 def pelvis_up(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: int):
     """The pelvis' up axis in the world frame."""
-    return wp.quat_rotate(wp.transform_get_rotation(body_q[tables.pelvis[world]]), wp.vec3(0.0, 0.0, 1.0))
+    return body_axis(body_q, tables.pelvis[world], wp.vec3(0.0, 0.0, 1.0))
 
 
 @wp.func
 def pelvis_forward(tables: RobotTables, body_q: wp.array(dtype=wp.transform), world: int):
     """The pelvis' forward axis in the world frame."""
-    return wp.quat_rotate(wp.transform_get_rotation(body_q[tables.pelvis[world]]), wp.vec3(1.0, 0.0, 0.0))
+    return body_axis(body_q, tables.pelvis[world], wp.vec3(1.0, 0.0, 0.0))
 
 
 @wp.func
