@@ -3,7 +3,7 @@
 #   train: the command task (`--task command`, residual PPO) over random soils, random ground (env.ground_ranges:
 #          flat, slopes within +-8 deg, rough fields up to 3 cm RMS) and 3 pushes of 80 N per episode, one run per
 #          seed of SEEDS (default "0 1 2"), all at once on the card, WALL seconds of training each (default 480;
-#          the evaluations every 60 s during training come on top of it);
+#          the evaluations every EVAL_EVERY s (default 90) during training come on top of it);
 #   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition: commanded 0.5 / 1.0 / 1.5 m/s on
 #          soft soil; at 1.0 m/s slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m, the soils mid, lete_sand
 #          and soft_half_kphi, and soft soil with 3 pushes of 80 N;
@@ -30,7 +30,7 @@ E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
 
 train() {
   for seed in $SEEDS; do
-    warpbiped train $TASK --seed "$seed" --eval-worlds 256 --eval-every-s 60 --eval-seconds 30 \
+    warpbiped train $TASK --seed "$seed" --eval-worlds 256 --eval-every-s "${EVAL_EVERY:-90}" --eval-seconds 30 \
       --total-steps 2000000000 --set train.max_wall_s="$WALL" --out "$OUT/runs/seed$seed" \
       > "$OUT/train_seed$seed.log" 2>&1 &
   done

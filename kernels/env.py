@@ -18,11 +18,13 @@ from warpbiped.kernels.ground import GroundShapes, ground_level
 from warpbiped.kernels.joint_control import (
     REFERENCE_GAIT,
     REFERENCE_NONE,
+    GaitTable,
     JointControl,
+    gait_rate,
     gait_value,
     reference_angle,
 )
-from warpbiped.kernels.terms import REWARD_TERMS, Commands, forward_speed, measurement_funcs
+from warpbiped.kernels.terms import REWARD_TERMS, Commands, command_speed, forward_speed, measurement_funcs
 from warpbiped.kernels.world_state import (
     ControlBuffers,
     EpisodeRules,
@@ -153,6 +155,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         state: RobotState,
         buffers: ControlBuffers,
         commands: Commands,
+        gait: GaitTable,
         obs: wp.array2d(dtype=float),
         terms: wp.array2d(dtype=float),
         reward: wp.array(dtype=float),
@@ -166,14 +169,18 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         zero when the observation is not finite. Terminated: the robot has fallen
         (:func:`~warpbiped.kernels.falls.fallen`) or its state is not finite (``nonfinite``). Truncated: the episode's
         time is up. The command of the coming step is stored in ``commands.speed`` (and observed), v_x - v_cmd of this
-        one in ``commands.error``.
+        one in ``commands.error``. The gait clock advances by r control_dt (modulo the period) and takes the rate of
+        the coming command (:func:`~warpbiped.kernels.joint_control.gait_rate`).
         """
         world = wp.tid()
         time = episodes.time[world] + rules.control_dt
         episodes.time[world] = time
         episodes.length[world] = episodes.length[world] + 1
+        clock = episodes.gait_clock[world] + episodes.gait_rate[world] * rules.control_dt
+        episodes.gait_clock[world] = wp.mod(clock, gait.period)
         m = measure(tables, rules, episodes, state, buffers, commands, world)
         commands.speed[world] = m.next_command
+        episodes.gait_rate[world] = gait_rate(gait, m.next_command)
         commands.error[world] = forward_speed(m) - m.command
         finite = write_observation(m, rules, world, obs)
         total = float(0.0)
@@ -201,6 +208,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         ended: wp.array(dtype=wp.bool),
         tables: RobotTables,
         control: JointControl,
+        commands: Commands,
         noise: ResetNoise,
         pushes: Pushes,
         episodes: Episodes,
@@ -211,11 +219,12 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
     ):
         """Ended worlds, from the random stream of (seed, world, episode count), in this order:
 
-        1. the gait clock's start ``gait_offset`` (uniform in [0, period) with ``random_phase``, else 0);
+        1. the gait clock's start ``gait_offset`` (uniform in [0, period) with ``random_phase``, else 0), and its rate
+           r under the episode's first command (:func:`~warpbiped.kernels.joint_control.gait_rate`);
         2. q <- q_initial, the actuated joints at the reference pose of that start (the gait at ``gait_offset``, the
            standing pose, or q_initial) + uniform noise in +-``noise.angle`` [rad]; qd <- 0, with a gait its joint
-           rates and the walking speed forward, + uniform noise in +-``noise.rate`` [rad/s] on the actuated joints;
-           actions <- 0;
+           rates r qd_gait and its walking speed r v forward, + uniform noise in +-``noise.rate`` [rad/s] on the
+           actuated joints; actions <- 0;
         3. the episode's pushes (see :class:`Pushes`).
         """
         world = wp.tid()
@@ -225,22 +234,25 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         offset = float(0.0)
         if noise.random_phase != 0:
             offset = control.gait.period * wp.randf(rng)
+        rate = gait_rate(control.gait, command_speed(commands, world, episodes.count[world], 0))
         episodes.gait_offset[world] = offset
+        episodes.gait_clock[world] = offset
+        episodes.gait_rate[world] = rate
         for c in range(tables.coord_start[world], tables.coord_start[world + 1]):
             joint_q[c] = initial_q[c]
         for d in range(tables.dof_start[world], tables.dof_start[world + 1]):
             joint_qd[d] = 0.0
         if control.reference == REFERENCE_GAIT:
-            joint_qd[tables.root_forward_dof[world]] = control.balance.speed
+            joint_qd[tables.root_forward_dof[world]] = rate * control.gait.speed
         for k in range(joints):
             c = tables.coords[world, k]
-            rate = float(0.0)
+            joint_rate = float(0.0)
             if control.reference != REFERENCE_NONE:
                 joint_q[c] = reference_angle(control, offset, k)
             if control.reference == REFERENCE_GAIT:
-                rate = gait_value(control.gait.qd, control.gait, offset, k)
+                joint_rate = rate * gait_value(control.gait.qd, control.gait, offset, k)
             joint_q[c] += noise.angle * (2.0 * wp.randf(rng) - 1.0)
-            joint_qd[tables.dofs[world, k]] = rate + noise.rate * (2.0 * wp.randf(rng) - 1.0)
+            joint_qd[tables.dofs[world, k]] = joint_rate + noise.rate * (2.0 * wp.randf(rng) - 1.0)
             buffers.applied[world, k] = 0.0
             buffers.previous[world, k] = 0.0
         for p in range(pushes.count):

@@ -43,6 +43,21 @@ class GaitTable:
     """Each leg's swing phase in [0, 1) while it swings, -1 in stance, ``(sample, 2)``."""
     period: float
     """[s]"""
+    speed: float
+    """The gait's walking speed v = S / period [m/s] at clock rate 1."""
+    follows_command: int
+    """1: the clock's rate follows the command (:func:`gait_rate`); 0: it is 1."""
+    min_speed: float
+    """Slowest gait speed [m/s] when the rate follows the command."""
+
+
+@wp.func
+def gait_rate(gait: GaitTable, command: float) -> float:
+    """Rate r of the gait clock under the commanded speed ``command`` [m/s]: max(command, min_speed) / v when the gait
+    follows the command, else 1 (:meth:`warpbiped.robot.gait.GaitConfig.clock_rate`)."""
+    if gait.follows_command != 0:
+        return wp.max(command, gait.min_speed) / gait.speed
+    return 1.0
 
 
 @wp.struct
@@ -68,8 +83,6 @@ class Balance:
     """Height of a foot body's origin above its sole [m]."""
     rigid_ground: int
     """1 on rigid ground: a foot is loaded when its sole is within ``FOOT_CONTACT_HEIGHT`` of the ground."""
-    speed: float
-    """The gait's walking speed [m/s]."""
     leg_length: float
     """Hip-to-ankle distance [m] that turns a foot offset into a hip angle."""
 
@@ -179,10 +192,10 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
 
     @wp.func
     def balance_offsets(
-        control: JointControl, tables: RobotTables, state: RobotState, world: int, time: float
+        control: JointControl, tables: RobotTables, state: RobotState, world: int, time: float, rate: float
     ) -> JointVector:
         """Joint-angle offsets [rad] of the balance feedback, with the pelvis pitch theta and the centre-of-mass speed
-        error e = v_x - v_gait:
+        error e = v_x - r v_gait (r: the gait clock's ``rate``):
 
         * torso: -c theta (c = ``world_frame``: the torso's target is upright in the world);
         * swing leg, at swing phase u, w = (1 - cos(pi u)) / 2: hip - c theta - w k_v e / l, ankle - (that hip
@@ -193,7 +206,7 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         """
         b = control.balance
         theta = pelvis_pitch(tables, state, world)[0]
-        error = wp.spatial_bottom(centre_of_mass(tables, state, world))[0] - b.speed
+        error = wp.spatial_bottom(centre_of_mass(tables, state, world))[0] - rate * control.gait.speed
         offset = JointVector()
         offset[0] = -b.world_frame * theta
         for leg in range(2):
@@ -233,7 +246,8 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         state: RobotState,
         joint_f: wp.array(dtype=float),
     ):
-        """Each physics step, at gait time t_g = time + substep_time + gait_offset:
+        """Each physics step, at gait time t_g = gait_clock + r substep_time (r = ``gait_rate``; the joint-rate
+        reference is r qd_gait(t_g)):
 
         tau_cmd,k = clamp(kp_k (q_ref,k + s_q a_k - q_k) + kd_k (qd_ref,k - qd_k) + s_tau a_k tau_peak,k, +-tau_peak,k)
         tau_k = the motor envelope at qd_k applied to tau_cmd,k (:func:`~warpbiped.kernels.actuator.motor_torque`)
@@ -245,11 +259,12 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         ``buffers.q_ref``, ``qd_ref``.
         """
         world = wp.tid()
-        time = episodes.time[world] + substep_time + episodes.gait_offset[world]
+        rate = episodes.gait_rate[world]
+        time = episodes.gait_clock[world] + rate * substep_time
         feedback = JointVector()
         swing_leg = int(-1)  # the leg in swing while the other stands alone (single support)
         if control.reference == REFERENCE_GAIT:
-            feedback = balance_offsets(control, tables, state, world, time)
+            feedback = balance_offsets(control, tables, state, world, time, rate)
             for leg in range(2):
                 if swing_progress(control.gait, time, leg) >= 0.0:
                     swing_leg = leg
@@ -262,7 +277,7 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
             q_ref = reference_angle(control, time, k) + feedback[k]
             qd_ref = float(0.0)
             if control.reference == REFERENCE_GAIT:
-                qd_ref = gait_value(control.gait.qd, control.gait, time, k)
+                qd_ref = rate * gait_value(control.gait.qd, control.gait, time, k)
             pd = control.kp[k] * (q_ref + control.angle_scale * a - state.joint_q[c])
             pd += control.kd[k] * (qd_ref - state.joint_qd[d])
             tau[k] = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)

@@ -200,7 +200,10 @@ OBSERVATION_TERMS = (
         "foot_force", observe_foot_force, "soil normal force on each foot [body weights]", ("left", "right")
     ),
     ObservationTerm(
-        "gait_phase", observe_gait_phase, "sin and cos of the gait phase 2 pi (t + t_0) / period", ("sin", "cos")
+        "gait_phase",
+        observe_gait_phase,
+        "sin and cos of the gait phase 2 pi t_g / period (t_g: the gait clock)",
+        ("sin", "cos"),
     ),
     ObservationTerm("command", observe_command, "commanded forward speed of the coming control step [m/s]"),
 )
@@ -399,7 +402,7 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         foot_slip: float
         """sum over loaded feet of the squared horizontal foot speed [m²/s²]."""
         gait_phase: float
-        """2 pi (time + gait_offset) / period [rad]."""
+        """2 pi gait_clock / period [rad]."""
         power: float
         """Mean total mechanical power P = sum_k |tau_k qd_k| over the control step [W]."""
         flight: float
@@ -475,7 +478,7 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
                 flight = 0.0
         m.foot_slip = slip
         m.flight = flight
-        m.gait_phase = 2.0 * wp.pi * (episodes.time[world] + episodes.gait_offset[world]) / rules.gait_period
+        m.gait_phase = 2.0 * wp.pi * episodes.gait_clock[world] / rules.gait_period
         power = float(0.0)
         for k in range(joints):
             power += buffers.joint_power[world, k]

@@ -106,7 +106,12 @@ class Episodes:
     last_distance: wp.array(dtype=float)
     """Forward distance of the centre of mass over the last finished episode [m]."""
     gait_offset: wp.array(dtype=float)
-    """The gait clock at the episode's start [s]: the gait runs at ``time + gait_offset``."""
+    """The gait clock at the episode's start [s]."""
+    gait_clock: wp.array(dtype=float)
+    """The gait clock at the control step's start [s], modulo the gait's period; it advances by ``gait_rate`` s
+    per s (:func:`~warpbiped.kernels.joint_control.gait_rate`)."""
+    gait_rate: wp.array(dtype=float)
+    """Rate of the gait clock over the control step [-]: 1, or v_g / v when the gait follows the command."""
     height_start: wp.array(dtype=float)
     """Centre-of-mass height above the undeformed ground under it at the episode's start [m]."""
 
@@ -157,7 +162,7 @@ class EpisodeRules:
     rigid_ground: int
     """1 on rigid ground (no soil forces: a foot is loaded when its sole touches the ground level)."""
     gait_period: float
-    """Period of the gait clock [s] (the gait phase is 2 pi (time + gait_offset) / period)."""
+    """Period of the gait clock [s] (the gait phase is 2 pi gait_clock / period)."""
     inverse_weight: float
     """1 / (M g) [1/N]: foot forces are observed in body weights."""
     columns: wp.array(dtype=int)

@@ -28,7 +28,7 @@ def test_feedback_terms_follow_their_formulas():
     g, theta, t = env.config.gait_config, 0.05, 0.2  # at t = 0.2 s the left leg swings, the right stands alone
     u = (t - g.double_support * g.step_duration) / g.swing_duration
     assert GaitReference(g).swing_progress(torch.tensor([t], dtype=torch.float64))[0].tolist() == [u, -1.0]
-    env.episodes.gait_offset.fill_(t)
+    env.episodes.gait_clock.fill_(t)
     q = env.state_0.joint_q.numpy()
     q[env.indices.root_coords[0, 2]] = theta  # the planar root's pitch (numpy() is a view on the CPU)
     newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)

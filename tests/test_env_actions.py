@@ -8,7 +8,8 @@ import pytest
 import torch
 from small import SMALL
 
-from warpbiped.env import BipedEnv, EnvConfig, observation_names
+from warpbiped.env import BipedEnv, CommandConfig, EnvConfig, observation_names
+from warpbiped.robot.gait import GaitConfig, GaitReference
 
 
 def make_env(num_worlds=1, **changes):
@@ -60,6 +61,42 @@ def test_gait_phase_is_observed():
         assert obs[0, -2].item() == pytest.approx(math.sin(2 * math.pi * t / period), abs=1e-5)
         assert obs[0, -1].item() == pytest.approx(math.cos(2 * math.pi * t / period), abs=1e-5)
     assert "gait_phase_sin" not in observation_names(EnvConfig(action="residual", reference="stand"))
+
+
+@pytest.mark.parametrize("command, rate", [(1.0, 2.0), (0.1, 0.5)])
+def test_the_gait_cadence_follows_the_command(command, rate):
+    """With ``follows_command`` the gait clock runs at r = max(v_cmd, min_speed) / v (v = 0.5 m/s, min_speed 0.25):
+    a reset starts the root at r v and the joints at r qd_gait; the observed phase and the joint-rate reference
+    r qd_gait(t_g) follow the clock t_g = t_0 + r t."""
+    gait = GaitConfig(follows_command=True)
+    env = make_env(
+        action="residual", reference="gait", gait_config=gait, command=CommandConfig(speed_range=(command, command))
+    )
+    assert gait.clock_rate(command) == pytest.approx(rate)
+    env.reset()
+    t0 = float(env.episodes.gait_offset.numpy()[0])
+    root_speed = env.state_0.joint_qd.numpy()[env.indices.root_dofs[0, 0]]
+    assert root_speed == pytest.approx(rate * gait.speed, rel=1e-5)
+    reference = GaitReference(gait)
+    steps, dt = 5, env.control_dt
+    for _ in range(steps):
+        obs, *_ = env.step(torch.zeros(1, 7))
+    phase = 2 * math.pi * (t0 + rate * steps * dt) / gait.period
+    assert obs[0, -2].item() == pytest.approx(math.sin(phase), abs=1e-4)
+    assert obs[0, -1].item() == pytest.approx(math.cos(phase), abs=1e-4)
+    last_physics_step = t0 + rate * (steps * dt - env.config.physics_dt)
+    expected = rate * reference.velocities(torch.tensor([last_physics_step], dtype=torch.float64))[0].numpy()
+    np.testing.assert_allclose(env.buffers.qd_ref.numpy()[0], expected, atol=0.02 * np.abs(expected).max())
+
+
+def test_a_cadence_past_the_motors_no_load_speed_raises_naming_the_command():
+    config = EnvConfig(
+        gait="residual", gait_config=GaitConfig(follows_command=True), command=CommandConfig(speed_range=(0.0, 3.0))
+    )
+    with pytest.raises(ValueError, match="left_hip joint = 35.2 rad/s .* at the command 3 m/s"):
+        BipedEnv(1, "cpu", dataclasses.replace(config, terrain=SMALL))
+    with pytest.raises(ValueError, match="min_speed=0.0"):
+        GaitConfig(min_speed=0.0)
 
 
 def test_gait_shorthands_and_bad_action_modes():

@@ -32,6 +32,7 @@ TASKS = {
     "study": (),
     "command": (
         "env.command.observed=true",
+        "env.gait_config.follows_command=true",
         "env.rewards.forward=0",
         "env.rewards.tracking=1",
         "env.rewards.power=0.02",
@@ -53,8 +54,9 @@ run's own:
   freezing the residual); ``foot_slip`` 0.2 (a loaded sole sliding at 0.5 m/s costs 0.05); ``flight`` 0.5 (both
   soles off the soil costs half a step's tracking: walking, not hopping, which a 0.48 m leg needs below a Froude
   number of 0.5, i.e. up to 1.5 m/s). The actions stay what ``--gait`` says (default ``residual``: the
-  reference gait's joint PD as the base, on which the residual torques set the speed; its foot placement pulls
-  the speed towards the gait's 0.5 m/s, which the policy learns to override).
+  reference gait's joint PD as the base, on which the residual torques balance the robot). The gait's cadence
+  follows the command (``env.gait_config.follows_command``: at 1.5 m/s it steps three times as often as at its own
+  0.5 m/s, with the same stride), so its foot placement and joint rates pull towards the commanded speed.
 """
 
 

@@ -391,15 +391,20 @@ def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
             )
 
 
-def check_gait_speeds(gait: GaitConfig, robot: RobotConfig, actuator: ActuatorConfig) -> None:
+def check_gait_speeds(config: EnvConfig, robot: RobotConfig) -> None:
     """Raise ValueError when a joint's no-load speed omega_0 is below the reference gait's own peak rate of that
-    joint: its motors could not move the robot along the reference."""
+    joint at its fastest (the clock rate of the highest command, :meth:`GaitConfig.clock_rate`): its motors could
+    not move the robot along the reference."""
+    gait, fastest = config.gait_config, config.command.speed_range[1]
+    rate = gait.clock_rate(fastest)
     _, qd, _ = GaitReference(gait, robot).table(GAIT_TABLE_SAMPLES)
-    for name, peak, omega_0 in zip(robot.joint_names, np.abs(qd).max(axis=0), actuator.no_load_speeds(robot)):
+    peaks = rate * np.abs(qd).max(axis=0)
+    for name, peak, omega_0 in zip(robot.joint_names, peaks, config.actuator.no_load_speeds(robot)):
         if omega_0 < peak:
+            pace = f" at the command {fastest:g} m/s" if gait.follows_command else ""
             raise ValueError(
                 f"actuator omega_0 of the {name} joint = {omega_0:g} rad/s is below the reference gait's peak rate of"
-                f" that joint, {peak:.3g} rad/s"
+                f" that joint{pace}, {peak:.3g} rad/s"
             )
 
 
@@ -460,7 +465,7 @@ class BipedEnv:
         grounds = draw_grounds(config.ground_ranges, num_worlds, config.seed) if config.ground_ranges.enabled else None
         self.ground = Ground(num_worlds, grounds or config.ground, self.wp_device, shared=rigid)
         if config.reference == "gait":
-            check_gait_speeds(config.gait_config, robot, config.actuator)
+            check_gait_speeds(config, robot)
         biped = build_model(
             num_worlds,
             self.wp_device,
@@ -550,7 +555,8 @@ class BipedEnv:
         table.q = wp.array(q, dtype=float, device=d)  # (sample, joint)
         table.qd = wp.array(qd, dtype=float, device=d)  # (sample, joint)
         table.swing = wp.array(swing, dtype=float, device=d)  # (sample, 2)
-        table.period = c.gait_config.period
+        table.period, table.speed = c.gait_config.period, c.gait_config.speed
+        table.follows_command, table.min_speed = int(c.gait_config.follows_command), c.gait_config.min_speed
         control.gait = table
         g, b = c.gait_config, joint_control.Balance()
         b.pitch_kp, b.pitch_kd, b.placement_kv, b.world_frame = g.pitch_kp, g.pitch_kd, g.placement_kv, g.world_frame
@@ -558,7 +564,7 @@ class BipedEnv:
         b.link_length = 0.5 * (self.robot.thigh_length + self.robot.shank_length)
         b.sole_offset = self.layout.sole_offset
         b.rigid_ground = int(c.soil == RIGID)
-        b.speed, b.leg_length = g.speed, g.hip_height - self.robot.foot_size[2]
+        b.leg_length = g.hip_height - self.robot.foot_size[2]
         control.balance = b
         kp, kd = c.gait_config.gains(self.robot) if c.action != "torque" else ([0.0] * joints, [0.0] * joints)
         a = Actuators()
@@ -641,7 +647,8 @@ class BipedEnv:
         e.time, e.return_so_far, e.last_return, e.last_distance = (self._zeros(n) for _ in range(4))
         e.count, e.length, e.last_length = (self._zeros(n, dtype=int) for _ in range(3))
         e.com_start, e.com_prev = self._zeros(n, dtype=wp.vec3), self._zeros(n, dtype=wp.vec3)
-        e.gait_offset, e.height_start = self._zeros(n), self._zeros(n)
+        e.gait_offset, e.gait_clock, e.height_start = self._zeros(n), self._zeros(n), self._zeros(n)
+        e.gait_rate = wp.ones(n, dtype=float, device=self.wp_device)
         return e
 
     def _reset_noise(self) -> kernels.ResetNoise:
@@ -766,6 +773,7 @@ class BipedEnv:
                 self.ended,
                 self.tables,
                 self.joint_control,
+                self.commands,
                 self.noise,
                 self.pushes,
                 self.episodes,
@@ -818,7 +826,15 @@ class BipedEnv:
         wp.launch(
             self._episode_kernels.finish_control_step,
             n,
-            inputs=[self.tables, self.rules, self.episodes, robot_state(s), self.buffers, self.commands],
+            inputs=[
+                self.tables,
+                self.rules,
+                self.episodes,
+                robot_state(s),
+                self.buffers,
+                self.commands,
+                self.joint_control.gait,
+            ],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
         )

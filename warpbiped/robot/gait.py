@@ -18,6 +18,9 @@ Frames and timing (SI units, angles in rad, joints in :attr:`~warpbiped.robot.Ro
   lifts ``H``; a stance ankle rests on the ground and moves backwards under the hip at ``v``, from ``E / 2``
   ahead to ``E / 2`` behind, ``E = v · (2 T − T_sw)``.
 * The gait is sagittal: a robot's roll joints (``biped11``) are held at 0, with no lateral weight shift.
+* With ``follows_command`` the gait's clock runs at ``r = v_g / v`` of real time, ``v_g = max(v_cmd, min_speed)``:
+  the cadence follows each world's commanded speed and the stride ``S`` stays, so the joint angles along a cycle are
+  the same and their rates scale by ``r`` (:meth:`GaitConfig.clock_rate`).
 """
 
 from __future__ import annotations
@@ -84,9 +87,16 @@ class GaitConfig:
     world_frame: float = 1.0
     """Balance: share of the pelvis pitch the swing leg and the torso compensate (1: their targets are in the
     world frame, 0: relative to the pelvis)."""
+    follows_command: bool = False
+    """The cadence follows each world's commanded speed v_cmd: the gait's clock runs at ``v_g / v``,
+    ``v_g = max(v_cmd, min_speed)``, with the stride kept (:meth:`clock_rate`); the joint-rate references, the
+    foot placement's speed error and a reset's forward speed are those of v_g. False: the gait walks at ``v``."""
+    min_speed: float = 0.25
+    """With ``follows_command``: the slowest gait speed v_g [m/s]; a command below it walks the gait at this speed
+    (a step of ``S / (2 min_speed)`` s), and the residual holds the robot back."""
 
     def __post_init__(self):
-        for name in ("step_length", "step_height", "step_duration", "hip_height"):
+        for name in ("step_length", "step_height", "step_duration", "hip_height", "min_speed"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"gait {name}={value!r} must be a positive number")
@@ -112,6 +122,11 @@ class GaitConfig:
     def stance_excursion(self) -> float:
         """Distance E [m] a stance ankle moves backwards relative to the hip, ``v (2 T − T_sw)``."""
         return self.speed * (self.period - self.swing_duration)
+
+    def clock_rate(self, command: float) -> float:
+        """Rate r [-] of the gait clock under the commanded speed ``command`` [m/s]: ``max(command, min_speed) / v``
+        with ``follows_command``, else 1 (the device's copy: :func:`warpbiped.kernels.joint_control.gait_rate`)."""
+        return max(command, self.min_speed) / self.speed if self.follows_command else 1.0
 
     def gains(self, robot: RobotConfig = RobotConfig()) -> tuple[list[float], list[float]]:
         """(kp, kd) of each of ``robot``'s joints, in its joint order (a roll joint has its segment's gains)."""
