@@ -275,6 +275,22 @@ def soil_laws_table(runs: dict) -> str:
     return markdown_table(["run", "trained under", "evaluated under", "episodes, where", *GAIT_HEADER], rows)
 
 
+def command_table(runs: dict) -> str:
+    """The command-task seeds per condition (``eval_command_PART_WHERE.json``): falls, the per-episode tracking RMS
+    (1 s averages after the first 2 s; median / p90 over episodes) and the gait, without the distance's success."""
+    rows = []
+    for name, run, file, result, _ in matching_evals(runs, r"eval_command_(\w+?)_(\w+)\.json"):
+        for condition, soil in result["soils"].items():
+            rms = soil["gait"]["tracking_rms_m_s"]
+            tracking = f"{rms['median']:.3f} / {rms['p90']:.3f}" if rms.get("median") is not None else "—"
+            push = result["pushes"]
+            pushes = f", {push['count']} pushes of {push['force']:g} N" if push["count"] else ""
+            where = episodes_cell(run, file, result)
+            rows.append([link(name), condition + pushes, where, tracking, *gait_cells(soil)[1:]])
+    header = ["run", "condition", "episodes, where", "tracking RMS median / p90 [m/s]", *GAIT_HEADER[1:]]
+    return markdown_table(header, rows)
+
+
 def page_tables() -> dict[Path, dict[str, str]]:
     """Page -> {table name: its markdown}."""
     runs = load_runs()
@@ -287,6 +303,7 @@ def page_tables() -> dict[Path, dict[str, str]]:
             "four_soils": four_soils_table(runs),
             "robot_model": robot_model_table(runs),
             "soil_laws": soil_laws_table(runs),
+            "command": command_table(runs),
         },
     }
 
