@@ -796,18 +796,13 @@ class BipedEnv:
         wp.launch(
             self._episode_kernels.begin_episodes,
             n,
-            inputs=[
-                self.ended,
-                self.tables,
-                self.rules,
-                self.episodes,
-                robot_state(s),
-                self.buffers,
-                self.commands,
-                self.obs,
-            ],
+            inputs=[self.ended, *self._episode_inputs(s), self.obs],
             device=d,
         )
+
+    def _episode_inputs(self, state: newton.State) -> list:
+        """The arguments ``begin_episodes`` and ``finish_control_step`` share, in their order."""
+        return [self.tables, self.rules, self.episodes, robot_state(state), self.buffers, self.commands]
 
     def _control_step(self):
         """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
@@ -826,15 +821,7 @@ class BipedEnv:
         wp.launch(
             self._episode_kernels.finish_control_step,
             n,
-            inputs=[
-                self.tables,
-                self.rules,
-                self.episodes,
-                robot_state(s),
-                self.buffers,
-                self.commands,
-                self.joint_control.gait,
-            ],
+            inputs=[*self._episode_inputs(s), self.joint_control.gait],
             outputs=[self.obs, self.terms, self.reward, self.terminated, self.truncated, self.nonfinite],
             device=d,
         )
