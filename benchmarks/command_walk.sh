@@ -3,17 +3,20 @@
 #   train: the command task (`--task command`, residual PPO) over random soils, random ground (env.ground_ranges:
 #          flat, slopes within +-8 deg, rough fields up to 3 cm RMS) and 3 pushes of 80 N per episode, one run per
 #          seed of SEEDS (default "0 1 2"), all at once on the card, WALL seconds of training each (default 480;
-#          the evaluations every EVAL_EVERY s (default 90) during training come on top of it);
-#   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition: commanded 0.5 / 1.0 / 1.5 m/s on
-#          soft soil; at 1.0 m/s slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m, the soils mid, lete_sand
-#          and soft_half_kphi, and soft soil with 3 pushes of 80 N;
+#          the evaluations of 256 worlds, EVAL_SECONDS long (default 30), every EVAL_EVERY s (default 90) during
+#          training come on top of it); RESUME=1 continues the runs in OUT up to WALL seconds in all;
+#   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition, in the groups of EVALS (default
+#          "speeds grounds soils pushes"): speeds, commanded 0.5 / 1.0 / 1.5 m/s on soft soil; at 1.0 m/s,
+#          grounds: slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m; soils: mid, lete_sand and
+#          soft_half_kphi; pushes: soft soil with 3 pushes of 80 N;
 #   study: the study's setup (torque actions, its observation and reward, alive bonus) trained WALL_STUDY seconds
 #          (default 200) under the actuator model, and evaluated (10 m to succeed);
 #   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s.
 # ROBOT picks the robot (default biped7; biped11 for the frontal-plane biped with its free root, whose evaluations
 # add the frontal block: peak roll and yaw, sideways drift).
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
-# usage: OUT=out/command_walk [SEEDS="0 1 2"] [WALL=480] [ROBOT=biped7] [PARTS="train eval study video"] bash benchmarks/command_walk.sh
+# usage: OUT=out/command_walk [SEEDS="0 1 2"] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
+#        [PARTS="train eval study video"] bash benchmarks/command_walk.sh
 set -u
 OUT=${OUT:-out/command_walk}
 SEEDS=${SEEDS:-0 1 2}
@@ -30,25 +33,29 @@ E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
 
 train() {
   for seed in $SEEDS; do
-    warpbiped train $TASK --seed "$seed" --eval-worlds 256 --eval-every-s "${EVAL_EVERY:-90}" --eval-seconds 30 \
-      --total-steps 2000000000 --set train.max_wall_s="$WALL" --out "$OUT/runs/seed$seed" \
-      > "$OUT/train_seed$seed.log" 2>&1 &
+    warpbiped train $TASK --seed "$seed" --eval-worlds 256 --eval-every-s "${EVAL_EVERY:-90}" \
+      --eval-seconds "${EVAL_SECONDS:-30}" --total-steps 2000000000 --set train.max_wall_s="$WALL" \
+      --out "$OUT/runs/seed$seed" ${RESUME:+--resume} >> "$OUT/train_seed$seed.log" 2>&1 &
   done
   wait
   tail -n 2 "$OUT"/train_seed*.log | cut -c1-400
 }
 
+declare -A GROUP=(
+  [speeds]="--soil soft --ground flat --command 0.5 1.0 1.5"
+  [grounds]="--soil soft --ground slope:6 slope:-6 rough:0.02:0.5 --command 1.0"
+  [soils]="--soil mid lete_sand soft_half_kphi --ground flat --command 1.0"
+  [pushes]="--soil soft --ground flat --command 1.0 --push 3 --push-force 80"
+)
+
 evals() {
   for seed in $SEEDS; do
-    local c="--checkpoint $OUT/runs/seed$seed/checkpoints/best.pt" o="$OUT/eval/seed$seed"
-    warpbiped eval $E $c --soil soft --ground flat --command 0.5 1.0 1.5 --out "${o}_speeds" \
-      > "${o}_speeds.log" 2>&1 &
-    warpbiped eval $E $c --soil soft --ground slope:6 slope:-6 rough:0.02:0.5 --command 1.0 --out "${o}_grounds" \
-      > "${o}_grounds.log" 2>&1 &
-    warpbiped eval $E $c --soil mid lete_sand soft_half_kphi --ground flat --command 1.0 --out "${o}_soils" \
-      > "${o}_soils.log" 2>&1 &
-    warpbiped eval $E $c --soil soft --ground flat --command 1.0 --push 3 --push-force 80 --out "${o}_pushes" \
-      > "${o}_pushes.log" 2>&1 &
+    for group in ${EVALS:-speeds grounds soils pushes}; do
+      [ -n "${GROUP[$group]:-}" ] || { echo "command_walk.sh: unknown group '$group' in EVALS" >&2; exit 2; }
+      local o="$OUT/eval/seed${seed}_$group"
+      warpbiped eval $E --checkpoint "$OUT/runs/seed$seed/checkpoints/best.pt" ${GROUP[$group]} --out "$o" \
+        > "$o.log" 2>&1 &
+    done
   done
   wait
   for log in "$OUT"/eval/*.log; do echo "== $log"; grep -A6 "^condition\|^gait" "$log" | cut -c1-260; done

@@ -68,6 +68,8 @@ class Pushes:
     """Start time of each push of the current episode [s], ``(world, count)``."""
     vector: wp.array2d(dtype=wp.vec3)
     """Force of each push [N], world frame, ``(world, count)``."""
+    level: wp.array(dtype=float)
+    """Each world's push level ℓ in [0, 1]: its pushes have the force ``force · ℓ``, ``(world,)``."""
 
 
 @wp.kernel
@@ -88,6 +90,22 @@ def episode_ends(
 ):
     world = wp.tid()
     ended[world] = terminated[world] or truncated[world]
+
+
+@wp.kernel
+def advance_push_levels(
+    terminated: wp.array(dtype=wp.bool),
+    truncated: wp.array(dtype=wp.bool),
+    step: float,
+    level: wp.array(dtype=float),
+):
+    """The push curriculum: level <- clamp(level + step, 0, 1) after an episode that reached its time limit,
+    clamp(level - step, 0, 1) after a fall."""
+    world = wp.tid()
+    if truncated[world]:
+        level[world] = wp.min(level[world] + step, 1.0)
+    elif terminated[world]:
+        level[world] = wp.max(level[world] - step, 0.0)
 
 
 @wp.kernel
@@ -264,7 +282,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
             else:
                 angle = 2.0 * wp.pi * wp.randf(rng)
                 direction = wp.vec3(wp.cos(angle), wp.sin(angle), 0.0)
-            pushes.vector[world, p] = pushes.force * direction
+            pushes.vector[world, p] = pushes.force * pushes.level[world] * direction
 
     @wp.kernel(module="unique")
     def begin_episodes(

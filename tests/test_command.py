@@ -218,9 +218,10 @@ def test_eval_bad_command_or_ground_exits_2(tmp_path, capsys, flags, named):
 def test_train_command_task_observes_the_command_and_logs_the_tracking_error(tmp_path, capsys, one_torch_thread):
     run = tmp_path / "run"
     args = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--algo", "ppo", "--out", str(run)]
-    assert main([*args, "--task", "command", "--set", "train.log_every=10", "--set", "env.rewards.flight=1"]) == 0
+    assert main([*args, "--task", "command", "--set", "train.log_every=10", "--set", "env.rewards.flight=2"]) == 0
     env = json.loads((run / "config.json").read_text())["env"]
-    assert env["command"]["observed"] is True and env["rewards"]["flight"] == 1.0  # --set after the task
+    assert env["command"]["observed"] is True and env["rewards"]["flight"] == 2.0  # --set after the task
+    assert env["pushes"]["curriculum_step"] == 0.25
     assert (env["rewards"]["forward"], env["rewards"]["tracking"], env["rewards"]["lateral"]) == (0.0, 1.0, 1.0)
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     train = [row for row in rows if row["row"] == "train"]

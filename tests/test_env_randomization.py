@@ -5,10 +5,12 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+import warp as wp
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, PushConfig
 from warpbiped.env.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, sinkage_range
+from warpbiped.kernels import env as kernels
 from warpbiped.robot import RobotConfig
 from warpbiped.robot.gait import GaitReference
 from warpbiped.soil import SOIL_PRESETS
@@ -103,6 +105,8 @@ def test_bad_ranges_and_noise_raise():
         PushConfig(count=-1)
     with pytest.raises(ValueError, match="earliest"):
         EnvConfig(episode_seconds=1.0, pushes=PushConfig(count=1, earliest=2.0))
+    with pytest.raises(ValueError, match="curriculum_step=1.5"):
+        PushConfig(count=1, curriculum_step=1.5)
 
 
 def test_random_soil_gives_each_world_its_own_soil():
@@ -168,3 +172,34 @@ def test_pushes_change_the_trajectory_only_after_their_start():
         after = end > start[world] + env.control_dt
         assert before.any() and after.any()
         assert (rows[after, world] - quiet[after, world]).abs().amax(dim=1).min() > 1e-4
+
+
+def test_push_levels_rise_after_a_time_limit_fall_after_a_fall_and_stay_in_0_1():
+    """advance_push_levels against its closed form: ±step, clamped to [0, 1], unchanged while the episode runs."""
+    level = wp.array([0.0, 0.5, 0.9, 0.1, 0.5], dtype=float, device="cpu")
+    terminated = wp.array([False, False, False, True, True], dtype=wp.bool, device="cpu")
+    truncated = wp.array([True, False, True, False, False], dtype=wp.bool, device="cpu")
+    wp.launch(kernels.advance_push_levels, 5, inputs=[terminated, truncated, 0.25, level], device="cpu")
+    np.testing.assert_allclose(level.numpy(), [0.25, 0.5, 1.0, 0.0, 0.25])
+
+
+def test_the_push_curriculum_scales_each_worlds_pushes_and_evaluations_push_in_full():
+    pushes = PushConfig(count=1, force=80.0, duration=0.05, earliest=0.1, curriculum_step=0.5)
+    config = EnvConfig(terrain=SMALL, gait="stand", episode_seconds=0.2, pushes=pushes, seed=3)
+    env = BipedEnv(2, "cpu", config)
+    env.reset()
+    levels, forces = [], []
+    for _ in range(3):  # three episodes of 10 control steps, each reaching its time limit
+        levels.append(env.pushes.level.numpy().copy())
+        forces.append(np.abs(env.push_schedule()[:, 0, 1]))
+        for _ in range(10):
+            _, _, terminated, truncated, info = env.step(torch.zeros(2, 7))
+        assert truncated.all() and not terminated.any()
+        np.testing.assert_allclose(info["push_level"].numpy(), np.minimum(levels[-1] + 0.5, 1.0))
+    np.testing.assert_allclose(levels, [[0.0, 0.0], [0.5, 0.5], [1.0, 1.0]])
+    np.testing.assert_allclose(forces, [[0.0, 0.0], [40.0, 40.0], [80.0, 80.0]], rtol=1e-6)
+    full = BipedEnv(2, "cpu", config.for_evaluation())
+    full.reset()
+    assert config.for_evaluation().pushes.curriculum_step == 0.0
+    np.testing.assert_allclose(full.pushes.level.numpy(), 1.0)
+    np.testing.assert_allclose(np.abs(full.push_schedule()[:, 0, 1]), 80.0)

@@ -153,7 +153,7 @@ def _train(args, device) -> dict:
     evaluator = None
     if args.eval_worlds and distributed.is_main():
         with naming_flags({"episode_seconds": "--eval-seconds"}):
-            eval_config = dataclasses.replace(env_config, episode_seconds=args.eval_seconds)
+            eval_config = dataclasses.replace(env_config.for_evaluation(), episode_seconds=args.eval_seconds)
         evaluator = Evaluator(
             BipedEnv(args.eval_worlds, device, eval_config),
             args.eval_seconds,

@@ -124,6 +124,12 @@ class PushConfig:
     Each episode has ``count`` pushes of ``force`` [N] for ``duration`` [s]; push k starts at a uniform time
     in the k-th of ``count`` equal slots of [``earliest``, episode end), in a random direction: ±x with the
     planar root, uniform in the horizontal plane with the free one. Drawn at each reset on the device.
+
+    With a ``curriculum_step`` s > 0 (training), each world's pushes have the force ``force · ℓ`` of its level
+    ℓ in [0, 1]: ℓ starts at 0 and after each episode moves to ``clamp(ℓ + s, 0, 1)`` if the episode reached its
+    time limit, ``clamp(ℓ − s, 0, 1)`` if the robot fell (:func:`~warpbiped.kernels.env.advance_push_levels`), so a
+    world meets full pushes once it survives the smaller ones. Evaluations run without it
+    (:meth:`EnvConfig.for_evaluation`).
     """
 
     count: int = 0
@@ -134,10 +140,14 @@ class PushConfig:
     """Push duration [s]."""
     earliest: float = 1.0
     """No push starts before this time of the episode [s]."""
+    curriculum_step: float = 0.0
+    """Change of a world's push level per episode, in [0, 1]; 0: every push has the full ``force``."""
 
     def __post_init__(self):
         if not (isinstance(self.count, int) and self.count >= 0):
             raise ValueError(f"pushes count={self.count!r} must be a whole number >= 0")
+        if not 0.0 <= self.curriculum_step <= 1.0:
+            raise ValueError(f"pushes curriculum_step={self.curriculum_step!r} must be in [0, 1]")
         for name, positive in (("force", False), ("duration", True), ("earliest", False)):
             value = getattr(self, name)
             if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
@@ -321,6 +331,10 @@ class EnvConfig:
     @property
     def substeps(self) -> int:
         return int(round(self.control_dt / self.physics_dt))
+
+    def for_evaluation(self) -> "EnvConfig":
+        """This env as an evaluation runs it: every push at its full force (no push curriculum)."""
+        return dataclasses.replace(self, pushes=dataclasses.replace(self.pushes, curriculum_step=0.0))
 
     @property
     def root_joint(self) -> str:
@@ -666,7 +680,8 @@ class BipedEnv:
         p.planar = int(c.root_joint == "planar")
         p.start = self._zeros(n, max(c.pushes.count, 1))  # (world, push) [s]
         p.vector = self._zeros(n, max(c.pushes.count, 1), dtype=wp.vec3)  # (world, push) [N]
-        return p
+        p.level = wp.full(n, 0.0 if c.pushes.curriculum_step > 0.0 else 1.0, dtype=float, device=self.wp_device)
+        return p  # p.level: (world,) [-]
 
     def _commands(self) -> terms.Commands:
         c, n = self.config, self.num_worlds
@@ -715,6 +730,7 @@ class BipedEnv:
             "joint_power_w": view(b.joint_power),
             "joint_speed_peak_rad_s": view(b.joint_speed_peak),
             "envelope_share": view(b.envelope_share),
+            "push_level": view(self.pushes.level),
             "command_m_s": view(k.speed),
             "command_error_m_s": view(k.error),
             "nonfinite": view(self.nonfinite),
@@ -826,6 +842,13 @@ class BipedEnv:
             device=d,
         )
         wp.copy(self.final_obs, self.obs)
+        if self.config.pushes.count > 0 and self.config.pushes.curriculum_step > 0.0:
+            wp.launch(
+                kernels.advance_push_levels,
+                n,
+                inputs=[self.terminated, self.truncated, self.config.pushes.curriculum_step, self.pushes.level],
+                device=d,
+            )
         wp.launch(kernels.episode_ends, n, inputs=[self.terminated, self.truncated, self.ended], device=d)
         self._reset_ended()
 
