@@ -203,3 +203,30 @@ def test_the_push_curriculum_scales_each_worlds_pushes_and_evaluations_push_in_f
     assert config.for_evaluation().pushes.curriculum_step == 0.0
     np.testing.assert_allclose(full.pushes.level.numpy(), 1.0)
     np.testing.assert_allclose(np.abs(full.push_schedule()[:, 0, 1]), 80.0)
+
+
+def test_a_resumed_run_keeps_the_push_levels_of_its_checkpoint(tmp_path, one_torch_thread):
+    """Run 1 checkpoints its env's push levels at its end; run 2, a fresh env resumed from that checkpoint (with no
+    step left to take), holds those levels and pushes with them, not from 0."""
+    from warpbiped.train import ppo
+    from warpbiped.train.checkpoint import load_checkpoint
+    from warpbiped.train.config import LoopConfig
+
+    pushes = PushConfig(count=1, force=80.0, duration=0.05, earliest=0.1, curriculum_step=0.25)
+    config = EnvConfig(terrain=SMALL, episode_seconds=1.0, pushes=pushes, seed=3)
+    algo = ppo.configure("ppo", "cpu", 2)
+    first = BipedEnv(2, "cpu", config)
+    first.load_curriculum_state({"push_level": torch.tensor([0.5, 1.0])})
+    loop = LoopConfig(total_transitions=2 * algo.num_steps_per_env, log_every=1)
+    ppo.train(first, algo, tmp_path, loop, env_config=config, progress=False)
+    (path,) = sorted((tmp_path / "checkpoints").glob("checkpoint_*.pt"))
+    saved = load_checkpoint(path)["env_curriculum"]["push_level"].numpy()
+    np.testing.assert_array_equal(saved, first.pushes.level.numpy())
+    assert saved.max() > 0.0  # not the fresh env's levels
+
+    second = BipedEnv(2, "cpu", config)
+    ppo.train(second, algo, tmp_path, loop, resume=True, env_config=config, progress=False)
+    np.testing.assert_array_equal(second.pushes.level.numpy(), saved)
+    np.testing.assert_allclose(np.abs(second.push_schedule()[:, 0, 1]), 80.0 * saved, rtol=1e-6)
+    with pytest.raises(ValueError, match=r"push_level of shape \(3,\) does not fit 2 worlds"):
+        second.load_curriculum_state({"push_level": torch.zeros(3)})

@@ -275,11 +275,18 @@ def soil_laws_table(runs: dict) -> str:
     return markdown_table(["run", "trained under", "evaluated under", "episodes, where", *GAIT_HEADER], rows)
 
 
+COMMAND_RUNS = "ppo_command_curriculum_seed"
+"""Name prefix of the command task's current seeds, the runs of the ``command`` table (the earlier series stay in
+the ``runs`` and ``evals`` tables)."""
+
+
 def command_table(runs: dict) -> str:
-    """The command-task seeds per condition (``eval_command_PART_WHERE.json``): falls, the per-episode tracking RMS
-    (1 s averages after the first 2 s; median / p90 over episodes) and the gait, without the distance's success."""
+    """The command-task seeds (:data:`COMMAND_RUNS`) per condition (``eval_command_PART_WHERE.json``): falls, the
+    per-episode tracking RMS (1 s averages after the first 2 s; median / p90 over episodes) and the gait, without the
+    distance's success."""
     rows = []
-    for name, run, file, result, _ in matching_evals(runs, r"eval_command_(\w+?)_(\w+)\.json"):
+    current = {name: run for name, run in runs.items() if name.startswith(COMMAND_RUNS)}
+    for name, run, file, result, _ in matching_evals(current, r"eval_command_(\w+?)_(\w+)\.json"):
         for condition, soil in result["soils"].items():
             rms = soil["gait"]["tracking_rms_m_s"]
             tracking = f"{rms['median']:.3f} / {rms['p90']:.3f}" if rms.get("median") is not None else "—"

@@ -217,10 +217,11 @@ class Run:
     steps, at the first metrics row after ``checkpoint_every_s`` seconds without one, at the end, and when the run
     is interrupted (KeyboardInterrupt, or one of :data:`STOP_SIGNALS` inside ``with run:``, see
     :class:`StopSignals`: the run then ends normally with ``interrupted`` and ``signal``); they hold ``algo``, the
-    algorithm's state (networks, optimisers, normaliser), the counters, the config (a dict) and the env config,
-    and never a NaN (the write refuses one, on every path, the interrupt of several ranks included). Per-rank
-    state (replay buffer, rollout, exploration noise, RNG) is not saved: a resumed run resets the env (episodes
-    restart), re-seeds its exploration and refills its buffer.
+    algorithm's state (networks, optimisers, normaliser), the env's curriculum (rank 0's push levels), the
+    counters, the config (a dict) and the env config, and never a NaN (the write refuses one, on every path, the
+    interrupt of several ranks included). Per-rank state (replay buffer, rollout, exploration noise, RNG) is not
+    saved: a resumed run resets the env (episodes restart, at the saved push levels), re-seeds its exploration and
+    refills its buffer.
 
     Resuming takes the newest checkpoint that reads; a newer one that does not is renamed with the suffix
     :data:`UNREADABLE` (no longer read nor rotated) and named on stderr. A fresh
@@ -332,14 +333,23 @@ class Run:
 
     def attach(self, agent, normalizer: ObsNormalizer, actor: Callable[[], nn.Module], learner: LearnerStats) -> None:
         """Bind the algorithm's learner: a resumed run's checkpoint is loaded into ``agent`` (which has
-        ``state_dict``/``load_state_dict``) and ``normalizer``, and checkpoints save both; ``actor()`` after the
+        ``state_dict``/``load_state_dict``), ``normalizer`` and the env's curriculum (a BipedEnv's
+        ``curriculum_state``, restored before the first reset), and checkpoints save all three; ``actor()`` after the
         normaliser is the current deterministic policy (for evaluation); ``learner`` holds the learner's
         statistics for the metrics rows. Then seeds torch with this rank's and session's seed, so that each
         explores differently."""
+        carried = getattr(self.env, "curriculum_state", None)
         if self.saved is not None:
             agent.load_state_dict(self.saved["agent"])
             normalizer.load_state_dict(self.saved["obs_normalizer"])
-        self._state = lambda: {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict()}
+            if carried is not None and "env_curriculum" in self.saved:
+                self.env.load_curriculum_state(self.saved["env_curriculum"])
+
+        def state() -> dict:
+            env_part = {} if carried is None else {"env_curriculum": carried()}
+            return {"agent": agent.state_dict(), "obs_normalizer": normalizer.state_dict(), **env_part}
+
+        self._state = state
         self._policy = lambda: NormalizedPolicy(actor(), normalizer)
         self._learner = learner
         torch.manual_seed(self.seed)

@@ -899,6 +899,19 @@ class BipedEnv:
         """Newton's state of the current step, for a Newton viewer's ``log_state`` (it reads, never writes it)."""
         return self.state_0
 
+    def curriculum_state(self) -> dict[str, torch.Tensor]:
+        """What a training checkpoint keeps of the env, so that a resumed run goes on where it stopped: the push
+        curriculum's levels ``push_level (world,)`` (a copy)."""
+        return {"push_level": wp.to_torch(self.pushes.level).clone()}
+
+    def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None:
+        """Restore :meth:`curriculum_state` (before the first reset: the coming pushes take these levels); a
+        ValueError names a level array of another shape."""
+        level = torch.as_tensor(state["push_level"], dtype=torch.float32)
+        if tuple(level.shape) != (self.num_worlds,):
+            raise ValueError(f"push_level of shape {tuple(level.shape)} does not fit {self.num_worlds} worlds")
+        wp.to_torch(self.pushes.level).copy_(level)
+
     def push_schedule(self) -> np.ndarray:
         """The pushes of each world's current episode: ``(world, push, 4)`` rows of start time [s] and force
         (x, y, z) [N] (copied to the host)."""
