@@ -36,6 +36,10 @@ FOOT_LOADED_FORCE = wp.constant(1.0)
 """Soil normal force [N] above which a foot is loaded."""
 FOOT_CONTACT_HEIGHT = wp.constant(0.005)
 """On rigid ground a foot is loaded while its sole is less than this [m] above the ground level."""
+STANCE_WEIGHT_SHARE = wp.constant(0.2)
+"""A foot is in stance while its soil normal force (mean over the control step) exceeds this share of the robot's
+weight (on rigid ground, which has no soil forces, while its sole is within ``FOOT_CONTACT_HEIGHT`` of the ground):
+the ``flight`` reward term, and the gait measures' stances, flight share and duty factor."""
 COMMAND_STREAM = wp.constant(0xC0DE)
 """Mixed into an episode's stream to derive the streams of its commands, apart from its reset draws."""
 COT_SPEED_FLOOR = wp.constant(0.5)
@@ -304,7 +308,7 @@ def reward_power(m: Any) -> float:
 
 @wp.func
 def reward_flight(m: Any) -> float:
-    """-1 when neither foot is loaded over the control step, else 0."""
+    """-1 when neither foot is in stance over the control step (``STANCE_WEIGHT_SHARE``), else 0."""
     return -m.flight
 
 
@@ -334,7 +338,7 @@ REWARD_TERMS = (
     RewardTerm(
         "power", reward_power, f"per unit mean mechanical power / (M g max(|v_cmd|, {COT_SPEED_FLOOR} m/s)) (penalty)"
     ),
-    RewardTerm("flight", reward_flight, "per control step with neither foot loaded (penalty)"),
+    RewardTerm("flight", reward_flight, "per control step with neither foot in stance (penalty)"),
 )
 """Every reward term, in the order of ``EpisodeRules.weights`` and ``info["reward_terms"]``."""
 
@@ -406,7 +410,7 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         power: float
         """Mean total mechanical power P = sum_k |tau_k qd_k| over the control step [W]."""
         flight: float
-        """1 when neither foot is loaded (see :func:`measure`), else 0."""
+        """1 when neither foot is in stance (see :func:`measure`), else 0."""
         command: float
         """Commanded forward speed v_cmd over the control step [m/s]."""
         next_command: float
@@ -434,10 +438,11 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         commands: Commands,
         world: int,
     ):
-        """The :class:`Measurements` of one world. A foot is loaded when its mean soil normal force over the
-        control step exceeds ``FOOT_LOADED_FORCE`` (on rigid ground: its sole is within ``FOOT_CONTACT_HEIGHT`` of
-        the ground). The coming step's command is the draw after the episode's ``length`` control steps so far,
-        from the stream of its reset draws (episode ``count - 1``)."""
+        """The :class:`Measurements` of one world. A foot is loaded (its slip counts) when its mean soil normal
+        force over the control step exceeds ``FOOT_LOADED_FORCE``, and in stance (no flight) when that force exceeds
+        ``STANCE_WEIGHT_SHARE`` of the weight; on rigid ground both while its sole is within
+        ``FOOT_CONTACT_HEIGHT`` of the ground. The coming step's command is the draw after the episode's ``length``
+        control steps so far, from the stream of its reset draws (episode ``count - 1``)."""
         m = Measurements()
         com = centre_of_mass(tables, state, world)
         m.com = wp.spatial_top(com)
@@ -471,10 +476,11 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
             foot = tables.feet[world, f]
             p = wp.transform_get_translation(state.body_q[foot])
             sole = p[2] - tables.sole_offset - ground_level(rules.ground, world, p[0], p[1])
-            loaded = m.foot_force[f] > FOOT_LOADED_FORCE or (rules.rigid_ground != 0 and sole < FOOT_CONTACT_HEIGHT)
+            touching = rules.rigid_ground != 0 and sole < FOOT_CONTACT_HEIGHT
             v = wp.spatial_top(state.body_qd[foot])
-            if loaded:
+            if m.foot_force[f] > FOOT_LOADED_FORCE or touching:
                 slip += v[0] * v[0] + v[1] * v[1]
+            if m.foot_force[f] * rules.inverse_weight > STANCE_WEIGHT_SHARE or touching:
                 flight = 0.0
         m.foot_slip = slip
         m.flight = flight

@@ -15,6 +15,7 @@ from warpbiped.cli import main
 from warpbiped.env import BipedEnv, CommandConfig, EnvConfig, RewardWeights, observation_names
 from warpbiped.env.randomization import GroundRanges, draw_grounds
 from warpbiped.frontends.evaluate import Condition, conditions, tracking_rms
+from warpbiped.kernels.terms import STANCE_WEIGHT_SHARE
 from warpbiped.robot import RobotConfig
 from warpbiped.soil.ground import GroundConfig
 from warpbiped.train.config import apply_overrides
@@ -78,11 +79,14 @@ def test_tracking_and_power_terms_are_their_closed_forms_of_the_state():
     torch.testing.assert_close(info["reward_terms"]["tracking"] + info["reward_terms"]["power"], reward)
 
 
-def test_the_flight_term_fires_when_both_feet_are_off_the_soil():
+def test_the_flight_term_fires_when_neither_foot_is_in_stance():
+    """Standing, each sole bears about half the weight: no flight; lifted 30 cm, neither: flight."""
     env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, gait="stand", rewards=RewardWeights(flight=2.0)))
     env.reset()
-    _, _, _, _, info = env.step(torch.zeros(1, 7))
-    assert (info["foot_force_n"] > 1.0).all() and info["reward_terms"]["flight"].item() == 0.0
+    for _ in range(5):
+        _, _, _, _, info = env.step(torch.zeros(1, 7))
+    stance = STANCE_WEIGHT_SHARE * env.robot.weight
+    assert (info["foot_force_n"] > stance).all() and info["reward_terms"]["flight"].item() == 0.0
     s = env.state_0
     q = s.joint_q.numpy().copy()
     q[env._root_z.numpy()] += 0.3  # lift the robot 30 cm: both soles off the soil

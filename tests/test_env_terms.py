@@ -15,7 +15,7 @@ from warpbiped.env import (
     observation_names,
 )
 from warpbiped.env.snapshot import rotate
-from warpbiped.kernels.terms import OBSERVATION_TERMS
+from warpbiped.kernels.terms import OBSERVATION_TERMS, STANCE_WEIGHT_SHARE
 from warpbiped.robot import JOINT_NAMES, RobotConfig
 
 
@@ -120,6 +120,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
     _, reward, _, _, info = env.step(a2)
     m = host_measurements(env, 0)
     loaded = info["foot_force_n"][0].numpy() > 1.0
+    in_stance = info["foot_force_n"][0].numpy() > STANCE_WEIGHT_SHARE * RobotConfig().weight
     raw = {
         "forward": (m["com"][0] - com_prev[0]) / env.control_dt,
         "lateral": -abs(m["com"][1] - com_start[1]),
@@ -132,7 +133,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
         "orientation": -(m["up"][0] ** 2 + m["up"][1] ** 2),
         "tracking": np.exp(-(((m["com"][0] - com_prev[0]) / env.control_dt - command) ** 2) / 0.5**2),
         "power": -info["joint_power_w"][0].sum().item() / (RobotConfig().weight * max(abs(command), 0.5)),
-        "flight": -float(not loaded.any()),
+        "flight": -float(not in_stance.any()),
         "roll": -(np.arctan2(-m["pelvis_up"][1], m["pelvis_up"][2]) ** 2),  # planar root: 0
         "yaw": -(np.arctan2(m["pelvis_forward"][1], m["pelvis_forward"][0]) ** 2),  # planar root: 0
     }

@@ -52,8 +52,8 @@ run's own:
   The penalties are set so that a walk at the commanded speed keeps most of its tracking reward: ``power`` 0.02
   (per unit cost of transport at the command: the reference gait's 1 to 15 on rigid to soft ground costs 0.02 to
   0.3 per step); ``action_rate`` 0.05 (an action that jumps by 1 on every joint costs 0.05: smooth torques without
-  freezing the residual); ``foot_slip`` 0.2 (a loaded sole sliding at 0.5 m/s costs 0.05); ``flight`` 1 (both
-  soles off the soil costs a whole step's tracking: walking, not hopping, which a 0.48 m leg needs below a Froude
+  freezing the residual); ``foot_slip`` 0.2 (a loaded sole sliding at 0.5 m/s costs 0.05); ``flight`` 1 (neither
+  sole in stance costs a whole step's tracking: walking, not hopping, which a 0.48 m leg needs below a Froude
   number of 0.5, i.e. up to 1.5 m/s). Pushes, where the run asks for them (``env.pushes.count``), come with the push
   curriculum (``env.pushes.curriculum_step`` 0.25: a world meets its full pushes after four episodes it survived, from
   none at first; evaluations push in full). The actions stay what ``--gait`` says (default ``residual``: the reference

@@ -63,7 +63,7 @@ class GaitLog:
     """Control step [s]."""
     stance_force_n: float | None
     """A foot is in stance while its soil normal force exceeds this [N]
-    (:data:`~warpbiped.frontends.evaluate.STANCE_WEIGHT_SHARE` of the weight); None on rigid ground, which reports no
+    (:data:`~warpbiped.kernels.terms.STANCE_WEIGHT_SHARE` of the weight); None on rigid ground, which reports no
     soil forces: no flight share."""
     omega_0_rad_s: Tensor
     """No-load speed of each joint's motor, ``(joint,)`` [rad/s]
@@ -80,7 +80,8 @@ def gait_log(env) -> GaitLog | None:
     env_module = sys.modules.get("warpbiped.env")
     if env_module is None or not isinstance(env, env_module.BipedEnv):
         return None
-    from warpbiped.frontends.evaluate import STANCE_WEIGHT_SHARE, motor_no_load_speeds
+    from warpbiped.frontends.evaluate import motor_no_load_speeds
+    from warpbiped.kernels.terms import STANCE_WEIGHT_SHARE
     from warpbiped.soil import RIGID
 
     return GaitLog(

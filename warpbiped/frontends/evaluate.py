@@ -32,7 +32,7 @@ import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.env.snapshot import Snapshot, rotate
-from warpbiped.kernels.terms import FOOT_CONTACT_HEIGHT
+from warpbiped.kernels.terms import FOOT_CONTACT_HEIGHT, STANCE_WEIGHT_SHARE
 from warpbiped.paths import json_text
 from warpbiped.robot import GRAVITY, ActuatorConfig, RobotConfig
 from warpbiped.soil import RIGID
@@ -45,10 +45,6 @@ SNAPSHOTS = 8
 SUCCESS_DISTANCE = 25.0
 """Default distance [m] an episode must walk to count as a success."""
 
-STANCE_WEIGHT_SHARE = 0.2
-"""A foot is in stance while its soil normal force exceeds this share of the robot's weight (on rigid ground, which
-has no soil forces, while its sole is within the env's ``FOOT_CONTACT_HEIGHT`` of the ground): the stances of
-:func:`stance_slips`, the flight share and the duty factor."""
 
 SOIL_COLUMNS = ("k_phi", "k_c", "n", "cohesion", "friction_deg", "janosi", "elastic")
 """Soil parameters written per episode to ``episodes.csv`` (empty on rigid ground)."""
