@@ -55,8 +55,10 @@ def test_set_overrides_nested_hyperparameters_and_lands_in_config_json(tmp_path,
     base = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--algo", "ppo"]
     sets = ["--set", "algo.num_mini_batches=2", "--set", "env.rewards.alive=0.5", "--set", "train.checkpoint_every=5"]
     evaluation = ["--eval-worlds", "2", "--eval-seconds", "0.2", "--eval-distance", "0.01", "--eval-every-s", "1e-3"]
-    assert main([*base, "--out", str(run), *sets, *evaluation]) == 0
+    assert main([*base, "--out", str(run), *sets, *evaluation, "--eval-set", "env.reset_noise_rad=0"]) == 0
     config = json.loads((run / "config.json").read_text())
+    assert config["eval_env"]["reset_noise_rad"] == 0.0 and config["eval_env"]["episode_seconds"] == 0.2
+    assert config["env"]["reset_noise_rad"] > 0.0  # the training env keeps its own
     assert config["algorithm"] == "ppo" and config["algo"]["num_mini_batches"] == 2
     assert config["env"]["rewards"]["alive"] == 0.5 and config["train"]["checkpoint_every"] == 5
     assert config["num_worlds"] == 2 and config["world_size"] == 1
@@ -112,4 +114,17 @@ def test_bad_numeric_train_flags_exit_2_and_write_nothing(tmp_path, capsys):
         assert flag in capsys.readouterr().err
     assert main(["train", "--device", "cpu", "--out", str(tmp_path / "run"), "--soil", "soft:n=x"]) == 2
     assert "n='x'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_bad_eval_set_exits_2_naming_it_and_writes_nothing(tmp_path, capsys):
+    base = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--out", str(tmp_path / "run")]
+    for flags, named in [
+        (["--eval-set", "env.pushes.count=1"], "--eval-set 'env.pushes.count=1' needs --eval-worlds"),
+        (["--eval-worlds", "2", "--eval-set", "env.nope=1"], "nope"),
+        (["--eval-worlds", "2", "--eval-set", "algo.gamma=0.9"], "--eval-set 'algo.gamma=0.9': unknown section"),
+        (["--eval-worlds", "2", "--eval-set", "env.robot=biped11"], "the policy cannot run there"),
+    ]:
+        assert main([*base, *flags]) == 2
+        assert named in capsys.readouterr().err
     assert not (tmp_path / "run").exists()

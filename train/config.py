@@ -126,8 +126,9 @@ def replace_field(config, path: list[str], text: str, key: str):
     return changed
 
 
-def apply_overrides(sections: dict[str, object], assignments: list[str]) -> dict[str, object]:
-    """Apply ``section.field[.field...]=value`` assignments to ``sections`` (name -> frozen dataclass).
+def apply_overrides(sections: dict[str, object], assignments: list[str], flag: str = "--set") -> dict[str, object]:
+    """Apply ``section.field[.field...]=value`` assignments to ``sections`` (name -> frozen dataclass); ``flag``
+    names the assignments' option in the errors.
 
     Returns the new sections, rebuilt once all assignments are in, so that the dataclasses validate the
     combination in any order (``env.action=position`` with ``env.reference=stand``). Raises ValueError naming
@@ -139,9 +140,9 @@ def apply_overrides(sections: dict[str, object], assignments: list[str]) -> dict
         key = key.strip()
         path = key.split(".")
         if not equals or len(path) < 2:
-            raise ValueError(f"--set {assignment!r}: expected SECTION.FIELD=VALUE, e.g. algo.batch_size=1024")
+            raise ValueError(f"{flag} {assignment!r}: expected SECTION.FIELD=VALUE, e.g. algo.batch_size=1024")
         if path[0] not in sections:
-            raise ValueError(f"--set {assignment!r}: unknown section {path[0]!r} (sections: {sorted(sections)})")
+            raise ValueError(f"{flag} {assignment!r}: unknown section {path[0]!r} (sections: {sorted(sections)})")
         sections[path[0]] = replace_field(sections[path[0]], path[1:], text.strip(), key)
         touched.add(path[0])
     for name in touched:

@@ -265,6 +265,8 @@ class Run:
             num_worlds=self.num_worlds,
         )
         self.record = run_record(algorithm, config, env_config, loop, self.num_worlds, self.world_size)
+        if evaluator is not None and hasattr(evaluator.env, "config"):
+            self.record["eval_env"] = as_dict(evaluator.env.config)  # what the evaluation rows measure
         self.robot = None if env_config is None else env_config.robot
         """The env's robot (a resumed checkpoint must have been trained on it); None without an env config."""
         self.saved, resumed_from = distributed.on_main(lambda: self._prepare(resume))

@@ -95,6 +95,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--eval-seconds", type=float, default=30.0, help="evaluation episode length [s] (default 30)")
     parser.add_argument(
+        "--eval-set",
+        action="append",
+        default=[],
+        metavar="env.FIELD=VALUE",
+        help="change the evaluation's env after the run's own, as --set does (default: the training env with full "
+        "pushes), e.g. env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=1,1; repeatable",
+    )
+    parser.add_argument(
         "--eval-distance",
         type=float,
         default=25.0,
@@ -132,6 +140,26 @@ def run(args) -> int:
     return 128 + signal.Signals[stopped_by]
 
 
+def _eval_config(args, env_config: EnvConfig) -> EnvConfig | None:
+    """The env of the evaluations during training (None without ``--eval-worlds``): ``env_config`` with full pushes,
+    ``--eval-seconds`` long episodes and the ``--eval-set`` changes; a ValueError names a bad one, or one that
+    changes the robot or the observation."""
+    if not args.eval_worlds:
+        if args.eval_set:
+            raise ValueError(f"--eval-set {args.eval_set[0]!r} needs --eval-worlds: there is no evaluation to change")
+        return None
+    with naming_flags({"episode_seconds": "--eval-seconds"}):
+        eval_config = dataclasses.replace(env_config.for_evaluation(), episode_seconds=args.eval_seconds)
+    eval_config = apply_overrides({"env": eval_config}, args.eval_set, "--eval-set")["env"]
+    if (eval_config.joint_names, eval_config.obs_dim) != (env_config.joint_names, env_config.obs_dim):
+        raise ValueError(
+            f"--eval-set {' '.join(args.eval_set)}: the evaluation's robot or observation ({eval_config.robot}, "
+            f"{eval_config.obs_dim} columns) differs from the training's ({env_config.robot}, "
+            f"{env_config.obs_dim} columns): the policy cannot run there"
+        )
+    return eval_config
+
+
 def _train(args, device) -> dict:
     """Build the configs (preset, flags, then --set), the env(s), and run the algorithm; its summary."""
     defaults = CUDA_TRAIN if device.startswith("cuda") else CPU_TRAIN
@@ -147,13 +175,12 @@ def _train(args, device) -> dict:
     }
     sections = apply_overrides(sections, [*TASKS[args.task], *args.set])
     env_config = sections["env"]
+    eval_config = _eval_config(args, env_config)
     check_env_fits(env_config, num_worlds + (args.eval_worlds or 0), device, "--num-worlds (and --eval-worlds)")
     if distributed.is_main():
         check_output_folder(args.out, "--out")
     evaluator = None
-    if args.eval_worlds and distributed.is_main():
-        with naming_flags({"episode_seconds": "--eval-seconds"}):
-            eval_config = dataclasses.replace(env_config.for_evaluation(), episode_seconds=args.eval_seconds)
+    if eval_config is not None and distributed.is_main():
         evaluator = Evaluator(
             BipedEnv(args.eval_worlds, device, eval_config),
             args.eval_seconds,
