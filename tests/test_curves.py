@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from warpbiped.cli import main
-from warpbiped.train.curves import band_limits, on_grid, run_curve, seed_band, stack_runs
+from warpbiped.train.curves import band_limits, on_grid, parse_target, run_curve, seed_band, stack_runs, time_to_target
 
 
 def write_run(folder, evals):
@@ -51,6 +51,32 @@ def test_band_limits_are_the_lowest_and_highest_run_once_any_has_started():
     lowest, highest = band_limits(stack_runs(curves, np.array([0.0, 1.5, 2.5])))
     np.testing.assert_array_equal(lowest, [np.nan, 0.0, 0.5])
     np.testing.assert_array_equal(highest, [np.nan, 0.0, 1.0])
+
+
+def test_time_to_target_is_the_first_position_meeting_it():
+    position, value = np.array([1.0, 2.0, 3.0, 4.0]), np.array([0.5, 0.97, 0.9, 1.0])
+    assert time_to_target(position, value, parse_target(">=0.97")) == 2.0
+    assert time_to_target(position, value, parse_target(" <= 0.5 ")) == 1.0
+    assert time_to_target(position, value, parse_target(">=1.5")) is None
+    assert parse_target("<=1e-1") == ("<=", 0.1)
+    for bad in ("0.97", ">0.97", ">=", ">=x", "=>1"):
+        with pytest.raises(ValueError, match="expected >=VALUE or <=VALUE"):
+            parse_target(bad)
+
+
+def test_cli_prints_each_runs_time_to_target_and_refuses_a_bad_one(tmp_path, capsys):
+    a = write_run(tmp_path / "a", [(1.0, 0.0), (2.0, 1.0)])
+    b = write_run(tmp_path / "b", [(1.5, 0.5)])
+    out = tmp_path / "curves.png"
+    assert main(["curves", "--group", "PPO", str(a), str(b), "--target", ">=0.95", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert (
+        "PPO: a eval/success_rate >=0.95: 2 (wall_s)" in printed
+        and "PPO: b eval/success_rate >=0.95: not reached" in printed
+    )
+    out.unlink()
+    assert main(["curves", "--group", "PPO", str(a), "--target", "0.95", "--out", str(out)]) == 2
+    assert "--target '0.95'" in capsys.readouterr().err and not out.exists()
 
 
 def test_cli_draws_groups_and_names_bad_runs(tmp_path, capsys):

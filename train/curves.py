@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,21 @@ def run_curve(
         raise ValueError(f"{metrics_file}: no {kind} row with {key!r}{hint}")
     position, value = np.array(points, dtype=float).T
     return position, value
+
+
+def parse_target(text: str) -> tuple[str, float]:
+    """``">=0.97"`` or ``"<=0.1"`` as (comparison, threshold); a ValueError names anything else."""
+    match = re.fullmatch(r"\s*(>=|<=)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*", text)
+    if match is None:
+        raise ValueError(f"--target {text!r}: expected >=VALUE or <=VALUE, e.g. '>=0.97' or '<=0.1'")
+    return match.group(1), float(match.group(2))
+
+
+def time_to_target(position: np.ndarray, value: np.ndarray, target: tuple[str, float]) -> float | None:
+    """The first ``position`` whose ``value`` meets ``target`` (:func:`parse_target`), None if none does."""
+    comparison, threshold = target
+    met = value >= threshold if comparison == ">=" else value <= threshold
+    return float(position[np.argmax(met)]) if met.any() else None
 
 
 def on_grid(position: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -66,10 +82,17 @@ def band_limits(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def plot_curves(
-    groups: dict[str, list[Path]], out: Path, key: str = "eval/success_rate", title: str = "", x: str = "wall_s"
-) -> None:
+    groups: dict[str, list[Path]],
+    out: Path,
+    key: str = "eval/success_rate",
+    title: str = "",
+    x: str = "wall_s",
+    target: tuple[str, float] | None = None,
+) -> dict[str, list[float | None]]:
     """One panel: per group (a label and its runs' ``metrics.jsonl``), each run thin and the seeds' mean ± std
-    band (clipped to the runs' extremes, :func:`band_limits`), against ``x`` (:data:`X_AXES`)."""
+    band (clipped to the runs' extremes, :func:`band_limits`), against ``x`` (:data:`X_AXES`). With a ``target``
+    (:func:`parse_target`) a dashed line at its threshold and a dot where each run first meets it; returns each
+    group's runs' :func:`time_to_target` (empty without a target)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,8 +100,14 @@ def plot_curves(
 
     fig, ax = plt.subplots(figsize=(10, 4))
     colors = itertools.cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
+    reached = {}
     for (label, files), color in zip(groups.items(), colors):
         curves = [run_curve(f, key, x) for f in files]
+        if target is not None:
+            reached[label] = [time_to_target(position, value, target) for position, value in curves]
+            times = [t for t in reached[label] if t is not None]
+            ax.plot(times, [target[1]] * len(times), "o", color=color, ms=6)
+            label += " | reached at " + " / ".join("—" if t is None else f"{t:.0f}" for t in reached[label])
         grid = np.linspace(0.0, max(position[-1] for position, _ in curves), 200)
         stacked = stack_runs(curves, grid)
         mean, std = seed_band(stacked)
@@ -87,6 +116,8 @@ def plot_curves(
             ax.step(position, value, where="post", color=color, lw=0.7, alpha=0.5)
         ax.plot(grid, mean, color=color, lw=2, label=f"{label} ({len(curves)} seed{'' if len(curves) == 1 else 's'})")
         ax.fill_between(grid, np.fmax(mean - std, lowest), np.fmin(mean + std, highest), color=color, alpha=0.2, lw=0)
+    if target is not None:
+        ax.axhline(target[1], color="0.4", ls="--", lw=1, label=f"target {key} {target[0]} {target[1]:g}")
     ax.set_xlabel(X_AXES[x])
     ax.set_ylabel(key)
     ax.set_title(title, fontsize=10)
@@ -95,3 +126,4 @@ def plot_curves(
     fig.tight_layout()
     fig.savefig(out, dpi=120, bbox_inches="tight")  # the legend and a long title included
     plt.close(fig)
+    return reached

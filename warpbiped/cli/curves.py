@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from warpbiped.paths import PLOT_SUFFIXES, check_output_file
-from warpbiped.train.curves import X_AXES, plot_curves
+from warpbiped.train.curves import X_AXES, parse_target, plot_curves
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -26,6 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     axes = ", ".join(f"{name} ({label})" for name, label in X_AXES.items())
     parser.add_argument("--x", default="wall_s", help=f"the x axis: {axes}; default wall_s")
+    parser.add_argument(
+        "--target",
+        help="a target of the column, >=VALUE or <=VALUE (e.g. '>=0.97'): drawn, and each run's first x meeting it "
+        "marked and printed (the time to target)",
+    )
     parser.add_argument("--title", default="", help="the plot's title")
     parser.add_argument("--out", required=True, help="image file (.png, .svg or .pdf)")
 
@@ -40,6 +45,11 @@ def run(args) -> None:
         if missing:
             raise ValueError(f"--group {label}: no metrics file {', '.join(missing)}")
         groups[label] = files
+    target = None if args.target is None else parse_target(args.target)
     out = check_output_file(args.out, "--out", PLOT_SUFFIXES)
-    plot_curves(groups, out, args.key, args.title, args.x)
+    reached = plot_curves(groups, out, args.key, args.title, args.x, target)
+    for label, times in reached.items():
+        for file, t in zip(groups[label], times):
+            when = "not reached" if t is None else f"{t:g} ({args.x})"
+            print(f"{label}: {file.parent.name} {args.key} {args.target}: {when}")
     print(f"wrote {out}")
