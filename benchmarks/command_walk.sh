@@ -14,8 +14,9 @@
 #   study: the study's setup (torque actions, its observation and reward, alive bonus) trained WALL_STUDY seconds
 #          (default 200) under the actuator model, and evaluated (10 m to succeed);
 #   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s.
-# ROBOT picks the robot (default biped7; biped11 for the frontal-plane biped with its free root, whose evaluations
-# add the frontal block: peak roll and yaw, sideways drift).
+# ROBOT picks the robot (default biped7; biped11 for the frontal-plane biped with its free root: it trains with the
+# fading training aid on the pelvis, env.assist, and its evaluations, without the aid, add the frontal block: peak
+# roll and yaw, sideways drift).
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
 # usage: OUT=out/command_walk [SEEDS="0 1 2"] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
 #        [PARTS="train eval study video"] bash benchmarks/command_walk.sh
@@ -31,6 +32,7 @@ mkdir -p "$OUT/runs" "$OUT/eval"
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
 TASK="--algo ppo --gait residual --task command --soil random --set env.soil_ranges.k_phi=50000,2000000
   --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80 --set env.robot=$ROBOT"
+[ "$ROBOT" = biped11 ] && TASK="$TASK --set env.assist.enabled=true"
 E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
 EVAL_SET=${EVAL_SET:-env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=1,1 env.pushes.count=0}
 

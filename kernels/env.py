@@ -34,6 +34,10 @@ from warpbiped.kernels.world_state import (
     RobotTables,
     centre_of_mass,
     episode_stream,
+    pelvis_forward,
+    pelvis_up,
+    roll_angle,
+    yaw_angle,
 )
 
 
@@ -92,20 +96,71 @@ def episode_ends(
     ended[world] = terminated[world] or truncated[world]
 
 
+@wp.struct
+class Assist:
+    """A training aid on the pelvis (a frontal-plane robot's "training wheels"), scaled by each world's fade
+    ``level`` ℓ: the torques -(1 - ℓ) (k_roll φ + d_roll φ̇) about +x and -(1 - ℓ) (k_yaw ψ + d_yaw ψ̇) about +z (φ
+    the pelvis roll, ψ its heading) and the lateral force -(1 - ℓ) (k_y (y - y_0) + d_y v_y), y_0 the episode's
+    starting centre of mass."""
+
+    roll_stiffness: float
+    """[N·m/rad]"""
+    roll_damping: float
+    """[N·m·s/rad]"""
+    yaw_stiffness: float
+    """[N·m/rad]"""
+    yaw_damping: float
+    """[N·m·s/rad]"""
+    lateral_stiffness: float
+    """[N/m]"""
+    lateral_damping: float
+    """[N·s/m]"""
+    level: wp.array(dtype=float)
+    """Each world's fade level ℓ in [0, 1] (1: no aid), ``(world,)``."""
+
+
 @wp.kernel
-def advance_push_levels(
+def advance_curriculum_levels(
     terminated: wp.array(dtype=wp.bool),
     truncated: wp.array(dtype=wp.bool),
     step: float,
     level: wp.array(dtype=float),
 ):
-    """The push curriculum: level <- clamp(level + step, 0, 1) after an episode that reached its time limit,
+    """A curriculum's difficulty: level <- clamp(level + step, 0, 1) after an episode that reached its time limit,
     clamp(level - step, 0, 1) after a fall."""
     world = wp.tid()
     if truncated[world]:
         level[world] = wp.min(level[world] + step, 1.0)
     elif terminated[world]:
         level[world] = wp.max(level[world] - step, 0.0)
+
+
+@wp.kernel
+def apply_assist(
+    tables: RobotTables,
+    assist: Assist,
+    episodes: Episodes,
+    state: RobotState,
+    body_f: wp.array(dtype=wp.spatial_vector),
+):
+    """body_f[pelvis] += the :class:`Assist` wrench (force at the centre of mass, world frame)."""
+    world = wp.tid()
+    share = 1.0 - assist.level[world]
+    if share <= 0.0:
+        return
+    pelvis = tables.pelvis[world]
+    omega = wp.spatial_bottom(state.body_qd[pelvis])
+    v = wp.spatial_top(state.body_qd[pelvis])
+    y = wp.transform_get_translation(state.body_q[pelvis])[1] - episodes.com_start[world][1]
+    roll = roll_angle(pelvis_up(tables, state.body_q, world))
+    yaw = yaw_angle(pelvis_forward(tables, state.body_q, world))
+    torque = wp.vec3(
+        -(assist.roll_stiffness * roll + assist.roll_damping * omega[0]),
+        0.0,
+        -(assist.yaw_stiffness * yaw + assist.yaw_damping * omega[2]),
+    )
+    force = wp.vec3(0.0, -(assist.lateral_stiffness * y + assist.lateral_damping * v[1]), 0.0)
+    body_f[pelvis] = body_f[pelvis] + share * wp.spatial_vector(force, torque)
 
 
 @wp.kernel

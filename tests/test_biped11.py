@@ -237,3 +237,51 @@ def test_reference_controller_on_a_free_root_records_its_frontal_excursions():
     frontal = metrics(rec, env.robot)["frontal"]
     assert frontal["roll_peak_deg"]["max"] == pytest.approx(np.degrees(np.abs(rec.pelvis_roll_rad[:steps, 0]).max()))
     assert frontal["lateral_drift_m"]["max"] == pytest.approx(abs(rec.pelvis_drift_m[steps - 1, 0]))
+
+
+def test_the_training_aid_is_its_springs_and_dampers_scaled_by_the_fade_level():
+    """apply_assist against its closed form on a set pelvis state (rolled by phi, turned by psi, moved sideways),
+    at fade level 0.25; off in evaluations; bad gains refused."""
+    import warp as wp
+
+    from warpbiped.env import AssistConfig, robot_state
+    from warpbiped.kernels import env as kernels
+
+    aid = AssistConfig(enabled=True, fade_step=0.5)
+    env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, robot="biped11", assist=aid))
+    env.reset()
+    assert [step for _, step in env._curricula()] == [0.5] and env.assist.level.numpy()[0] == 0.0
+    env.assist.level.assign([0.25])
+    pelvis = env.tables.pelvis.numpy()[0]
+    phi, psi, dy = 0.1, -0.2, 0.03
+    body_q, body_qd = env.state_0.body_q.numpy(), env.state_0.body_qd.numpy()
+    rotation = wp.mul(wp.quat_from_axis_angle(wp.vec3(0, 0, 1), psi), wp.quat_from_axis_angle(wp.vec3(1, 0, 0), phi))
+    body_q[pelvis, 1] = env.episodes.com_start.numpy()[0][1] + dy
+    body_q[pelvis, 3:] = np.array(rotation)
+    body_qd[pelvis] = [0.0, 0.4, 0.0, 1.5, 0.0, -2.0]  # (v, omega): v_y 0.4 m/s, roll rate 1.5, yaw rate -2 rad/s
+    env.state_0.body_q.assign(body_q)
+    env.state_0.body_qd.assign(body_qd)
+    body_f = wp.zeros(env.state_0.body_f.shape, dtype=wp.spatial_vector, device="cpu")
+    inputs = [env.tables, env.assist, env.episodes, robot_state(env.state_0), body_f]
+    wp.launch(kernels.apply_assist, 1, inputs=inputs, device="cpu")
+    share = 0.75
+    roll = math.atan2(math.sin(phi) * math.cos(psi), math.cos(phi))  # the up axis' roll from vertical
+    expected = share * np.array(
+        [
+            0.0,
+            -(aid.lateral_stiffness * dy + aid.lateral_damping * 0.4),
+            0.0,
+            -(aid.roll_stiffness * roll + aid.roll_damping * 1.5),
+            0.0,
+            -(aid.yaw_stiffness * psi + aid.yaw_damping * -2.0),
+        ]
+    )
+    np.testing.assert_allclose(body_f.numpy()[pelvis], expected, rtol=1e-4, atol=1e-5)
+    assert np.count_nonzero(body_f.numpy()) == 3  # the pelvis alone: f_y, tau_x, tau_z
+
+    assert not EnvConfig(robot="biped11", assist=aid).for_evaluation().assist.enabled
+    assert "assist_level" in env.curriculum_state()
+    with pytest.raises(ValueError, match="assist yaw_stiffness=-1"):
+        AssistConfig(yaw_stiffness=-1.0)
+    with pytest.raises(ValueError, match="assist fade_step=2"):
+        AssistConfig(fade_step=2.0)

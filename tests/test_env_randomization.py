@@ -175,11 +175,11 @@ def test_pushes_change_the_trajectory_only_after_their_start():
 
 
 def test_push_levels_rise_after_a_time_limit_fall_after_a_fall_and_stay_in_0_1():
-    """advance_push_levels against its closed form: ±step, clamped to [0, 1], unchanged while the episode runs."""
+    """advance_curriculum_levels against its closed form: ±step, clamped to [0, 1], unchanged while the episode runs."""
     level = wp.array([0.0, 0.5, 0.9, 0.1, 0.5], dtype=float, device="cpu")
     terminated = wp.array([False, False, False, True, True], dtype=wp.bool, device="cpu")
     truncated = wp.array([True, False, True, False, False], dtype=wp.bool, device="cpu")
-    wp.launch(kernels.advance_push_levels, 5, inputs=[terminated, truncated, 0.25, level], device="cpu")
+    wp.launch(kernels.advance_curriculum_levels, 5, inputs=[terminated, truncated, 0.25, level], device="cpu")
     np.testing.assert_allclose(level.numpy(), [0.25, 0.5, 1.0, 0.0, 0.25])
 
 

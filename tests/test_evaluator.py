@@ -121,6 +121,7 @@ def gait_info(force, power, speed, envelope, nonfinite, done, distance):
         "joint_speed_peak_rad_s": peak,
         "envelope_share": torch.tensor(envelope),
         "push_level": torch.tensor([0.25, 0.75]),
+        "assist_level": torch.tensor([1.0, 0.5]),
         "nonfinite": torch.tensor(nonfinite),
         "episode_return": torch.tensor([1.0, 2.0]),
         "episode_length": torch.tensor([4, 4]),
@@ -151,7 +152,7 @@ def test_training_rows_sum_the_gait_on_the_device_and_stay_finite(tmp_path, stan
     assert row["power_mean_w"] == pytest.approx(7 * (1 + 2 + 3) / 3) and row["envelope_share"] == pytest.approx(0.3)
     assert row["joint_speed_peak_rad_s"] == 8.0 and row["joint_speed_peak_share"] == 8.0 / 16.0
     assert row["flight_share"] == (pytest.approx(2 / 3) if stance_force_n else None)
-    assert row["push_level"] == pytest.approx(0.5)
+    assert row["push_level"] == pytest.approx(0.5) and row["assist_level"] == pytest.approx(0.75)
 
     (written,) = [json.loads(line, parse_constant=refuse) for line in (tmp_path / "metrics.jsonl").open()]
     assert written["power_mean_w"] == row["power_mean_w"]

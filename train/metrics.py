@@ -24,6 +24,9 @@ METRICS_FILE = "metrics.jsonl"
 TENSORBOARD_FOLDER = "tensorboard"
 """The run folder's TensorBoard event files."""
 
+CURRICULUM_LEVELS = ("push_level", "assist_level")
+"""The env's curriculum levels (``info`` columns, ``(world,)``) whose means the training rows log."""
+
 
 class LearnerStats:
     """Sums and counts of the learner's scalars (losses, Q, KL, ...) on the device between log rows.
@@ -111,8 +114,9 @@ class MetricsLog:
     episode_speed_m_s (mean forward speed distance / duration of the ended episodes with a finite distance),
     and over the (world, env step) samples of finite state: flight_share (share with both feet's mean soil normal
     force at most ``stance_force_n``; not on rigid ground), power_mean_w (mean sum_k |tau_k qd_k| [W]),
-    envelope_share (mean share of torques on the actuator envelope), push_level (mean push curriculum level,
-    :class:`~warpbiped.env.PushConfig`; 1 without the curriculum), joint_speed_peak_rad_s and
+    envelope_share (mean share of torques on the actuator envelope), push_level and assist_level (the mean
+    curriculum levels of :class:`~warpbiped.env.PushConfig` and :class:`~warpbiped.env.AssistConfig`; 1 without
+    them), joint_speed_peak_rad_s and
     joint_speed_peak_share (the largest |qd_k| [rad/s], and |qd_k| / omega_0,k, of any joint), and where the env
     observes a command tracking_error_m_s (mean |v_x - v_cmd| over the control step [m/s]). Means over
     nothing are null (not logged to TensorBoard). Evaluation rows (``"row": "eval"``) come from
@@ -206,7 +210,8 @@ class MetricsLog:
         self._add("episode_speed_m_s", torch.where(measured, info["episode_distance_m"] / duration, 0).sum())
         self._add("power_mean_w", torch.where(finite, info["joint_power_w"].sum(dim=1), 0).sum())
         self._add("envelope_share", torch.where(finite, info["envelope_share"], 0).sum())
-        self._add("push_level", info["push_level"].sum())
+        for name in CURRICULUM_LEVELS:
+            self._add(name, info[name].sum())
         if g.stance_force_n is not None:
             flight = (info["foot_force_n"] <= g.stance_force_n).all(dim=1)
             self._add("flight_share", (finite & flight).sum())
@@ -277,7 +282,7 @@ class MetricsLog:
                 "flight_share": mean("flight_share", finite_samples) if "flight_share" in sums else None,
                 "tracking_error_m_s": mean("tracking_error_m_s", finite_samples) if self.gait.tracking else None,
                 **{name: mean(name, finite_samples) for name in ("power_mean_w", "envelope_share")},
-                "push_level": sums["push_level"] / new_transitions,
+                **{name: sums[name] / new_transitions for name in CURRICULUM_LEVELS},
                 **{name: maxima[name] if finite_samples else None for name in GAIT_MAXIMA},
             }
         self._emit(row)

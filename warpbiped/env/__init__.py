@@ -127,8 +127,8 @@ class PushConfig:
 
     With a ``curriculum_step`` s > 0 (training), each world's pushes have the force ``force · ℓ`` of its level
     ℓ in [0, 1]: ℓ starts at 0 and after each episode moves to ``clamp(ℓ + s, 0, 1)`` if the episode reached its
-    time limit, ``clamp(ℓ − s, 0, 1)`` if the robot fell (:func:`~warpbiped.kernels.env.advance_push_levels`), so a
-    world meets full pushes once it survives the smaller ones. Evaluations run without it
+    time limit, ``clamp(ℓ − s, 0, 1)`` if the robot fell (:func:`~warpbiped.kernels.env.advance_curriculum_levels`),
+    so a world meets full pushes once it survives the smaller ones. Evaluations run without it
     (:meth:`EnvConfig.for_evaluation`).
     """
 
@@ -152,6 +152,46 @@ class PushConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
                 raise ValueError(f"pushes {name}={value!r} must be finite and {'> 0' if positive else '>= 0'}")
+
+
+@dataclasses.dataclass(frozen=True)
+class AssistConfig:
+    """A training aid for the free root (:class:`~warpbiped.kernels.env.Assist`): a roll and a yaw torque and a
+    lateral force on the pelvis, springs and dampers towards upright, heading +x and the starting lateral place,
+    scaled by ``1 - ℓ``, each world's fade level ℓ in [0, 1]. ℓ starts at 0 (full aid) and after each episode moves to
+    ``clamp(ℓ + fade_step, 0, 1)`` if the episode reached its time limit, ``clamp(ℓ − fade_step, 0, 1)`` if the
+    robot fell (:func:`~warpbiped.kernels.env.advance_curriculum_levels`): a world loses the aid as it learns to
+    stand without it. Evaluations run without it (:meth:`EnvConfig.for_evaluation`).
+
+    The default springs hold the 17.5 kg robot's roll at twice its gravity's toppling stiffness (m g h ≈ 100 N·m/rad
+    at h ≈ 0.6 m), its heading against the stance sole's yaw moments (a few N·m) within about 0.2 rad, and its
+    sideways place within a few cm; the dampers are near critical for the robot's inertias.
+    """
+
+    enabled: bool = False
+    """Apply the aid (False: none, the default)."""
+    roll_stiffness: float = 200.0
+    """[N·m/rad]"""
+    roll_damping: float = 20.0
+    """[N·m·s/rad]"""
+    yaw_stiffness: float = 20.0
+    """[N·m/rad]"""
+    yaw_damping: float = 2.0
+    """[N·m·s/rad]"""
+    lateral_stiffness: float = 200.0
+    """[N/m]"""
+    lateral_damping: float = 50.0
+    """[N·s/m]"""
+    fade_step: float = 0.25
+    """Change of a world's fade level per episode, in [0, 1]; 0: the aid stays full."""
+
+    def __post_init__(self):
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if field.name != "enabled" and not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"assist {field.name}={value!r} must be finite and >= 0")
+        if self.fade_step > 1.0:
+            raise ValueError(f"assist fade_step={self.fade_step!r} must be in [0, 1]")
 
 
 MAX_COMMAND_SPEED = 3.0
@@ -229,6 +269,8 @@ class EnvConfig:
     """Each episode's gait clock starts at a uniform time in [0, period) (with ``reference="gait"``).
     The reset draws are seeded by (``seed``, world, episode count): reproducible."""
     pushes: PushConfig = PushConfig()
+    assist: AssistConfig = AssistConfig()
+    """The training aid on the pelvis (off by default; for the free root)."""
     command: CommandConfig = CommandConfig()
     """The commanded forward speed (observed by the ``command`` task)."""
     action: str = "torque"
@@ -333,8 +375,9 @@ class EnvConfig:
         return int(round(self.control_dt / self.physics_dt))
 
     def for_evaluation(self) -> "EnvConfig":
-        """This env as an evaluation runs it: every push at its full force (no push curriculum)."""
-        return dataclasses.replace(self, pushes=dataclasses.replace(self.pushes, curriculum_step=0.0))
+        """This env as an evaluation runs it: every push at its full force (no push curriculum), no training aid."""
+        pushes = dataclasses.replace(self.pushes, curriculum_step=0.0)
+        return dataclasses.replace(self, pushes=pushes, assist=dataclasses.replace(self.assist, enabled=False))
 
     @property
     def root_joint(self) -> str:
@@ -600,6 +643,7 @@ class BipedEnv:
         self.episodes = self._episodes()
         self.noise = self._reset_noise()
         self.pushes = self._pushes()
+        self.assist = self._assist()
         self.commands = self._commands()
         self.buffers = self._control_buffers()
         self._make_outputs()
@@ -683,6 +727,14 @@ class BipedEnv:
         p.level = wp.full(n, 0.0 if c.pushes.curriculum_step > 0.0 else 1.0, dtype=float, device=self.wp_device)
         return p  # p.level: (world,) [-]
 
+    def _assist(self) -> kernels.Assist:
+        c, a = self.config.assist, kernels.Assist()
+        a.roll_stiffness, a.roll_damping = c.roll_stiffness, c.roll_damping
+        a.yaw_stiffness, a.yaw_damping = c.yaw_stiffness, c.yaw_damping
+        a.lateral_stiffness, a.lateral_damping = c.lateral_stiffness, c.lateral_damping
+        a.level = wp.full(self.num_worlds, 0.0 if c.enabled else 1.0, dtype=float, device=self.wp_device)
+        return a  # a.level: (world,) [-], 1 without the aid
+
     def _commands(self) -> terms.Commands:
         c, n = self.config, self.num_worlds
         k = terms.Commands()
@@ -731,6 +783,7 @@ class BipedEnv:
             "joint_speed_peak_rad_s": view(b.joint_speed_peak),
             "envelope_share": view(b.envelope_share),
             "push_level": view(self.pushes.level),
+            "assist_level": view(self.assist.level),
             "command_m_s": view(k.speed),
             "command_error_m_s": view(k.error),
             "nonfinite": view(self.nonfinite),
@@ -771,6 +824,13 @@ class BipedEnv:
                 kernels.apply_pushes,
                 self.num_worlds,
                 inputs=[self.tables, self.pushes, self.episodes, substep * self.config.physics_dt, s0.body_f],
+                device=self.wp_device,
+            )
+        if self.config.assist.enabled:
+            wp.launch(
+                kernels.apply_assist,
+                self.num_worlds,
+                inputs=[self.tables, self.assist, self.episodes, robot_state(s0), s0.body_f],
                 device=self.wp_device,
             )
         if self.collision is not None:
@@ -842,12 +902,9 @@ class BipedEnv:
             device=d,
         )
         wp.copy(self.final_obs, self.obs)
-        if self.config.pushes.count > 0 and self.config.pushes.curriculum_step > 0.0:
+        for level, step in self._curricula():
             wp.launch(
-                kernels.advance_push_levels,
-                n,
-                inputs=[self.terminated, self.truncated, self.config.pushes.curriculum_step, self.pushes.level],
-                device=d,
+                kernels.advance_curriculum_levels, n, inputs=[self.terminated, self.truncated, step, level], device=d
             )
         wp.launch(kernels.episode_ends, n, inputs=[self.terminated, self.truncated, self.ended], device=d)
         self._reset_ended()
@@ -899,18 +956,31 @@ class BipedEnv:
         """Newton's state of the current step, for a Newton viewer's ``log_state`` (it reads, never writes it)."""
         return self.state_0
 
+    def _curricula(self) -> list[tuple[wp.array, float]]:
+        """(level array, step) of each curriculum in use: the pushes' and the training aid's."""
+        c = self.config
+        pushes = [(self.pushes.level, c.pushes.curriculum_step)] if c.pushes.count > 0 else []
+        assist = [(self.assist.level, c.assist.fade_step)] if c.assist.enabled else []
+        return [(level, step) for level, step in pushes + assist if step > 0.0]
+
+    def _curriculum_levels(self) -> dict[str, wp.array]:
+        return {"push_level": self.pushes.level, "assist_level": self.assist.level}
+
     def curriculum_state(self) -> dict[str, torch.Tensor]:
-        """What a training checkpoint keeps of the env, so that a resumed run goes on where it stopped: the push
-        curriculum's levels ``push_level (world,)`` (a copy)."""
-        return {"push_level": wp.to_torch(self.pushes.level).clone()}
+        """What a training checkpoint keeps of the env, so that a resumed run goes on where it stopped: the
+        curricula's levels ``push_level`` and ``assist_level``, ``(world,)`` each (copies)."""
+        return {name: wp.to_torch(level).clone() for name, level in self._curriculum_levels().items()}
 
     def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None:
-        """Restore :meth:`curriculum_state` (before the first reset: the coming pushes take these levels); a
-        ValueError names a level array of another shape."""
-        level = torch.as_tensor(state["push_level"], dtype=torch.float32)
-        if tuple(level.shape) != (self.num_worlds,):
-            raise ValueError(f"push_level of shape {tuple(level.shape)} does not fit {self.num_worlds} worlds")
-        wp.to_torch(self.pushes.level).copy_(level)
+        """Restore :meth:`curriculum_state` (before the first reset: the coming pushes take these levels); a level
+        missing from ``state`` stays; a ValueError names a level array of another shape."""
+        for name, target in self._curriculum_levels().items():
+            if name not in state:
+                continue
+            level = torch.as_tensor(state[name], dtype=torch.float32)
+            if tuple(level.shape) != (self.num_worlds,):
+                raise ValueError(f"{name} of shape {tuple(level.shape)} does not fit {self.num_worlds} worlds")
+            wp.to_torch(target).copy_(level)
 
     def push_schedule(self) -> np.ndarray:
         """The pushes of each world's current episode: ``(world, push, 4)`` rows of start time [s] and force
