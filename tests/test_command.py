@@ -232,3 +232,17 @@ def test_train_command_task_observes_the_command_and_logs_the_tracking_error(tmp
     assert train and all(0.0 <= row["tracking_error_m_s"] < 3.0 for row in train)
     assert all(row["reward/tracking"] > 0.0 for row in train)
     capsys.readouterr()
+
+
+def test_a_command_step_takes_effect_at_the_next_control_step():
+    config = EnvConfig(terrain=SMALL, gait="stand", command=CommandConfig(observed=True, speed_range=(0.5, 0.5)))
+    env = BipedEnv(2, "cpu", config)
+    env.reset()
+    _, _, _, _, info = env.step(torch.zeros(2, 7))
+    assert torch.equal(info["command_m_s"], torch.full((2,), 0.5))
+    env.set_command_range(1.5, 1.5)
+    obs, _, _, _, info = env.step(torch.zeros(2, 7))
+    assert torch.equal(info["command_m_s"], torch.full((2,), 1.5)) and env.config.command.speed_range == (1.5, 1.5)
+    assert torch.equal(obs[:, observation_names(env.config).index("command")], torch.full((2,), 1.5))
+    with pytest.raises(ValueError, match="speed_range"):
+        env.set_command_range(1.0, 4.0)

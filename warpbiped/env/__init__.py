@@ -982,6 +982,15 @@ class BipedEnv:
                 raise ValueError(f"{name} of shape {tuple(level.shape)} does not fit {self.num_worlds} worlds")
             wp.to_torch(target).copy_(level)
 
+    def set_command_range(self, low: float, high: float) -> None:
+        """Command speeds in [``low``, ``high``] m/s from the next control step on, within the running episodes (a
+        step of the command, e.g. 1.0 then 1.5 m/s): each draw keeps its uniform number u, v_cmd = low + (high - low)
+        u. ``config.command.speed_range`` follows; a ValueError names a range outside ±MAX_COMMAND_SPEED."""
+        command = dataclasses.replace(self.config.command, speed_range=(float(low), float(high)))  # validates
+        self.config = dataclasses.replace(self.config, command=command)
+        self.commands.low, self.commands.high = command.speed_range
+        self._graph = None  # the range is baked into a captured graph
+
     def push_schedule(self) -> np.ndarray:
         """The pushes of each world's current episode: ``(world, push, 4)`` rows of start time [s] and force
         (x, y, z) [N] (copied to the host)."""
