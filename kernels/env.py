@@ -20,9 +20,10 @@ from warpbiped.kernels.joint_control import (
     REFERENCE_NONE,
     GaitTable,
     JointControl,
-    gait_rate,
     gait_value,
+    next_gait_rate,
     reference_angle,
+    start_gait_rate,
 )
 from warpbiped.kernels.terms import REWARD_TERMS, Commands, command_speed, forward_speed, measurement_funcs
 from warpbiped.kernels.world_state import (
@@ -242,8 +243,8 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         zero when the observation is not finite. Terminated: the robot has fallen
         (:func:`~warpbiped.kernels.falls.fallen`) or its state is not finite (``nonfinite``). Truncated: the episode's
         time is up. The command of the coming step is stored in ``commands.speed`` (and observed), v_x - v_cmd of this
-        one in ``commands.error``. The gait clock advances by r control_dt (modulo the period) and takes the rate of
-        the coming command (:func:`~warpbiped.kernels.joint_control.gait_rate`).
+        one in ``commands.error``. The gait clock advances by r control_dt (modulo the period) and its rate moves
+        towards the coming command's (:func:`~warpbiped.kernels.joint_control.next_gait_rate`).
         """
         world = wp.tid()
         time = episodes.time[world] + rules.control_dt
@@ -253,7 +254,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         episodes.gait_clock[world] = wp.mod(clock, gait.period)
         m = measure(tables, rules, episodes, state, buffers, commands, world)
         commands.speed[world] = m.next_command
-        episodes.gait_rate[world] = gait_rate(gait, m.next_command)
+        episodes.gait_rate[world] = next_gait_rate(gait, episodes.gait_rate[world], m.next_command, rules.control_dt)
         commands.error[world] = forward_speed(m) - m.command
         finite = write_observation(m, rules, world, obs)
         total = float(0.0)
@@ -293,7 +294,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         """Ended worlds, from the random stream of (seed, world, episode count), in this order:
 
         1. the gait clock's start ``gait_offset`` (uniform in [0, period) with ``random_phase``, else 0), and its rate
-           r under the episode's first command (:func:`~warpbiped.kernels.joint_control.gait_rate`);
+           r under the episode's first command (:func:`~warpbiped.kernels.joint_control.start_gait_rate`);
         2. q <- q_initial, the actuated joints at the reference pose of that start (the gait at ``gait_offset``, the
            standing pose, or q_initial) + uniform noise in +-``noise.angle`` [rad]; qd <- 0, with a gait its joint
            rates r qd_gait and its walking speed r v forward, + uniform noise in +-``noise.rate`` [rad/s] on the
@@ -307,7 +308,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         offset = float(0.0)
         if noise.random_phase != 0:
             offset = control.gait.period * wp.randf(rng)
-        rate = gait_rate(control.gait, command_speed(commands, world, episodes.count[world], 0))
+        rate = start_gait_rate(control.gait, command_speed(commands, world, episodes.count[world], 0))
         episodes.gait_offset[world] = offset
         episodes.gait_clock[world] = offset
         episodes.gait_rate[world] = rate

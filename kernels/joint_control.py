@@ -49,6 +49,8 @@ class GaitTable:
     """1: the clock's rate follows the command (:func:`gait_rate`); 0: it is 1."""
     min_speed: float
     """Slowest gait speed [m/s] when the rate follows the command."""
+    acceleration: float
+    """Most the gait speed changes per second [m/s²] when the rate follows the command; 0: no limit."""
 
 
 @wp.func
@@ -58,6 +60,26 @@ def gait_rate(gait: GaitTable, command: float) -> float:
     if gait.follows_command != 0:
         return wp.max(command, gait.min_speed) / gait.speed
     return 1.0
+
+
+@wp.func
+def start_gait_rate(gait: GaitTable, command: float) -> float:
+    """Rate of the gait clock at an episode's start: min_speed / v under a limited acceleration, else
+    :func:`gait_rate` of the episode's first ``command``."""
+    if gait.follows_command != 0 and gait.acceleration > 0.0:
+        return gait.min_speed / gait.speed
+    return gait_rate(gait, command)
+
+
+@wp.func
+def next_gait_rate(gait: GaitTable, rate: float, command: float, dt: float) -> float:
+    """The clock's rate after a control step of ``dt`` [s]: ``rate`` moved towards :func:`gait_rate` of ``command``
+    by at most acceleration dt / v (no limit with acceleration 0)."""
+    target = gait_rate(gait, command)
+    if gait.acceleration > 0.0:
+        most = gait.acceleration * dt / gait.speed
+        return rate + wp.clamp(target - rate, -most, most)
+    return target
 
 
 @wp.struct

@@ -89,6 +89,29 @@ def test_the_gait_cadence_follows_the_command(command, rate):
     np.testing.assert_allclose(env.buffers.qd_ref.numpy()[0], expected, atol=0.02 * np.abs(expected).max())
 
 
+def test_a_limited_gait_acceleration_starts_slow_and_ramps_the_clock_to_the_command():
+    """acceleration a = 1 m/s², command 1.5 m/s: the episode starts at min_speed (r_0 = 0.5, root at 0.25 m/s), the
+    rate then grows by a dt / v = 0.04 per control step, r_k = 0.5 + 0.04 k, and the clock integrates it; the
+    target r = 3 caps it."""
+    gait = GaitConfig(follows_command=True, acceleration=1.0)
+    env = make_env(action="residual", reference="gait", gait_config=gait, command=CommandConfig(speed_range=(1.5, 1.5)))
+    env.reset()
+    t0 = float(env.episodes.gait_offset.numpy()[0])
+    assert env.episodes.gait_rate.numpy()[0] == pytest.approx(0.5)
+    assert env.state_0.joint_qd.numpy()[env.indices.root_dofs[0, 0]] == pytest.approx(0.25, rel=1e-5)
+    dt, steps = env.control_dt, 5
+    for _ in range(steps):
+        env.step(torch.zeros(1, 7))
+    assert env.episodes.gait_rate.numpy()[0] == pytest.approx(0.5 + 0.04 * steps, rel=1e-5)
+    clock = (t0 + dt * sum(0.5 + 0.04 * k for k in range(steps))) % gait.period
+    assert env.episodes.gait_clock.numpy()[0] == pytest.approx(clock, abs=1e-5)
+    for _ in range(70):  # 0.5 + 0.04 * 75 > 3
+        env.step(torch.zeros(1, 7))
+    assert env.episodes.gait_rate.numpy()[0] == pytest.approx(3.0, rel=1e-6)
+    with pytest.raises(ValueError, match="gait acceleration=-1.0 must be finite and >= 0"):
+        GaitConfig(acceleration=-1.0)
+
+
 def test_a_cadence_past_the_motors_no_load_speed_raises_naming_the_command():
     config = EnvConfig(
         gait="residual", gait_config=GaitConfig(follows_command=True), command=CommandConfig(speed_range=(0.0, 3.0))

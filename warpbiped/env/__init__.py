@@ -614,6 +614,7 @@ class BipedEnv:
         table.swing = wp.array(swing, dtype=float, device=d)  # (sample, 2)
         table.period, table.speed = c.gait_config.period, c.gait_config.speed
         table.follows_command, table.min_speed = int(c.gait_config.follows_command), c.gait_config.min_speed
+        table.acceleration = c.gait_config.acceleration
         control.gait = table
         g, b = c.gait_config, joint_control.Balance()
         b.pitch_kp, b.pitch_kd, b.placement_kv, b.world_frame = g.pitch_kp, g.pitch_kd, g.placement_kv, g.world_frame

@@ -94,8 +94,14 @@ class GaitConfig:
     min_speed: float = 0.25
     """With ``follows_command``: the slowest gait speed v_g [m/s]; a command below it walks the gait at this speed
     (a step of ``S / (2 min_speed)`` s), and the residual holds the robot back."""
+    acceleration: float = 0.0
+    """With ``follows_command``: the most v_g changes per second [m/s²]. v_g then moves towards
+    ``max(v_cmd, min_speed)`` at this rate, and an episode starts at ``v_g = min_speed`` (the robot walks off
+    slowly). 0: no limit; v_g is the command's at once, and an episode starts at it."""
 
     def __post_init__(self):
+        if not (math.isfinite(self.acceleration) and self.acceleration >= 0.0):
+            raise ValueError(f"gait acceleration={self.acceleration!r} must be finite and >= 0 (0: no limit)")
         for name in ("step_length", "step_height", "step_duration", "hip_height", "min_speed"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
