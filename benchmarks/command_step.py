@@ -20,7 +20,7 @@ from warpbiped.train.algorithms import load_policy
 
 def step_response(checkpoint: str, first: float, then: float, worlds: int, seconds: float, switch_s: float, device):
     """(fall times after the step [s] (NaN: no fall), mean speed before it, mean speed after it) [m/s]."""
-    base = controller_env_config("policy", checkpoint).for_evaluation()
+    base = controller_env_config("policy", checkpoint)
     config = dataclasses.replace(
         base,
         soil="soft",

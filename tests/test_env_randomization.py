@@ -8,8 +8,9 @@ import torch
 import warp as wp
 from small import SMALL
 
-from warpbiped.env import BipedEnv, EnvConfig, PushConfig
+from warpbiped.env import AssistConfig, BipedEnv, EnvConfig, PushConfig
 from warpbiped.env.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, sinkage_range
+from warpbiped.frontends.evaluate import controller_env_config
 from warpbiped.kernels import env as kernels
 from warpbiped.robot import RobotConfig
 from warpbiped.robot.gait import GaitReference
@@ -213,7 +214,7 @@ def test_a_resumed_run_keeps_the_push_levels_of_its_checkpoint(tmp_path, one_tor
     from warpbiped.train.config import LoopConfig
 
     pushes = PushConfig(count=1, force=80.0, duration=0.05, earliest=0.1, curriculum_step=0.25)
-    config = EnvConfig(terrain=SMALL, episode_seconds=1.0, pushes=pushes, seed=3)
+    config = EnvConfig(terrain=SMALL, episode_seconds=1.0, pushes=pushes, assist=AssistConfig(enabled=True), seed=3)
     algo = ppo.configure("ppo", "cpu", 2)
     first = BipedEnv(2, "cpu", config)
     first.load_curriculum_state({"push_level": torch.tensor([0.5, 1.0])})
@@ -230,3 +231,5 @@ def test_a_resumed_run_keeps_the_push_levels_of_its_checkpoint(tmp_path, one_tor
     np.testing.assert_allclose(np.abs(second.push_schedule()[:, 0, 1]), 80.0 * saved, rtol=1e-6)
     with pytest.raises(ValueError, match=r"push_level of shape \(3,\) does not fit 2 worlds"):
         second.load_curriculum_state({"push_level": torch.zeros(3)})
+    played = controller_env_config("policy", str(path))  # what eval, video and play run: no curriculum, no aid
+    assert played.pushes.curriculum_step == 0.0 and not played.assist.enabled and played.pushes.count == 1

@@ -182,10 +182,11 @@ def reference_env_config(config: EnvConfig) -> EnvConfig:
 
 
 def controller_env_config(controller: str, checkpoint: str | None) -> EnvConfig:
-    """The env a controller (checked by :func:`check_controller`) was made for: the checkpoint's for ``policy``,
-    the reference gait's on the default env for ``reference``."""
+    """The env a controller (checked by :func:`check_controller`) was made for, as evaluations run it
+    (:meth:`EnvConfig.for_evaluation`: no training curricula or aid): the checkpoint's for ``policy``, the reference
+    gait's on the default env for ``reference``."""
     if controller == "policy":
-        return load_env_config(checkpoint)
+        return load_env_config(checkpoint).for_evaluation()
     return reference_env_config(EnvConfig())
 
 
