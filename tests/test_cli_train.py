@@ -124,6 +124,7 @@ def test_bad_eval_set_exits_2_naming_it_and_writes_nothing(tmp_path, capsys):
         (["--eval-worlds", "2", "--eval-set", "env.nope=1"], "nope"),
         (["--eval-worlds", "2", "--eval-set", "algo.gamma=0.9"], "--eval-set 'algo.gamma=0.9': unknown section"),
         (["--eval-worlds", "2", "--eval-set", "env.robot=biped11"], "the policy cannot run there"),
+        (["--eval-worlds", "2", "--eval-seconds", "1", "--set", "env.pushes.count=1"], "--eval-seconds"),
     ]:
         assert main([*base, *flags]) == 2
         assert named in capsys.readouterr().err

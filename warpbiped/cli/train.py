@@ -148,9 +148,9 @@ def _eval_config(args, env_config: EnvConfig) -> EnvConfig | None:
         if args.eval_set:
             raise ValueError(f"--eval-set {args.eval_set[0]!r} needs --eval-worlds: there is no evaluation to change")
         return None
+    eval_config = apply_overrides({"env": env_config.for_evaluation()}, args.eval_set, "--eval-set")["env"]
     with naming_flags({"episode_seconds": "--eval-seconds"}):
-        eval_config = dataclasses.replace(env_config.for_evaluation(), episode_seconds=args.eval_seconds)
-    eval_config = apply_overrides({"env": eval_config}, args.eval_set, "--eval-set")["env"]
+        eval_config = dataclasses.replace(eval_config, episode_seconds=args.eval_seconds)
     if (eval_config.joint_names, eval_config.obs_dim) != (env_config.joint_names, env_config.obs_dim):
         raise ValueError(
             f"--eval-set {' '.join(args.eval_set)}: the evaluation's robot or observation ({eval_config.robot}, "
