@@ -354,7 +354,8 @@ class EnvConfig:
             raise ValueError(f"env seed={self.seed!r} must be a whole number >= 0")
         if self.pushes.count > 0 and self.pushes.earliest >= self.episode_seconds:
             raise ValueError(
-                f"pushes earliest={self.pushes.earliest} s leaves no time in episodes of {self.episode_seconds} s"
+                f"pushes earliest={self.pushes.earliest} s leaves no time in episodes of "
+                f"episode_seconds={self.episode_seconds} s"
             )
         for name, value, allowed in (
             ("solver", self.solver, SOLVERS),
