@@ -1,9 +1,10 @@
 """A step of the command within the episode: a policy walks at FIRST m/s for --switch-s seconds, then is commanded
 each speed of --then; prints per speed the falls, when they came after the step, and the mean forward speed of the
-walking worlds before and after it (soft flat ground, no pushes; CPU by default).
+walking worlds before and after it (soft flat ground, no pushes; CPU by default); --plot draws the walking worlds'
+mean speed against time, with the command.
 
     python benchmarks/command_step.py --checkpoint docs/results/runs/ppo_command_curriculum_seed2/checkpoint.pt \\
-        --first 1.0 --then 1.25 1.5 --worlds 8 --seconds 10 --switch-s 4
+        --first 1.0 --then 1.25 1.5 --worlds 8 --seconds 10 --switch-s 4 --plot step.png
 """
 
 import argparse
@@ -19,7 +20,8 @@ from warpbiped.train.algorithms import load_policy
 
 
 def step_response(checkpoint: str, first: float, then: float, worlds: int, seconds: float, switch_s: float, device):
-    """(fall times after the step [s] (NaN: no fall), mean speed before it, mean speed after it) [m/s]."""
+    """(fall times after the step [s] (NaN: no fall), mean speed before it, mean speed after it [m/s], the walking
+    worlds' mean speed at each control step ``(step,)`` [m/s], NaN once none walks)."""
     base = controller_env_config("policy", checkpoint)
     config = dataclasses.replace(
         base,
@@ -32,23 +34,44 @@ def step_response(checkpoint: str, first: float, then: float, worlds: int, secon
     )
     env = BipedEnv(worlds, device, config)
     policy = load_policy(checkpoint, torch.device(env.device))
-    obs, _ = env.reset()
+    obs, info = env.reset()
     steps, switch = round(seconds / env.control_dt), round(switch_s / env.control_dt)
     walking = torch.ones(worlds, dtype=torch.bool, device=env.device)
     fell_at = torch.full((worlds,), float("nan"), device=env.device)
-    speed = torch.full((steps, worlds), float("nan"), device=env.device)  # (step, world) [m/s]
+    speed = torch.full((steps - 1, worlds), float("nan"), device=env.device)  # (step, world) [m/s]
     for step in range(steps - 1):  # the last step truncates every episode
         if step == switch:
             env.set_command_range(then, then)
+        commanded = info["command_m_s"].clone()  # this step's command
         with torch.no_grad():
             obs, _, terminated, _, info = env.step(policy(obs))
         fell_at = torch.where(walking & terminated, (step + 1 - switch) * env.control_dt, fell_at)
         walking &= ~terminated
-        v = info["command_error_m_s"] + info["command_m_s"]  # the step's v_x (the command is the coming step's)
-        speed[step] = torch.where(walking, v, float("nan"))
+        speed[step] = torch.where(walking, info["command_error_m_s"] + commanded, float("nan"))  # v_x
     settle = round(1.0 / env.control_dt)  # leave out the first second and the first second after the step
     before, after = speed[settle:switch].nanmean().item(), speed[switch + settle :].nanmean().item()
-    return fell_at.cpu().numpy(), before, after
+    return fell_at.cpu().numpy(), before, after, speed.nanmean(dim=1).cpu().numpy()
+
+
+def plot(traces: dict[float, np.ndarray], first: float, switch_s: float, dt: float, path: str):
+    """Each step's mean speed against time; dashed, its command."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for (then, trace), color in zip(traces.items(), plt.rcParams["axes.prop_cycle"].by_key()["color"]):
+        t = dt * np.arange(1, len(trace) + 1)
+        ax.plot(t, trace, color=color, label=f"{first:g} → {then:g} m/s")
+        ax.plot([0.0, switch_s, switch_s, t[-1]], [first, first, then, then], "--", color=color, lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("forward speed [m/s]\n(mean of the walking worlds)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main():
@@ -60,10 +83,12 @@ def main():
     parser.add_argument("--seconds", type=float, default=10.0, help="episode length [s] (default 10)")
     parser.add_argument("--switch-s", type=float, default=4.0, help="time of the step [s] (default 4)")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--plot", help="image file of the speeds against time")
     args = parser.parse_args()
     wp.config.enable_backward = False
+    traces = {}
     for then in args.then:
-        fell_at, before, after = step_response(
+        fell_at, before, after, traces[then] = step_response(
             args.checkpoint, args.first, then, args.worlds, args.seconds, args.switch_s, args.device
         )
         falls = int(np.isfinite(fell_at).sum())
@@ -73,6 +98,10 @@ def main():
             f"{args.first:g} -> {then:g} m/s: falls {falls}/{args.worlds}{when}; mean speed {before:.2f} m/s "
             f"before, {after:.2f} m/s after (walking worlds, 1 s after each start)"
         )
+    if args.plot:
+        dt = controller_env_config("policy", args.checkpoint).control_dt
+        plot(traces, args.first, args.switch_s, dt, args.plot)
+        print(f"wrote {args.plot}")
 
 
 if __name__ == "__main__":
