@@ -5,7 +5,8 @@
 #          seed of SEEDS (default "0 1 2"), all at once on the card, WALL seconds of training each (default 480;
 #          the evaluations of 256 worlds, EVAL_SECONDS long (default 30), every EVAL_EVERY s (default 90) during
 #          training come on top of it) on the condition EVAL_SET (--eval-set assignments; default: soft soil, flat,
-#          commanded 1.0 m/s, no pushes: the best checkpoint and the time to walk are that target's);
+#          commanded 1.0 m/s, no pushes: the best checkpoint and the time to walk are that target's; EVAL_SET=""
+#          evaluates the training env with full pushes);
 #          RESUME=1 continues the runs in OUT up to WALL seconds in all;
 #   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition, in the groups of EVALS (default
 #          "speeds grounds soils pushes"): speeds, commanded 0.5 / 1.0 / 1.5 m/s on soft soil; at 1.0 m/s,
@@ -34,12 +35,13 @@ TASK="--algo ppo --gait residual --task command --soil random --set env.soil_ran
   --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80 --set env.robot=$ROBOT"
 [ "$ROBOT" = biped11 ] && TASK="$TASK --set env.assist.enabled=true"
 E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
-EVAL_SET=${EVAL_SET:-env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=1,1 env.pushes.count=0}
+EVAL_SET=${EVAL_SET-env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=1,1 env.pushes.count=0}
+EVAL_ARGS=""; for assignment in $EVAL_SET; do EVAL_ARGS="$EVAL_ARGS --eval-set $assignment"; done
 
 train() {
   for seed in $SEEDS; do
     warpbiped train $TASK --seed "$seed" --eval-worlds 256 --eval-every-s "${EVAL_EVERY:-90}" \
-      --eval-seconds "${EVAL_SECONDS:-30}" $(printf -- '--eval-set %s ' $EVAL_SET) \
+      --eval-seconds "${EVAL_SECONDS:-30}" $EVAL_ARGS \
       --total-steps 2000000000 --set train.max_wall_s="$WALL" \
       --out "$OUT/runs/seed$seed" ${RESUME:+--resume} >> "$OUT/train_seed$seed.log" 2>&1 &
   done
