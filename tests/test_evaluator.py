@@ -135,7 +135,8 @@ def test_training_rows_sum_the_gait_on_the_device_and_stay_finite(tmp_path, stan
     """Two worlds, two env steps; world 1's state turns non-finite at the second (NaN readings, NaN distance)."""
     omega_0 = torch.full((7,), 10.0)
     omega_0[1] = 16.0
-    log = MetricsLog(tmp_path, 2, 0, 0, 0.0, GaitLog(0.5, stance_force_n, omega_0))
+    gait = GaitLog(0.5, stance_force_n, omega_0, curriculum_levels=("push_level", "assist_level"))
+    log = MetricsLog(tmp_path, 2, 0, 0, 0.0, gait)
     nan = float("nan")
     steps = [
         gait_info([[0.0, 0.0], [150.0, 0.0]], [1.0, 2.0], [(2, 5.0), (0, 3.0)], [0.1, 0.3], [False, False],

@@ -217,10 +217,10 @@ class Run:
     steps, at the first metrics row after ``checkpoint_every_s`` seconds without one, at the end, and when the run
     is interrupted (KeyboardInterrupt, or one of :data:`STOP_SIGNALS` inside ``with run:``, see
     :class:`StopSignals`: the run then ends normally with ``interrupted`` and ``signal``); they hold ``algo``, the
-    algorithm's state (networks, optimisers, normaliser), the env's curriculum (rank 0's push levels), the
+    algorithm's state (networks, optimisers, normaliser), the env's curricula (rank 0's levels), the
     counters, the config (a dict) and the env config, and never a NaN (the write refuses one, on every path, the
     interrupt of several ranks included). Per-rank state (replay buffer, rollout, exploration noise, RNG) is not
-    saved: a resumed run resets the env (episodes restart, at the saved push levels), re-seeds its exploration and
+    saved: a resumed run resets the env (episodes restart, at the saved levels), re-seeds its exploration and
     refills its buffer.
 
     Resuming takes the newest checkpoint that reads; a newer one that does not is renamed with the suffix

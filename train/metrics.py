@@ -24,9 +24,6 @@ METRICS_FILE = "metrics.jsonl"
 TENSORBOARD_FOLDER = "tensorboard"
 """The run folder's TensorBoard event files."""
 
-CURRICULUM_LEVELS = ("push_level", "assist_level")
-"""The env's curriculum levels (``info`` columns, ``(world,)``) whose means the training rows log."""
-
 
 class LearnerStats:
     """Sums and counts of the learner's scalars (losses, Q, KL, ...) on the device between log rows.
@@ -73,6 +70,9 @@ class GaitLog:
     (:func:`~warpbiped.frontends.evaluate.motor_no_load_speeds`)."""
     tracking: bool = False
     """Log the tracking error |v_x - v_cmd| (the env observes its command: ``EnvConfig.command.observed``)."""
+    curriculum_levels: tuple[str, ...] = ()
+    """The ``info`` columns of the env's curriculum levels, ``(world,)`` each, whose means the rows log
+    (``BipedEnv.curriculum_levels``)."""
 
 
 def gait_log(env) -> GaitLog | None:
@@ -92,6 +92,7 @@ def gait_log(env) -> GaitLog | None:
         stance_force_n=None if env.config.soil == RIGID else STANCE_WEIGHT_SHARE * env.robot.weight,
         omega_0_rad_s=torch.tensor(motor_no_load_speeds(env.config.actuator, env.robot), device=env.device),
         tracking=env.config.command.observed,
+        curriculum_levels=tuple(env.curriculum_levels),
     )
 
 
@@ -210,7 +211,7 @@ class MetricsLog:
         self._add("episode_speed_m_s", torch.where(measured, info["episode_distance_m"] / duration, 0).sum())
         self._add("power_mean_w", torch.where(finite, info["joint_power_w"].sum(dim=1), 0).sum())
         self._add("envelope_share", torch.where(finite, info["envelope_share"], 0).sum())
-        for name in CURRICULUM_LEVELS:
+        for name in g.curriculum_levels:
             self._add(name, info[name].sum())
         if g.stance_force_n is not None:
             flight = (info["foot_force_n"] <= g.stance_force_n).all(dim=1)
@@ -282,7 +283,7 @@ class MetricsLog:
                 "flight_share": mean("flight_share", finite_samples) if "flight_share" in sums else None,
                 "tracking_error_m_s": mean("tracking_error_m_s", finite_samples) if self.gait.tracking else None,
                 **{name: mean(name, finite_samples) for name in ("power_mean_w", "envelope_share")},
-                **{name: sums[name] / new_transitions for name in CURRICULUM_LEVELS},
+                **{name: sums[name] / new_transitions for name in self.gait.curriculum_levels},
                 **{name: maxima[name] if finite_samples else None for name in GAIT_MAXIMA},
             }
         self._emit(row)

@@ -784,8 +784,7 @@ class BipedEnv:
             "joint_power_w": view(b.joint_power),
             "joint_speed_peak_rad_s": view(b.joint_speed_peak),
             "envelope_share": view(b.envelope_share),
-            "push_level": view(self.pushes.level),
-            "assist_level": view(self.assist.level),
+            **{name: view(level) for name, level in self.curriculum_levels.items()},
             "command_m_s": view(k.speed),
             "command_error_m_s": view(k.error),
             "nonfinite": view(self.nonfinite),
@@ -965,18 +964,20 @@ class BipedEnv:
         assist = [(self.assist.level, c.assist.fade_step)] if c.assist.enabled else []
         return [(level, step) for level, step in pushes + assist if step > 0.0]
 
-    def _curriculum_levels(self) -> dict[str, wp.array]:
+    @property
+    def curriculum_levels(self) -> dict[str, wp.array]:
+        """Each curriculum's per-world levels ``(world,)`` by their ``info`` name: the pushes' and the aid's fade."""
         return {"push_level": self.pushes.level, "assist_level": self.assist.level}
 
     def curriculum_state(self) -> dict[str, torch.Tensor]:
         """What a training checkpoint keeps of the env, so that a resumed run goes on where it stopped: the
         curricula's levels ``push_level`` and ``assist_level``, ``(world,)`` each (copies)."""
-        return {name: wp.to_torch(level).clone() for name, level in self._curriculum_levels().items()}
+        return {name: wp.to_torch(level).clone() for name, level in self.curriculum_levels.items()}
 
     def load_curriculum_state(self, state: dict[str, torch.Tensor]) -> None:
         """Restore :meth:`curriculum_state` (before the first reset: the coming pushes take these levels); a level
         missing from ``state`` stays; a ValueError names a level array of another shape."""
-        for name, target in self._curriculum_levels().items():
+        for name, target in self.curriculum_levels.items():
             if name not in state:
                 continue
             level = torch.as_tensor(state[name], dtype=torch.float32)

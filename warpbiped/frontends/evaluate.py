@@ -78,9 +78,9 @@ class Condition:
         return "/".join(part for part in parts if part is not None)
 
     def env_config(self, base: EnvConfig) -> EnvConfig:
-        """``base`` as evaluations run it (:meth:`EnvConfig.for_evaluation`), with this soil, ground and command (a
+        """``base`` (a controller's env, :func:`controller_env_config`) with this soil, ground and command (a
         ValueError names a bad one)."""
-        config = dataclasses.replace(base.for_evaluation(), soil=self.soil)
+        config = dataclasses.replace(base, soil=self.soil)
         if self.ground == RANDOM_GROUND:
             config = dataclasses.replace(config, ground_ranges=dataclasses.replace(base.ground_ranges, enabled=True))
         elif self.ground is not None:
