@@ -2,11 +2,12 @@
 # Commanded walking on one GPU (prints numbers; writes everything under OUT, default out/command_walk):
 #   train: the command task (`--task command`, residual PPO) over random soils, random ground (env.ground_ranges:
 #          flat, slopes within +-8 deg, rough fields up to 3 cm RMS) and 3 pushes of 80 N per episode, one run per
-#          seed of SEEDS (default "0 1 2"), all at once on the card, WALL seconds of training each (default 480;
-#          the evaluations of 256 worlds, EVAL_SECONDS long (default 30), every EVAL_EVERY s (default 90) during
-#          training come on top of it) on the condition EVAL_SET (--eval-set assignments; default: soft soil, flat,
-#          commanded 1.0 m/s, no pushes: the best checkpoint and the time to walk are that target's; EVAL_SET=""
-#          evaluates the training env with full pushes);
+#          seed of SEEDS (default "0 1 2"), all at once on the card (SEEDS=0 trains one seed alone), NUM_WORLDS
+#          worlds each (default 4096), WALL seconds of training each (default 480; the evaluations of 256 worlds,
+#          EVAL_SECONDS long (default 30), every EVAL_EVERY s (default 90) during training come on top of it) on the
+#          condition EVAL_SET (--eval-set assignments; default: soft soil, flat, commands redrawn in [0.5, 1.5] m/s,
+#          3 pushes of 80 N: the best checkpoint is the one that falls least there, and the curves' time to target
+#          is that mix's; EVAL_SET="" evaluates the training env itself, with full pushes);
 #          RESUME=1 continues the runs in OUT up to WALL seconds in all;
 #   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition, in the groups of EVALS (default
 #          "speeds grounds soils pushes"): speeds, commanded 0.5 / 1.0 / 1.5 m/s on soft soil; at 1.0 m/s,
@@ -19,7 +20,7 @@
 # fading training aid on the pelvis, env.assist, and its evaluations, without the aid, add the frontal block: peak
 # roll and yaw, sideways drift).
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
-# usage: OUT=out/command_walk [SEEDS="0 1 2"] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
+# usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
 #        [PARTS="train eval study video"] bash benchmarks/command_walk.sh
 set -u
 OUT=${OUT:-out/command_walk}
@@ -35,12 +36,12 @@ TASK="--algo ppo --gait residual --task command --soil random --set env.soil_ran
   --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80 --set env.robot=$ROBOT"
 [ "$ROBOT" = biped11 ] && TASK="$TASK --set env.assist.enabled=true"
 E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
-EVAL_SET=${EVAL_SET-env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=1,1 env.pushes.count=0}
+EVAL_SET=${EVAL_SET-env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=0.5,1.5}
 EVAL_ARGS=""; for assignment in $EVAL_SET; do EVAL_ARGS="$EVAL_ARGS --eval-set $assignment"; done
 
 train() {
   for seed in $SEEDS; do
-    warpbiped train $TASK --seed "$seed" --eval-worlds 256 --eval-every-s "${EVAL_EVERY:-90}" \
+    warpbiped train $TASK --seed "$seed" --num-worlds "${NUM_WORLDS:-4096}" --eval-worlds 256 --eval-every-s "${EVAL_EVERY:-90}" \
       --eval-seconds "${EVAL_SECONDS:-30}" $EVAL_ARGS \
       --total-steps 2000000000 --set train.max_wall_s="$WALL" \
       --out "$OUT/runs/seed$seed" ${RESUME:+--resume} >> "$OUT/train_seed$seed.log" 2>&1 &

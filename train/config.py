@@ -40,6 +40,7 @@ TASKS = {
         "env.rewards.foot_slip=0.2",
         "env.rewards.flight=1.0",
         "env.pushes.curriculum_step=0.25",
+        "env.gait_config.acceleration=1.0",
     ),
 }
 """The env's changes of each training task (``warpbiped train --task``), as ``--set`` assignments applied before the
@@ -59,7 +60,9 @@ run's own:
   none at first; evaluations push in full). The actions stay what ``--gait`` says (default ``residual``: the reference
   gait's joint PD as the base, on which the residual torques balance the robot). The gait's cadence follows the
   command (``env.gait_config.follows_command``: at 1.5 m/s it steps three times as often as at its own 0.5 m/s, with
-  the same stride), so its foot placement and joint rates pull towards the commanded speed.
+  the same stride), so its foot placement and joint rates pull towards the commanded speed; its speed changes by at
+  most 1 m/s² (``env.gait_config.acceleration``: an episode walks off at 0.25 m/s and reaches 1.5 m/s after 1.25 s,
+  and a redrawn command is met as smoothly).
 """
 
 
