@@ -19,6 +19,7 @@
 # ROBOT picks the robot (default biped7; biped11 for the frontal-plane biped with its free root: it trains with the
 # fading training aid on the pelvis, env.assist, and its evaluations, without the aid, add the frontal block: peak
 # roll and yaw, sideways drift).
+# SET adds --set assignments to the training (e.g. SET="env.clock_action=0.5"; default none).
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
 # usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
 #        [PARTS="train eval study video"] bash benchmarks/command_walk.sh
@@ -35,6 +36,7 @@ nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/gpu
 TASK="--algo ppo --gait residual --task command --soil random --set env.soil_ranges.k_phi=50000,2000000
   --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80 --set env.robot=$ROBOT"
 [ "$ROBOT" = biped11 ] && TASK="$TASK --set env.assist.enabled=true"
+for assignment in ${SET:-}; do TASK="$TASK --set $assignment"; done
 E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
 EVAL_SET=${EVAL_SET-env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=0.5,1.5}
 EVAL_ARGS=""; for assignment in $EVAL_SET; do EVAL_ARGS="$EVAL_ARGS --eval-set $assignment"; done

@@ -199,8 +199,15 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
     JointVector = joint_vector_type(joints)
 
     @wp.kernel(module="unique")
-    def clamp_actions(actions: wp.array2d(dtype=float), buffers: ControlBuffers, bad_action: wp.array(dtype=wp.bool)):
-        """a_prev <- a; a_k <- clamp(a_k, -1, 1); a non-finite a_k is zeroed and the world flagged."""
+    def clamp_actions(
+        actions: wp.array2d(dtype=float),
+        clock_action: float,
+        buffers: ControlBuffers,
+        bad_action: wp.array(dtype=wp.bool),
+    ):
+        """a_prev <- a; a_k <- clamp(a_k, -1, 1) for each joint k; with a ``clock_action`` c > 0, the clock action
+        a_c (the column after the joints) gives ``clock_scale = 1 + c clamp(a_c, -1, 1)``, else 1. A non-finite
+        action is zeroed and the world flagged."""
         world = wp.tid()
         bad = bool(False)
         for k in range(joints):
@@ -210,6 +217,14 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
                 bad = True
             buffers.previous[world, k] = buffers.applied[world, k]
             buffers.applied[world, k] = wp.clamp(a, -1.0, 1.0)
+        scale = float(1.0)
+        if clock_action > 0.0:
+            a = actions[world, joints]
+            if not wp.isfinite(a):
+                a = 0.0
+                bad = True
+            scale = 1.0 + clock_action * wp.clamp(a, -1.0, 1.0)
+        buffers.clock_scale[world] = scale
         bad_action[world] = bad
 
     @wp.func
@@ -268,8 +283,9 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         state: RobotState,
         joint_f: wp.array(dtype=float),
     ):
-        """Each physics step, at gait time t_g = gait_clock + r substep_time (r = ``gait_rate``; the joint-rate
-        reference is r qd_gait(t_g)):
+        """Each physics step, at gait time t_g = gait_clock + r substep_time (r = ``gait_rate`` times the clock
+        action's ``clock_scale``; the joint-rate reference is r qd_gait(t_g); the foot placement aims at
+        ``gait_rate`` v_gait):
 
         tau_cmd,k = clamp(kp_k (q_ref,k + s_q a_k - q_k) + kd_k (qd_ref,k - qd_k) + s_tau a_k tau_peak,k, +-tau_peak,k)
         tau_k = the motor envelope at qd_k applied to tau_cmd,k (:func:`~warpbiped.kernels.actuator.motor_torque`)
@@ -281,12 +297,12 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         ``buffers.q_ref``, ``qd_ref``.
         """
         world = wp.tid()
-        rate = episodes.gait_rate[world]
+        rate = episodes.gait_rate[world] * buffers.clock_scale[world]
         time = episodes.gait_clock[world] + rate * substep_time
         feedback = JointVector()
         swing_leg = int(-1)  # the leg in swing while the other stands alone (single support)
         if control.reference == REFERENCE_GAIT:
-            feedback = balance_offsets(control, tables, state, world, time, rate)
+            feedback = balance_offsets(control, tables, state, world, time, episodes.gait_rate[world])
             for leg in range(2):
                 if swing_progress(control.gait, time, leg) >= 0.0:
                     swing_leg = leg

@@ -141,6 +141,9 @@ class ControlBuffers:
     envelope_share: wp.array(dtype=float)
     """Share of the control step's (physics step, joint) torques that the motor envelope cut or that sat on it,
     ``(world,)``."""
+    clock_scale: wp.array(dtype=float)
+    """Factor 1 + c a_c of the clock action on the gait clock's rate over the control step (1 without one),
+    ``(world,)``."""
 
 
 @wp.struct

@@ -112,6 +112,45 @@ def test_a_limited_gait_acceleration_starts_slow_and_ramps_the_clock_to_the_comm
         GaitConfig(acceleration=-1.0)
 
 
+@pytest.mark.parametrize("clock", [1.0, -0.5, 3.0])
+def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock):
+    """clock_action c = 0.4, the last action a_c (clamped to [-1, 1]): over each control step the clock runs at
+    r (1 + c a_c), r = 1 (no command following), so after k steps t_g = t_0 + k (1 + c a_c) dt, and the joint-rate
+    reference is r (1 + c a_c) qd_gait(t_g); the joints' actions stay one column each."""
+    env = make_env(action="residual", reference="gait", clock_action=0.4)
+    assert env.action_dim == 8 and env.config.action_names[-1] == "gait_clock"
+    env.reset()
+    t0 = float(env.episodes.gait_offset.numpy()[0])
+    scale = 1.0 + 0.4 * max(-1.0, min(1.0, clock))
+    actions = torch.zeros(1, 8)
+    actions[0, -1] = clock
+    steps, dt = 4, env.control_dt
+    for _ in range(steps):
+        env.step(actions)
+    period = env.config.gait_config.period
+    assert env.episodes.gait_clock.numpy()[0] == pytest.approx((t0 + steps * scale * dt) % period, abs=1e-5)
+    last_physics_step = t0 + scale * (steps * dt - env.config.physics_dt)
+    reference = GaitReference(env.config.gait_config)
+    expected = scale * reference.velocities(torch.tensor([last_physics_step], dtype=torch.float64))[0].numpy()
+    np.testing.assert_allclose(env.buffers.qd_ref.numpy()[0], expected, atol=0.02 * np.abs(expected).max())
+    assert not env.step(torch.zeros(1, 8))[-1]["bad_action"].any()
+    actions[0, -1] = float("nan")
+    assert env.step(actions)[-1]["bad_action"].all()
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        (dict(clock_action=1.0), "clock_action=1.0 must be in"),
+        (dict(clock_action=-0.1), "clock_action=-0.1 must be in"),
+        (dict(clock_action=0.3, action="torque", reference="none"), "clock_action=0.3 needs the gait reference"),
+    ],
+)
+def test_a_bad_clock_action_raises_naming_the_value(changes, message):
+    with pytest.raises(ValueError, match=message):
+        EnvConfig(**changes)
+
+
 def test_a_cadence_past_the_motors_no_load_speed_raises_naming_the_command():
     config = EnvConfig(
         gait="residual", gait_config=GaitConfig(follows_command=True), command=CommandConfig(speed_range=(0.0, 3.0))

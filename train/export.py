@@ -41,9 +41,12 @@ def action_scaling(trained) -> str:
     limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(trained.joint_names, peaks, strict=True))
     residual = trained.action == "residual" and trained.reference == "gait"
     base = " added to the reference gait's joint PD torques (gait residual)" if residual else ""
+    clock = (
+        f"; gait_clock: the gait clock's rate x (1 + {trained.clock_action:g} action)" if trained.clock_action else ""
+    )
     return (
-        f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}; see env_config "
-        f"for the action mode"
+        f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}{clock}; see "
+        f"env_config for the action mode"
     )
 
 
@@ -56,7 +59,7 @@ def metadata(checkpoint: str | os.PathLike) -> dict:
         from warpbiped.train.algorithms import load_env_config
 
         trained = load_env_config(checkpoint)
-        obs_names, action_names = observation_names(trained), list(trained.joint_names)
+        obs_names, action_names = observation_names(trained), list(trained.action_names)
     else:
         trained = None
         obs_names = [f"obs_{i}" for i in range(state["obs_dim"])]

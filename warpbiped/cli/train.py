@@ -151,10 +151,11 @@ def _eval_config(args, env_config: EnvConfig) -> EnvConfig | None:
     eval_config = apply_overrides({"env": env_config.for_evaluation()}, args.eval_set, "--eval-set")["env"]
     with naming_flags({"episode_seconds": "--eval-seconds"}):
         eval_config = dataclasses.replace(eval_config, episode_seconds=args.eval_seconds)
-    if (eval_config.joint_names, eval_config.obs_dim) != (env_config.joint_names, env_config.obs_dim):
+    if (eval_config.action_names, eval_config.obs_dim) != (env_config.action_names, env_config.obs_dim):
         raise ValueError(
-            f"--eval-set {' '.join(args.eval_set)}: the evaluation's robot or observation ({eval_config.robot}, "
-            f"{eval_config.obs_dim} columns) differs from the training's ({env_config.robot}, "
+            f"--eval-set {' '.join(args.eval_set)}: the evaluation's robot, actions or observation "
+            f"({eval_config.robot}, {len(eval_config.action_names)} actions, {eval_config.obs_dim} columns) differs "
+            f"from the training's ({env_config.robot}, {len(env_config.action_names)} actions, "
             f"{env_config.obs_dim} columns): the policy cannot run there"
         )
     return eval_config

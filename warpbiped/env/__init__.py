@@ -67,6 +67,8 @@ GAIT_MODES = {
 """``EnvConfig(gait=...)`` shorthands: (action, reference) of each."""
 GAIT_TABLE_SAMPLES = 1000
 """Samples of the reference gait over one period in the device table (linearly interpolated)."""
+CLOCK_ACTION_NAME = "gait_clock"
+"""Name of the clock action's column, the last of the actions (``EnvConfig.clock_action``)."""
 RIGID_CONTACTS_PER_WORLD = 128
 """MuJoCo contact capacity per world on rigid ground (its estimate, 48, overflows once the robot lies down)."""
 
@@ -287,6 +289,11 @@ class EnvConfig:
     ``gait`` term compares q with it."""
     action_scale: float = 0.5
     """Joint-angle offset [rad] per unit ``position`` action."""
+    clock_action: float = 0.0
+    """With the ``gait`` reference: the reach of one more action, the last (``gait_clock``), on the gait clock. With
+    it a_c in [-1, 1], the clock runs at r (1 + ``clock_action`` a_c) over the control step, so that the policy can
+    put a foot down sooner or later than the reference gait (a policy modulating its trajectory generator, Iscen et
+    al. 2018); the foot placement still aims at the speed r v_gait. 0: no such action."""
     gait: dataclasses.InitVar[str | None] = None
     """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
     (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
@@ -370,6 +377,13 @@ class EnvConfig:
             raise ValueError(f"env action={self.action!r} needs a reference (stand or gait), not reference='none'")
         if not (math.isfinite(self.action_scale) and self.action_scale > 0.0):
             raise ValueError(f"env action_scale={self.action_scale!r} must be a positive angle [rad]")
+        if not (math.isfinite(self.clock_action) and 0.0 <= self.clock_action < 1.0):
+            raise ValueError(f"env clock_action={self.clock_action!r} must be in [0, 1) (0: no clock action)")
+        if self.clock_action > 0.0 and self.reference != "gait":
+            raise ValueError(
+                f"env clock_action={self.clock_action!r} needs the gait reference (its clock), not "
+                f"reference={self.reference!r}"
+            )
 
     @property
     def substeps(self) -> int:
@@ -389,6 +403,11 @@ class EnvConfig:
     def joint_names(self) -> tuple[str, ...]:
         """The robot's actuated joints, in the order of actions and observations (:attr:`RobotConfig.joint_names`)."""
         return RobotConfig(name=self.robot).joint_names
+
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        """The actions' columns: one per joint (:attr:`joint_names`), then ``gait_clock`` with a ``clock_action``."""
+        return self.joint_names + ((CLOCK_ACTION_NAME,) if self.clock_action > 0.0 else ())
 
     @property
     def obs_dim(self) -> int:
@@ -509,7 +528,7 @@ class BipedEnv:
         self.wp_device = wp.get_device(device)
         self.device = wp.device_to_torch(self.wp_device)
         self.control_dt = config.control_dt
-        self.obs_dim, self.action_dim = config.obs_dim, len(robot.joints)
+        self.obs_dim, self.action_dim = config.obs_dim, len(config.action_names)
         layout = joint_layout(robot)
         self._joint_kernels = joint_control.joint_control_kernels(layout)
         self._episode_kernels = kernels.episode_kernels(layout)
@@ -604,7 +623,7 @@ class BipedEnv:
             "stand": joint_control.REFERENCE_STAND,
             "gait": joint_control.REFERENCE_GAIT,
         }[c.reference]
-        joints = self.action_dim
+        joints = len(self.robot.joints)
         control.stand = wp.array(standing_pose(robot=self.robot).numpy(), dtype=float, device=d)  # (joint,)
         table = joint_control.GaitTable()
         q, qd, swing = np.zeros((1, joints)), np.zeros((1, joints)), np.zeros((1, 2))  # unused without a gait reference
@@ -657,6 +676,9 @@ class BipedEnv:
 
     def _zeros(self, *shape, dtype=float) -> wp.array:
         return wp.zeros(shape, dtype=dtype, device=self.wp_device)
+
+    def _ones(self, *shape) -> wp.array:
+        return wp.ones(shape, dtype=float, device=self.wp_device)
 
     def _robot_tables(self) -> world_state.RobotTables:
         """Where each world's robot lives in Newton's arrays (:class:`~warpbiped.kernels.world_state.RobotTables`)."""
@@ -747,7 +769,7 @@ class BipedEnv:
         return k
 
     def _control_buffers(self) -> world_state.ControlBuffers:
-        n, joints = self.num_worlds, self.action_dim
+        n, joints = self.num_worlds, len(self.robot.joints)
         b = world_state.ControlBuffers()
         b.applied, b.previous = self._zeros(n, joints), self._zeros(n, joints)  # (world, joint) clamped actions
         b.q_ref, b.qd_ref = self._zeros(n, joints), self._zeros(n, joints)  # (world, joint) PD/reward reference
@@ -757,12 +779,13 @@ class BipedEnv:
         b.joint_power = self._zeros(n, joints)  # (world, joint) mean |tau qd| over a control step [W]
         b.joint_speed_peak = self._zeros(n, joints)  # (world, joint) largest |qd| over a control step [rad/s]
         b.envelope_share = self._zeros(n)  # (world,) share of torques on the motor envelope over a control step
+        b.clock_scale = self._ones(n)  # (world,) the clock action's factor on the gait clock's rate
         return b
 
     def _make_outputs(self):
         """The actions in, and the observations, rewards and flags out, of a step; their torch views."""
         n = self.num_worlds
-        self.actions = self._zeros(n, self.action_dim)  # (world, joint) the policy's actions as given
+        self.actions = self._zeros(n, self.action_dim)  # (world, action) the policy's actions as given
         self.obs, self.final_obs = self._zeros(n, self.obs_dim), self._zeros(n, self.obs_dim)  # (world, obs)
         self.terms = self._zeros(n, len(REWARD_TERMS))  # (world, term)
         self.reward = self._zeros(n)
@@ -884,7 +907,12 @@ class BipedEnv:
     def _control_step(self):
         """Everything of one control step after the actions are in ``self.actions``: capturable as a graph."""
         d, n = self.wp_device, self.num_worlds
-        wp.launch(self._joint_kernels.clamp_actions, n, inputs=[self.actions, self.buffers, self.bad_action], device=d)
+        wp.launch(
+            self._joint_kernels.clamp_actions,
+            n,
+            inputs=[self.actions, self.config.clock_action, self.buffers, self.bad_action],
+            device=d,
+        )
         if self.terrain is not None:
             self.terrain.follow(self.state_0.body_q)
         for buffer in ("foot_force", "effort", "joint_power", "joint_speed_peak", "envelope_share"):
