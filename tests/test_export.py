@@ -99,3 +99,6 @@ def test_action_scaling_names_each_joints_limit_and_the_residual_base():
     assert "(gait residual)" not in action_scaling(EnvConfig(gait="off"))
     assert "left_hip_roll 80" in action_scaling(EnvConfig(robot="biped11", gait="residual"))
     assert "no env config" in action_scaling(None)
+    clock = EnvConfig(gait="residual", clock_action=0.4)
+    assert "gait_clock: the gait clock's rate x (1 + 0.4 action)" in action_scaling(clock)
+    assert "gait_clock" not in residual and clock.action_names[-1] == "gait_clock"
