@@ -205,25 +205,23 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         buffers: ControlBuffers,
         bad_action: wp.array(dtype=wp.bool),
     ):
-        """a_prev <- a; a_k <- clamp(a_k, -1, 1) for each joint k; with a ``clock_action`` c > 0, the clock action
-        a_c (the column after the joints) gives ``clock_scale = 1 + c clamp(a_c, -1, 1)``, else 1. A non-finite
-        action is zeroed and the world flagged."""
+        """Each action column clamped to [-1, 1] (a non-finite one is zeroed and the world flagged): for each joint k,
+        a_prev <- a; a_k <- the clamped a_k; the clock action a_c, the column after the joints where there is one
+        (``clock_action`` c > 0), gives ``clock_scale = 1 + c a_c``, else 1."""
         world = wp.tid()
         bad = bool(False)
-        for k in range(joints):
+        scale = float(1.0)
+        for k in range(actions.shape[1]):
             a = actions[world, k]
             if not wp.isfinite(a):
                 a = 0.0
                 bad = True
-            buffers.previous[world, k] = buffers.applied[world, k]
-            buffers.applied[world, k] = wp.clamp(a, -1.0, 1.0)
-        scale = float(1.0)
-        if clock_action > 0.0:
-            a = actions[world, joints]
-            if not wp.isfinite(a):
-                a = 0.0
-                bad = True
-            scale = 1.0 + clock_action * wp.clamp(a, -1.0, 1.0)
+            a = wp.clamp(a, -1.0, 1.0)
+            if k < joints:
+                buffers.previous[world, k] = buffers.applied[world, k]
+                buffers.applied[world, k] = a
+            else:
+                scale = 1.0 + clock_action * a
         buffers.clock_scale[world] = scale
         bad_action[world] = bad
 

@@ -730,7 +730,7 @@ class BipedEnv:
         e.count, e.length, e.last_length = (self._zeros(n, dtype=int) for _ in range(3))
         e.com_start, e.com_prev = self._zeros(n, dtype=wp.vec3), self._zeros(n, dtype=wp.vec3)
         e.gait_offset, e.gait_clock, e.height_start = self._zeros(n), self._zeros(n), self._zeros(n)
-        e.gait_rate = wp.ones(n, dtype=float, device=self.wp_device)
+        e.gait_rate = self._ones(n)
         return e
 
     def _reset_noise(self) -> kernels.ResetNoise:
