@@ -12,12 +12,15 @@
 #   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition, in the groups of EVALS (default
 #          "speeds grounds soils pushes"): speeds, commanded 0.5 / 1.0 / 1.5 m/s on soft soil; at 1.0 m/s,
 #          grounds: slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m; soils: mid, lete_sand and
-#          soft_half_kphi; pushes: soft soil with 3 pushes of 80 N;
+#          soft_half_kphi; pushes: soft soil with 3 pushes of 80 N; frontal (biped11's default): soft, mid and
+#          lete_sand at 1.0 m/s, flat;
 #   study: the study's setup (torque actions, its observation and reward, alive bonus) trained WALL_STUDY seconds
 #          (default 200) under the actuator model, and evaluated (10 m to succeed);
-#   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s.
+#   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s (biped11: on flat soft soil,
+#          walk_3d.gif).
 # ROBOT picks the robot (default biped7; biped11 for the frontal-plane biped with its free root: it trains with the
-# fading training aid on the pelvis, env.assist, and its evaluations, without the aid, add the frontal block: peak
+# fading training aid on the pelvis, env.assist, on flat ground without pushes, the conditions of its targets, and
+# its in-training evaluation is soft soil at 1.0 m/s; its evaluations, without the aid, add the frontal block: peak
 # roll and yaw, sideways drift).
 # SET adds --set assignments to the training (e.g. SET="env.clock_action=0.5"; default none).
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
@@ -35,10 +38,16 @@ mkdir -p "$OUT/runs" "$OUT/eval"
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
 TASK="--algo ppo --gait residual --task command --soil random --set env.soil_ranges.k_phi=50000,2000000
   --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80 --set env.robot=$ROBOT"
-[ "$ROBOT" = biped11 ] && TASK="$TASK --set env.assist.enabled=true"
+DEFAULT_EVAL_SET="env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=0.5,1.5"
+DEFAULT_EVALS="speeds grounds soils pushes"
+if [ "$ROBOT" = biped11 ]; then
+  DEFAULT_EVALS=frontal
+  TASK="$TASK --set env.assist.enabled=true --set env.ground_ranges.enabled=false --set env.pushes.count=0"
+  DEFAULT_EVAL_SET="env.soil=soft env.command.speed_range=1.0,1.0"
+fi
 for assignment in ${SET:-}; do TASK="$TASK --set $assignment"; done
 E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
-EVAL_SET=${EVAL_SET-env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=0.5,1.5}
+EVAL_SET=${EVAL_SET-$DEFAULT_EVAL_SET}
 EVAL_ARGS=""; for assignment in $EVAL_SET; do EVAL_ARGS="$EVAL_ARGS --eval-set $assignment"; done
 
 train() {
@@ -57,11 +66,12 @@ declare -A GROUP=(
   [grounds]="--soil soft --ground slope:6 slope:-6 rough:0.02:0.5 --command 1.0"
   [soils]="--soil mid lete_sand soft_half_kphi --ground flat --command 1.0"
   [pushes]="--soil soft --ground flat --command 1.0 --push 3 --push-force 80"
+  [frontal]="--soil soft mid lete_sand --ground flat --command 1.0"
 )
 
 evals() {
   for seed in $SEEDS; do
-    for group in ${EVALS:-speeds grounds soils pushes}; do
+    for group in ${EVALS:-$DEFAULT_EVALS}; do
       [ -n "${GROUP[$group]:-}" ] || { echo "command_walk.sh: unknown group '$group' in EVALS" >&2; exit 2; }
       local o="$OUT/eval/seed${seed}_$group"
       warpbiped eval $E --checkpoint "$OUT/runs/seed$seed/checkpoints/best.pt" ${GROUP[$group]} --out "$o" \
@@ -82,8 +92,10 @@ study() {
 }
 
 video() {
+  local ground=slope:6 gif=walk_slope.gif
+  [ "$ROBOT" = biped11 ] && ground=flat gif=walk_3d.gif
   warpbiped eval --controller policy --checkpoint "$OUT/runs/seed$BEST/checkpoints/best.pt" --soil soft \
-    --ground slope:6 --command 1.0 --episodes 1 --seconds 12 --seed 2 --video "$OUT/walk_slope.gif" \
+    --ground $ground --command 1.0 --episodes 1 --seconds 12 --seed 2 --video "$OUT/$gif" \
     --video-view side+3d --out "$OUT/eval/video" > "$OUT/video.log" 2>&1
   tail -n 3 "$OUT/video.log"
 }
