@@ -57,13 +57,19 @@ def test_evaluator_with_tracking_counts_episodes_without_a_fall_and_pools_the_wi
     assert result["success_rate"] == 1.0 and result["fall_rate"] == 0.0 and result["distance_m"] < 1.0
     expected = math.sqrt(2 * 3 * 0.2**2 / 18)
     assert result["tracking_rms_m_s"] == pytest.approx(expected, rel=1e-5)
-    assert evaluator.score(result) == (1.0, pytest.approx(-expected, rel=1e-5))
+    distance = result["distance_m"]
+    assert evaluator.score(result) == (1.0, pytest.approx(-expected, rel=1e-5), distance)
     assert evaluator.describe(evaluator.score(result)) == {
         "success_rate": 1.0,
         "tracking_rms_m_s": pytest.approx(expected),
+        "distance_m": distance,
     }
     # a better tracker outranks it at the same success rate; more successes outrank any tracking
-    assert (1.0, -0.01) > evaluator.score(result) > (0.5, 0.0)
+    assert (1.0, -0.01, 0.0) > evaluator.score(result) > (0.5, 0.0, 10.0)
+    # every episode falling before its first window: no tracking error, the distance ranks them
+    early_falls = {"success_rate": 0.0, "tracking_rms_m_s": None, "distance_m": 0.2}
+    assert evaluator.score({**early_falls, "distance_m": 0.3}) > evaluator.score(early_falls)
+    assert evaluator.describe(evaluator.score(early_falls))["tracking_rms_m_s"] is None
     # every world running off (|x| > 2 m within 30 steps): no success
     assert evaluator.run(lambda obs: torch.ones(obs.shape[0], 1))["success_rate"] == 0.0
 

@@ -16,6 +16,7 @@ everything between them is replaced. The tables come from:
 import argparse
 import inspect
 import json
+import math
 import re
 import sys
 from pathlib import Path
@@ -110,9 +111,15 @@ def rows_of(run: dict, kind: str) -> list[dict]:
 
 
 def best_eval(run: dict) -> dict | None:
-    """The evaluation row during training with the highest success rate, then distance (``checkpoints/best.pt``)."""
+    """The evaluation row during training that ``checkpoints/best.pt`` holds (``Evaluator.score``): the highest
+    success rate, then (a commanded task's) the lowest tracking error, then the longest distance."""
+
+    def score(row):
+        rms = row.get("eval/tracking_rms_m_s")
+        return row["eval/success_rate"], -math.inf if rms is None else -rms, row["eval/distance_m"]
+
     evals = rows_of(run, "eval")
-    return max(evals, key=lambda r: (r["eval/success_rate"], r["eval/distance_m"])) if evals else None
+    return max(evals, key=score) if evals else None
 
 
 def time_to_walk(run: dict) -> str:

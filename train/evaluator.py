@@ -34,7 +34,8 @@ class Evaluator:
     result also holds ``tracking_rms_m_s``: sqrt(mean_j e_j^2) over the ``TRACKING_WINDOW_S`` means e_j of
     v_x - v_cmd of every episode's whole windows after its first ``TRACKING_SETTLE_S`` (None without a window),
     as :func:`warpbiped.frontends.evaluate.tracking_rms` pools them. :meth:`score` then ranks by success, then by a
-    lower tracking error.
+    lower tracking error, then by the distance (which ranks evaluations in which every episode fell before its first
+    tracking window).
     """
 
     walking_success_rate = WALKING_SUCCESS_RATE
@@ -50,8 +51,8 @@ class Evaluator:
         self.steps = math.ceil(seconds / env.control_dt - 1e-9) + MARGIN_STEPS
         self.window = max(round(TRACKING_WINDOW_S / env.control_dt), 1)  # control steps per tracking window
         self.settle = round(TRACKING_SETTLE_S / env.control_dt)  # control steps left out at the start
-        self.score_names = ("success_rate", "tracking_rms_m_s" if tracking else "distance_m")
-        """Names of the two parts of :meth:`score`."""
+        self.score_names = ("success_rate", "tracking_rms_m_s", "distance_m") if tracking else ("success_rate", "distance_m")
+        """Names of the parts of :meth:`score`."""
 
     @torch.no_grad()
     def run(self, policy: Callable[[Tensor], Tensor]) -> dict:
@@ -104,17 +105,18 @@ class Evaluator:
             result["tracking_rms_m_s"] = math.sqrt(square_sum / window_count) if window_count else None
         return result
 
-    def score(self, result: dict) -> tuple[float, float]:
+    def score(self, result: dict) -> tuple[float, ...]:
         """Rank of an evaluation, higher is better: the success rate, then the distance (with ``tracking``: minus
-        the tracking error, -inf without one)."""
+        the tracking error, -inf without one, then the distance)."""
         if self.tracking:
             rms = result["tracking_rms_m_s"]
-            return result["success_rate"], -math.inf if rms is None else -rms
+            return result["success_rate"], -math.inf if rms is None else -rms, result["distance_m"]
         return result["success_rate"], result["distance_m"]
 
-    def describe(self, score: tuple[float, float]) -> dict:
-        """:meth:`score` as a dict of :attr:`score_names` (the tracking error positive again)."""
-        rank = score[1]
-        return dict(
-            zip(self.score_names, (score[0], (None if rank == -math.inf else -rank) if self.tracking else rank))
-        )
+    def describe(self, score: tuple[float, ...]) -> dict:
+        """:meth:`score` as a dict of :attr:`score_names` (the tracking error positive again, None for -inf)."""
+        described = dict(zip(self.score_names, score))
+        if self.tracking:
+            rank = described["tracking_rms_m_s"]
+            described["tracking_rms_m_s"] = None if rank == -math.inf else -rank
+        return described

@@ -194,9 +194,9 @@ class EnvRunner:
         return step
 
 
-def better(score: tuple[float, float], best: tuple[float, float] | None) -> bool:
-    """Whether an evaluation's score (``Evaluator.score``: success rate, then distance or tracking) beats the best
-    so far (success first)."""
+def better(score: tuple[float, ...], best: tuple[float, ...] | None) -> bool:
+    """Whether an evaluation's score (``Evaluator.score``: success rate, then distance, or tracking and distance)
+    beats the best so far (success first)."""
     return best is None or score > tuple(best)
 
 
