@@ -51,7 +51,8 @@ class Evaluator:
         self.steps = math.ceil(seconds / env.control_dt - 1e-9) + MARGIN_STEPS
         self.window = max(round(TRACKING_WINDOW_S / env.control_dt), 1)  # control steps per tracking window
         self.settle = round(TRACKING_SETTLE_S / env.control_dt)  # control steps left out at the start
-        self.score_names = ("success_rate", "tracking_rms_m_s", "distance_m") if tracking else ("success_rate", "distance_m")
+        tracked = ("tracking_rms_m_s",) if tracking else ()
+        self.score_names = ("success_rate", *tracked, "distance_m")
         """Names of the parts of :meth:`score`."""
 
     @torch.no_grad()
