@@ -161,6 +161,21 @@ def test_a_cadence_past_the_motors_no_load_speed_raises_naming_the_command():
         GaitConfig(min_speed=0.0)
 
 
+def test_the_fastest_clock_action_counts_in_the_cadence_check():
+    """At 2 m/s the reference's hips turn at up to 26 rad/s (35.2 available); a clock action of reach 0.5 makes
+    that 1.5 times as fast, 39 rad/s."""
+    config = EnvConfig(
+        gait="residual",
+        gait_config=GaitConfig(follows_command=True),
+        command=CommandConfig(speed_range=(0.0, 2.0)),
+        terrain=SMALL,
+    )
+    BipedEnv(1, "cpu", config)
+    message = r"left_hip joint = 35.2 rad/s .* at the command 2 m/s with the clock action.*, 38.8 rad/s"
+    with pytest.raises(ValueError, match=message):
+        BipedEnv(1, "cpu", dataclasses.replace(config, clock_action=0.5))
+
+
 def test_gait_shorthands_and_bad_action_modes():
     assert (EnvConfig(gait="off").action, EnvConfig(gait="off").reference) == ("torque", "none")
     assert (EnvConfig(gait="track").action, EnvConfig(gait="track").reference) == ("torque", "gait")

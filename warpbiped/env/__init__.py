@@ -470,15 +470,17 @@ def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
 
 def check_gait_speeds(config: EnvConfig, robot: RobotConfig) -> None:
     """Raise ValueError when a joint's no-load speed omega_0 is below the reference gait's own peak rate of that
-    joint at its fastest (the clock rate of the highest command, :meth:`GaitConfig.clock_rate`): its motors could
-    not move the robot along the reference."""
+    joint at its fastest: the clock rate of the highest command (:meth:`GaitConfig.clock_rate`) times the fastest
+    clock action's 1 + ``clock_action``. Its motors could not move the robot along the reference."""
     gait, fastest = config.gait_config, config.command.speed_range[1]
-    rate = gait.clock_rate(fastest)
+    rate = gait.clock_rate(fastest) * (1.0 + config.clock_action)
     _, qd, _ = GaitReference(gait, robot).table(GAIT_TABLE_SAMPLES)
     peaks = rate * np.abs(qd).max(axis=0)
     for name, peak, omega_0 in zip(robot.joint_names, peaks, config.actuator.no_load_speeds(robot)):
         if omega_0 < peak:
             pace = f" at the command {fastest:g} m/s" if gait.follows_command else ""
+            if config.clock_action > 0.0:
+                pace += f" with the clock action's 1 + clock_action={config.clock_action:g}"
             raise ValueError(
                 f"actuator omega_0 of the {name} joint = {omega_0:g} rad/s is below the reference gait's peak rate of"
                 f" that joint{pace}, {peak:.3g} rad/s"
