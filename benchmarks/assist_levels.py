@@ -1,0 +1,67 @@
+"""How much of the training aid a free-root policy still needs: the checkpoint walks with the aid (``env.assist``) held
+at each fade level of --levels (1: no aid; evaluations run without it), on soft flat ground at --command m/s, and
+prints per level the falls and when they came (CPU by default).
+
+    python benchmarks/assist_levels.py --checkpoint RUN/checkpoints/best.pt --levels 0 0.5 0.75 0.9 1 \\
+        --worlds 16 --seconds 10
+"""
+
+import argparse
+import dataclasses
+
+import numpy as np
+import torch
+
+from warpbiped.env import BipedEnv
+from warpbiped.frontends.evaluate import controller_env_config
+from warpbiped.train.algorithms import load_policy
+
+
+def fall_times(checkpoint: str, level: float, command: float, worlds: int, seconds: float, device) -> np.ndarray:
+    """Each world's fall time [s] (NaN: no fall within ``seconds``) with the aid held at ``level``."""
+    base = controller_env_config("policy", checkpoint)
+    config = dataclasses.replace(
+        base,
+        soil="soft",
+        ground_ranges=dataclasses.replace(base.ground_ranges, enabled=False),
+        pushes=dataclasses.replace(base.pushes, count=0),
+        assist=dataclasses.replace(base.assist, enabled=True, fade_step=0.0),
+        command=dataclasses.replace(base.command, speed_range=(command, command)),
+        episode_seconds=seconds,
+        seed=3,
+    )
+    env = BipedEnv(worlds, device, config)
+    env.load_curriculum_state({"assist_level": torch.full((worlds,), level)})
+    policy = load_policy(checkpoint, torch.device(env.device))
+    obs, _ = env.reset()
+    walking = torch.ones(worlds, dtype=torch.bool, device=env.device)
+    fell_at = torch.full((worlds,), float("nan"), device=env.device)
+    for step in range(round(seconds / env.control_dt) - 1):  # the last step truncates every episode
+        with torch.no_grad():
+            obs, _, terminated, _, _ = env.step(policy(obs))
+        fell_at = torch.where(walking & terminated, (step + 1) * env.control_dt, fell_at)
+        walking &= ~terminated
+    return fell_at.cpu().numpy()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", required=True, help="a checkpoint of a robot with the free root (biped11)")
+    parser.add_argument("--levels", type=float, nargs="+", default=[0.0, 0.5, 0.75, 0.9, 1.0])
+    parser.add_argument("--command", type=float, default=1.0, help="commanded speed [m/s] (default 1.0)")
+    parser.add_argument("--worlds", type=int, default=16)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args()
+    for level in args.levels:
+        if not 0.0 <= level <= 1.0:
+            parser.error(f"--levels {level!r}: a fade level must be in [0, 1]")
+    for level in args.levels:
+        times = fall_times(args.checkpoint, level, args.command, args.worlds, args.seconds, args.device)
+        fell = times[np.isfinite(times)]
+        when = f", after {np.percentile(fell, 10):.2f} / {np.median(fell):.2f} s (p10 / median)" if fell.size else ""
+        print(f"aid level {level:g}: {fell.size} of {args.worlds} fell within {args.seconds:g} s{when}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
