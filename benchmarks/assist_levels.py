@@ -11,25 +11,16 @@ import dataclasses
 
 import numpy as np
 import torch
+from checkpoint_env import soft_flat_config
 
 from warpbiped.env import BipedEnv
-from warpbiped.frontends.evaluate import controller_env_config
 from warpbiped.train.algorithms import load_policy
 
 
 def fall_times(checkpoint: str, level: float, command: float, worlds: int, seconds: float, device) -> np.ndarray:
     """Each world's fall time [s] (NaN: no fall within ``seconds``) with the aid held at ``level``."""
-    base = controller_env_config("policy", checkpoint)
-    config = dataclasses.replace(
-        base,
-        soil="soft",
-        ground_ranges=dataclasses.replace(base.ground_ranges, enabled=False),
-        pushes=dataclasses.replace(base.pushes, count=0),
-        assist=dataclasses.replace(base.assist, enabled=True, fade_step=0.0),
-        command=dataclasses.replace(base.command, speed_range=(command, command)),
-        episode_seconds=seconds,
-        seed=3,
-    )
+    config = soft_flat_config(checkpoint, command, seconds, seed=3)
+    config = dataclasses.replace(config, assist=dataclasses.replace(config.assist, enabled=True, fade_step=0.0))
     env = BipedEnv(worlds, device, config)
     env.load_curriculum_state({"assist_level": torch.full((worlds,), level)})
     policy = load_policy(checkpoint, torch.device(env.device))

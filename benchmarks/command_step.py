@@ -8,11 +8,11 @@ mean speed against time, with the command.
 """
 
 import argparse
-import dataclasses
 
 import numpy as np
 import torch
 import warp as wp
+from checkpoint_env import soft_flat_config
 
 from warpbiped.env import BipedEnv
 from warpbiped.frontends.evaluate import controller_env_config
@@ -22,16 +22,7 @@ from warpbiped.train.algorithms import load_policy
 def step_response(checkpoint: str, first: float, then: float, worlds: int, seconds: float, switch_s: float, device):
     """(fall times after the step [s] (NaN: no fall), mean speed before it, mean speed after it [m/s], the walking
     worlds' mean speed at each control step ``(step,)`` [m/s], NaN once none walks)."""
-    base = controller_env_config("policy", checkpoint)
-    config = dataclasses.replace(
-        base,
-        soil="soft",
-        ground_ranges=dataclasses.replace(base.ground_ranges, enabled=False),
-        pushes=dataclasses.replace(base.pushes, count=0),
-        command=dataclasses.replace(base.command, speed_range=(first, first)),
-        episode_seconds=seconds,
-        seed=2,
-    )
+    config = soft_flat_config(checkpoint, first, seconds, seed=2)
     env = BipedEnv(worlds, device, config)
     policy = load_policy(checkpoint, torch.device(env.device))
     obs, info = env.reset()
