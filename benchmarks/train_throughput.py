@@ -3,13 +3,15 @@
     python benchmarks/train_throughput.py --device cuda:0 --num-worlds 4096 --seconds 60 --algos td3,ppo
     python benchmarks/train_throughput.py --device cuda:0 --algos td3 --set algo.cuda_graph=true
     python benchmarks/train_throughput.py --device cpu --num-worlds 4 --seconds 10 --algos ddpg,td3,ppo
+    python benchmarks/train_throughput.py --device cuda:0 --algos ppo --task command --set env.robot=biped11
 
-For each algorithm, on one env (``--soil``, ``--gait``, the algorithm's ``--preset``, then ``--set`` overrides
-as in ``warpbiped train``): first ``--seconds`` of env steps with uniformly random actions (env only), then
-``--seconds`` of training (the full loop: collector, learner, metrics; no checkpoints but the last). Prints one
-JSON line per algorithm: the device's name, transitions/s and physics world-steps/s (transitions × physics
-steps per control step) of both, and their ratio. Training throughput is that of the metrics rows after the
-first (which holds compilation, graph capture and the random-action warm-up).
+For each algorithm, on one env (``--soil``, ``--gait``, ``--task``, the algorithm's ``--preset``, then ``--set``
+overrides of the ``algo``, ``train`` and ``env`` sections, as in ``warpbiped train``): first ``--seconds`` of env
+steps with uniformly random actions (env only), then ``--seconds`` of training (the full loop: collector, learner,
+metrics; no checkpoints but the last). Prints one JSON line per algorithm: the device's name, the task and robot,
+transitions/s and physics world-steps/s (transitions × physics steps per control step) of both, and their ratio.
+Training throughput is that of the metrics rows after the first (which holds compilation, graph capture and the
+random-action warm-up).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from timing import device_name, steady_training_rate
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.train.algorithms import algorithm_module
-from warpbiped.train.config import LoopConfig, apply_overrides
+from warpbiped.train.config import TASKS, LoopConfig, apply_overrides
 
 
 def env_only(env: BipedEnv, seconds: float) -> float:
@@ -74,23 +76,34 @@ def main() -> None:
         action="append",
         default=[],
         metavar="SECTION.FIELD=VALUE",
-        help="algo.* or train.* overrides, as in warpbiped train",
+        help="algo.*, train.* or env.* overrides, as in warpbiped train",
+    )
+    parser.add_argument(
+        "--task", default="study", choices=sorted(TASKS), help="the training task, as in warpbiped train"
     )
     args = parser.parse_args()
     if args.num_worlds < 1 or args.seconds <= 0 or args.log_every < 1:
         parser.error("--num-worlds, --seconds and --log-every must be positive")
     preset = args.preset or ("fast" if args.device.startswith("cuda") else "cpu")
-    env_config = EnvConfig(soil=args.soil, gait=args.gait)
+    assignments = [*TASKS[args.task], *args.set]
+    env_assignments = [a for a in assignments if a.startswith("env.")]
+    learner_assignments = [a for a in assignments if not a.startswith("env.")]
+    try:
+        env_config = apply_overrides({"env": EnvConfig(soil=args.soil, gait=args.gait)}, env_assignments)["env"]
+    except ValueError as error:
+        parser.error(str(error))
     env = BipedEnv(args.num_worlds, args.device, env_config)
     substeps = env_config.substeps
     for algo in args.algos.split(","):
         env_rate = env_only(env, args.seconds)
-        train_rate, summary = training(env, algo, preset, args.set, env_config, args.seconds, args.log_every)
+        train_rate, summary = training(env, algo, preset, learner_assignments, env_config, args.seconds, args.log_every)
         print(
             json.dumps(
                 {
                     "algo": algo,
                     "preset": preset,
+                    "task": args.task,
+                    "robot": env_config.robot,
                     "set": args.set,
                     "device": device_name(args.device),
                     "num_worlds": args.num_worlds,
