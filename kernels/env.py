@@ -75,6 +75,8 @@ class Pushes:
     """Force of each push [N], world frame, ``(world, count)``."""
     level: wp.array(dtype=float)
     """Each world's push level ℓ in [0, 1]: its pushes have the force ``force · ℓ``, ``(world,)``."""
+    fall_window: float
+    """A fall lowers the level only within this long after a push ends [s] (:func:`advance_push_levels`)."""
 
 
 @wp.kernel
@@ -134,6 +136,32 @@ def advance_curriculum_levels(
         level[world] = wp.min(level[world] + step, 1.0)
     elif terminated[world]:
         level[world] = wp.max(level[world] - step, 0.0)
+
+
+@wp.kernel
+def advance_push_levels(
+    terminated: wp.array(dtype=wp.bool),
+    truncated: wp.array(dtype=wp.bool),
+    episodes: Episodes,
+    pushes: Pushes,
+    step: float,
+):
+    """The push curriculum: level <- clamp(level + step, 0, 1) after an episode that reached its time limit;
+    clamp(level - step, 0, 1) after a fall at episode time t within a push or the ``fall_window`` after it,
+    start_k <= t <= start_k + duration + fall_window for some push k; unchanged after any other fall (one on hard
+    ground, say, which the pushes did not cause)."""
+    world = wp.tid()
+    if truncated[world]:
+        pushes.level[world] = wp.min(pushes.level[world] + step, 1.0)
+    elif terminated[world]:
+        t = episodes.time[world]
+        pushed = bool(False)
+        for k in range(pushes.count):
+            start = pushes.start[world, k]
+            if start <= t and t <= start + pushes.duration + pushes.fall_window:
+                pushed = True
+        if pushed:
+            pushes.level[world] = wp.max(pushes.level[world] - step, 0.0)
 
 
 @wp.kernel

@@ -250,7 +250,7 @@ def test_the_training_aid_is_its_springs_and_dampers_scaled_by_the_fade_level():
     aid = AssistConfig(enabled=True, fade_step=0.5)
     env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, robot="biped11", assist=aid))
     env.reset()
-    assert [step for _, step in env._curricula()] == [0.5] and env.assist.level.numpy()[0] == 0.0
+    assert env.assist.level.numpy()[0] == 0.0
     env.assist.level.assign([0.25])
     pelvis = env.tables.pelvis.numpy()[0]
     phi, psi, dy = 0.1, -0.2, 0.03

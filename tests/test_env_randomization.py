@@ -184,6 +184,29 @@ def test_push_levels_rise_after_a_time_limit_fall_after_a_fall_and_stay_in_0_1()
     np.testing.assert_allclose(level.numpy(), [0.25, 0.5, 1.0, 0.0, 0.25])
 
 
+def test_push_levels_fall_only_after_a_fall_during_or_soon_after_a_push():
+    """advance_push_levels against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s): +step after
+    the time limit; -step after a fall during a push or within the window after it (t in [2, 3.2] or [6, 7.2]);
+    unchanged after a fall before the first push or past the window, and while the episode runs."""
+    from warpbiped.kernels.world_state import Episodes
+
+    times = [10.0, 2.1, 3.15, 6.5, 1.5, 3.3, 8.0, 5.0]
+    terminated = [False, True, True, True, True, True, True, False]
+    worlds = len(times)
+    pushes = kernels.Pushes()
+    pushes.count, pushes.duration, pushes.fall_window = 2, 0.2, 1.0
+    pushes.start = wp.array([[2.0, 6.0]] * worlds, dtype=float, device="cpu")
+    pushes.level = wp.full(worlds, 0.5, dtype=float, device="cpu")
+    episodes = Episodes()
+    episodes.time = wp.array(times, dtype=float, device="cpu")
+    truncated = [True] + [False] * (worlds - 1)
+    inputs = [wp.array(terminated, dtype=wp.bool), wp.array(truncated, dtype=wp.bool), episodes, pushes, 0.25]
+    wp.launch(kernels.advance_push_levels, worlds, inputs=inputs, device="cpu")
+    np.testing.assert_allclose(pushes.level.numpy(), [0.75, 0.25, 0.25, 0.25, 0.5, 0.5, 0.5, 0.5])
+    with pytest.raises(ValueError, match="fall_window=-1"):
+        PushConfig(count=1, curriculum_step=0.25, fall_window=-1.0)
+
+
 def test_the_push_curriculum_scales_each_worlds_pushes_and_evaluations_push_in_full():
     pushes = PushConfig(count=1, force=80.0, duration=0.05, earliest=0.1, curriculum_step=0.5)
     config = EnvConfig(terrain=SMALL, gait="stand", episode_seconds=0.2, pushes=pushes, seed=3)

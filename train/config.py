@@ -57,8 +57,9 @@ run's own:
   sole in stance costs a whole step's tracking: walking, not hopping, which a 0.48 m leg needs below a Froude
   number of 0.5, i.e. up to 1.5 m/s). Pushes, where the run asks for them (``env.pushes.count``), come with the push
   curriculum (``env.pushes.curriculum_step`` 0.25: a world meets its full pushes after four episodes it survived, from
-  none at first; evaluations push in full). The actions stay what ``--gait`` says (default ``residual``: the reference
-  gait's joint PD as the base, on which the residual torques balance the robot). The gait's cadence follows the
+  none at first, and only a fall that a push may have caused sets it back; evaluations push in full). The actions
+  stay what ``--gait`` says (default ``residual``: the reference gait's joint PD as the base, on which the residual
+  torques balance the robot). The gait's cadence follows the
   command (``env.gait_config.follows_command``: at 1.5 m/s it steps three times as often as at its own 0.5 m/s, with
   the same stride), so its foot placement and joint rates pull towards the commanded speed; its speed changes by at
   most 1 m/s² (``env.gait_config.acceleration``: an episode walks off at 0.25 m/s and reaches 1.5 m/s after 1.25 s,

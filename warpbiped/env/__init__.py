@@ -129,8 +129,9 @@ class PushConfig:
 
     With a ``curriculum_step`` s > 0 (training), each world's pushes have the force ``force · ℓ`` of its level
     ℓ in [0, 1]: ℓ starts at 0 and after each episode moves to ``clamp(ℓ + s, 0, 1)`` if the episode reached its
-    time limit, ``clamp(ℓ − s, 0, 1)`` if the robot fell (:func:`~warpbiped.kernels.env.advance_curriculum_levels`),
-    so a world meets full pushes once it survives the smaller ones. Evaluations run without it
+    time limit, ``clamp(ℓ − s, 0, 1)`` if the robot fell during a push or within ``fall_window`` after it
+    (:func:`~warpbiped.kernels.env.advance_push_levels`), so a world meets full pushes once it survives the
+    smaller ones, and its falls on hard ground do not hold the pushes back. Evaluations run without it
     (:meth:`EnvConfig.for_evaluation`).
     """
 
@@ -144,13 +145,15 @@ class PushConfig:
     """No push starts before this time of the episode [s]."""
     curriculum_step: float = 0.0
     """Change of a world's push level per episode, in [0, 1]; 0: every push has the full ``force``."""
+    fall_window: float = 1.0
+    """With the curriculum: how long after a push ends a fall still counts against the push level [s]."""
 
     def __post_init__(self):
         if not (isinstance(self.count, int) and self.count >= 0):
             raise ValueError(f"pushes count={self.count!r} must be a whole number >= 0")
         if not 0.0 <= self.curriculum_step <= 1.0:
             raise ValueError(f"pushes curriculum_step={self.curriculum_step!r} must be in [0, 1]")
-        for name, positive in (("force", False), ("duration", True), ("earliest", False)):
+        for name, positive in (("force", False), ("duration", True), ("earliest", False), ("fall_window", False)):
             value = getattr(self, name)
             if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
                 raise ValueError(f"pushes {name}={value!r} must be finite and {'> 0' if positive else '>= 0'}")
@@ -751,6 +754,7 @@ class BipedEnv:
         p.start = self._zeros(n, max(c.pushes.count, 1))  # (world, push) [s]
         p.vector = self._zeros(n, max(c.pushes.count, 1), dtype=wp.vec3)  # (world, push) [N]
         p.level = wp.full(n, 0.0 if c.pushes.curriculum_step > 0.0 else 1.0, dtype=float, device=self.wp_device)
+        p.fall_window = c.pushes.fall_window
         return p  # p.level: (world,) [-]
 
     def _assist(self) -> kernels.Assist:
@@ -933,9 +937,20 @@ class BipedEnv:
             device=d,
         )
         wp.copy(self.final_obs, self.obs)
-        for level, step in self._curricula():
+        c = self.config
+        if c.pushes.count > 0 and c.pushes.curriculum_step > 0.0:
             wp.launch(
-                kernels.advance_curriculum_levels, n, inputs=[self.terminated, self.truncated, step, level], device=d
+                kernels.advance_push_levels,
+                n,
+                inputs=[self.terminated, self.truncated, self.episodes, self.pushes, c.pushes.curriculum_step],
+                device=d,
+            )
+        if c.assist.enabled and c.assist.fade_step > 0.0:
+            wp.launch(
+                kernels.advance_curriculum_levels,
+                n,
+                inputs=[self.terminated, self.truncated, c.assist.fade_step, self.assist.level],
+                device=d,
             )
         wp.launch(kernels.episode_ends, n, inputs=[self.terminated, self.truncated, self.ended], device=d)
         self._reset_ended()
@@ -986,13 +1001,6 @@ class BipedEnv:
     def viewer_state(self) -> newton.State:
         """Newton's state of the current step, for a Newton viewer's ``log_state`` (it reads, never writes it)."""
         return self.state_0
-
-    def _curricula(self) -> list[tuple[wp.array, float]]:
-        """(level array, step) of each curriculum in use: the pushes' and the training aid's."""
-        c = self.config
-        pushes = [(self.pushes.level, c.pushes.curriculum_step)] if c.pushes.count > 0 else []
-        assist = [(self.assist.level, c.assist.fade_step)] if c.assist.enabled else []
-        return [(level, step) for level, step in pushes + assist if step > 0.0]
 
     @property
     def curriculum_levels(self) -> dict[str, wp.array]:
