@@ -16,7 +16,6 @@ everything between them is replaced. The tables come from:
 import argparse
 import inspect
 import json
-import math
 import re
 import sys
 from pathlib import Path
@@ -111,12 +110,13 @@ def rows_of(run: dict, kind: str) -> list[dict]:
 
 
 def best_eval(run: dict) -> dict | None:
-    """The evaluation row during training that ``checkpoints/best.pt`` holds (``Evaluator.score``): the highest
-    success rate, then (a commanded task's) the lowest tracking error, then the longest distance."""
+    """The evaluation row during training that ``checkpoints/best.pt`` holds: the highest
+    :func:`~warpbiped.train.evaluator.evaluation_score` (a commanded task's rows hold a tracking error)."""
+    from warpbiped.train.evaluator import evaluation_score
 
     def score(row):
-        rms = row.get("eval/tracking_rms_m_s")
-        return row["eval/success_rate"], -math.inf if rms is None else -rms, row["eval/distance_m"]
+        result = {key.removeprefix("eval/"): value for key, value in row.items()}
+        return evaluation_score(result, tracking="eval/tracking_rms_m_s" in row)
 
     evals = rows_of(run, "eval")
     return max(evals, key=score) if evals else None

@@ -18,6 +18,16 @@ WALKING_SUCCESS_RATE = 0.95
 """Share of successful evaluation episodes from which the policy counts as walking (``time_to_walk_s``)."""
 
 
+def evaluation_score(result: dict, tracking: bool) -> tuple[float, ...]:
+    """Rank of an evaluation ``result`` (success_rate, distance_m and, with ``tracking``, tracking_rms_m_s), higher
+    is better: the success rate, then the distance (with ``tracking``: minus the tracking error, -inf without one,
+    then the distance)."""
+    if tracking:
+        rms = result["tracking_rms_m_s"]
+        return result["success_rate"], -math.inf if rms is None else -rms, result["distance_m"]
+    return result["success_rate"], result["distance_m"]
+
+
 class Evaluator:
     """Runs one episode in every world of its own env (built apart from the training env, e.g. with its own
     world count and ``episode_seconds``) under the deterministic policy, each time from the same ``seed``.
@@ -107,12 +117,8 @@ class Evaluator:
         return result
 
     def score(self, result: dict) -> tuple[float, ...]:
-        """Rank of an evaluation, higher is better: the success rate, then the distance (with ``tracking``: minus
-        the tracking error, -inf without one, then the distance)."""
-        if self.tracking:
-            rms = result["tracking_rms_m_s"]
-            return result["success_rate"], -math.inf if rms is None else -rms, result["distance_m"]
-        return result["success_rate"], result["distance_m"]
+        """Rank of an evaluation, higher is better (:func:`evaluation_score`)."""
+        return evaluation_score(result, self.tracking)
 
     def describe(self, score: tuple[float, ...]) -> dict:
         """:meth:`score` as a dict of :attr:`score_names` (the tracking error positive again, None for -inf)."""
