@@ -122,6 +122,17 @@ class Assist:
     """Each world's fade level ℓ in [0, 1] (1: no aid), ``(world,)``."""
 
 
+@wp.func
+def next_level(level: float, reached_limit: bool, fell: bool, step: float) -> float:
+    """A curriculum level after an episode: clamp(level + step, 0, 1) if it reached its time limit, clamp(level -
+    step, 0, 1) if it ended in a fall that counts, else unchanged."""
+    if reached_limit:
+        return wp.min(level + step, 1.0)
+    if fell:
+        return wp.max(level - step, 0.0)
+    return level
+
+
 @wp.kernel
 def advance_curriculum_levels(
     terminated: wp.array(dtype=wp.bool),
@@ -130,12 +141,9 @@ def advance_curriculum_levels(
     level: wp.array(dtype=float),
 ):
     """A curriculum's difficulty: level <- clamp(level + step, 0, 1) after an episode that reached its time limit,
-    clamp(level - step, 0, 1) after a fall."""
+    clamp(level - step, 0, 1) after a fall (:func:`next_level`)."""
     world = wp.tid()
-    if truncated[world]:
-        level[world] = wp.min(level[world] + step, 1.0)
-    elif terminated[world]:
-        level[world] = wp.max(level[world] - step, 0.0)
+    level[world] = next_level(level[world], truncated[world], terminated[world], step)
 
 
 @wp.kernel
@@ -149,19 +157,16 @@ def advance_push_levels(
     """The push curriculum: level <- clamp(level + step, 0, 1) after an episode that reached its time limit;
     clamp(level - step, 0, 1) after a fall at episode time t within a push or the ``fall_window`` after it,
     start_k <= t <= start_k + duration + fall_window for some push k; unchanged after any other fall (one on hard
-    ground, say, which the pushes did not cause)."""
+    ground, say, which the pushes did not cause; :func:`next_level`)."""
     world = wp.tid()
-    if truncated[world]:
-        pushes.level[world] = wp.min(pushes.level[world] + step, 1.0)
-    elif terminated[world]:
+    pushed = bool(False)
+    if terminated[world]:
         t = episodes.time[world]
-        pushed = bool(False)
         for k in range(pushes.count):
             start = pushes.start[world, k]
             if start <= t and t <= start + pushes.duration + pushes.fall_window:
                 pushed = True
-        if pushed:
-            pushes.level[world] = wp.max(pushes.level[world] - step, 0.0)
+    pushes.level[world] = next_level(pushes.level[world], truncated[world], pushed, step)
 
 
 @wp.kernel
