@@ -282,7 +282,7 @@ def soil_laws_table(runs: dict) -> str:
     return markdown_table(["run", "trained under", "evaluated under", "episodes, where", *GAIT_HEADER], rows)
 
 
-COMMAND_RUNS = "ppo_command_alone_seed"
+COMMAND_RUNS = "ppo_command_clock_seed"
 """Name prefix of the command task's current seeds, the runs of the ``command`` table (the earlier series stay in
 the ``runs`` and ``evals`` tables)."""
 
