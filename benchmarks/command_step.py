@@ -3,7 +3,7 @@ each speed of --then; prints per speed the falls, when they came after the step,
 walking worlds before and after it (soft flat ground, no pushes; CPU by default); --plot draws the walking worlds'
 mean speed against time, with the command.
 
-    python benchmarks/command_step.py --checkpoint docs/results/runs/ppo_command_alone_seed2/checkpoint.pt \\
+    python benchmarks/command_step.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
         --first 1.0 --then 1.25 1.5 --worlds 8 --seconds 10 --switch-s 4 --plot step.png
 """
 

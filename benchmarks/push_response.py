@@ -3,7 +3,7 @@
 direction the falls, when they came after the push began, the slowest forward speed and the largest pelvis pitch
 after it (CPU by default).
 
-    python benchmarks/push_response.py --checkpoint docs/results/runs/ppo_command_alone_seed2/checkpoint.pt \\
+    python benchmarks/push_response.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
         --force 80 --worlds 12 --seconds 5 --after 3
 """
 

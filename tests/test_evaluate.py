@@ -243,6 +243,8 @@ def test_gait_measures_of_a_known_walk():
     assert gait.froude[0] == pytest.approx(1.0 / (9.81 * 0.48)) and robot.standing_hip_height == pytest.approx(0.48)
     assert gait.flight_share[0] == pytest.approx(0.2)
     np.testing.assert_allclose(gait.duty_factor[0], [0.4, 0.4])
+    assert gait.cadence_hz[0] == pytest.approx(1.0)  # one touchdown (the right foot's, at step 6) in 1 s
+    assert gait.step_length_m[0] == pytest.approx(1.0)
     knee_omega_0 = ActuatorConfig().no_load_speeds()[2]
     assert gait.joint_speed_peak_rad_s[0, 2] == 9.0 and gait.joint_speed_p95_rad_s[0, 2] == pytest.approx(8.55)
     assert gait.speed_peak_share[0] == pytest.approx(9.0 / knee_omega_0)

@@ -354,6 +354,13 @@ def stance_slips(rec: Recording) -> list[np.ndarray]:
     return [np.array(world_slips) for world_slips in slips]
 
 
+def touchdowns(rec: Recording) -> np.ndarray:
+    """Per world, the stances its feet began after the first control step of its first episode (a foot in stance at
+    the start has not touched down), ``(world,)``."""
+    loaded = rec.foot_loaded & rec.alive[..., None]  # (step, world, foot)
+    return (loaded[1:] & ~loaded[:-1]).sum(axis=(0, 2))
+
+
 def slip_summary(slips_mm: np.ndarray) -> dict:
     """Count, mean, median and 90th percentile of the stance slips [mm] (None without a stance)."""
     if slips_mm.size == 0:
@@ -390,6 +397,10 @@ class EpisodeGait:
     """Share of the control steps with neither foot in stance."""
     duty_factor: np.ndarray = _measure("foot")
     """Share of the control steps with the foot in stance."""
+    cadence_hz: np.ndarray = _measure()
+    """Steps per second: the touchdowns of both feet (:func:`touchdowns`) / duration [1/s]."""
+    step_length_m: np.ndarray = _measure()
+    """Forward distance per step: speed / cadence [m] (NaN without a touchdown)."""
     joint_speed_peak_rad_s: np.ndarray = _measure("joint")
     """Largest |qd_k| [rad/s]."""
     joint_speed_p95_rad_s: np.ndarray = _measure("joint")
@@ -478,11 +489,14 @@ def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
     joint_peak = _over_episode(rec.joint_speed_peak_rad_s, alive, _peak)
     power_mean = _over_episode(power, alive, _mean)
     slips = stance_slips(rec)
+    cadence = _ratio(touchdowns(rec), duration)
     return EpisodeGait(
         speed_m_s=speed,
         froude=speed**2 / (GRAVITY * robot.standing_hip_height),
         flight_share=_over_episode(~rec.foot_loaded.any(axis=-1), alive, _mean),
         duty_factor=_over_episode(rec.foot_loaded, alive, _mean),
+        cadence_hz=cadence,
+        step_length_m=_ratio(speed, cadence),
         joint_speed_peak_rad_s=joint_peak,
         joint_speed_p95_rad_s=_over_episode(rec.joint_speed_peak_rad_s, alive, _p95),
         joint_speed_peak_share=joint_peak / rec.omega_0_rad_s,
@@ -793,6 +807,8 @@ def format_gait_table(results: dict[str, dict]) -> str:
         "Fr",
         "flight",
         "duty L / R",
+        "steps/s",
+        "step [m]",
         "peak |qd|/ω0 median / max (joint)",
         "p95 |qd|/ω0",
         "power mean / peak [W]",
@@ -815,6 +831,8 @@ def format_gait_table(results: dict[str, dict]) -> str:
                 _cell(g["froude"]["median"], ".3f"),
                 _cell(g["flight_share"]["median"], ".2f"),
                 _pair(g["duty_factor"]["left"]["median"], g["duty_factor"]["right"]["median"], ".2f"),
+                _cell(g["cadence_hz"]["median"], ".2f"),
+                _cell(g["step_length_m"]["median"], ".3f"),
                 _pair(peak["median"], peak["max"], ".2f") + fastest,
                 _cell(g["speed_p95_share"]["median"], ".2f"),
                 _pair(g["power_mean_w"]["median"], g["power_peak_w"]["median"], ".0f"),
