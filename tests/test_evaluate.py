@@ -23,6 +23,7 @@ from warpbiped.frontends.evaluate import (
     reference_env_config,
     slip_summary,
     stance_slips,
+    steps_taken,
     write_report,
     zero_policy,
 )
@@ -283,6 +284,21 @@ def test_a_zero_length_episode_and_a_standing_one_write_no_nan(tmp_path):
     assert "nan" not in text and "inf" not in text
     table = format_table({"rigid": m})
     assert "nan" not in table.lower() and "gait (medians)" in table
+
+
+def test_steps_count_touchdowns_that_alternate_feet():
+    """World 0: the left foot lands at step 1 and lifts at 4, the right one scuffs at 3 and lands at 5, the left
+    lands again at 8: 3 steps (the scuff stands for the right foot's landing). World 1: both feet loaded
+    throughout, no step. World 2: the right foot lands at steps 2 and 6, but its episode ends at step 4: one step."""
+    loaded = np.zeros((10, 3, 2), bool)
+    loaded[1:4, 0, 0] = loaded[8:, 0, 0] = True
+    loaded[3, 0, 1] = loaded[5:7, 0, 1] = True
+    loaded[:, 1] = True
+    loaded[2:4, 2, 1] = loaded[6:, 2, 1] = True
+    alive = np.ones((10, 3), bool)
+    alive[4:, 2] = False
+    rec = synthetic(10, 3, foot_loaded=loaded, alive=alive)
+    np.testing.assert_array_equal(steps_taken(rec), [3, 0, 1])
 
 
 def test_stance_slips_measure_each_completed_stance():

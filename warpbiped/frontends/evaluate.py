@@ -354,11 +354,18 @@ def stance_slips(rec: Recording) -> list[np.ndarray]:
     return [np.array(world_slips) for world_slips in slips]
 
 
-def touchdowns(rec: Recording) -> np.ndarray:
-    """Per world, the stances its feet began after the first control step of its first episode (a foot in stance at
-    the start has not touched down), ``(world,)``."""
+def steps_taken(rec: Recording) -> np.ndarray:
+    """Per world, the steps of its first episode, ``(world,)``: its touchdowns (a foot's stance begun after the first
+    control step) that alternate feet, i.e. each touchdown by the other foot than the one before. A foot that
+    touches down twice in a row (the swing foot scuffing its rut before it lands, a stance broken by a dip of its
+    load) makes one step."""
     loaded = rec.foot_loaded & rec.alive[..., None]  # (step, world, foot)
-    return (loaded[1:] & ~loaded[:-1]).sum(axis=(0, 2))
+    touchdown = loaded[1:] & ~loaded[:-1]  # (step - 1, world, foot)
+    steps = np.zeros(loaded.shape[1], dtype=int)
+    for world in range(loaded.shape[1]):
+        _, feet = np.nonzero(touchdown[:, world])  # each touchdown's foot, in time order
+        steps[world] = np.count_nonzero(np.diff(feet, prepend=-1))
+    return steps
 
 
 def slip_summary(slips_mm: np.ndarray) -> dict:
@@ -398,7 +405,7 @@ class EpisodeGait:
     duty_factor: np.ndarray = _measure("foot")
     """Share of the control steps with the foot in stance."""
     cadence_hz: np.ndarray = _measure()
-    """Steps per second: the touchdowns of both feet (:func:`touchdowns`) / duration [1/s]."""
+    """Steps per second: the steps (:func:`steps_taken`) / duration [1/s]."""
     step_length_m: np.ndarray = _measure()
     """Forward distance per step: speed / cadence [m] (NaN without a touchdown)."""
     joint_speed_peak_rad_s: np.ndarray = _measure("joint")
@@ -489,7 +496,7 @@ def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
     joint_peak = _over_episode(rec.joint_speed_peak_rad_s, alive, _peak)
     power_mean = _over_episode(power, alive, _mean)
     slips = stance_slips(rec)
-    cadence = _ratio(touchdowns(rec), duration)
+    cadence = _ratio(steps_taken(rec), duration)
     return EpisodeGait(
         speed_m_s=speed,
         froude=speed**2 / (GRAVITY * robot.standing_hip_height),
