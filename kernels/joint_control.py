@@ -20,6 +20,7 @@ from warpbiped.kernels.world_state import (
     RobotTables,
     centre_of_mass,
     joint_vector_type,
+    pelvis_forward,
     pelvis_up,
 )
 
@@ -107,6 +108,19 @@ class Balance:
     """1 on rigid ground: a foot is loaded when its sole is within ``FOOT_CONTACT_HEIGHT`` of the ground."""
     leg_length: float
     """Hip-to-ankle distance [m] that turns a foot offset into a hip angle."""
+    roll_world_frame: float
+    """Share of the pelvis roll compensated by the swing leg (robots with roll joints)."""
+    roll_kp: float
+    """Stance hip roll torque per rad of pelvis roll [N·m/rad] (robots with roll joints)."""
+    roll_kd: float
+    """... per rad/s of pelvis roll rate [N·m·s/rad]."""
+    lateral_cd: float
+    """Swing-foot lateral landing offset per m of the centre of mass's lateral offset from its nominal place over
+    the stance foot [m/m]."""
+    lateral_cv: float
+    """... per m/s of the centre of mass's lateral speed [s]."""
+    half_width: float
+    """Nominal lateral distance [m] of the centre of mass from the stance foot (half the hip spacing)."""
 
 
 @wp.struct
@@ -159,6 +173,62 @@ def pelvis_pitch(tables: RobotTables, state: RobotState, world: int) -> wp.vec2:
 
 
 @wp.func
+def pelvis_heading(tables: RobotTables, state: RobotState, world: int) -> wp.vec3:
+    """The heading h: the pelvis' forward axis on the ground plane, normalised (the frontal feedback's forward axis;
+    its left axis is z x h = (-h_y, h_x, 0))."""
+    forward = pelvis_forward(tables, state.body_q, world)
+    return wp.normalize(wp.vec3(forward[0], forward[1], 0.0))
+
+
+@wp.func
+def pelvis_roll(tables: RobotTables, state: RobotState, world: int, heading: wp.vec3) -> wp.vec2:
+    """(phi, omega): the pelvis roll in the heading frame, atan2(-up . left, up_z) [rad] (+ leans right, a turn about
+    the heading h), and its rate omega_pelvis . h [rad/s]."""
+    up = pelvis_up(tables, state.body_q, world)
+    left = wp.vec3(-heading[1], heading[0], 0.0)
+    omega = wp.spatial_bottom(state.body_qd[tables.pelvis[world]])
+    return wp.vec2(wp.atan2(-wp.dot(up, left), up[2]), wp.dot(omega, heading))
+
+
+@wp.func
+def pelvis_servo(kp: float, kd: float, angle: wp.vec2) -> float:
+    """kp angle + kd rate [N·m] for ``angle`` = (angle, rate) of the pelvis: the torque the joints a stance hip
+    carries must sum to on it, minus theirs, to servo the pelvis upright (:func:`joint_control_kernels`)."""
+    return kp * angle[0] + kd * angle[1]
+
+
+@wp.func
+def swing_hip_offset(world_frame: float, angle: float, placement: float) -> float:
+    """Swing hip target offset [rad]: -c angle + placement, c = ``world_frame`` (the share of the pelvis ``angle``
+    compensated: the target is that far in the world frame) and ``placement`` the foot-placement angle."""
+    return -world_frame * angle + placement
+
+
+@wp.func
+def lateral_placement(
+    balance: Balance, tables: RobotTables, state: RobotState, world: int, heading: wp.vec3, stance_leg: int
+) -> float:
+    """The swing foot's lateral landing offset [m] (+ to the left) of the SIMBICON rule, c_d d_y + c_v v_y: with
+    left = z x h (h the pelvis heading), the centre of mass's offset from its nominal place over the stance foot
+    d_y = (x_c - p_stance) . left + s w (s = +1 for the left stance foot, -1 for the right, w = ``half_width``: the
+    nominal place is w towards the other foot) and its lateral speed v_y = v_c . left; c_d = ``lateral_cd``,
+    c_v = ``lateral_cv``."""
+    left = wp.vec3(-heading[1], heading[0], 0.0)
+    com = centre_of_mass(tables, state, world)
+    stance = wp.transform_get_translation(state.body_q[tables.feet[world, stance_leg]])
+    side = 1.0 - 2.0 * float(stance_leg)
+    d = wp.dot(wp.spatial_top(com) - stance, left) + side * balance.half_width
+    return balance.lateral_cd * d + balance.lateral_cv * wp.dot(wp.spatial_bottom(com), left)
+
+
+@wp.func
+def servo_torque(control: JointControl, buffers: ControlBuffers, world: int, k: int, servo: float) -> float:
+    """A servo's torque on joint k with the residual action: clamp(servo + s_tau a_k tau_peak,k, +-tau_peak,k)."""
+    limit = control.actuators.tau_peak[k]
+    return wp.clamp(servo + control.torque_scale * buffers.applied[world, k] * limit, -limit, limit)
+
+
+@wp.func
 def foot_loaded(
     control: JointControl, tables: RobotTables, state: RobotState, buffers: ControlBuffers, world: int, foot: int
 ) -> bool:
@@ -193,9 +263,12 @@ class JointControlKernels:
 def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
     """The joint-control kernels of a robot of ``layout``: its joint vectors ``layout.count`` long, a leg's hip,
     knee and ankle pitch joints at ``layout.hip``, ``knee``, ``ankle`` (left) plus ``leg_stride`` (right); the
-    torso is joint 0. Joints without a part in the balance feedback (roll joints) track q_ref alone."""
+    torso is joint 0. With roll joints (``layout.hip_roll``, ``ankle_roll`` >= 0) the frontal-plane feedback is
+    compiled in (the roll terms of :func:`balance_offsets` and the stance hip roll servo of :func:`joint_torques`);
+    without, the kernels have no roll code at all."""
     joints = layout.count
     hip_joint, knee_joint, ankle_joint, leg_stride = layout.hip, layout.knee, layout.ankle, layout.leg_stride
+    hip_roll_joint, ankle_roll_joint, has_roll = layout.hip_roll, layout.ankle_roll, layout.has_roll
     JointVector = joint_vector_type(joints)
 
     @wp.kernel(module="unique")
@@ -237,18 +310,27 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
           offset) (Raibert's foot placement: the foot lands k_v e further forward, the sole level);
         * swing leg: shortened by dl = k_z s (1 - cos(2 pi u)) / 2, s the other sole's depth below the ground,
           k_z = ``swing_lift`` (it clears the rim of its rut): knee + dk, hip - dk / 2, ankle - dk / 2 with
-          dk = dl / (l sin(knee_ref / 2)) (two equal links: the ankle moves towards the hip, the sole stays level).
+          dk = dl / (l sin(knee_ref / 2)) (two equal links: the ankle moves towards the hip, the sole stays level);
+        * with roll joints, swing leg: hip roll - c_r phi + w y_p / l (c_r = ``roll_world_frame``), ankle roll -
+          (that hip roll offset), phi the pelvis roll in the heading frame (:func:`pelvis_roll`) and y_p the
+          SIMBICON lateral placement c_d d_y + c_v v_y (:func:`lateral_placement`; a positive hip roll moves the
+          foot to the left).
         """
         b = control.balance
         theta = pelvis_pitch(tables, state, world)[0]
         error = wp.spatial_bottom(centre_of_mass(tables, state, world))[0] - rate * control.gait.speed
         offset = JointVector()
         offset[0] = -b.world_frame * theta
+        heading = wp.vec3(1.0, 0.0, 0.0)
+        phi = float(0.0)
+        if wp.static(has_roll):
+            heading = pelvis_heading(tables, state, world)
+            phi = pelvis_roll(tables, state, world, heading)[0]
         for leg in range(2):
             u = swing_progress(control.gait, time, leg)
             if u >= 0.0:
                 w = 0.5 * (1.0 - wp.cos(wp.pi * u))
-                hip = -b.world_frame * theta - w * b.placement_kv * error / b.leg_length
+                hip = swing_hip_offset(b.world_frame, theta, -(w * b.placement_kv * error / b.leg_length))
                 stance = wp.transform_get_translation(state.body_q[tables.feet[world, 1 - leg]])
                 depth = ground_level(b.ground, world, stance[0], stance[1]) - (stance[2] - b.sole_offset)
                 lift = b.swing_lift * wp.max(depth, 0.0) * 0.5 * (1.0 - wp.cos(2.0 * wp.pi * u))
@@ -257,6 +339,11 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
                 offset[hip_joint + leg_stride * leg] = hip - 0.5 * bend
                 offset[knee_joint + leg_stride * leg] = bend
                 offset[ankle_joint + leg_stride * leg] = -(hip + 0.5 * bend)
+                if wp.static(has_roll):
+                    placement = lateral_placement(b, tables, state, world, heading, 1 - leg)
+                    roll = swing_hip_offset(b.roll_world_frame, phi, w * placement / b.leg_length)
+                    offset[hip_roll_joint + leg_stride * leg] = roll
+                    offset[ankle_roll_joint + leg_stride * leg] = -roll
         return offset
 
     @wp.func
@@ -268,7 +355,19 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         (each joint's torque acts -tau on its parent, the pelvis)."""
         b = control.balance
         pitch = pelvis_pitch(tables, state, world)
-        return b.pitch_kp * pitch[0] + b.pitch_kd * pitch[1] - tau[hip_joint + leg_stride * swing_leg] - tau[0]
+        return pelvis_servo(b.pitch_kp, b.pitch_kd, pitch) - tau[hip_joint + leg_stride * swing_leg] - tau[0]
+
+    @wp.func
+    def stance_hip_roll_torque(
+        control: JointControl, tables: RobotTables, state: RobotState, world: int, tau: JointVector, swing_leg: int
+    ) -> float:
+        """Torque [N m] of the stance hip roll joint in single support that servoes the pelvis roll upright (the
+        frontal twin of :func:`stance_hip_torque`): the pelvis gets -kp_r phi - kd_r omega from the hip roll joints,
+        so tau_stance = kp_r phi + kd_r omega - tau_swing hip roll, with (phi, omega) the pelvis roll and its rate
+        in the heading frame (:func:`pelvis_roll`), kp_r = ``roll_kp``, kd_r = ``roll_kd``."""
+        b = control.balance
+        roll = pelvis_roll(tables, state, world, pelvis_heading(tables, state, world))
+        return pelvis_servo(b.roll_kp, b.roll_kd, roll) - tau[hip_roll_joint + leg_stride * swing_leg]
 
     @wp.kernel(module="unique")
     def joint_torques(
@@ -293,6 +392,11 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         ``effort += w mean_k (tau_k / tau_peak,k)^2``, ``joint_power_k += w |tau_k qd_k|``, ``envelope_share += w
         mean_k on_envelope_k``, ``joint_speed_peak_k = max(joint_speed_peak_k, |qd_k|)``. The reference is stored in
         ``buffers.q_ref``, ``qd_ref``.
+
+        In single support (the gait swings one leg and the other's foot is loaded, :func:`foot_loaded`) the stance
+        hip's tau_cmd is :func:`stance_hip_torque` (with ``pitch_kp`` > 0) and, with roll joints, the stance hip
+        roll's :func:`stance_hip_roll_torque` (with ``roll_kp`` > 0), each plus s_tau a_k tau_peak,k and clamped
+        (:func:`servo_torque`).
         """
         world = wp.tid()
         rate = episodes.gait_rate[world] * buffers.clock_scale[world]
@@ -319,15 +423,18 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
             tau[k] = wp.clamp(pd + control.torque_scale * a * limit, -limit, limit)
             buffers.q_ref[world, k] = q_ref
             buffers.qd_ref[world, k] = qd_ref
-        if (
-            swing_leg >= 0
-            and control.balance.pitch_kp > 0.0
-            and foot_loaded(control, tables, state, buffers, world, 1 - swing_leg)
-        ):
+        single = bool(False)  # single support: one leg swings, the other's foot bears load
+        if swing_leg >= 0:
+            single = foot_loaded(control, tables, state, buffers, world, 1 - swing_leg)
+        if single and control.balance.pitch_kp > 0.0:
             k = hip_joint + leg_stride * (1 - swing_leg)  # the stance hip
             servo = stance_hip_torque(control, tables, state, world, tau, swing_leg)
-            limit = control.actuators.tau_peak[k]
-            tau[k] = wp.clamp(servo + control.torque_scale * buffers.applied[world, k] * limit, -limit, limit)
+            tau[k] = servo_torque(control, buffers, world, k, servo)
+        if wp.static(has_roll):
+            if single and control.balance.roll_kp > 0.0:
+                k = hip_roll_joint + leg_stride * (1 - swing_leg)  # the stance hip roll
+                servo = stance_hip_roll_torque(control, tables, state, world, tau, swing_leg)
+                tau[k] = servo_torque(control, buffers, world, k, servo)
         effort = float(0.0)
         on_envelope = float(0.0)
         for k in range(joints):

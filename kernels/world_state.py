@@ -18,10 +18,10 @@ from warpbiped.kernels.scm import SoilGrid
 
 @dataclasses.dataclass(frozen=True)
 class JointLayout:
-    """A robot's actuated joints as the kernels see them: how many, and where each leg's pitch joints sit in the
-    joint vector. The joint-count dependent structs, functions and kernels are generated once per layout (each
-    factory is cached on it, its kernels a module of their own), so a robot's kernels loop over its joints with
-    compile-time bounds."""
+    """A robot's actuated joints as the kernels see them: how many, and where each leg's pitch joints (and roll
+    joints, where it has them) sit in the joint vector. The joint-count dependent structs, functions and kernels are
+    generated once per layout (each factory is cached on it, its kernels a module of their own), so a robot's
+    kernels loop over its joints with compile-time bounds, and have roll code only where it has roll joints."""
 
     count: int
     """Actuated joints."""
@@ -33,6 +33,19 @@ class JointLayout:
     """Index of the left ankle pitch joint."""
     leg_stride: int
     """Index offset from a left leg's joint to the right leg's same joint (the joints per leg)."""
+    hip_roll: int = -1
+    """Index of the left hip roll joint; -1: no roll joints (the frontal balance feedback is not compiled in)."""
+    ankle_roll: int = -1
+    """Index of the left ankle roll joint (-1 with ``hip_roll``)."""
+
+    def __post_init__(self):
+        if (self.hip_roll < 0) != (self.ankle_roll < 0):
+            raise ValueError(f"joint layout hip_roll={self.hip_roll}, ankle_roll={self.ankle_roll}: both or neither")
+
+    @property
+    def has_roll(self) -> bool:
+        """The legs have hip and ankle roll joints."""
+        return self.hip_roll >= 0
 
 
 @functools.cache

@@ -444,7 +444,7 @@ def observation_columns(config: EnvConfig) -> list[int]:
 
 def joint_layout(robot: RobotConfig) -> world_state.JointLayout:
     """The kernels' :class:`~warpbiped.kernels.world_state.JointLayout` of ``robot``: its joint count and where its
-    left leg's pitch joints sit, the right leg's a leg's joints further."""
+    left leg's pitch (and roll, -1 without) joints sit, the right leg's a leg's joints further."""
     names = robot.joint_names
     return world_state.JointLayout(
         count=len(names),
@@ -452,6 +452,8 @@ def joint_layout(robot: RobotConfig) -> world_state.JointLayout:
         knee=names.index("left_knee"),
         ankle=names.index("left_ankle"),
         leg_stride=names.index("right_hip") - names.index("left_hip"),
+        hip_roll=names.index("left_hip_roll") if "left_hip_roll" in names else -1,
+        ankle_roll=names.index("left_ankle_roll") if "left_ankle_roll" in names else -1,
     )
 
 
@@ -648,6 +650,8 @@ class BipedEnv:
         b.sole_offset = self.layout.sole_offset
         b.rigid_ground = int(c.soil == RIGID)
         b.leg_length = g.hip_height - self.robot.foot_size[2]
+        b.roll_kp, b.roll_kd, b.lateral_cd, b.lateral_cv = g.roll_kp, g.roll_kd, g.lateral_cd, g.lateral_cv
+        b.roll_world_frame, b.half_width = g.roll_world_frame, 0.5 * self.robot.hip_spacing
         control.balance = b
         kp, kd = c.gait_config.gains(self.robot) if c.action != "torque" else ([0.0] * joints, [0.0] * joints)
         a = Actuators()

@@ -55,7 +55,11 @@ class GaitConfig:
     (:func:`warpbiped.kernels.joint_control.balance_offsets`,
     :func:`~warpbiped.kernels.joint_control.stance_hip_torque`): the stance hip servoes the pelvis upright, the
     swing leg and torso targets are in the world frame, the swing foot lands further forward the faster the robot
-    goes (Raibert), and lifts higher the deeper the stance foot sinks.
+    goes (Raibert), and lifts higher the deeper the stance foot sinks. On a robot with roll joints (``biped11``)
+    the frontal plane has the same feedback (SIMBICON, Yin et al. 2007): the stance hip roll servoes the pelvis
+    roll upright, the swing hip roll's target is in the world frame, and the swing foot lands further out the
+    farther and faster the centre of mass moves sideways over the stance foot (the ``roll_*`` and ``lateral_*``
+    fields; biped7 has no roll code).
     """
 
     step_length: float = 0.4
@@ -87,6 +91,22 @@ class GaitConfig:
     world_frame: float = 1.0
     """Balance: share of the pelvis pitch the swing leg and the torso compensate (1: their targets are in the
     world frame, 0: relative to the pelvis)."""
+    roll_kp: float = 300.0
+    """Balance, robots with roll joints: in single support the stance hip roll servoes the pelvis roll phi (heading
+    frame) upright, tau = kp_r phi + kd_r phi_dot - tau_swing hip roll, with this stiffness kp_r [N·m/rad]
+    (0: it tracks the gait)."""
+    roll_kd: float = 20.0
+    """Balance, robots with roll joints: ... and this damping kd_r [N·m·s/rad]."""
+    roll_world_frame: float = 1.0
+    """Balance, robots with roll joints: share c_r of the pelvis roll phi the swing leg compensates (its hip roll
+    target - c_r phi, the ankle roll's + c_r phi; 1: the swing leg's roll target is in the world frame)."""
+    lateral_cd: float = 0.5
+    """Balance, robots with roll joints (SIMBICON's coronal rule): the swing foot lands y_p = c_d d_y + c_v v_y
+    further left (the swing hip roll target + y_p / leg length, the ankle roll - that), d_y [m] the centre of
+    mass's lateral offset from its nominal place half the hip spacing inside the stance foot, v_y [m/s] its lateral
+    speed (heading frame); this is c_d [m/m]."""
+    lateral_cv: float = 0.2
+    """Balance, robots with roll joints: ... and this is c_v [s]."""
     follows_command: bool = False
     """The cadence follows each world's commanded speed v_cmd: the gait's clock runs at ``v_g / v``,
     ``v_g = max(v_cmd, min_speed)``, with the stride kept (:meth:`clock_rate`); the joint-rate references, the
