@@ -226,8 +226,9 @@ def test_train_runs_on_biped11(tmp_path, capsys):
 
 
 def test_reference_controller_on_a_free_root_records_its_frontal_excursions():
-    """The sagittal reference gait does not balance biped11 sideways: on soft soil it falls within a second; the
-    frontal measures read the fall's last finite pose (the ended step, already reset by the env, repeats it)."""
+    """The reference controller does not keep biped11 up on soft soil, frontal feedback and all: it falls within a
+    second; the frontal measures read the fall's last finite pose (the ended step, already reset by the env, repeats
+    it)."""
     env = BipedEnv(1, "cpu", reference_env_config(EnvConfig(robot="biped11")))
     rec = record(env, zero_policy(env), seconds=1.0)
     steps = rec.alive[:, 0].sum()

@@ -140,3 +140,18 @@ def test_biped7_has_no_roll_code():
             env.step(torch.zeros(2, 7))
         torques.append(env.control.joint_f.numpy().copy())
     assert np.array_equal(*torques)
+
+
+def test_frontal_balance_off_is_the_open_loop_gait():
+    """biped11 with every balance gain 0: q_ref is the gait's, roll joints 0."""
+    off = dict(pitch_kp=0.0, pitch_kd=0.0, placement_kv=0.0, swing_lift=0.0, world_frame=0.0)
+    gait = GaitConfig(roll_kp=0.0, roll_kd=0.0, roll_world_frame=0.0, lateral_cd=0.0, lateral_cv=0.0, **off)
+    config = reference_env_config(EnvConfig(robot="biped11", soil="rigid", gait_config=gait, **QUIET))
+    env = BipedEnv(1, "cpu", config)
+    env.reset()
+    steps = 5
+    for _ in range(steps):
+        env.step(torch.zeros(1, 11))
+    last = torch.tensor([steps * env.control_dt - env.config.physics_dt], dtype=torch.float64)
+    reference = GaitReference(gait, RobotConfig(name="biped11")).positions(last)[0].numpy()
+    np.testing.assert_allclose(env.buffers.q_ref.numpy()[0], reference, atol=2e-4)

@@ -17,7 +17,8 @@ Frames and timing (SI units, angles in rad, joints in :attr:`~warpbiped.robot.Ro
   level pelvis. A swing ankle follows :func:`cycloid` over the ground, so it travels ``S`` (the stride) and
   lifts ``H``; a stance ankle rests on the ground and moves backwards under the hip at ``v``, from ``E / 2``
   ahead to ``E / 2`` behind, ``E = v · (2 T − T_sw)``.
-* The gait is sagittal: a robot's roll joints (``biped11``) are held at 0, with no lateral weight shift.
+* The gait is sagittal: a robot's roll joints (``biped11``) have the reference 0, with no lateral weight shift
+  (the frontal balance feedback moves them: the *Balance* ``roll_*`` and ``lateral_*`` fields).
 * With ``follows_command`` the gait's clock runs at ``r = v_g / v`` of real time, ``v_g = max(v_cmd, min_speed)``:
   the cadence follows each world's commanded speed and the stride ``S`` stays, so the joint angles along a cycle are
   the same and their rates scale by ``r`` (:meth:`GaitConfig.clock_rate`).
@@ -100,13 +101,16 @@ class GaitConfig:
     roll_world_frame: float = 1.0
     """Balance, robots with roll joints: share c_r of the pelvis roll phi the swing leg compensates (its hip roll
     target - c_r phi, the ankle roll's + c_r phi; 1: the swing leg's roll target is in the world frame)."""
-    lateral_cd: float = 0.5
+    lateral_cd: float = 0.0
     """Balance, robots with roll joints (SIMBICON's coronal rule): the swing foot lands y_p = c_d d_y + c_v v_y
-    further left (the swing hip roll target + y_p / leg length, the ankle roll - that), d_y [m] the centre of
-    mass's lateral offset from its nominal place half the hip spacing inside the stance foot, v_y [m/s] its lateral
-    speed (heading frame); this is c_d [m/m]."""
-    lateral_cv: float = 0.2
-    """Balance, robots with roll joints: ... and this is c_v [s]."""
+    further left (the swing hip roll target + w y_p / leg length over the swing, the ankle roll - that), d_y [m] the
+    centre of mass's lateral offset from its nominal place half the hip spacing inside the stance foot, v_y [m/s]
+    its lateral speed (heading frame); this is c_d [m/m]. 0: on biped11, rigid ground, 0.1 to 1 made more falls
+    (the placement follows the centre of mass, under its hip, already)."""
+    lateral_cv: float = 0.3
+    """Balance, robots with roll joints: ... and this is c_v [s]: about 1 / omega = sqrt(z_c / g) of the robot's
+    inverted pendulum (0.22 s), so that the foot lands near the capture point (biped11, rigid ground: 0.25 to 0.3 s
+    fell least, 0.15 and 0.35 s more)."""
     follows_command: bool = False
     """The cadence follows each world's commanded speed v_cmd: the gait's clock runs at ``v_g / v``,
     ``v_g = max(v_cmd, min_speed)``, with the stride kept (:meth:`clock_rate`); the joint-rate references, the
