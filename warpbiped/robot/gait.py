@@ -105,12 +105,11 @@ class GaitConfig:
     """Balance, robots with roll joints (SIMBICON's coronal rule): the swing foot lands y_p = c_d d_y + c_v v_y
     further left (the swing hip roll target + w y_p / leg length over the swing, the ankle roll - that), d_y [m] the
     centre of mass's lateral offset from its nominal place half the hip spacing inside the stance foot, v_y [m/s]
-    its lateral speed (heading frame); this is c_d [m/m]. 0: on biped11, rigid ground, 0.1 to 1 made more falls
-    (the placement follows the centre of mass, under its hip, already)."""
+    its lateral speed (heading frame); this is c_d [m/m] (default 0: the placement follows the lateral speed
+    alone; the tuning is in the results)."""
     lateral_cv: float = 0.3
     """Balance, robots with roll joints: ... and this is c_v [s]: about 1 / omega = sqrt(z_c / g) of the robot's
-    inverted pendulum (0.22 s), so that the foot lands near the capture point (biped11, rigid ground: 0.25 to 0.3 s
-    fell least, 0.15 and 0.35 s more)."""
+    inverted pendulum (0.22 s), so that the foot lands near the capture point."""
     follows_command: bool = False
     """The cadence follows each world's commanded speed v_cmd: the gait's clock runs at ``v_g / v``,
     ``v_g = max(v_cmd, min_speed)``, with the stride kept (:meth:`clock_rate`); the joint-rate references, the
