@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from quaternions import quat_about, quat_product
 from test_scm import Bodies
 
 from warpbiped.env import EnvConfig
@@ -34,23 +35,6 @@ def rankine(soil, width, depth):
     load = k_p * soil.unit_weight * depth**2 / 2.0 + 2.0 * soil.cohesion * math.sqrt(k_p) * depth
     moment = k_p * soil.unit_weight * depth**3 / 3.0 + soil.cohesion * math.sqrt(k_p) * depth**2
     return width * load, moment / load
-
-
-def quat_yaw(angle):
-    return np.array([0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)])
-
-
-def quat_product(a, b):
-    """Hamilton product a b of (x, y, z, w) quaternions."""
-    (x1, y1, z1, w1), (x2, y2, z2, w2) = a, b
-    return np.array(
-        [
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        ]
-    )
 
 
 class Rig(Bodies):
@@ -108,7 +92,7 @@ def test_a_yawed_plate_is_pushed_back_along_its_normal(rig):
     SCM's own wrench: the rotated sole now covers nodes)."""
     yaw = math.radians(30.0)
     normal = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-    motion = dict(velocity=0.01 * normal, rotation=quat_yaw(yaw))
+    motion = dict(velocity=0.01 * normal, rotation=quat_about(2, yaw))
     scm_only = Rig(SANDS.values(), config=dataclasses.replace(CONFIG, earth_pressure=False))
     wrench = rig.move(**motion) - scm_only.move(**motion)
     for world, soil in enumerate(SANDS.values()):
@@ -152,7 +136,7 @@ def dragged_box(earth_pressure):
         t = k * DT
         pitch = np.array([0, math.sin(omega[1] * t / 2), 0, math.cos(omega[1] * t / 2)])
         rig.q[:, :3] = np.array([0.1, 0.15, -0.02 + 0.01]) + velocity * t
-        rig.q[:, 3:] = quat_product(quat_yaw(omega[2] * t), pitch)
+        rig.q[:, 3:] = quat_product(quat_about(2, omega[2] * t), pitch)
         rig.qd[:, :3], rig.qd[:, 3:] = velocity, omega
         wrench = rig.step()
     return wrench

@@ -8,9 +8,11 @@ import newton
 import numpy as np
 import pytest
 import torch
+from quaternions import quat_about, quat_product
 from small import SMALL
 
 from warpbiped.env import BipedEnv, EnvConfig, joint_layout
+from warpbiped.env.snapshot import rotate
 from warpbiped.frontends.evaluate import reference_env_config
 from warpbiped.robot import RobotConfig
 from warpbiped.robot.gait import GaitConfig, GaitReference
@@ -24,23 +26,7 @@ HIP_ROLL, ANKLE_ROLL = (1, 6), (5, 10)
 
 def quaternion(roll: float, yaw: float) -> np.ndarray:
     """(x, y, z, w) of a turn by ``yaw`` about z after ``roll`` about x."""
-    r = np.array([math.sin(roll / 2), 0.0, 0.0, math.cos(roll / 2)])
-    y = np.array([0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)])
-    (x1, y1, z1, w1), (x2, y2, z2, w2) = y, r
-    return np.array(
-        [
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        ]
-    )
-
-
-def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``v`` turned by the unit quaternion ``q`` (x, y, z, w)."""
-    u, w = q[:3], q[3]
-    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+    return quat_product(quat_about(2, yaw), quat_about(0, roll))
 
 
 def one_step(gait: GaitConfig, roll: float, yaw: float, root_rate: np.ndarray):
