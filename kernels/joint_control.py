@@ -206,15 +206,20 @@ def swing_hip_offset(world_frame: float, angle: float, placement: float) -> floa
 
 @wp.func
 def lateral_placement(
-    balance: Balance, tables: RobotTables, state: RobotState, world: int, heading: wp.vec3, stance_leg: int
+    balance: Balance,
+    tables: RobotTables,
+    state: RobotState,
+    world: int,
+    heading: wp.vec3,
+    stance_leg: int,
+    com: wp.spatial_vector,
 ) -> float:
     """The swing foot's lateral landing offset [m] (+ to the left) of the SIMBICON rule, c_d d_y + c_v v_y: with
     left = z x h (h the pelvis heading), the centre of mass's offset from its nominal place over the stance foot
     d_y = (x_c - p_stance) . left + s w (s = +1 for the left stance foot, -1 for the right, w = ``half_width``: the
     nominal place is w towards the other foot) and its lateral speed v_y = v_c . left; c_d = ``lateral_cd``,
-    c_v = ``lateral_cv``."""
+    c_v = ``lateral_cv``; ``com`` = (x_c, v_c) (:func:`~warpbiped.kernels.world_state.centre_of_mass`)."""
     left = wp.vec3(-heading[1], heading[0], 0.0)
-    com = centre_of_mass(tables, state, world)
     stance = wp.transform_get_translation(state.body_q[tables.feet[world, stance_leg]])
     side = 1.0 - 2.0 * float(stance_leg)
     d = wp.dot(wp.spatial_top(com) - stance, left) + side * balance.half_width
@@ -300,7 +305,14 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
 
     @wp.func
     def balance_offsets(
-        control: JointControl, tables: RobotTables, state: RobotState, world: int, time: float, rate: float
+        control: JointControl,
+        tables: RobotTables,
+        state: RobotState,
+        world: int,
+        time: float,
+        rate: float,
+        heading: wp.vec3,
+        phi: float,
     ) -> JointVector:
         """Joint-angle offsets [rad] of the balance feedback, with the pelvis pitch theta and the centre-of-mass speed
         error e = v_x - r v_gait (r: the gait clock's ``rate``):
@@ -312,20 +324,17 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
           k_z = ``swing_lift`` (it clears the rim of its rut): knee + dk, hip - dk / 2, ankle - dk / 2 with
           dk = dl / (l sin(knee_ref / 2)) (two equal links: the ankle moves towards the hip, the sole stays level);
         * with roll joints, swing leg: hip roll - c_r phi + w y_p / l (c_r = ``roll_world_frame``), ankle roll -
-          (that hip roll offset), phi the pelvis roll in the heading frame (:func:`pelvis_roll`) and y_p the
+          (that hip roll offset), phi the pelvis roll in the frame of the pelvis ``heading`` (:func:`pelvis_roll`,
+          :func:`pelvis_heading`; unused without roll joints) and y_p the
           SIMBICON lateral placement c_d d_y + c_v v_y (:func:`lateral_placement`; a positive hip roll moves the
           foot to the left).
         """
         b = control.balance
         theta = pelvis_pitch(tables, state, world)[0]
-        error = wp.spatial_bottom(centre_of_mass(tables, state, world))[0] - rate * control.gait.speed
+        com = centre_of_mass(tables, state, world)
+        error = wp.spatial_bottom(com)[0] - rate * control.gait.speed
         offset = JointVector()
         offset[0] = -b.world_frame * theta
-        heading = wp.vec3(1.0, 0.0, 0.0)
-        phi = float(0.0)
-        if wp.static(has_roll):
-            heading = pelvis_heading(tables, state, world)
-            phi = pelvis_roll(tables, state, world, heading)[0]
         for leg in range(2):
             u = swing_progress(control.gait, time, leg)
             if u >= 0.0:
@@ -340,7 +349,7 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
                 offset[knee_joint + leg_stride * leg] = bend
                 offset[ankle_joint + leg_stride * leg] = -(hip + 0.5 * bend)
                 if wp.static(has_roll):
-                    placement = lateral_placement(b, tables, state, world, heading, 1 - leg)
+                    placement = lateral_placement(b, tables, state, world, heading, 1 - leg, com)
                     roll = swing_hip_offset(b.roll_world_frame, phi, w * placement / b.leg_length)
                     offset[hip_roll_joint + leg_stride * leg] = roll
                     offset[ankle_roll_joint + leg_stride * leg] = -roll
@@ -358,15 +367,12 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         return pelvis_servo(b.pitch_kp, b.pitch_kd, pitch) - tau[hip_joint + leg_stride * swing_leg] - tau[0]
 
     @wp.func
-    def stance_hip_roll_torque(
-        control: JointControl, tables: RobotTables, state: RobotState, world: int, tau: JointVector, swing_leg: int
-    ) -> float:
+    def stance_hip_roll_torque(control: JointControl, tau: JointVector, swing_leg: int, roll: wp.vec2) -> float:
         """Torque [N m] of the stance hip roll joint in single support that servoes the pelvis roll upright (the
         frontal twin of :func:`stance_hip_torque`): the pelvis gets -kp_r phi - kd_r omega from the hip roll joints,
-        so tau_stance = kp_r phi + kd_r omega - tau_swing hip roll, with (phi, omega) the pelvis roll and its rate
-        in the heading frame (:func:`pelvis_roll`), kp_r = ``roll_kp``, kd_r = ``roll_kd``."""
+        so tau_stance = kp_r phi + kd_r omega - tau_swing hip roll, with ``roll`` = (phi, omega) the pelvis roll and
+        its rate in the heading frame (:func:`pelvis_roll`), kp_r = ``roll_kp``, kd_r = ``roll_kd``."""
         b = control.balance
-        roll = pelvis_roll(tables, state, world, pelvis_heading(tables, state, world))
         return pelvis_servo(b.roll_kp, b.roll_kd, roll) - tau[hip_roll_joint + leg_stride * swing_leg]
 
     @wp.kernel(module="unique")
@@ -403,8 +409,13 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         time = episodes.gait_clock[world] + rate * substep_time
         feedback = JointVector()
         swing_leg = int(-1)  # the leg in swing while the other stands alone (single support)
+        heading = wp.vec3(1.0, 0.0, 0.0)  # the pelvis heading and roll (phi, omega) of the frontal feedback
+        roll = wp.vec2(0.0)
         if control.reference == REFERENCE_GAIT:
-            feedback = balance_offsets(control, tables, state, world, time, episodes.gait_rate[world])
+            if wp.static(has_roll):
+                heading = pelvis_heading(tables, state, world)
+                roll = pelvis_roll(tables, state, world, heading)
+            feedback = balance_offsets(control, tables, state, world, time, episodes.gait_rate[world], heading, roll[0])
             for leg in range(2):
                 if swing_progress(control.gait, time, leg) >= 0.0:
                     swing_leg = leg
@@ -433,7 +444,7 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         if wp.static(has_roll):
             if single and control.balance.roll_kp > 0.0:
                 k = hip_roll_joint + leg_stride * (1 - swing_leg)  # the stance hip roll
-                servo = stance_hip_roll_torque(control, tables, state, world, tau, swing_leg)
+                servo = stance_hip_roll_torque(control, tau, swing_leg, roll)
                 tau[k] = servo_torque(control, buffers, world, k, servo)
         effort = float(0.0)
         on_envelope = float(0.0)
