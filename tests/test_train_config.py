@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import pytest
 
 from warpbiped.train.config import (
     LoopConfig,
     apply_overrides,
+    as_dict,
+    check_resume_record,
     dataclass_from_dict,
     differing_keys,
 )
@@ -86,3 +89,24 @@ def test_round_trip_and_differences():
     values = {"name": "a", "sizes": [5], "limit": None, "inner": {"weight": 1.0, "flag": True}}
     assert dataclass_from_dict(Outer, values) == config
     assert differing_keys({"a": 1, "b": {"c": 2, "d": 3}}, {"a": 1, "b": {"c": 4, "e": 3}}) == ["b.c", "b.d", "b.e"]
+
+
+def test_a_resume_accepts_fields_added_since_at_their_defaults_only(tmp_path):
+    """A config.json written before ``inner.flag`` existed resumes while the field holds its default; a changed
+    value elsewhere, the new field at another value, or an absent key without the dataclasses is refused."""
+    path = tmp_path / "config.json"
+
+    def check(saved: dict, config: Outer) -> None:
+        path.write_text(json.dumps({"env": saved}))
+        check_resume_record(path, {"env": as_dict(config)}, {"env": config})
+
+    older = as_dict(Outer())
+    del older["inner"]["flag"]
+    check(older, Outer())
+    with pytest.raises(ValueError, match=r"env\.inner\.flag \(None -> True\)"):
+        check(older, Outer(inner=Inner(flag=True)))
+    with pytest.raises(ValueError, match=r"env\.inner\.weight \(1\.0 -> 2\.0\)"):
+        check(older, Outer(inner=Inner(weight=2.0)))
+    with pytest.raises(ValueError, match=r"env\.name"):
+        path.write_text(json.dumps({"env": {k: v for k, v in as_dict(Outer()).items() if k != "name"}}))
+        check_resume_record(path, {"env": as_dict(Outer())})  # no dataclasses given: every absent key differs

@@ -239,13 +239,22 @@ def differing_keys(old, new, prefix: str = "") -> list[str]:
     return [] if old == new else [prefix.rstrip(".")]
 
 
-def check_resume_record(path: Path, record: dict) -> None:
-    """Raise ValueError naming every key of :data:`RESUME_KEYS` in which ``record`` differs from the file's."""
+def check_resume_record(path: Path, record: dict, configs: dict | None = None) -> None:
+    """Raise ValueError naming every key of :data:`RESUME_KEYS` in which ``record`` differs from the file's.
+
+    A key the file lacks is no difference when ``configs`` (the record's dataclasses by section, e.g.
+    ``{"env": env_config}``) declares it a field holding its default: the run began before the field existed,
+    and the field's default is what it trained with."""
     try:
         saved = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as error:
         raise ValueError(f"{path} cannot be read ({error}): cannot check the resumed run's config") from error
-    differences = [key for name in RESUME_KEYS for key in differing_keys(saved.get(name), record.get(name), f"{name}.")]
+    differences = [
+        key
+        for name in RESUME_KEYS
+        for key in differing_keys(saved.get(name), record.get(name), f"{name}.")
+        if not (_lookup(saved, key, _ABSENT) is _ABSENT and _holds_default(configs or {}, key))
+    ]
     if differences:
         shown = ", ".join(f"{key} ({_lookup(saved, key)!r} -> {_lookup(record, key)!r})" for key in differences)
         raise ValueError(
@@ -253,10 +262,35 @@ def check_resume_record(path: Path, record: dict) -> None:
         )
 
 
-def _lookup(record: dict, dotted: str):
+_ABSENT = object()
+
+
+def _holds_default(configs: dict, dotted: str) -> bool:
+    """Whether the dataclass field at ``dotted`` (``section.field.field...``) holds its declared default."""
+    section, *parts = dotted.split(".")
+    owner = configs.get(section)
+    for part in parts[:-1]:
+        owner = getattr(owner, part, None)
+    if not parts or not dataclasses.is_dataclass(owner):
+        return False
+    for field in dataclasses.fields(owner):
+        if field.name == parts[-1]:
+            if field.default is not dataclasses.MISSING:
+                default = field.default
+            elif field.default_factory is not dataclasses.MISSING:
+                default = field.default_factory()
+            else:
+                return False
+            return getattr(owner, field.name) == default
+    return False
+
+
+def _lookup(record: dict, dotted: str, missing=None):
     value = record
     for part in dotted.split("."):
-        value = value.get(part) if isinstance(value, dict) else None
+        if not isinstance(value, dict) or part not in value:
+            return missing
+        value = value[part]
     return value
 
 

@@ -265,6 +265,7 @@ class Run:
             num_worlds=self.num_worlds,
         )
         self.record = run_record(algorithm, config, env_config, loop, self.num_worlds, self.world_size)
+        self._sections = dict(algo=config, env=env_config)
         if evaluator is not None and hasattr(evaluator.env, "config"):
             self.record["eval_env"] = as_dict(evaluator.env.config)  # what the evaluation rows measure
         self.robot = None if env_config is None else env_config.robot
@@ -303,7 +304,7 @@ class Run:
                 check_trained_robot(resumed_from, trained_robot(saved), self.robot)
             check_compatible(resumed_from, saved, self.identity)
             if config_path.exists():
-                check_resume_record(config_path, self.record)
+                check_resume_record(config_path, self.record, self._sections)
             for path, reason in passed_over:  # kept for a look, out of the rotation's way
                 kept = path.rename(path.with_name(path.name + UNREADABLE))
                 print(f"--resume: {reason}: resuming from {resumed_from} (kept as {kept.name})", file=sys.stderr)
