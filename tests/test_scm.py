@@ -174,6 +174,31 @@ def test_shear_displacement_reverses_and_turns():
     assert abs(samples[1][3][0]) < 0.02 * k  # 2.8 mm = K ln 2 back: J (and the elastic stress) crosses zero
 
 
+def test_a_turned_plate_resists_with_the_janosi_torque():
+    """A 9 x 6 cm plate pressed 3 cm into soft soil, then turned about z at 0.5 rad/s: each node under it slips
+    r theta along a fixed direction (r: its distance from the centre), so the yaw torque is
+    T = -sum_i A sigma_i tan(phi) r_i (1 - exp(-r_i theta / K)) while every node stays under the plate (to 5 deg),
+    with no net horizontal force."""
+    soil = SOIL_PRESETS["soft"]
+    rig = Bodies([(0.045, 0.03, 0.01)], [0], soil)
+    centre = plate_centre(9, 6)
+    rig.press(0, centre, slow_push(0.03), 0.01)
+    omega, theta = 0.5, 0.0
+    nodes = np.indices(rig.terrain.pressure()[0].shape) * SPACING
+    r = np.hypot(nodes[0] - centre[0], nodes[1] - centre[1])
+    for target_deg in (1, 2, 5):
+        while theta < math.radians(target_deg) - 1e-9:
+            theta += omega * DT
+            rig.q[0, 3:] = (0, 0, math.sin(theta / 2), math.cos(theta / 2))
+            rig.qd[0] = (0, 0, 0, 0, 0, omega)
+            wrench = rig.step()[0].copy()
+        sigma = rig.terrain.pressure()[0]
+        shear = np.tan(np.radians(soil.friction_deg)) * sigma * r * (1 - np.exp(-r * theta / soil.janosi))
+        assert np.count_nonzero(sigma) == 54
+        assert wrench[5] == pytest.approx(-np.sum(SPACING**2 * shear), rel=2e-3)
+        assert np.abs(wrench[:2]).max() < 1e-4 * wrench[2]
+
+
 def test_node_state_is_one_32_byte_sector():
     rig = Bodies([(0.045, 0.03, 0.01)], [0], SOIL_PRESETS["soft"])
     assert rig.terrain.nodes().dtype.itemsize == 32
