@@ -29,6 +29,15 @@ def test_train_writes_logs_checkpoint_and_summary_then_eval_runs_the_policy(tmp_
     assert main(args) == 2  # a second fresh run refuses to overwrite the checkpoints
     assert "resume" in capsys.readouterr().err
 
+    record = json.loads((run / "config.json").read_text())
+    del record["env"]["terrain"]["earth_pressure"]  # a config.json written before the field existed
+    (run / "config.json").write_text(json.dumps(record))
+    longer = [arg if arg != "120" else "160" for arg in args]
+    assert main([*longer, "--resume"]) == 0  # resumed with the field at its default, and told so
+    assert "predates env.terrain.earth_pressure: resumed at their defaults" in capsys.readouterr().err
+    assert json.loads((run / "config.json").read_text())["env"]["terrain"]["earth_pressure"] is True
+    checkpoints = sorted((run / "checkpoints").glob("*.pt"))
+
     out = tmp_path / "eval"
     assert eval_policy(checkpoints[-1], out, episodes=2, seconds=0.5) == 0
     assert json.loads((out / "metrics.json").read_text())["soils"]["soft"]["episodes"] == 2

@@ -96,13 +96,14 @@ def test_a_resume_accepts_fields_added_since_at_their_defaults_only(tmp_path):
     value elsewhere, the new field at another value, or an absent key without the dataclasses is refused."""
     path = tmp_path / "config.json"
 
-    def check(saved: dict, config: Outer) -> None:
+    def check(saved: dict, config: Outer) -> list[str]:
         path.write_text(json.dumps({"env": saved}))
-        check_resume_record(path, {"env": as_dict(config)}, {"env": config})
+        return check_resume_record(path, {"env": as_dict(config)}, {"env": config})
 
     older = as_dict(Outer())
     del older["inner"]["flag"]
-    check(older, Outer())
+    assert check(older, Outer()) == ["env.inner.flag"]  # let through, and named for the caller to report
+    assert check(as_dict(Outer()), Outer()) == []
     with pytest.raises(ValueError, match=r"env\.inner\.flag \(None -> True\)"):
         check(older, Outer(inner=Inner(flag=True)))
     with pytest.raises(ValueError, match=r"env\.inner\.weight \(1\.0 -> 2\.0\)"):

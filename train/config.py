@@ -239,27 +239,26 @@ def differing_keys(old, new, prefix: str = "") -> list[str]:
     return [] if old == new else [prefix.rstrip(".")]
 
 
-def check_resume_record(path: Path, record: dict, configs: dict | None = None) -> None:
-    """Raise ValueError naming every key of :data:`RESUME_KEYS` in which ``record`` differs from the file's.
+def check_resume_record(path: Path, record: dict, configs: dict | None = None) -> list[str]:
+    """Raise ValueError naming every key of :data:`RESUME_KEYS` in which ``record`` differs from the file's; return
+    the keys the file lacks that were let through.
 
-    A key the file lacks is no difference when ``configs`` (the record's dataclasses by section, e.g.
-    ``{"env": env_config}``) declares it a field holding its default: the run began before the field existed,
-    and the field's default is what it trained with."""
+    A key the file lacks is let through when ``configs`` (the record's dataclasses by section, e.g.
+    ``{"env": env_config}``) declares it a field holding its default: the run began before the field existed, and
+    resumes with its default (which the caller should report, since the earlier code may have behaved otherwise)."""
     try:
         saved = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as error:
         raise ValueError(f"{path} cannot be read ({error}): cannot check the resumed run's config") from error
-    differences = [
-        key
-        for name in RESUME_KEYS
-        for key in differing_keys(saved.get(name), record.get(name), f"{name}.")
-        if not (_lookup(saved, key, _ABSENT) is _ABSENT and _holds_default(configs or {}, key))
-    ]
+    keys = [key for name in RESUME_KEYS for key in differing_keys(saved.get(name), record.get(name), f"{name}.")]
+    added = [key for key in keys if _lookup(saved, key, _ABSENT) is _ABSENT and _holds_default(configs or {}, key)]
+    differences = [key for key in keys if key not in added]
     if differences:
         shown = ", ".join(f"{key} ({_lookup(saved, key)!r} -> {_lookup(record, key)!r})" for key in differences)
         raise ValueError(
             f"--resume: this run's config differs from {path} in {shown}; use the same settings or another --out"
         )
+    return added
 
 
 _ABSENT = object()
