@@ -32,10 +32,21 @@ def newest_step(run: Path) -> int:
 
 
 def logged_steps(run: Path) -> list[int]:
-    path = run / "metrics.jsonl"
-    if not path.exists():
+    """The env steps of the run's metrics rows; none while the file is absent (a starting session may be moving an
+    earlier run's files aside as this reads)."""
+    try:
+        text = (run / "metrics.jsonl").read_text()
+    except FileNotFoundError:
         return []
-    return [json.loads(line)["env_step"] for line in path.read_text().splitlines() if line.endswith("}")]
+    return [json.loads(line)["env_step"] for line in text.splitlines() if line.endswith("}")]
+
+
+def inode(path: Path) -> int | None:
+    """The file's inode, None while it is absent (read once: it may vanish between an exists() and a stat())."""
+    try:
+        return path.stat().st_ino
+    except FileNotFoundError:
+        return None
 
 
 def temporary_files(run: Path) -> set[str]:
@@ -77,18 +88,15 @@ def test_kill_soak(tmp_path, monkeypatch):
     while kills < 12:
         resumed_from = newest_step(run)
         metrics = run / "metrics.jsonl"
-        old_file = metrics.stat().st_ino if metrics.exists() else None  # a session rewrites it as it starts
+        old_file = inode(metrics)  # a session rewrites it as it starts
         stale = temporary_files(run)  # left by SIGKILLs of earlier sessions
         session = context.Process(target=toy_train.main, args=([*arguments, *(["--resume"] if resumed_from else [])],))
         session.start()
         deadline = time.monotonic() + 60
 
         def started(metrics=metrics, old_file=old_file, resumed_from=resumed_from) -> bool:
-            return (
-                metrics.exists()
-                and metrics.stat().st_ino != old_file
-                and max(logged_steps(run), default=0) > resumed_from
-            )
+            now = inode(metrics)
+            return now is not None and now != old_file and max(logged_steps(run), default=0) > resumed_from
 
         while not started() and session.is_alive() and time.monotonic() < deadline:
             time.sleep(0.005)  # wait until this session writes its first row: training is running
