@@ -1,0 +1,78 @@
+"""What the flight share counts: a policy walks at --command m/s on soft flat soil, and for the control steps after
+the first 2 s this prints the share in which both soles' mean soil normal forces stay below each of several
+thresholds (the flight share's is ``STANCE_WEIGHT_SHARE`` of the weight; 1 N is a sole off the ground), how many
+control steps each flight lasts, and what the soles carry during one (CPU by default).
+
+    python benchmarks/flight_forces.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
+        --command 1.0 --worlds 16 --seconds 10
+"""
+
+import argparse
+
+import numpy as np
+import torch
+from checkpoint_env import soft_flat_config
+
+from warpbiped.env import BipedEnv
+from warpbiped.kernels.terms import STANCE_WEIGHT_SHARE
+from warpbiped.robot import RobotConfig
+from warpbiped.train.algorithms import load_env_config, load_policy
+
+SETTLE_S = 2.0
+"""Seconds left out at the start of each episode [s]."""
+
+
+def sole_forces(checkpoint: str, command: float, worlds: int, seconds: float, device: str) -> np.ndarray:
+    """Both soles' mean soil normal force per control step after ``SETTLE_S`` [N], ``(step, world, 2)``."""
+    env = BipedEnv(worlds, device, soft_flat_config(checkpoint, command, seconds, seed=5))
+    policy = load_policy(checkpoint, torch.device(env.device))
+    obs, _ = env.reset()
+    forces = []
+    for step in range(round(seconds / env.control_dt) - 1):  # the last step truncates every episode
+        with torch.no_grad():
+            obs, _, _, _, info = env.step(policy(obs))
+        if step * env.control_dt >= SETTLE_S:
+            forces.append(info["foot_force_n"].cpu().numpy().copy())
+    return np.array(forces)
+
+
+def run_lengths(flags: np.ndarray) -> list[int]:
+    """Lengths of the runs of True in each column of ``flags`` ``(step, world)``."""
+    lengths = []
+    for column in flags.T:
+        length = 0
+        for flag in column:
+            if flag:
+                length += 1
+            elif length:
+                lengths.append(length)
+                length = 0
+        if length:
+            lengths.append(length)
+    return lengths
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", required=True)
+    parser.add_argument("--command", type=float, default=1.0, help="commanded speed [m/s] (default 1.0)")
+    parser.add_argument("--worlds", type=int, default=16)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--device", default="cpu")
+    args = parser.parse_args()
+    forces = sole_forces(args.checkpoint, args.command, args.worlds, args.seconds, args.device)
+    weight = RobotConfig(name=load_env_config(args.checkpoint).robot).weight
+    stance = STANCE_WEIGHT_SHARE * weight
+    for threshold in (stance, stance / 2, stance / 4, 5.0, 1.0):
+        share = (forces < threshold).all(axis=-1).mean()
+        print(f"both soles below {threshold:5.1f} N ({threshold / weight:5.3f} of the weight): {share:.3f} of steps")
+    flight = (forces < stance).all(axis=-1)  # (step, world)
+    lengths = run_lengths(flight)
+    print("flights by length in control steps (1, 2, ...):", np.bincount(lengths)[1:].tolist() if lengths else [])
+    carried = forces[flight].sum(axis=-1)
+    if carried.size:
+        print(f"during a flight step the soles carry {np.median(carried):.1f} N together (median)")
+
+
+if __name__ == "__main__":
+    main()
