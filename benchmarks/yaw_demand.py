@@ -23,8 +23,7 @@ import numpy as np
 import torch
 
 from warpbiped.env import BipedEnv, EnvConfig
-from warpbiped.env.snapshot import rotate
-from warpbiped.frontends.evaluate import feet_loaded, reference_env_config
+from warpbiped.frontends.evaluate import feet_loaded, pelvis_angles, reference_env_config
 from warpbiped.robot import RobotConfig
 from warpbiped.robot.gait import GaitReference, leg_ik
 from warpbiped.soil import SOIL_PRESETS
@@ -65,12 +64,6 @@ def sole_torque_capacity(soil_name: str, robot) -> float:
     return traction * mean_sole_radius(robot.foot_size)
 
 
-def yaw_of(q: np.ndarray) -> np.ndarray:
-    """Heading [deg] of quaternions ``(..., 4)`` (x, y, z, w): the angle of their +x axis about z."""
-    forward = rotate(q, np.array([1.0, 0.0, 0.0]))
-    return np.degrees(np.arctan2(forward[..., 1], forward[..., 0]))
-
-
 def sole_turns(soil_name: str, speed: float, worlds: int, seconds: float, device: str):
     """Per world: the largest turn [deg] of a sole over one single support (the other foot unloaded, the rule of
     :func:`~warpbiped.frontends.evaluate.feet_loaded`) before the episode ends, and the episode's end [s]."""
@@ -95,7 +88,7 @@ def sole_turns(soil_name: str, speed: float, worlds: int, seconds: float, device
     for step in range(round(seconds / env.control_dt) - 1):
         _, _, terminated, _, info = env.step(actions)
         pose = env.snapshot().body_q[feet]  # (world, 2, 7)
-        heading = yaw_of(pose[..., 3:])
+        heading = np.degrees(pelvis_angles(pose[..., 3:])[1])
         force = info["foot_force_n"].cpu().numpy()
         loaded = feet_loaded(force, pose[..., 2] - env.layout.sole_offset, weight, soil_name == "rigid")
         single = loaded & ~loaded[:, ::-1]

@@ -21,8 +21,9 @@ from warpbiped.frontends.evaluate import (
     metrics,
     record,
     reference_env_config,
-    slip_summary,
     stance_slips,
+    stance_summary,
+    stance_turns,
     steps_taken,
     write_report,
     zero_policy,
@@ -148,6 +149,7 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         sole_depth_m=np.zeros((steps, worlds, 2)),
         foot_loaded=np.zeros((steps, worlds, 2), bool),
         foot_xy_m=np.zeros((steps, worlds, 2, 2)),
+        foot_yaw_rad=np.zeros((steps, worlds, 2)),
         joint_power_w=np.zeros((steps, worlds, joints)),
         joint_speed_peak_rad_s=np.zeros((steps, worlds, joints)),
         envelope_share=np.zeros((steps, worlds)),
@@ -313,8 +315,26 @@ def test_stance_slips_measure_each_completed_stance():
     rec = synthetic(steps, 1, 0.02, foot_loaded=loaded, foot_xy_m=xy)
     (slips,) = stance_slips(rec)
     np.testing.assert_allclose(slips, [0.005, 0.0], atol=1e-9)
-    assert slip_summary(1e3 * slips)["stances"] == 2
+    assert stance_summary(1e3 * slips)["stances"] == 2
     assert episode_gait(rec, RobotConfig()).stance_slip_median_mm[0] == pytest.approx(2.5)
+
+
+def test_stance_turns_measure_each_completed_stance_across_the_wrap():
+    """The left sole turns 0.3 rad in its first stance (from 3.0 rad, across +-pi) and 0 in its second; the
+    right sole's turn in its unfinished stance is not counted."""
+    steps = 8
+    loaded = np.zeros((steps, 1, 2), bool)
+    loaded[1:4, 0, 0] = loaded[5:7, 0, 0] = True
+    loaded[6:, 0, 1] = True
+    yaw = np.zeros((steps, 1, 2))
+    yaw[:, 0, 0] = 3.0
+    yaw[3:, 0, 0] = 3.3 - 2.0 * np.pi  # 0.3 rad on, wrapped
+    yaw[7, 0, 1] = 1.0
+    rec = synthetic(steps, 1, 0.02, foot_loaded=loaded, foot_yaw_rad=yaw)
+    (turns,) = stance_turns(rec)
+    np.testing.assert_allclose(turns, [0.3, 0.0], atol=1e-9)
+    assert stance_summary(np.degrees(turns))["median"] == pytest.approx(np.degrees(0.15))
+    assert episode_gait(rec, RobotConfig()).stance_turn_median_deg[0] == pytest.approx(np.degrees(0.15))
 
 
 def test_record_ends_a_blown_up_world_at_its_last_finite_step(monkeypatch):

@@ -120,6 +120,8 @@ class Recording:
     """Whether each foot is in stance (:func:`feet_loaded`), ``(step, world, foot)``."""
     foot_xy_m: np.ndarray
     """Horizontal position of each sole centre, ``(step, world, foot, 2)`` [m]."""
+    foot_yaw_rad: np.ndarray
+    """Heading of each sole about z (the yaw of :func:`pelvis_angles`), ``(step, world, foot)`` [rad]."""
     joint_power_w: np.ndarray
     """Mean |tau_k qd_k| of each joint over the control step's physics steps, ``(step, world, joint)`` [W]."""
     joint_speed_peak_rad_s: np.ndarray
@@ -245,7 +247,7 @@ def record(
     distance = np.zeros(n)  # (world,) [m]
     if on_frame is not None:
         on_frame(alive.copy())
-    readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "foot_xy_m")
+    readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "foot_xy_m", "foot_yaw_rad")
     readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_m_s", "command_error_m_s")
     readings += ("alive", "pelvis_roll_rad", "pelvis_yaw_rad", "pelvis_drift_m")
     rows = {key: [] for key in readings}
@@ -271,6 +273,7 @@ def record(
         rows["sole_depth_m"].append(np.maximum(-sole_height, 0.0))
         rows["foot_loaded"].append(feet_loaded(force, sole_height, env.robot.weight, rigid))
         rows["foot_xy_m"].append(feet[..., :2].copy())
+        rows["foot_yaw_rad"].append(pelvis_angles(feet[..., 3:])[1])
         for key in ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_error_m_s"):
             rows[key].append(info[key].cpu().numpy().copy())
         rows["alive"].append(alive & ~blown_up)
@@ -339,19 +342,38 @@ def episode_distances(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
     return distance, steps_alive * rec.time_s[0]
 
 
-def stance_slips(rec: Recording) -> list[np.ndarray]:
-    """Per world, the horizontal distance [m] its sole centres moved during each of their completed stances
-    (``rec.foot_loaded``) in its first episode."""
+def completed_stances(rec: Recording):
+    """(world, foot, first step, one past the last step) of each completed stance (``rec.foot_loaded``) in each
+    world's first episode; a stance still on at the end of the recording is not counted."""
     loaded = rec.foot_loaded & rec.alive[..., None]  # (step, world, foot)
     edges = np.diff(loaded.astype(np.int8), axis=0, prepend=0, append=0)  # +1 at a stance's first step, -1 after
-    slips = [[] for _ in range(loaded.shape[1])]
     for world, foot in np.ndindex(loaded.shape[1:]):
         starts = np.flatnonzero(edges[:, world, foot] == 1)
-        ends = np.flatnonzero(edges[:, world, foot] == -1)  # one past each stance's last step
-        complete = ends < loaded.shape[0]  # a stance still on at the end of the recording is not counted
+        ends = np.flatnonzero(edges[:, world, foot] == -1)
+        for start, end in zip(starts, ends):
+            if end < loaded.shape[0]:
+                yield world, foot, start, end
+
+
+def stance_slips(rec: Recording) -> list[np.ndarray]:
+    """Per world, the horizontal distance [m] its sole centres moved during each of their completed stances
+    (:func:`completed_stances`)."""
+    slips = [[] for _ in range(rec.foot_loaded.shape[1])]
+    for world, foot, start, end in completed_stances(rec):
         path = rec.foot_xy_m[:, world, foot]
-        slips[world] += [np.linalg.norm(path[e - 1] - path[s]) for s, e in zip(starts[complete], ends[complete])]
+        slips[world].append(np.linalg.norm(path[end - 1] - path[start]))
     return [np.array(world_slips) for world_slips in slips]
+
+
+def stance_turns(rec: Recording) -> list[np.ndarray]:
+    """Per world, the angle [rad] its soles turned about z over each of their completed stances
+    (:func:`completed_stances`), |yaw_last - yaw_first| wrapped into [0, pi]: a biped without a yaw joint turns
+    with its stance sole."""
+    turns = [[] for _ in range(rec.foot_loaded.shape[1])]
+    for world, foot, start, end in completed_stances(rec):
+        yaw = rec.foot_yaw_rad[:, world, foot]
+        turns[world].append(abs((yaw[end - 1] - yaw[start] + np.pi) % (2.0 * np.pi) - np.pi))
+    return [np.array(world_turns) for world_turns in turns]
 
 
 def steps_taken(rec: Recording) -> np.ndarray:
@@ -368,15 +390,15 @@ def steps_taken(rec: Recording) -> np.ndarray:
     return steps
 
 
-def slip_summary(slips_mm: np.ndarray) -> dict:
-    """Count, mean, median and 90th percentile of the stance slips [mm] (None without a stance)."""
-    if slips_mm.size == 0:
+def stance_summary(values: np.ndarray) -> dict:
+    """Count, mean, median and 90th percentile of one value per stance (None without a stance)."""
+    if values.size == 0:
         return {"stances": 0, "mean": None, "median": None, "p90": None}
     return {
-        "stances": int(slips_mm.size),
-        "mean": float(slips_mm.mean()),
-        "median": float(np.median(slips_mm)),
-        "p90": float(np.percentile(slips_mm, 90)),
+        "stances": int(values.size),
+        "mean": float(values.mean()),
+        "median": float(np.median(values)),
+        "p90": float(np.percentile(values, 90)),
     }
 
 
@@ -436,6 +458,8 @@ class EpisodeGait:
     """Largest depth of either sole below the undeformed ground [m]."""
     stance_slip_median_mm: np.ndarray = _measure()
     """Median slip of the completed stances of both feet (:func:`stance_slips`) [mm]."""
+    stance_turn_median_deg: np.ndarray = _measure()
+    """Median turn about z of the completed stances of both feet (:func:`stance_turns`) [deg]."""
     command_m_s: np.ndarray = _measure()
     """Mean commanded forward speed v_cmd [m/s]."""
     tracking_rms_m_s: np.ndarray = _measure()
@@ -495,7 +519,7 @@ def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
     speed_share = rec.joint_speed_peak_rad_s / rec.omega_0_rad_s  # (step, world, joint)
     joint_peak = _over_episode(rec.joint_speed_peak_rad_s, alive, _peak)
     power_mean = _over_episode(power, alive, _mean)
-    slips = stance_slips(rec)
+    slips, turns = stance_slips(rec), stance_turns(rec)
     cadence = _ratio(steps_taken(rec), duration)
     return EpisodeGait(
         speed_m_s=speed,
@@ -518,6 +542,7 @@ def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
         sinkage_mean_m=_over_episode(rec.sole_depth_m.mean(axis=-1), alive, _mean),
         sinkage_peak_m=_over_episode(rec.sole_depth_m.max(axis=-1), alive, _peak),
         stance_slip_median_mm=np.array([1e3 * np.median(s) if s.size else np.nan for s in slips]),
+        stance_turn_median_deg=np.array([np.degrees(np.median(t)) if t.size else np.nan for t in turns]),
         command_m_s=_over_episode(rec.command_m_s, alive, _mean),
         tracking_rms_m_s=tracking_rms(rec.command_error_m_s, alive, rec.time_s[0]),
     )
@@ -622,7 +647,8 @@ def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCES
         "fall_rate": float(rec.fell.mean()),
         "fall_x_m": [float(x) for x in distance[rec.fell]],
         "nonfinite_resets": int(rec.nonfinite.sum()),
-        "stance_slip_mm": slip_summary(1e3 * np.concatenate(stance_slips(rec))),
+        "stance_slip_mm": stance_summary(1e3 * np.concatenate(stance_slips(rec))),
+        "stance_turn_deg": stance_summary(np.degrees(np.concatenate(stance_turns(rec)))),
         "mean_forward_speed_m_s": distribution(gait.speed_m_s)["mean"],
         # all episodes' absolute joint work (sum |tau qd| dt) over weight x forward distance; None if none went forward
         "cost_of_transport": float(work.sum() / (robot.weight * moved)) if moved > 0 else None,
