@@ -76,7 +76,7 @@ class Pushes:
     level: wp.array(dtype=float)
     """Each world's push level ℓ in [0, 1]: its pushes have the force ``force · ℓ``, ``(world,)``."""
     fall_window: float
-    """A fall lowers the level only within this long after a push ends [s] (:func:`advance_push_levels`)."""
+    """A fall lowers the level only within this long after a push ends [s] (:func:`in_push_window`)."""
 
 
 @wp.kernel
@@ -146,27 +146,65 @@ def advance_curriculum_levels(
     level[world] = next_level(level[world], truncated[world], terminated[world], step)
 
 
+@wp.func
+def in_push_window(pushes: Pushes, world: int, k: int, t: float) -> bool:
+    """Episode time t [s] lies in push k's window, start_k <= t <= start_k + duration + fall_window: the push or the
+    ``fall_window`` after it."""
+    start = pushes.start[world, k]
+    return start <= t and t <= start + pushes.duration + pushes.fall_window
+
+
 @wp.kernel
-def advance_push_levels(
+def advance_push_levels_per_episode(
     terminated: wp.array(dtype=wp.bool),
     truncated: wp.array(dtype=wp.bool),
     episodes: Episodes,
     pushes: Pushes,
     step: float,
 ):
-    """The push curriculum: level <- clamp(level + step, 0, 1) after an episode that reached its time limit;
-    clamp(level - step, 0, 1) after a fall at episode time t within a push or the ``fall_window`` after it,
-    start_k <= t <= start_k + duration + fall_window for some push k; unchanged after any other fall (one on hard
-    ground, say, which the pushes did not cause; :func:`next_level`)."""
+    """The push curriculum, moved once per episode: level <- clamp(level + step, 0, 1) after an episode that reached
+    its time limit; clamp(level - step, 0, 1) after a fall at episode time t within a push's window
+    (:func:`in_push_window`); unchanged after any other fall (one on hard ground, say, which the pushes did not
+    cause; :func:`next_level`)."""
     world = wp.tid()
     pushed = bool(False)
     if terminated[world]:
-        t = episodes.time[world]
         for k in range(pushes.count):
-            start = pushes.start[world, k]
-            if start <= t and t <= start + pushes.duration + pushes.fall_window:
+            if in_push_window(pushes, world, k, episodes.time[world]):
                 pushed = True
     pushes.level[world] = next_level(pushes.level[world], truncated[world], pushed, step)
+
+
+@wp.kernel
+def advance_push_levels_per_push(
+    terminated: wp.array(dtype=wp.bool),
+    truncated: wp.array(dtype=wp.bool),
+    episodes: Episodes,
+    pushes: Pushes,
+    control_dt: float,
+    step: float,
+):
+    """The push curriculum, moved after each push, at the end of every control step (episode time t [s], the step
+    (t - control_dt, t]): level <- clamp(level - step, 0, 1) once after a fall at t within a push's window
+    (:func:`in_push_window`); otherwise clamp(level + step, 0, 1) for each push the robot came through, one whose
+    window ends within the step, t - control_dt < end_k <= t, or, when the episode reaches its time limit, one
+    that has begun and whose window has not ended (start_k <= t < end_k). Falls outside every window leave it, and
+    the next episode's pushes take the level its last push left."""
+    world = wp.tid()
+    t = episodes.time[world]
+    level = pushes.level[world]
+    pushed = bool(False)
+    for k in range(pushes.count):
+        start = pushes.start[world, k]
+        end = start + pushes.duration + pushes.fall_window
+        if terminated[world]:
+            if in_push_window(pushes, world, k, t):
+                pushed = True
+        elif (t - control_dt < end and end <= t) or (truncated[world] and start <= t and t < end):
+            level = wp.min(level + step, 1.0)
+    if pushed:
+        level = wp.max(level - step, 0.0)
+    pushes.level[world] = level
 
 
 @wp.kernel

@@ -185,9 +185,9 @@ def test_push_levels_rise_after_a_time_limit_fall_after_a_fall_and_stay_in_0_1()
 
 
 def test_push_levels_fall_only_after_a_fall_during_or_soon_after_a_push():
-    """advance_push_levels against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s): +step after
-    the time limit; -step after a fall during a push or within the window after it (t in [2, 3.2] or [6, 7.2]);
-    unchanged after a fall before the first push or past the window, and while the episode runs."""
+    """advance_push_levels_per_episode against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s):
+    +step after the time limit; -step after a fall during a push or within the window after it (t in [2, 3.2] or
+    [6, 7.2]); unchanged after a fall before the first push or past the window, and while the episode runs."""
     from warpbiped.kernels.world_state import Episodes
 
     times = [10.0, 2.1, 3.15, 6.5, 1.5, 3.3, 8.0, 5.0]
@@ -201,14 +201,56 @@ def test_push_levels_fall_only_after_a_fall_during_or_soon_after_a_push():
     episodes.time = wp.array(times, dtype=float, device="cpu")
     truncated = [True] + [False] * (worlds - 1)
     inputs = [wp.array(terminated, dtype=wp.bool), wp.array(truncated, dtype=wp.bool), episodes, pushes, 0.25]
-    wp.launch(kernels.advance_push_levels, worlds, inputs=inputs, device="cpu")
+    wp.launch(kernels.advance_push_levels_per_episode, worlds, inputs=inputs, device="cpu")
     np.testing.assert_allclose(pushes.level.numpy(), [0.75, 0.25, 0.25, 0.25, 0.5, 0.5, 0.5, 0.5])
     with pytest.raises(ValueError, match="fall_window=-1"):
         PushConfig(count=1, curriculum_step=0.25, fall_window=-1.0)
 
 
-def test_the_push_curriculum_scales_each_worlds_pushes_and_evaluations_push_in_full():
-    pushes = PushConfig(count=1, force=80.0, duration=0.05, earliest=0.1, curriculum_step=0.5)
+def test_push_levels_per_push_rise_after_each_survived_push_and_fall_after_a_push_fall():
+    """advance_push_levels_per_push against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s, so
+    windows [2, 3.2] and [6, 7.2]; control steps of 0.02 s ending at t): +step in the step a window ends with the
+    robot up (t = 3.21, 7.21; not t = 3.19 or 3.25); at the time limit, +step for each push begun and not yet
+    through its window (t = 6.5: one; t = 10, both through: none); -step once after a fall in a window (t = 2.1,
+    3.15); unchanged after a fall outside every window (t = 1.5, 5.0, and 3.21: no rise for the window that step
+    ends); clamped to [0, 1]."""
+    from warpbiped.kernels.world_state import Episodes
+
+    cases = [  # (t [s], fell, time limit, level before, level after)
+        (3.21, False, False, 0.5, 0.75),
+        (7.21, False, False, 0.9, 1.0),
+        (3.19, False, False, 0.5, 0.5),
+        (3.25, False, False, 0.5, 0.5),
+        (6.5, False, True, 0.5, 0.75),
+        (10.0, False, True, 0.5, 0.5),
+        (2.1, True, False, 0.5, 0.25),
+        (3.15, True, False, 0.1, 0.0),
+        (3.21, True, False, 0.5, 0.5),
+        (1.5, True, False, 0.5, 0.5),
+        (5.0, True, False, 0.5, 0.5),
+    ]
+    worlds = len(cases)
+    t, fell, limit, before, after = zip(*cases)
+    pushes = kernels.Pushes()
+    pushes.count, pushes.duration, pushes.fall_window = 2, 0.2, 1.0
+    pushes.start = wp.array([[2.0, 6.0]] * worlds, dtype=float, device="cpu")
+    pushes.level = wp.array(before, dtype=float, device="cpu")
+    episodes = Episodes()
+    episodes.time = wp.array(t, dtype=float, device="cpu")
+    inputs = [wp.array(fell, dtype=wp.bool), wp.array(limit, dtype=wp.bool), episodes, pushes, 0.02, 0.25]
+    wp.launch(kernels.advance_push_levels_per_push, worlds, inputs=inputs, device="cpu")
+    np.testing.assert_allclose(pushes.level.numpy(), after, atol=1e-6)
+    with pytest.raises(ValueError, match="curriculum_unit='pushes'"):
+        PushConfig(count=1, curriculum_step=0.25, curriculum_unit="pushes")
+
+
+@pytest.mark.parametrize("unit, count, step", [("episode", 1, 0.5), ("push", 2, 0.25)])
+def test_the_push_curriculum_scales_each_worlds_pushes_and_evaluations_push_in_full(unit, count, step):
+    """Episodes of 0.2 s that reach their time limit raise the level by 0.5: once by 0.5 per episode, or by 0.25
+    for each of two pushes (the second's window still open at the limit)."""
+    pushes = PushConfig(
+        count=count, force=80.0, duration=0.05, earliest=0.1, curriculum_step=step, curriculum_unit=unit
+    )
     config = EnvConfig(terrain=SMALL, gait="stand", episode_seconds=0.2, pushes=pushes, seed=3)
     env = BipedEnv(2, "cpu", config)
     env.reset()

@@ -119,6 +119,10 @@ RANDOM_SOIL = "random"
 """``EnvConfig.soil`` that draws one soil per world from ``EnvConfig.soil_ranges``."""
 
 
+PUSH_CURRICULUM_UNITS = ("episode", "push")
+"""What raises a world's push level (:attr:`PushConfig.curriculum_unit`)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class PushConfig:
     """Random horizontal pushes of the torso (a force at its centre of mass, after the soil wrenches).
@@ -128,11 +132,17 @@ class PushConfig:
     planar root, uniform in the horizontal plane with the free one. Drawn at each reset on the device.
 
     With a ``curriculum_step`` s > 0 (training), each world's pushes have the force ``force · ℓ`` of its level
-    ℓ in [0, 1]: ℓ starts at 0 and after each episode moves to ``clamp(ℓ + s, 0, 1)`` if the episode reached its
-    time limit, ``clamp(ℓ − s, 0, 1)`` if the robot fell during a push or within ``fall_window`` after it
-    (:func:`~warpbiped.kernels.env.advance_push_levels`), so a world meets full pushes once it survives the
-    smaller ones, and its falls on hard ground do not hold the pushes back. Evaluations run without it
-    (:meth:`EnvConfig.for_evaluation`).
+    ℓ in [0, 1], drawn at each reset: ℓ starts at 0, and a fall during a push or within ``fall_window`` after it
+    moves it to ``clamp(ℓ − s, 0, 1)``, so a world meets full pushes once it survives the smaller ones, and its falls
+    on hard ground do not hold the pushes back. What raises it is ``curriculum_unit``'s:
+
+    * ``"episode"``: ``clamp(ℓ + s, 0, 1)`` after an episode that reached its time limit
+      (:func:`~warpbiped.kernels.env.advance_push_levels_per_episode`);
+    * ``"push"``: ``clamp(ℓ + s, 0, 1)`` after each push the robot is still up ``fall_window`` after (or at the
+      time limit, if that comes first; :func:`~warpbiped.kernels.env.advance_push_levels_per_push`): ``count``
+      rises per episode, and none is lost to a fall on the ground that ends an episode after its pushes.
+
+    Evaluations run without it (:meth:`EnvConfig.for_evaluation`).
     """
 
     count: int = 0
@@ -147,12 +157,18 @@ class PushConfig:
     """Change of a world's push level per episode, in [0, 1]; 0: every push has the full ``force``."""
     fall_window: float = 1.0
     """With the curriculum: how long after a push ends a fall still counts against the push level [s]."""
+    curriculum_unit: str = "episode"
+    """With the curriculum: what raises a world's level, a survived ``"episode"`` or each survived ``"push"``."""
 
     def __post_init__(self):
         if not (isinstance(self.count, int) and self.count >= 0):
             raise ValueError(f"pushes count={self.count!r} must be a whole number >= 0")
         if not 0.0 <= self.curriculum_step <= 1.0:
             raise ValueError(f"pushes curriculum_step={self.curriculum_step!r} must be in [0, 1]")
+        if self.curriculum_unit not in PUSH_CURRICULUM_UNITS:
+            raise ValueError(
+                f"pushes curriculum_unit={self.curriculum_unit!r} must be one of {', '.join(PUSH_CURRICULUM_UNITS)}"
+            )
         for name, positive in (("force", False), ("duration", True), ("earliest", False), ("fall_window", False)):
             value = getattr(self, name)
             if not (math.isfinite(value) and (value > 0.0 if positive else value >= 0.0)):
@@ -943,10 +959,18 @@ class BipedEnv:
         wp.copy(self.final_obs, self.obs)
         c = self.config
         if c.pushes.count > 0 and c.pushes.curriculum_step > 0.0:
+            per_push = c.pushes.curriculum_unit == "push"
             wp.launch(
-                kernels.advance_push_levels,
+                kernels.advance_push_levels_per_push if per_push else kernels.advance_push_levels_per_episode,
                 n,
-                inputs=[self.terminated, self.truncated, self.episodes, self.pushes, c.pushes.curriculum_step],
+                inputs=[
+                    self.terminated,
+                    self.truncated,
+                    self.episodes,
+                    self.pushes,
+                    *([c.control_dt] if per_push else []),
+                    c.pushes.curriculum_step,
+                ],
                 device=d,
             )
         if c.assist.enabled and c.assist.fade_step > 0.0:
