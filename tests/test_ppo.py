@@ -12,10 +12,12 @@ from toy_env import ReachEnv, evaluate, zero_policy
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.config import LoopConfig
 from warpbiped.train.ppo import (
+    PPO,
     PRESETS,
     PPOConfig,
     adapt_learning_rate,
     bootstrap_truncated,
+    bound_loss,
     gae,
     train,
 )
@@ -51,6 +53,29 @@ def test_adaptive_learning_rate_follows_kl():
     assert adapt_learning_rate(1e-3, 0.001, config) == pytest.approx(1.5e-3)
     assert adapt_learning_rate(1e-3, 0.01, config) == 1e-3
     assert adapt_learning_rate(1.2e-5, 0.5, config) == 1e-5 and adapt_learning_rate(9e-3, 1e-4, config) == 1e-2
+
+
+def test_bound_loss_counts_only_the_mean_outside_the_action_range():
+    """sum_k relu(|μ_k| − 1)², batch mean: rows (0.5, −1.5, 2) -> 0.25 + 1 and (1, 0, −0.9) -> 0."""
+    mean = torch.tensor([[0.5, -1.5, 2.0], [1.0, 0.0, -0.9]])
+    assert bound_loss(mean).item() == pytest.approx((0.25 + 1.0) / 2)
+
+
+@pytest.mark.parametrize("coef", [0.0, 1.0])
+def test_the_bound_loss_alone_pulls_a_saturated_mean_back_into_range(coef):
+    """With zero advantages the actor's mean gets no gradient but the bound loss's: one update with
+    ``bound_loss_coef`` 1 moves a mean of 3 towards 1, with 0 it leaves it."""
+    config = PPOConfig(actor_hidden_sizes=(8,), critic_hidden_sizes=(8,), schedule="fixed", bound_loss_coef=coef)
+    learner = PPO(2, 1, config, torch.device("cpu"))
+    with torch.no_grad():
+        learner.model.actor.mean[-1].bias.fill_(3.0)
+    obs = torch.randn(16, 2)
+    before = learner.model.actor(obs).clone()
+    batch = {"obs": obs, "action": before + 0.1, "mean": before, "std": torch.ones(16, 1), "value": torch.zeros(16)}
+    batch.update(log_prob=torch.zeros(16), advantage=torch.zeros(16), returns=torch.zeros(16))
+    learner._step(batch)
+    shift = (learner.model.actor(obs) - before).mean().item()
+    assert (shift < -1e-4) if coef > 0 else shift == 0.0
 
 
 def test_ppo_solves_reach_task(tmp_path):

@@ -85,10 +85,14 @@ class NormalizedPolicy(nn.Module):
         self.register_buffer("mean", normalizer.mean.float().clone())
         self.register_buffer("std", torch.sqrt(normalizer.var + NORMALIZER_EPS).float())
 
-    def forward(self, obs: Tensor) -> Tensor:
+    def raw_action(self, obs: Tensor) -> Tensor:
+        """The actor's output before the clamp to [-1, 1] (PPO's Gaussian mean may leave it; the env clamps it)."""
         if self.normalize:
             obs = ((obs - self.mean) / self.std).clamp(-OBS_CLIP, OBS_CLIP)
-        return self.actor(obs).clamp(-1.0, 1.0)
+        return self.actor(obs)
+
+    def forward(self, obs: Tensor) -> Tensor:
+        return self.raw_action(obs).clamp(-1.0, 1.0)
 
 
 class CheckedPolicy(nn.Module):

@@ -62,6 +62,11 @@ class PPOConfig:
     """Weight of the value loss."""
     entropy_coef: float = 0.01
     """Weight of the entropy bonus."""
+    bound_loss_coef: float = 0.0
+    """Weight of the bound loss, the mini-batch mean of sum_k relu(|μ_k(s)| − 1)² (:func:`bound_loss`): it holds the
+    Gaussian's mean inside the actions' range [-1, 1], beyond which the env's clamp makes most sampled actions the
+    same, so that the returns tell little of the learned σ, which the entropy bonus pays to grow (rl_games' bounds
+    loss); 0: off."""
     learning_rate: float = 1e-3
     """Adam's initial learning rate (all parameters, one optimiser)."""
     schedule: str = "adaptive"
@@ -105,6 +110,7 @@ class PPOConfig:
             "lam": (0 <= self.lam <= 1, "in [0, 1]"),
             "value_loss_coef": (self.value_loss_coef >= 0, ">= 0"),
             "entropy_coef": (self.entropy_coef >= 0, ">= 0"),
+            "bound_loss_coef": (self.bound_loss_coef >= 0, ">= 0"),
             "learning_rate": (self.lr_min <= self.learning_rate <= self.lr_max, "in [lr_min, lr_max]"),
             "schedule": (self.schedule in ("adaptive", "fixed"), '"adaptive" or "fixed"'),
             "desired_kl": (self.desired_kl > 0, "> 0"),
@@ -217,6 +223,12 @@ def gae(reward: Tensor, value: Tensor, done: Tensor, last_value: Tensor, gamma: 
 # ---------------------------------------------------------------------------------------------------------------
 # The update (the learner)
 # ---------------------------------------------------------------------------------------------------------------
+def bound_loss(mean: Tensor) -> Tensor:
+    """Mean over the batch of sum_k relu(|μ_k| − 1)²: 0 while the Gaussian's mean ``(batch, action)`` is inside the
+    actions' range [-1, 1]."""
+    return torch.relu(mean.abs() - 1.0).square().sum(dim=-1).mean()
+
+
 def gaussian_kl(mean_old: Tensor, std_old: Tensor, mean: Tensor, std: Tensor) -> Tensor:
     """KL(N_old ‖ N) summed over the action dimensions: Σ log(σ / σ_old) + (σ_old² + (μ_old − μ)²) / (2 σ²) − ½."""
     return (torch.log(std / std_old) + (std_old**2 + (mean_old - mean) ** 2) / (2.0 * std**2) - 0.5).sum(dim=-1)
@@ -244,7 +256,7 @@ class PPO:
             self.model.parameters(), lr=self.learning_rate, fused=self.device.type == "cuda"
         )
         self.stats = LearnerStats(
-            ("surrogate_loss", "value_loss", "entropy", "kl", "learning_rate", "action_std"), self.device
+            ("surrogate_loss", "value_loss", "entropy", "bound_loss", "kl", "learning_rate", "action_std"), self.device
         )
         self.updates = 0
         """Mini-batch updates so far."""
@@ -290,7 +302,8 @@ class PPO:
             value_loss = torch.max((value - b["returns"]) ** 2, (clipped - b["returns"]) ** 2).mean()
         else:
             value_loss = ((value - b["returns"]) ** 2).mean()
-        loss = surrogate + c.value_loss_coef * value_loss - c.entropy_coef * entropy
+        bound = bound_loss(distribution.mean)
+        loss = surrogate + c.value_loss_coef * value_loss - c.entropy_coef * entropy + c.bound_loss_coef * bound
 
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
@@ -303,6 +316,7 @@ class PPO:
                 "surrogate_loss": surrogate.detach(),
                 "value_loss": value_loss.detach(),
                 "entropy": entropy.detach(),
+                "bound_loss": bound.detach(),
                 "kl": kl,
                 "learning_rate": torch.tensor(self.learning_rate, device=self.device),
                 "action_std": self.model.actor.log_std.detach().exp().mean(),
