@@ -77,6 +77,12 @@ class Pushes:
     """Each world's push level ℓ in [0, 1]: its pushes have the force ``force · ℓ``, ``(world,)``."""
     fall_window: float
     """A fall lowers the level only within this long after a push ends [s] (:func:`in_push_window`)."""
+    curriculum_step: float
+    """Change of the level per step of the curriculum (:func:`advance_push_levels`)."""
+    per_push: int
+    """1: the level rises after each push the robot came through; 0: after each episode that reached its limit."""
+    control_dt: float
+    """Control step [s]: the episode time advances by it between two launches of :func:`advance_push_levels`."""
 
 
 @wp.kernel
@@ -155,55 +161,41 @@ def in_push_window(pushes: Pushes, world: int, k: int, t: float) -> bool:
 
 
 @wp.kernel
-def advance_push_levels_per_episode(
+def advance_push_levels(
     terminated: wp.array(dtype=wp.bool),
     truncated: wp.array(dtype=wp.bool),
     episodes: Episodes,
     pushes: Pushes,
-    step: float,
 ):
-    """The push curriculum, moved once per episode: level <- clamp(level + step, 0, 1) after an episode that reached
-    its time limit; clamp(level - step, 0, 1) after a fall at episode time t within a push's window
-    (:func:`in_push_window`); unchanged after any other fall (one on hard ground, say, which the pushes did not
-    cause; :func:`next_level`)."""
-    world = wp.tid()
-    pushed = bool(False)
-    if terminated[world]:
-        for k in range(pushes.count):
-            if in_push_window(pushes, world, k, episodes.time[world]):
-                pushed = True
-    pushes.level[world] = next_level(pushes.level[world], truncated[world], pushed, step)
+    """The push curriculum, at the end of every control step (episode time t [s], the step (t - control_dt, t]), with
+    s = ``curriculum_step``: level <- clamp(level - s, 0, 1) after a fall at t within a push's window
+    (:func:`in_push_window`, once however many windows hold t); a fall outside every window leaves it. What
+    raises it is the rule's:
 
-
-@wp.kernel
-def advance_push_levels_per_push(
-    terminated: wp.array(dtype=wp.bool),
-    truncated: wp.array(dtype=wp.bool),
-    episodes: Episodes,
-    pushes: Pushes,
-    control_dt: float,
-    step: float,
-):
-    """The push curriculum, moved after each push, at the end of every control step (episode time t [s], the step
-    (t - control_dt, t]): level <- clamp(level - step, 0, 1) once after a fall at t within a push's window
-    (:func:`in_push_window`); otherwise clamp(level + step, 0, 1) for each push the robot came through, one whose
-    window ends within the step, t - control_dt < end_k <= t, or, when the episode reaches its time limit, one
-    that has begun and whose window has not ended (start_k <= t < end_k). Falls outside every window leave it, and
-    the next episode's pushes take the level its last push left."""
+    * ``per_push`` 0: clamp(level + s, 0, 1) after an episode that reached its time limit (:func:`next_level`);
+    * ``per_push`` 1: clamp(level + n s, 0, 1) with n the pushes the robot came through in the step, those whose
+      window ends within it, t - control_dt < end_k <= t, and, when the episode reaches its time limit, those
+      that have begun and whose window has not ended (start_k <= t < end_k); the next episode's pushes take the
+      level its last push left."""
     world = wp.tid()
     t = episodes.time[world]
     level = pushes.level[world]
     pushed = bool(False)
+    came_through = int(0)
     for k in range(pushes.count):
         start = pushes.start[world, k]
         end = start + pushes.duration + pushes.fall_window
         if terminated[world]:
             if in_push_window(pushes, world, k, t):
                 pushed = True
-        elif (t - control_dt < end and end <= t) or (truncated[world] and start <= t and t < end):
-            level = wp.min(level + step, 1.0)
-    if pushed:
-        level = wp.max(level - step, 0.0)
+        elif (t - pushes.control_dt < end and end <= t) or (truncated[world] and start <= t and t < end):
+            came_through += 1
+    if pushes.per_push == 0:
+        level = next_level(level, truncated[world], pushed, pushes.curriculum_step)
+    elif pushed:
+        level = wp.max(level - pushes.curriculum_step, 0.0)
+    else:
+        level = wp.min(level + float(came_through) * pushes.curriculum_step, 1.0)
     pushes.level[world] = level
 
 

@@ -184,8 +184,17 @@ def test_push_levels_rise_after_a_time_limit_fall_after_a_fall_and_stay_in_0_1()
     np.testing.assert_allclose(level.numpy(), [0.25, 0.5, 1.0, 0.0, 0.25])
 
 
+def push_curriculum(worlds: int, per_push: int) -> kernels.Pushes:
+    """Two pushes at 2 and 6 s, 0.2 s long, fall window 1 s, curriculum step 0.25, control step 0.02 s."""
+    pushes = kernels.Pushes()
+    pushes.count, pushes.duration, pushes.fall_window = 2, 0.2, 1.0
+    pushes.curriculum_step, pushes.per_push, pushes.control_dt = 0.25, per_push, 0.02
+    pushes.start = wp.array([[2.0, 6.0]] * worlds, dtype=float, device="cpu")
+    return pushes
+
+
 def test_push_levels_fall_only_after_a_fall_during_or_soon_after_a_push():
-    """advance_push_levels_per_episode against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s):
+    """advance_push_levels (per_push 0) against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s):
     +step after the time limit; -step after a fall during a push or within the window after it (t in [2, 3.2] or
     [6, 7.2]); unchanged after a fall before the first push or past the window, and while the episode runs."""
     from warpbiped.kernels.world_state import Episodes
@@ -194,21 +203,20 @@ def test_push_levels_fall_only_after_a_fall_during_or_soon_after_a_push():
     terminated = [False, True, True, True, True, True, True, False]
     worlds = len(times)
     pushes = kernels.Pushes()
-    pushes.count, pushes.duration, pushes.fall_window = 2, 0.2, 1.0
-    pushes.start = wp.array([[2.0, 6.0]] * worlds, dtype=float, device="cpu")
+    pushes = push_curriculum(worlds, per_push=0)
     pushes.level = wp.full(worlds, 0.5, dtype=float, device="cpu")
     episodes = Episodes()
     episodes.time = wp.array(times, dtype=float, device="cpu")
     truncated = [True] + [False] * (worlds - 1)
-    inputs = [wp.array(terminated, dtype=wp.bool), wp.array(truncated, dtype=wp.bool), episodes, pushes, 0.25]
-    wp.launch(kernels.advance_push_levels_per_episode, worlds, inputs=inputs, device="cpu")
+    inputs = [wp.array(terminated, dtype=wp.bool), wp.array(truncated, dtype=wp.bool), episodes, pushes]
+    wp.launch(kernels.advance_push_levels, worlds, inputs=inputs, device="cpu")
     np.testing.assert_allclose(pushes.level.numpy(), [0.75, 0.25, 0.25, 0.25, 0.5, 0.5, 0.5, 0.5])
     with pytest.raises(ValueError, match="fall_window=-1"):
         PushConfig(count=1, curriculum_step=0.25, fall_window=-1.0)
 
 
 def test_push_levels_per_push_rise_after_each_survived_push_and_fall_after_a_push_fall():
-    """advance_push_levels_per_push against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s, so
+    """advance_push_levels (per_push 1) against its closed form (pushes at 2 and 6 s, 0.2 s long, fall_window 1 s, so
     windows [2, 3.2] and [6, 7.2]; control steps of 0.02 s ending at t): +step in the step a window ends with the
     robot up (t = 3.21, 7.21; not t = 3.19 or 3.25); at the time limit, +step for each push begun and not yet
     through its window (t = 6.5: one; t = 10, both through: none); -step once after a fall in a window (t = 2.1,
@@ -231,14 +239,12 @@ def test_push_levels_per_push_rise_after_each_survived_push_and_fall_after_a_pus
     ]
     worlds = len(cases)
     t, fell, limit, before, after = zip(*cases)
-    pushes = kernels.Pushes()
-    pushes.count, pushes.duration, pushes.fall_window = 2, 0.2, 1.0
-    pushes.start = wp.array([[2.0, 6.0]] * worlds, dtype=float, device="cpu")
+    pushes = push_curriculum(worlds, per_push=1)
     pushes.level = wp.array(before, dtype=float, device="cpu")
     episodes = Episodes()
     episodes.time = wp.array(t, dtype=float, device="cpu")
-    inputs = [wp.array(fell, dtype=wp.bool), wp.array(limit, dtype=wp.bool), episodes, pushes, 0.02, 0.25]
-    wp.launch(kernels.advance_push_levels_per_push, worlds, inputs=inputs, device="cpu")
+    inputs = [wp.array(fell, dtype=wp.bool), wp.array(limit, dtype=wp.bool), episodes, pushes]
+    wp.launch(kernels.advance_push_levels, worlds, inputs=inputs, device="cpu")
     np.testing.assert_allclose(pushes.level.numpy(), after, atol=1e-6)
     with pytest.raises(ValueError, match="curriculum_unit='pushes'"):
         PushConfig(count=1, curriculum_step=0.25, curriculum_unit="pushes")

@@ -136,11 +136,12 @@ class PushConfig:
     moves it to ``clamp(ℓ − s, 0, 1)``, so a world meets full pushes once it survives the smaller ones, and its falls
     on hard ground do not hold the pushes back. What raises it is ``curriculum_unit``'s:
 
-    * ``"episode"``: ``clamp(ℓ + s, 0, 1)`` after an episode that reached its time limit
-      (:func:`~warpbiped.kernels.env.advance_push_levels_per_episode`);
+    * ``"episode"``: ``clamp(ℓ + s, 0, 1)`` after an episode that reached its time limit;
     * ``"push"``: ``clamp(ℓ + s, 0, 1)`` after each push the robot is still up ``fall_window`` after (or at the
-      time limit, if that comes first; :func:`~warpbiped.kernels.env.advance_push_levels_per_push`): ``count``
-      rises per episode, and none is lost to a fall on the ground that ends an episode after its pushes.
+      time limit, if that comes first): ``count`` rises per episode, and none is lost to a fall on the ground that
+      ends an episode after its pushes.
+
+    The levels move on the device after every control step (:func:`~warpbiped.kernels.env.advance_push_levels`).
 
     Evaluations run without it (:meth:`EnvConfig.for_evaluation`).
     """
@@ -775,6 +776,9 @@ class BipedEnv:
         p.vector = self._zeros(n, max(c.pushes.count, 1), dtype=wp.vec3)  # (world, push) [N]
         p.level = wp.full(n, 0.0 if c.pushes.curriculum_step > 0.0 else 1.0, dtype=float, device=self.wp_device)
         p.fall_window = c.pushes.fall_window
+        p.curriculum_step = c.pushes.curriculum_step
+        p.per_push = int(c.pushes.curriculum_unit == "push")
+        p.control_dt = c.control_dt
         return p  # p.level: (world,) [-]
 
     def _assist(self) -> kernels.Assist:
@@ -959,18 +963,10 @@ class BipedEnv:
         wp.copy(self.final_obs, self.obs)
         c = self.config
         if c.pushes.count > 0 and c.pushes.curriculum_step > 0.0:
-            per_push = c.pushes.curriculum_unit == "push"
             wp.launch(
-                kernels.advance_push_levels_per_push if per_push else kernels.advance_push_levels_per_episode,
+                kernels.advance_push_levels,
                 n,
-                inputs=[
-                    self.terminated,
-                    self.truncated,
-                    self.episodes,
-                    self.pushes,
-                    *([c.control_dt] if per_push else []),
-                    c.pushes.curriculum_step,
-                ],
+                inputs=[self.terminated, self.truncated, self.episodes, self.pushes],
                 device=d,
             )
         if c.assist.enabled and c.assist.fade_step > 0.0:
