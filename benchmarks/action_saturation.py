@@ -16,13 +16,12 @@ import torch
 from checkpoint_env import soft_flat_config
 
 from warpbiped.env import BipedEnv
+from warpbiped.frontends.evaluate import ACTION_AT_BOUND
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import load_checkpoint
 
 SETTLE_S = 2.0
 """Seconds left out at the start of each episode [s]."""
-AT_BOUND = 0.99
-"""An applied action with |a| above this is at its bound."""
 
 
 def raw_actions(checkpoint: str, command: float, worlds: int, seconds: float, device: str):
@@ -60,7 +59,7 @@ def main():
     print(f"{'action':16s}  sigma  at bound  median |mu|  jumps > 1")
     rows = [(name, sigma[k], mu[..., k], jumps[..., k]) for k, name in enumerate(names)]
     for name, s, m, j in [*rows, ("all", sigma.mean(), mu, jumps)]:
-        at_bound = (np.abs(m) > AT_BOUND).mean()
+        at_bound = (np.abs(m) > ACTION_AT_BOUND).mean()
         noise = "    -" if np.isnan(s) else f"{s:5.2f}"
         print(f"{name:16s}  {noise}  {at_bound:8.2f}  {np.median(np.abs(m)):11.2f}  {j.mean():9.2f}")
 

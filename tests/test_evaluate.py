@@ -153,6 +153,7 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         joint_power_w=np.zeros((steps, worlds, joints)),
         joint_speed_peak_rad_s=np.zeros((steps, worlds, joints)),
         envelope_share=np.zeros((steps, worlds)),
+        action_bound_share=np.zeros((steps, worlds)),
         command_m_s=np.zeros((steps, worlds)),
         command_error_m_s=np.zeros((steps, worlds)),
         alive=np.ones((steps, worlds), bool),
@@ -239,6 +240,7 @@ def test_gait_measures_of_a_known_walk():
         joint_power_w=power,
         joint_speed_peak_rad_s=speed,
         envelope_share=np.full((steps, 1), 0.3),
+        action_bound_share=np.linspace(0.0, 0.9, steps)[:, None],
     )
     robot = RobotConfig()
     gait = episode_gait(rec, robot)
@@ -254,7 +256,7 @@ def test_gait_measures_of_a_known_walk():
     assert gait.speed_p95_share[0] == pytest.approx(8.55 / knee_omega_0)
     assert (gait.power_mean_w[0], gait.power_peak_w[0]) == pytest.approx((10.0, 20.0))
     assert gait.cost_of_transport[0] == pytest.approx(10.0 / (robot.weight * 1.0))
-    assert gait.envelope_share[0] == pytest.approx(0.3)
+    assert gait.envelope_share[0] == pytest.approx(0.3) and gait.action_bound_share[0] == pytest.approx(0.45)
     assert gait.stance_slip_median_mm[0] == 0.0  # the left stance, unmoved (the right one is still on at the end)
     block = metrics(rec, robot)["gait"]
     assert block["flight_share"] == {"episodes": 1, "mean": 0.2, "p10": 0.2, "median": 0.2, "p90": 0.2, "max": 0.2}

@@ -56,6 +56,9 @@ TRACKING_SETTLE_S = 2.0
 TRACKING_WINDOW_S = 1.0
 """... and averages v_x - v_cmd over windows of this length [s]."""
 
+ACTION_AT_BOUND = 0.99
+"""An applied action with |a| above this sits at its bound (the env clamps actions to [-1, 1])."""
+
 RANDOM_GROUND = "random"
 """The ground of a :class:`Condition` drawn per world from ``EnvConfig.ground_ranges``."""
 
@@ -128,6 +131,9 @@ class Recording:
     """Largest |qd_k| of each joint over the control step's physics steps, ``(step, world, joint)`` [rad/s]."""
     envelope_share: np.ndarray
     """Share of the control step's (physics step, joint) torques on the actuator envelope, ``(step, world)``."""
+    action_bound_share: np.ndarray
+    """Share of the control step's actions, as the env applies them (clamped to [-1, 1]), with |a| >
+    ``ACTION_AT_BOUND``, ``(step, world)``."""
     command_m_s: np.ndarray
     """Commanded forward speed v_cmd in force over the control step, ``(step, world)`` [m/s]; NaN unless the env
     observes its command or the command is fixed (``eval --command``)."""
@@ -248,13 +254,18 @@ def record(
     if on_frame is not None:
         on_frame(alive.copy())
     readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "foot_xy_m", "foot_yaw_rad")
-    readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_m_s", "command_error_m_s")
+    readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "action_bound_share", "command_m_s")
+    readings += ("command_error_m_s",)
     readings += ("alive", "pelvis_roll_rad", "pelvis_yaw_rad", "pelvis_drift_m")
     rows = {key: [] for key in readings}
     snapshots = []
     for step in range(steps):
         rows["command_m_s"].append(info["command_m_s"].cpu().numpy().copy())  # the coming step's
-        obs, _, terminated, truncated, info = env.step(policy(obs))
+        action = policy(obs)
+        rows["action_bound_share"].append(
+            (action.clamp(-1.0, 1.0).abs() > ACTION_AT_BOUND).float().mean(-1).cpu().numpy()
+        )
+        obs, _, terminated, truncated, info = env.step(action)
         ended = (terminated | truncated).cpu().numpy()
         blown_up = alive & info["nonfinite"].cpu().numpy()
         nonfinite |= blown_up
@@ -452,6 +463,9 @@ class EpisodeGait:
     """Mean P / (m g v), v the forward speed (NaN unless v > 0)."""
     envelope_share: np.ndarray = _measure()
     """Share of the (physics step, joint) torques on the actuator envelope."""
+    action_bound_share: np.ndarray = _measure()
+    """Share of the (control step, action) pairs with the applied action at its bound, |a| > ``ACTION_AT_BOUND``
+    (0 for the reference controller, whose actions are 0)."""
     sinkage_mean_m: np.ndarray = _measure()
     """Mean depth of both soles below the undeformed ground [m]."""
     sinkage_peak_m: np.ndarray = _measure()
@@ -539,6 +553,7 @@ def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
         power_peak_w=_over_episode(power, alive, _peak),
         cost_of_transport=_ratio(power_mean, robot.weight * speed),
         envelope_share=_over_episode(rec.envelope_share, alive, _mean),
+        action_bound_share=_over_episode(rec.action_bound_share, alive, _mean),
         sinkage_mean_m=_over_episode(rec.sole_depth_m.mean(axis=-1), alive, _mean),
         sinkage_peak_m=_over_episode(rec.sole_depth_m.max(axis=-1), alive, _peak),
         stance_slip_median_mm=np.array([1e3 * np.median(s) if s.size else np.nan for s in slips]),
