@@ -76,7 +76,7 @@ class Pushes:
     level: wp.array(dtype=float)
     """Each world's push level ℓ in [0, 1]: its pushes have the force ``force · ℓ``, ``(world,)``."""
     fall_window: float
-    """A fall lowers the level only within this long after a push ends [s] (:func:`in_push_window`)."""
+    """A fall lowers the level only within this long after a push ends [s] (:func:`advance_push_levels`)."""
     curriculum_step: float
     """Change of the level per step of the curriculum (:func:`advance_push_levels`)."""
     per_push: int
@@ -152,14 +152,6 @@ def advance_curriculum_levels(
     level[world] = next_level(level[world], truncated[world], terminated[world], step)
 
 
-@wp.func
-def in_push_window(pushes: Pushes, world: int, k: int, t: float) -> bool:
-    """Episode time t [s] lies in push k's window, start_k <= t <= start_k + duration + fall_window: the push or the
-    ``fall_window`` after it."""
-    start = pushes.start[world, k]
-    return start <= t and t <= start + pushes.duration + pushes.fall_window
-
-
 @wp.kernel
 def advance_push_levels(
     terminated: wp.array(dtype=wp.bool),
@@ -168,9 +160,9 @@ def advance_push_levels(
     pushes: Pushes,
 ):
     """The push curriculum, at the end of every control step (episode time t [s], the step (t - control_dt, t]), with
-    s = ``curriculum_step``: level <- clamp(level - s, 0, 1) after a fall at t within a push's window
-    (:func:`in_push_window`, once however many windows hold t); a fall outside every window leaves it. What
-    raises it is the rule's:
+    s = ``curriculum_step``: level <- clamp(level - s, 0, 1) after a fall at t within a push's window, start_k <= t
+    <= end_k = start_k + duration + fall_window (once however many windows hold t); a fall outside every window
+    leaves it. What raises it is the rule's:
 
     * ``per_push`` 0: clamp(level + s, 0, 1) after an episode that reached its time limit (:func:`next_level`);
     * ``per_push`` 1: clamp(level + n s, 0, 1) with n the pushes the robot came through in the step, those whose
@@ -186,7 +178,7 @@ def advance_push_levels(
         start = pushes.start[world, k]
         end = start + pushes.duration + pushes.fall_window
         if terminated[world]:
-            if in_push_window(pushes, world, k, t):
+            if start <= t and t <= end:
                 pushed = True
         elif (t - pushes.control_dt < end and end <= t) or (truncated[world] and start <= t and t < end):
             came_through += 1

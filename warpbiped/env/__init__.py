@@ -155,7 +155,8 @@ class PushConfig:
     earliest: float = 1.0
     """No push starts before this time of the episode [s]."""
     curriculum_step: float = 0.0
-    """Change of a world's push level per episode, in [0, 1]; 0: every push has the full ``force``."""
+    """Change of a world's push level per episode or push (``curriculum_unit``), in [0, 1]; 0: every push has the
+    full ``force``."""
     fall_window: float = 1.0
     """With the curriculum: how long after a push ends a fall still counts against the push level [s]."""
     curriculum_unit: str = "episode"
