@@ -126,6 +126,16 @@ def test_bad_numeric_train_flags_exit_2_and_write_nothing(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
+def test_init_from_needs_a_file_and_no_resume(tmp_path, capsys):
+    base = ["train", "--device", "cpu", "--out", str(tmp_path / "run"), "--init-from"]
+    assert main([*base, str(tmp_path / "missing.pt")]) == 2
+    assert "--init-from" in capsys.readouterr().err
+    (tmp_path / "present.pt").write_bytes(b"")
+    assert main([*base, str(tmp_path / "present.pt"), "--resume"]) == 2
+    assert "--resume continues one" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
 def test_bad_eval_set_exits_2_naming_it_and_writes_nothing(tmp_path, capsys):
     base = ["train", "--device", "cpu", "--num-worlds", "2", "--total-steps", "40", "--out", str(tmp_path / "run")]
     for flags, named in [

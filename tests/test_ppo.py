@@ -78,6 +78,36 @@ def test_the_bound_loss_alone_pulls_a_saturated_mean_back_into_range(coef):
     assert (shift < -1e-4) if coef > 0 else shift == 0.0
 
 
+def test_a_run_started_from_another_runs_checkpoint_takes_its_networks_and_normaliser(tmp_path):
+    """init_from: a run of 8 rollouts, then a run from its last checkpoint with another hyperparameter, which ends
+    after one env step (before any update): its checkpoint holds the first run's networks, its normaliser has one
+    env step more in its statistics, its counters
+    start at 0 and its config.json names the checkpoint. A DDPG checkpoint, other hidden sizes, or init_from
+    together with resume are refused, naming what differs."""
+    from warpbiped.train import ddpg
+    from warpbiped.train.checkpoint import CheckpointError, load_checkpoint
+
+    config = PRESETS["cpu"]()
+    first = train(ReachEnv(16), config, tmp_path / "first", LoopConfig(total_transitions=16 * 16 * 8), progress=False)
+    tuned_config = dataclasses.replace(config, bound_loss_coef=0.1)
+    loop = LoopConfig(total_transitions=16)
+    tuned = train(ReachEnv(16), tuned_config, tmp_path / "tuned", loop, init_from=first["checkpoint"], progress=False)
+    start, end = load_checkpoint(first["checkpoint"]), load_checkpoint(tuned["checkpoint"])
+    assert tuned["env_steps"] == 1 and end["env_step"] == 1 and end["config"]["bound_loss_coef"] == 0.1
+    for name, weights in start["agent"]["model"].items():
+        torch.testing.assert_close(end["agent"]["model"][name], weights)
+    assert end["obs_normalizer"]["count"] == pytest.approx(start["obs_normalizer"]["count"] + 16)  # one more step
+    assert json.loads((tmp_path / "tuned" / "config.json").read_text())["init_from"] == first["checkpoint"]
+    other = ddpg.train(ReachEnv(16), ddpg.PRESETS["cpu"](), tmp_path / "ddpg", LoopConfig(total_transitions=16))
+    with pytest.raises(CheckpointError, match="algo is 'ddpg' in the checkpoint but 'ppo'"):
+        train(ReachEnv(16), config, tmp_path / "from_ddpg", loop, init_from=other["checkpoint"], progress=False)
+    wider = dataclasses.replace(config, actor_hidden_sizes=(32, 32))
+    with pytest.raises(CheckpointError, match="hidden sizes"):
+        train(ReachEnv(16), wider, tmp_path / "wider", loop, init_from=first["checkpoint"], progress=False)
+    with pytest.raises(ValueError, match="starts a run and resume continues one"):
+        train(ReachEnv(16), config, tmp_path / "first", loop, init_from=first["checkpoint"], resume=True)
+
+
 def test_ppo_solves_reach_task(tmp_path):
     """The `cpu` preset on 64 worlds beats standing still (≈ 38.9) by far within 64 rollouts of 16 env steps."""
     config = dataclasses.replace(PRESETS["cpu"](), gamma=0.9)

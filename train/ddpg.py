@@ -568,6 +568,7 @@ def train(
     loop: LoopConfig = LoopConfig(),
     *,
     resume: bool = False,
+    init_from: str | os.PathLike | None = None,
     env_config=None,
     evaluator=None,
     eval_every_s: float = 60.0,
@@ -577,9 +578,10 @@ def train(
 
     The first ``config.learning_starts`` transitions use uniformly random actions; after that each env step is
     followed by ``config.updates_per_step`` updates (once ``batch_size`` transitions are stored). The run folder,
-    metrics, checkpoints, resume, evaluation and several ranks are :class:`~warpbiped.train.loop.Run`'s (see
-    there); ``env_config`` (e.g. a :class:`warpbiped.env.EnvConfig`) goes into the checkpoints and config.json.
-    Returns the run's summary (:meth:`Run.summary`).
+    metrics, checkpoints, resume, the start from another run's checkpoint (``init_from``), evaluation and several
+    ranks are :class:`~warpbiped.train.loop.Run`'s (see there); ``env_config`` (e.g. a
+    :class:`warpbiped.env.EnvConfig`) goes into the checkpoints and config.json. Returns the run's summary
+    (:meth:`Run.summary`).
     """
     if config.buffer_size < env.num_worlds:
         raise ValueError(
@@ -597,6 +599,7 @@ def train(
         loop,
         env,
         resume=resume,
+        init_from=init_from,
         env_config=env_config,
         evaluator=evaluator,
         eval_every_s=eval_every_s,

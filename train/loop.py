@@ -18,6 +18,7 @@ the next step: the runner copies what it keeps.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import sys
@@ -34,9 +35,11 @@ from torch import Tensor, nn
 from warpbiped.train import distributed
 from warpbiped.train.checkpoint import (
     FOLDER,
+    CheckpointError,
     check_compatible,
     check_trained_robot,
     list_checkpoints,
+    load_checkpoint,
     load_newest_readable,
     save_best,
     save_checkpoint,
@@ -223,6 +226,10 @@ class Run:
     saved: a resumed run resets the env (episodes restart, at the saved levels), re-seeds its exploration and
     refills its buffer.
 
+    ``init_from`` (a checkpoint of another run, of the same algorithm, robot, observation and actions) starts a
+    fresh run from its networks, optimiser state and observation normaliser: fine-tuning, with this run's
+    hyperparameters and env, counters from 0 and curricula from their start; ``config.json`` names it.
+
     Resuming takes the newest checkpoint that reads; a newer one that does not is renamed with the suffix
     :data:`UNREADABLE` (no longer read nor rotated) and named on stderr. A fresh
     run into a folder that holds files of an earlier run (:data:`EARLIER_RUN`) but no checkpoint moves them into
@@ -243,6 +250,7 @@ class Run:
         env,
         *,
         resume: bool = False,
+        init_from: str | os.PathLike | None = None,
         env_config=None,
         evaluator=None,
         eval_every_s: float = 60.0,
@@ -270,7 +278,8 @@ class Run:
             self.record["eval_env"] = as_dict(evaluator.env.config)  # what the evaluation rows measure
         self.robot = None if env_config is None else env_config.robot
         """The env's robot (a resumed checkpoint must have been trained on it); None without an env config."""
-        self.saved, resumed_from = distributed.on_main(lambda: self._prepare(resume))
+        self.init_from = None if init_from is None else Path(init_from)
+        self.saved, resumed_from, self.initial = distributed.on_main(lambda: self._prepare(resume))
         self.resumed_from = None if resumed_from is None else Path(resumed_from)
         saved = self.saved or {}
         self.env_config = as_dict(env_config) if env_config is not None else saved.get("env_config")
@@ -291,11 +300,13 @@ class Run:
         self._state: Callable[[], dict] | None = None
         self._policy = self._learner = None
 
-    def _prepare(self, resume: bool) -> tuple[dict | None, str | None]:
-        """Rank 0: validate the resume (checkpoint, then config.json) or set an earlier run aside, then write
-        config.json."""
+    def _prepare(self, resume: bool) -> tuple[dict | None, str | None, dict | None]:
+        """Rank 0: validate the resume (checkpoint, then config.json) or set an earlier run aside, read the
+        ``init_from`` checkpoint, then write config.json; the resumed checkpoint, its path and the initial one."""
         config_path = self.out_dir / CONFIG_FILE
-        saved = resumed_from = None
+        saved = resumed_from = initial = None
+        if resume and self.init_from is not None:
+            raise ValueError(f"init_from={str(self.init_from)!r} starts a run and resume continues one: give one")
         if resume:
             if not list_checkpoints(self.checkpoint_dir):
                 raise FileNotFoundError(f"--resume: {self.checkpoint_dir} holds no checkpoint to resume from")
@@ -304,6 +315,9 @@ class Run:
                 check_trained_robot(resumed_from, trained_robot(saved), self.robot)
             check_compatible(resumed_from, saved, self.identity)
             if config_path.exists():
+                started_from = json.loads(config_path.read_text()).get("init_from")
+                if started_from is not None:
+                    self.record["init_from"] = started_from
                 added = check_resume_record(config_path, self.record, self._sections)
                 if added:
                     shown = ", ".join(added)
@@ -317,11 +331,17 @@ class Run:
             )
         else:
             self._set_aside_earlier_run()
+        if self.init_from is not None:
+            initial = load_checkpoint(self.init_from)
+            if self.robot is not None:
+                check_trained_robot(self.init_from, trained_robot(initial), self.robot)
+            check_compatible(self.init_from, initial, {k: self.identity[k] for k in ("algo", "obs_dim", "action_dim")})
+            self.record["init_from"] = str(self.init_from)
         if saved is not None and self.record["env"] is None:
             self.record["env"] = saved.get("env_config")
         self.out_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(config_path, self.record)
-        return saved, None if resumed_from is None else str(resumed_from)
+        return saved, None if resumed_from is None else str(resumed_from), initial
 
     def _set_aside_earlier_run(self) -> None:
         """Move the :data:`EARLIER_RUN` files in ``out_dir`` into the first free ``out_dir/earlier_<n>``."""
@@ -350,6 +370,15 @@ class Run:
             normalizer.load_state_dict(self.saved["obs_normalizer"])
             if carried is not None and "env_curriculum" in self.saved:
                 self.env.load_curriculum_state(self.saved["env_curriculum"])
+        elif self.initial is not None:
+            try:
+                agent.load_state_dict(self.initial["agent"])
+                normalizer.load_state_dict(self.initial["obs_normalizer"])
+            except (KeyError, RuntimeError, ValueError) as error:
+                raise CheckpointError(
+                    f"init_from checkpoint {self.init_from} holds networks that do not fit this run's "
+                    f"(the hidden sizes must be the same): {error}"
+                ) from error
 
         def state() -> dict:
             env_part = {} if carried is None else {"env_curriculum": carried()}

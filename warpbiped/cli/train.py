@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import signal
 import sys
 
@@ -79,6 +80,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="runs/default", help="run folder: checkpoints, logs (default runs/default)")
     parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     parser.add_argument(
+        "--init-from",
+        metavar="CHECKPOINT",
+        help="start a new run from this checkpoint's networks and observation normaliser (fine-tuning: the same "
+        "algorithm, robot, observation and actions; this run's hyperparameters and env, counters from 0)",
+    )
+    parser.add_argument(
         "--seed",
         type=int,
         default=0,
@@ -113,9 +120,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check_train_args(args) -> None:
-    """Every numeric train flag given must be positive (the seed non-negative)."""
+    """Every numeric train flag given must be positive (the seed non-negative); ``--init-from`` names a file and
+    comes without ``--resume``."""
     positive = ("num_worlds", "total_steps", "eval_worlds", "eval_every_s", "eval_seconds", "eval_distance")
     check_numbers(args, positive, ("seed",))
+    if args.init_from is not None:
+        if args.resume:
+            raise ValueError(f"--init-from {args.init_from!r} starts a new run and --resume continues one: give one")
+        if not os.path.isfile(args.init_from):
+            raise FileNotFoundError(f"--init-from {args.init_from!r}: no such checkpoint file")
 
 
 def run(args) -> int:
@@ -195,6 +208,7 @@ def _train(args, device) -> dict:
         args.out,
         sections["train"],
         resume=args.resume,
+        init_from=args.init_from,
         env_config=env_config,
         evaluator=evaluator,
         eval_every_s=args.eval_every_s,
