@@ -862,6 +862,7 @@ def format_gait_table(results: dict[str, dict]) -> str:
         "power mean / peak [W]",
         "CoT",
         "on envelope",
+        "at bounds",
         "v_cmd [m/s]",
         "tracking RMS median / p90 [m/s]",
     )
@@ -886,6 +887,7 @@ def format_gait_table(results: dict[str, dict]) -> str:
                 _pair(g["power_mean_w"]["median"], g["power_peak_w"]["median"], ".0f"),
                 _cell(g["cost_of_transport"]["median"], ".2f"),
                 _cell(g["envelope_share"]["median"], ".3f"),
+                _cell(g["action_bound_share"]["median"], ".2f"),
                 _cell(g["command_m_s"]["median"], ".2f"),
                 _pair(g["tracking_rms_m_s"]["median"], g["tracking_rms_m_s"]["p90"], ".3f"),
             )
