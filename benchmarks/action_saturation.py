@@ -2,8 +2,9 @@
 the first 2 s this prints per action (each joint's torque or residual, and the gait clock's with a clock action) the
 exploration noise σ the training sampled with (PPO's learned σ; none for DDPG and TD3), the share of steps with
 the applied action at its bound (|a| > 0.99: PPO's Gaussian mean μ(s) beyond it, which the env clamps, or DDPG's
-tanh near ±1), the median |μ(s)| before the clamp, and the share of steps whose applied action moves by more than
-1 (half its range) from the step before (CPU by default).
+tanh near ±1), the median |μ(s)| before the clamp, the mean applied action (a bias the policy holds: its sign
+and size), and the share of steps whose applied action moves by more than 1 (half its range) from the step before
+(CPU by default).
 
     python benchmarks/action_saturation.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
         --command 1.0 --worlds 16 --seconds 6
@@ -56,12 +57,13 @@ def main():
     jumps = np.abs(np.diff(applied, axis=0)) > 1.0  # (step - 1, world, action)
     sigma = np.full(len(names), np.nan) if sigma is None else sigma
     print(f"{mu.shape[0]} control steps x {mu.shape[1]} worlds at {args.command:g} m/s on soft flat soil")
-    print(f"{'action':16s}  sigma  at bound  median |mu|  jumps > 1")
+    print(f"{'action':16s}  sigma  at bound  median |mu|  mean a  jumps > 1")
     rows = [(name, sigma[k], mu[..., k], jumps[..., k]) for k, name in enumerate(names)]
     for name, s, m, j in [*rows, ("all", sigma.mean(), mu, jumps)]:
         at_bound = (np.abs(m) > ACTION_AT_BOUND).mean()
         noise = "    -" if np.isnan(s) else f"{s:5.2f}"
-        print(f"{name:16s}  {noise}  {at_bound:8.2f}  {np.median(np.abs(m)):11.2f}  {j.mean():9.2f}")
+        mean = m.clip(-1.0, 1.0).mean()
+        print(f"{name:16s}  {noise}  {at_bound:8.2f}  {np.median(np.abs(m)):11.2f}  {mean:+6.2f}  {j.mean():9.2f}")
 
 
 if __name__ == "__main__":
