@@ -8,6 +8,7 @@ import json
 import math
 import os
 import signal
+import time
 
 import pytest
 import torch
@@ -101,6 +102,31 @@ def test_an_interrupted_train_exits_128_plus_the_signal(monkeypatch, capsys):
         assert "continue with --resume" in capsys.readouterr().err
     monkeypatch.setattr(train_command, "_train", lambda args, device: {"interrupted": False, "signal": None})
     assert main(["train", "--device", "cpu"]) == 0
+
+
+class SlowFirstStepEnv(ReachEnv):
+    """Its first step of each instance (a session's) takes ``first_s`` longer, as a kernel compile does."""
+
+    def __init__(self, num_worlds, first_s):
+        super().__init__(num_worlds)
+        self.first_s, self.stepped = first_s, False
+
+    def step(self, action):
+        if not self.stepped:
+            time.sleep(self.first_s)
+            self.stepped = True
+        return super().step(action)
+
+
+def test_a_sessions_first_env_step_is_not_training_time(tmp_path):
+    """wall_s leaves out each session's first env step (a 0.5 s stand-in for the kernel compile), also in a resumed
+    session, so the run's wall_s stays at least 2 x 0.5 s below the two sessions' elapsed time."""
+    elapsed = 0.0
+    for steps, resume in ((10, False), (20, True)):
+        began = time.perf_counter()
+        summary = fit(SlowFirstStepEnv(2, first_s=0.5), tmp_path, steps=steps, resume=resume)
+        elapsed += time.perf_counter() - began
+    assert summary["env_steps"] == 20 and 0.0 < summary["wall_s"] <= elapsed - 1.0
 
 
 @pytest.mark.parametrize(("every_s", "expected"), [(1e-9, [5, 10, 15, 20]), (None, [20])])

@@ -238,7 +238,8 @@ class Run:
     With an ``evaluator`` (rank 0; see :class:`warpbiped.train.evaluator.Evaluator`) the deterministic policy is
     evaluated at the first log row after every ``eval_every_s`` seconds of training and at the end; each result
     is an evaluation row, and the best so far (``Evaluator.score``: success rate, then distance or tracking) is
-    kept as ``checkpoints/best.pt``. Evaluation time is not training time: ``wall_s`` pauses during it.
+    kept as ``checkpoints/best.pt``. Evaluation time is not training time: ``wall_s`` pauses during it; nor is each
+    session's first env step, which compiles the kernels: ``wall_s`` starts after it (:meth:`count_step`).
     """
 
     def __init__(
@@ -295,6 +296,7 @@ class Run:
         self.signals = StopSignals()
         self._checkpointed_step, self._checkpoint_clock = self.env_step if self.saved else None, time.monotonic()
         self.session_start_wall, self.session_transitions = self.log.wall_s(), self.transitions
+        self._session_first_step = self.env_step
         self.last_eval_wall = self.log.wall_s()
         self._stop_for_time = False
         self._state: Callable[[], dict] | None = None
@@ -399,7 +401,10 @@ class Run:
         return self.num_worlds * self.world_size
 
     def count_step(self) -> None:
-        """Count one env step (call it right after ``env.step``)."""
+        """Count one env step (call it right after ``env.step``). The session's first one is not training time:
+        it compiles and loads the env's kernels (and captures its CUDA graph), so ``wall_s`` starts after it."""
+        if self.env_step == self._session_first_step:
+            self.log.start_clock()
         self.env_step += 1
         self.transitions += self.transitions_per_env_step
         self.progress.update(self.transitions_per_env_step)

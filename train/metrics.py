@@ -175,6 +175,13 @@ class MetricsLog:
         """Training wall time of the run [s]: earlier sessions' plus this one's, without evaluation pauses."""
         return self.wall_before + time.perf_counter() - self.started - self.paused_s
 
+    def start_clock(self) -> None:
+        """Count this session's training time from now: what came before it (the session's first env step, which
+        compiles and loads the kernels) is not training."""
+        self.started = time.perf_counter()
+        self.paused_s = 0.0
+        self.window_start, self.window_paused = self.started, 0.0
+
     def _start_window(self, env_step: int) -> None:
         self.sums: dict[str, Tensor] = {}
         self.maxima: dict[str, Tensor] = {}
