@@ -317,13 +317,13 @@ class Run:
                 check_trained_robot(resumed_from, trained_robot(saved), self.robot)
             check_compatible(resumed_from, saved, self.identity)
             if config_path.exists():
-                started_from = json.loads(config_path.read_text()).get("init_from")
-                if started_from is not None:
-                    self.record["init_from"] = started_from
-                added = check_resume_record(config_path, self.record, self._sections)
+                added = check_resume_record(config_path, self.record, self._sections)  # also: config.json reads
                 if added:
                     shown = ", ".join(added)
                     print(f"--resume: {config_path} predates {shown}: resumed at their defaults", file=sys.stderr)
+                started_from = json.loads(config_path.read_text()).get("init_from")
+                if started_from is not None:
+                    self.record["init_from"] = started_from
             for path, reason in passed_over:  # kept for a look, out of the rotation's way
                 kept = path.rename(path.with_name(path.name + UNREADABLE))
                 print(f"--resume: {reason}: resuming from {resumed_from} (kept as {kept.name})", file=sys.stderr)
