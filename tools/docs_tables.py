@@ -282,8 +282,8 @@ def soil_laws_table(runs: dict) -> str:
     return markdown_table(["run", "trained under", "evaluated under", "episodes, where", *GAIT_HEADER], rows)
 
 
-COMMAND_RUNS = "ppo_command_clock_seed"
-"""Name prefix of the command task's current seeds, the runs of the ``command`` table (the earlier series stay in
+COMMAND_RUNS = ("ppo_command_bound_seed", "ppo_command_clock_seed")
+"""Name prefixes of the command task's current series, the runs of the ``command`` table (the earlier series stay in
 the ``runs`` and ``evals`` tables)."""
 
 
