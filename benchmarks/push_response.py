@@ -1,39 +1,99 @@
 """What one push does to a walking policy: each world walks at --command m/s on soft flat soil and is pushed once,
---force N for the push's duration, forwards or backwards (random), at a uniform time after --after s; prints per
-direction the falls, when they came after the push began, the slowest forward speed and the largest pelvis pitch
-after it (CPU by default).
+--force N for the push's duration, forwards or backwards (random), at a uniform time after --after s. Of the pushes
+that began at least 1.5 s before their episode's end (a push later than that has no time to fell the robot), prints
+per direction the falls, when they came after the push began, the slowest forward speed and the largest pelvis pitch
+after it (CPU by default). ``--plot FILE`` draws, against the time since the push began, the medians of the forward
+speed of the centre of mass, the pelvis pitch, the margin of the extrapolated centre of mass behind the rear heel,
+and the number of worlds still up, for the backward pushes that fell the robot, those it walked through, and the
+forward pushes.
 
-    python benchmarks/push_response.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
-        --force 80 --worlds 12 --seconds 5 --after 3
+    python benchmarks/push_response.py --checkpoint docs/results/runs/ppo_command_bound_seed0/checkpoint.pt \\
+        --force 80 --worlds 64 --seconds 8 --after 3 --plot push_traces.png
 """
 
 import argparse
 import dataclasses
+import warnings
 
 import numpy as np
 import torch
 from checkpoint_env import soft_flat_config
 
-from warpbiped.env import BipedEnv
+from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.env.snapshot import rotate
 from warpbiped.train.algorithms import load_policy
+from warpbiped.train.config import apply_overrides
+
+GRAVITY = 9.81
+"""Gravity [m/s²] of the extrapolated centre of mass's pendulum."""
+
+TRACE_WINDOW = (-0.2, 1.5)
+"""Time window [s] of the traces around each push's start."""
+
+MEDIAN_WORLDS = 5
+"""The plot draws a group's medians while at least this many of its worlds are up."""
 
 
-def pelvis_pitch(env: BipedEnv) -> np.ndarray:
+def pelvis_pitch(env: BipedEnv, body_q: np.ndarray) -> np.ndarray:
     """Each world's pelvis pitch atan2(up_x, up_z) [deg] (+: leaning forward), ``(world,)``."""
-    pose = env.snapshot().body_q[env.layout.pelvis_body]  # (world, 7)
+    pose = body_q[env.layout.pelvis_body]  # (world, 7)
     up = rotate(pose[:, 3:], np.array([0.0, 0.0, 1.0]))
     return np.degrees(np.arctan2(up[:, 0], up[:, 2]))
 
 
-def push_response(checkpoint: str, force: float, command: float, worlds: int, seconds: float, after: float, device):
-    """Per world: the push's start [s] and direction (+1 forwards, -1 backwards), the fall time after the push's
-    start [s] (NaN: no fall), and, from the push's start to the fall or the end, the slowest forward speed [m/s] and
-    the pitch [deg] farthest from upright, signed."""
+def centre_of_mass(env: BipedEnv, body_q: np.ndarray) -> np.ndarray:
+    """Each world's centre of mass c = Σ_b m_b (p_b + R_b c_b) / Σ_b m_b [m], ``(world, 3)``."""
+    pose = body_q.reshape(env.num_worlds, -1, 7)  # (world, body, 7)
+    mass = env.model.body_mass.numpy().reshape(env.num_worlds, -1, 1)  # (world, body, 1)
+    offset = env.model.body_com.numpy().reshape(env.num_worlds, -1, 3)  # (world, body, 3)
+    return (mass * (pose[..., :3] + rotate(pose[..., 3:], offset))).sum(axis=1) / mass.sum(axis=1)
+
+
+def soles(env: BipedEnv, body_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each world's rear heel x, the lower edge at the back of the rearmost sole [m], and the lowest sole's height
+    z [m], ``(world,)`` each."""
+    layout = env.layout
+    feet = body_q[layout.foot_bodies]  # (world, 2, 7)
+    shape = layout.shape_transform[layout.foot_shapes]  # (world, 2, 7)
+    half = layout.shape_scale[layout.foot_shapes]  # (world, 2, 3)
+    heel_in_shape = np.stack([-half[..., 0], np.zeros_like(half[..., 0]), -half[..., 2]], axis=-1)
+    heel_in_foot = shape[..., :3] + rotate(shape[..., 3:], heel_in_shape)
+    heel = feet[..., :3] + rotate(feet[..., 3:], heel_in_foot)  # (world, 2, 3)
+    return heel[..., 0].min(axis=1), heel[..., 2].min(axis=1)
+
+
+@dataclasses.dataclass
+class PushResponse:
+    """What one push per world did, ``(world,)`` arrays unless said otherwise."""
+
+    config: EnvConfig
+    """The env the worlds walked in."""
+    start: np.ndarray
+    """The push's start [s]."""
+    direction: np.ndarray
+    """+1 forwards, -1 backwards."""
+    fell_after: np.ndarray
+    """The fall's time after the push's start [s] (NaN: no fall)."""
+    slowest: np.ndarray
+    """From the push's start to the fall or the end, the slowest forward speed [m/s] ..."""
+    pitch_peak: np.ndarray
+    """... and the pelvis pitch farthest from upright [deg], signed."""
+    traces: dict[str, np.ndarray]
+    """The state each control step starts from, NaN once a world has fallen, ``(step, world)`` each: ``com_x`` and
+    ``com_height`` (above the lowest sole), the centre of mass's [m], ``heel_x``, the rear heel's [m], and ``pitch``,
+    the pelvis pitch [deg]."""
+
+
+def push_response(
+    checkpoint: str, force: float, command: float, worlds: int, seconds: float, after: float, device, assignments=()
+) -> PushResponse:
+    """Walk ``worlds`` worlds of the checkpoint's soft flat env (:func:`soft_flat_config`, changed by
+    ``assignments``, ``env.FIELD=VALUE``) with one push each, and record what it did."""
     config = soft_flat_config(checkpoint, command, seconds, seed=5)
     config = dataclasses.replace(
         config, pushes=dataclasses.replace(config.pushes, count=1, force=force, earliest=after, curriculum_step=0.0)
     )
+    config = apply_overrides({"env": config}, list(assignments))["env"]
     env = BipedEnv(worlds, device, config)
     policy = load_policy(checkpoint, torch.device(env.device))
     obs, info = env.reset()
@@ -43,8 +103,16 @@ def push_response(checkpoint: str, force: float, command: float, worlds: int, se
     fell_after = np.full(worlds, np.nan)
     slowest = np.full(worlds, np.inf)
     pitch_peak = np.zeros(worlds)
-    for step in range(round(seconds / env.control_dt) - 1):  # the last step truncates every episode
-        pitch = pelvis_pitch(env)  # the state this step starts from
+    steps = round(seconds / env.control_dt) - 1  # the last step truncates every episode
+    traces = {name: np.full((steps, worlds), np.nan) for name in ("com_x", "com_height", "heel_x", "pitch")}
+    for step in range(steps):
+        body_q = env.snapshot().body_q  # the state this step starts from
+        pitch = pelvis_pitch(env, body_q)
+        com = centre_of_mass(env, body_q)
+        heel_x, sole_z = soles(env, body_q)
+        for name, value in (("com_x", com[:, 0]), ("com_height", com[:, 2] - sole_z), ("heel_x", heel_x)):
+            traces[name][step] = np.where(walking, value, np.nan)
+        traces["pitch"][step] = np.where(walking, pitch, np.nan)
         with torch.no_grad():
             obs, _, terminated, _, info = env.step(policy(obs))
         t = (step + 1) * env.control_dt
@@ -55,7 +123,70 @@ def push_response(checkpoint: str, force: float, command: float, worlds: int, se
         fell = walking & terminated.cpu().numpy()
         fell_after = np.where(fell, t - start, fell_after)
         walking &= ~fell
-    return start, direction, fell_after, slowest, pitch_peak
+    return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, traces)
+
+
+def around_push(traces: dict[str, np.ndarray], start: np.ndarray, dt: float) -> tuple[np.ndarray, dict]:
+    """The traces over :data:`TRACE_WINDOW` around each world's push start: times since the start [s] ``(k,)`` and
+    per trace ``(k, world)``, with the forward speed v (central differences of the centre of mass x) [m/s] and the
+    margin of the extrapolated centre of mass ξ = x + v / ω₀, ω₀ = √(g / l) (Hof), behind the rear heel, ξ − x_heel
+    [m] (< 0: ξ lies behind the feet, and only a step back stops the fall) added."""
+    speed = np.gradient(traces["com_x"], dt, axis=0)
+    xcom = traces["com_x"] + speed / np.sqrt(GRAVITY / traces["com_height"])
+    series = {"speed": speed, "margin": xcom - traces["heel_x"], "pitch": traces["pitch"]}
+    lags = np.arange(round(TRACE_WINDOW[0] / dt), round(TRACE_WINDOW[1] / dt) + 1)
+    rows = np.round(start / dt).astype(int)[None, :] + lags[:, None]  # (k, world): the step of each lag
+    inside = (rows >= 0) & (rows < len(speed))
+    columns = np.broadcast_to(np.arange(len(start)), rows.shape)
+    aligned = {
+        name: np.where(inside, values[np.clip(rows, 0, len(values) - 1), columns], np.nan)
+        for name, values in series.items()
+    }
+    return lags * dt, aligned
+
+
+def plot(times: np.ndarray, aligned: dict, groups: dict[str, np.ndarray], force: float, duration: float, path: str):
+    """Per group of worlds, the median (and the quartiles, shaded) of each aligned trace against the time since the
+    push began, while :data:`MEDIAN_WORLDS` of the group are up, and the number up; the push's duration shaded
+    grey."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = (
+        ("speed", "centre of mass\nforward speed [m/s]"),
+        ("pitch", "pelvis pitch [deg]\n(+ forwards)"),
+        ("margin", "ξ − rear heel [m]\n(< 0: must step back)"),
+    )
+    fig, axes = plt.subplots(len(panels) + 1, 1, figsize=(8, 9), sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    up = {group: np.isfinite(aligned["speed"][:, mine]).sum(axis=1) for group, mine in groups.items()}  # (k,) each
+    for (group, mine), color in zip(groups.items(), colors):
+        if mine.any():
+            axes[-1].plot(times, up[group], color=color)
+    axes[-1].set_ylabel("worlds still up")
+    axes[-1].grid(alpha=0.3)
+    for (name, label), ax in zip(panels, axes):
+        for (group, mine), color in zip(groups.items(), colors):
+            if not mine.any():
+                continue
+            values = np.where(up[group][:, None] >= MEDIAN_WORLDS, aligned[name][:, mine], np.nan)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # lags after every world of the group fell
+                low, median, high = np.nanpercentile(values, [25, 50, 75], axis=1)
+            ax.plot(times, median, color=color, label=f"{group} ({int(mine.sum())})")
+            ax.fill_between(times, low, high, color=color, alpha=0.15, lw=0)
+        ax.axvspan(0.0, duration, color="0.85", lw=0)
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"one push of {force:g} N (grey), medians and quartiles of the worlds still up")
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("time since the push began [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def main():
@@ -64,27 +195,51 @@ def main():
     parser.add_argument("--force", type=float, default=80.0, help="push force [N] (default 80)")
     parser.add_argument("--command", type=float, default=1.0, help="commanded speed [m/s] (default 1.0)")
     parser.add_argument("--worlds", type=int, default=12)
-    parser.add_argument("--seconds", type=float, default=5.0, help="episode length [s] (default 5)")
+    parser.add_argument("--seconds", type=float, default=8.0, help="episode length [s] (default 8)")
     parser.add_argument("--after", type=float, default=3.0, help="earliest push start [s] (default 3)")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--plot", help="image file of the traces around the push (see above)")
+    parser.add_argument("--set", action="append", default=[], metavar="env.FIELD=VALUE", help="change the env")
     args = parser.parse_args()
-    if not 0.0 <= args.after < args.seconds:
-        parser.error(f"--after {args.after!r} must be in [0, --seconds={args.seconds!r})")
-    start, direction, fell_after, slowest, pitch_peak = push_response(
-        args.checkpoint, args.force, args.command, args.worlds, args.seconds, args.after, args.device
+    if not 0.0 <= args.after < args.seconds - TRACE_WINDOW[1]:
+        parser.error(
+            f"--after {args.after!r} must be in [0, --seconds - {TRACE_WINDOW[1]:g} s = "
+            f"{args.seconds - TRACE_WINDOW[1]:g} s): a push is counted once its episode outlasts it by "
+            f"{TRACE_WINDOW[1]:g} s"
+        )
+    try:
+        response = push_response(
+            args.checkpoint, args.force, args.command, args.worlds, args.seconds, args.after, args.device, args.set
+        )
+    except (FileNotFoundError, ValueError) as error:  # a missing checkpoint, a bad --set
+        parser.error(str(error))
+    r, dt = response, response.config.control_dt
+    counted = r.start + TRACE_WINDOW[1] <= args.seconds - dt  # the episode outlasts the push by the window
+    print(
+        f"{int(counted.sum())} of {args.worlds} pushes began at least {TRACE_WINDOW[1]:g} s before their episode's "
+        "end; the others are left out"
     )
+    fell = np.isfinite(r.fell_after)
     for sign, name in ((-1.0, "backwards"), (1.0, "forwards")):
-        mine = direction == sign
+        mine = counted & (r.direction == sign)
         if not mine.any():
             continue
-        fell = np.isfinite(fell_after) & mine
-        times = fell_after[fell]
-        when = f", {times.min():.2f} to {times.max():.2f} s after it began" if fell.any() else ""
+        times = r.fell_after[fell & mine]
+        when = f", {times.min():.2f} to {times.max():.2f} s after it began" if times.size else ""
         print(
-            f"{name}: {int(mine.sum())} pushed of {args.force:g} N, {int(fell.sum())} fell{when}; slowest forward "
-            f"speed {np.median(slowest[mine]):.2f} m/s (median), pelvis pitch peak {np.median(pitch_peak[mine]):.0f} "
-            "deg (median; + forwards)"
+            f"{name}: {int(mine.sum())} pushed of {args.force:g} N, {times.size} fell{when}; slowest forward "
+            f"speed {np.median(r.slowest[mine]):.2f} m/s (median), pelvis pitch peak "
+            f"{np.median(r.pitch_peak[mine]):.0f} deg (median; + forwards)"
         )
+    if args.plot:
+        times, aligned = around_push(r.traces, r.start, dt)
+        groups = {
+            "backwards, fell": counted & (r.direction < 0) & fell,
+            "backwards, walked on": counted & (r.direction < 0) & ~fell,
+            "forwards": counted & (r.direction > 0),
+        }
+        plot(times, aligned, groups, args.force, r.config.pushes.duration, args.plot)
+        print(f"wrote {args.plot}")
 
 
 if __name__ == "__main__":
