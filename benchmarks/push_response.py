@@ -2,7 +2,8 @@
 --force N for the push's duration, forwards or backwards (random), at a uniform time after --after s. Of the pushes
 that began at least 1.5 s before their episode's end (a push later than that has no time to fell the robot), prints
 per direction the falls, when they came after the push began, the slowest forward speed and the largest pelvis pitch
-after it (CPU by default). ``--plot FILE`` draws, against the time since the push began, the medians of the forward
+after it, and per joint the share of the control steps in the 0.4 s after the push at which the joint drives at its
+peak torque (CPU by default). ``--plot FILE`` draws, against the time since the push began, the medians of the forward
 speed of the centre of mass, the pelvis pitch, the margin of the extrapolated centre of mass behind the rear heel,
 and the number of worlds still up, for the backward pushes that fell the robot, those it walked through, and the
 forward pushes.
@@ -21,6 +22,7 @@ from checkpoint_env import soft_flat_config
 
 from warpbiped.env import BipedEnv, EnvConfig
 from warpbiped.env.snapshot import rotate
+from warpbiped.robot import RobotConfig
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.config import apply_overrides
 
@@ -29,6 +31,12 @@ GRAVITY = 9.81
 
 TRACE_WINDOW = (-0.2, 1.5)
 """Time window [s] of the traces around each push's start."""
+
+AT_PEAK = 0.95
+"""A joint is at its peak torque when |τ| ≥ this share of τ_peak."""
+
+PEAK_WINDOW_S = 0.4
+"""The time [s] after a push's start over which the joints' shares at their peak torque are counted."""
 
 MEDIAN_WORLDS = 5
 """The plot draws a group's medians while at least this many of its worlds are up."""
@@ -81,7 +89,8 @@ class PushResponse:
     traces: dict[str, np.ndarray]
     """The state each control step starts from, NaN once a world has fallen, ``(step, world)`` each: ``com_x`` and
     ``com_height`` (above the lowest sole), the centre of mass's [m], ``heel_x``, the rear heel's [m], and ``pitch``,
-    the pelvis pitch [deg]."""
+    the pelvis pitch [deg]; and ``at_peak`` ``(step, world, joint)``, 1 where the step's last physics substep drove
+    the joint at its peak torque (|τ| ≥ :data:`AT_PEAK` τ_peak), else 0."""
 
 
 def push_response(
@@ -105,6 +114,8 @@ def push_response(
     pitch_peak = np.zeros(worlds)
     steps = round(seconds / env.control_dt) - 1  # the last step truncates every episode
     traces = {name: np.full((steps, worlds), np.nan) for name in ("com_x", "com_height", "heel_x", "pitch")}
+    peak = np.asarray(config.actuator.peak_torques(RobotConfig(name=config.robot)))  # (joint,) [N·m]
+    traces["at_peak"] = np.full((steps, worlds, len(peak)), np.nan)
     for step in range(steps):
         body_q = env.snapshot().body_q  # the state this step starts from
         pitch = pelvis_pitch(env, body_q)
@@ -115,6 +126,8 @@ def push_response(
         traces["pitch"][step] = np.where(walking, pitch, np.nan)
         with torch.no_grad():
             obs, _, terminated, _, info = env.step(policy(obs))
+        torque = env.control.joint_f.numpy()[env.indices.joint_dofs]  # (world, joint) [N·m]
+        traces["at_peak"][step] = np.where(walking[:, None], np.abs(torque) >= AT_PEAK * peak, np.nan)
         t = (step + 1) * env.control_dt
         speed = (info["command_error_m_s"] + info["command_m_s"]).cpu().numpy()  # v_x [m/s]
         pushed = walking & (t >= start)
@@ -231,6 +244,17 @@ def main():
             f"speed {np.median(r.slowest[mine]):.2f} m/s (median), pelvis pitch peak "
             f"{np.median(r.pitch_peak[mine]):.0f} deg (median; + forwards)"
         )
+    names = r.config.joint_names
+    lags = np.arange(round(PEAK_WINDOW_S / dt))
+    for group, mine in (("backwards, fell", fell), ("backwards, walked on", ~fell), ("forwards", None)):
+        mine = counted & (r.direction > 0) if mine is None else counted & (r.direction < 0) & mine
+        if not mine.any():
+            continue
+        rows = np.round(r.start[mine] / dt).astype(int)[:, None] + lags  # (world, lag): the steps after the push
+        inside = np.where(rows < len(r.traces["at_peak"]), rows, len(r.traces["at_peak"]) - 1)
+        share = np.nanmean(r.traces["at_peak"][inside, np.flatnonzero(mine)[:, None]], axis=(0, 1))  # (joint,)
+        cells = ", ".join(f"{name} {value:.2f}" for name, value in zip(names, share))
+        print(f"{group}: share of the control steps in the {PEAK_WINDOW_S:g} s after the push at peak torque: {cells}")
     if args.plot:
         times, aligned = around_push(r.traces, r.start, dt)
         groups = {
