@@ -17,7 +17,9 @@
 #   study: the study's setup (torque actions, its observation and reward, alive bonus) trained WALL_STUDY seconds
 #          (default 200) under the actuator model, and evaluated (10 m to succeed);
 #   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s (biped11: on flat soft soil,
-#          walk_3d.gif).
+#          walk_3d.gif);
+#   push:  each seed's best checkpoint pushed once per episode (benchmarks/push_response.py, 256 worlds of 8 s) at
+#          60 and 80 N: falls per direction, joints at peak torque, and the traces' plot push_traces_seedK_F.png.
 # ROBOT picks the robot (default biped7; biped11 for the frontal-plane biped with its free root: it trains with the
 # fading training aid on the pelvis, env.assist, on flat ground without pushes, the conditions of its targets, and
 # its in-training evaluation is soft soil at 1.0 m/s; its evaluations, without the aid, add the frontal block: peak
@@ -25,7 +27,7 @@
 # SET adds --set assignments to the training (e.g. SET="env.clock_action=0.5"; default none).
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
 # usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
-#        [PARTS="train eval study video"] bash benchmarks/command_walk.sh
+#        [PARTS="train eval study video push"] bash benchmarks/command_walk.sh
 set -u
 OUT=${OUT:-out/command_walk}
 SEEDS=${SEEDS:-0 1 2}
@@ -100,12 +102,25 @@ video() {
   tail -n 3 "$OUT/video.log"
 }
 
+push() {
+  for seed in $SEEDS; do
+    for force in 60 80; do
+      python benchmarks/push_response.py --checkpoint "$OUT/runs/seed$seed/checkpoints/best.pt" --force $force \
+        --worlds 256 --seconds 8 --after 3 --device cuda:0 --plot "$OUT/push_traces_seed${seed}_$force.png" \
+        > "$OUT/push_response_seed${seed}_$force.txt" 2>&1 &
+    done
+  done
+  wait
+  tail -n 6 "$OUT"/push_response_seed*.txt
+}
+
 for part in $PARTS; do
   case $part in
     train) train ;;
     eval) evals ;;
     study) study ;;
     video) video ;;
-    *) echo "command_walk.sh: unknown part '$part' in PARTS (choose from: train eval study video)" >&2; exit 2 ;;
+    push) push ;;
+    *) echo "command_walk.sh: unknown part '$part' in PARTS (choose from: train eval study video push)" >&2; exit 2 ;;
   esac
 done
