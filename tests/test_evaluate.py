@@ -165,6 +165,7 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         omega_0_rad_s=np.array(ActuatorConfig().no_load_speeds()),
         snapshots=[],
         pushes=np.zeros((worlds, 0, 4)),
+        push_window_s=1.2,
         gait_offset_s=np.zeros(worlds),
         grounds=[GroundConfig()] * worlds,
         joint_names=JOINT_NAMES,
@@ -209,6 +210,32 @@ def test_metrics_arithmetic():
     assert gait["cost_of_transport"]["mean"] == pytest.approx((10 / (weight * 0.2) + 10 / (weight * 0.3)) / 2)
     assert gait["joints"]["left_knee"]["power_mean_w"]["median"] == 10.0
     assert gait["joints"]["right_knee"]["power_peak_w"]["max"] == 0.0
+
+
+def test_push_outcomes_give_each_fall_to_the_push_whose_window_holds_it():
+    """Four worlds of 10 s (steps of 0.5 s), pushes' windows 1.2 s; hand-counted outcomes per direction."""
+    alive = np.ones((20, 4), dtype=bool)
+    alive[9:, 1] = False  # world 1 falls at 4.5 s: 0.5 s into its backward push at 4 s
+    alive[13:, 2] = False  # world 2 falls at 6.5 s, 3.5 s after its sideways push: no push's fall
+    pushes = np.array(
+        [
+            [[2.0, 80.0, 10.0, 0.0], [9.5, -80.0, 0.0, 0.0]],  # forwards, came through; backwards, cut by the end
+            [[1.0, 70.0, 0.0, 0.0], [4.0, -80.0, 5.0, 0.0]],  # forwards, came through; backwards, fell it
+            [[3.0, 20.0, -60.0, 0.0], [8.0, -80.0, 0.0, 0.0]],  # sideways, came through; backwards, after the fall
+            [[5.0, -50.0, 50.0, 0.0], [5.5, 10.0, 40.0, 0.0]],  # backwards (on the diagonal), sideways: both through
+        ]
+    )
+    rec = synthetic(20, 4, alive=alive, fell=np.array([False, True, True, False]), pushes=pushes)
+    m = metrics(rec, RobotConfig())
+    assert m["pushes"] == 7
+    assert m["push_outcomes"] == {
+        "forwards": {"pushes": 2, "fell": 0, "came_through": 2},
+        "backwards": {"pushes": 3, "fell": 1, "came_through": 1},
+        "sideways": {"pushes": 2, "fell": 0, "came_through": 2},
+    }
+    table = format_table({"soft": m})
+    assert "pushes: fell / came through (of)" in table and "1 / 1 (3)" in table
+    assert "pushes:" not in format_table({"soft": metrics(synthetic(4, 1), RobotConfig())})
 
 
 def test_feet_loaded_by_soil_force_or_on_rigid_ground_by_sole_height():

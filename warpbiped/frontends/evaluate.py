@@ -159,6 +159,8 @@ class Recording:
     snapshots: list[dict]
     pushes: np.ndarray
     """Each world's pushes, ``(world, push, 4)``: start time [s] and force (x, y, z) [N]."""
+    push_window_s: float
+    """How long after a push's start a fall is the push's [s]: its duration plus ``PushConfig.fall_window``."""
     gait_offset_s: np.ndarray
     """Each world's initial gait clock [s], ``(world,)``."""
     grounds: list[GroundConfig]
@@ -312,6 +314,7 @@ def record(
         omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator, env.robot)),
         snapshots=[snapshots[i] for i in chosen],
         pushes=pushes,
+        push_window_s=env.config.pushes.duration + env.config.pushes.fall_window,
         gait_offset_s=gait_offset,
         grounds=list(env.ground.configs),
         joint_names=env.robot.joint_names,
@@ -416,6 +419,39 @@ def stance_summary(values: np.ndarray) -> dict:
 def pushes_applied(rec: Recording, duration: np.ndarray) -> list[np.ndarray]:
     """Per world, the pushes (rows of start time and force) that began before its episode ended."""
     return [world_pushes[world_pushes[:, 0] < duration[w]] for w, world_pushes in enumerate(rec.pushes)]
+
+
+PUSH_DIRECTIONS = ("forwards", "backwards", "sideways")
+"""The directions :func:`push_outcomes` tells apart: within 45° of +x, within 45° of −x, the rest."""
+
+
+def push_direction(force_xy: np.ndarray) -> np.ndarray:
+    """Index into :data:`PUSH_DIRECTIONS` of each horizontal push force ``(..., 2)`` [N]: forwards where
+    f_x ≥ |f_y|, backwards where −f_x ≥ |f_y|, else sideways."""
+    fx, fy = force_xy[..., 0], np.abs(force_xy[..., 1])
+    return np.where(fx >= fy, 0, np.where(-fx >= fy, 1, 2))
+
+
+def push_outcomes(rec: Recording, duration: np.ndarray) -> dict:
+    """Per push direction (:data:`PUSH_DIRECTIONS`), the pushes that began before their episode ended, how many
+    felled the robot (the fall came within ``rec.push_window_s`` of the push's start; a fall in two windows is the
+    later push's) and how many it came through (still up that long after the start). A push whose window the
+    episode's time limit cut is in ``pushes`` but neither, so ``fell / (fell + came_through)`` is the share of the
+    pushes that fell it, unbiased by the time limit."""
+    counts = {name: {"pushes": 0, "fell": 0, "came_through": 0} for name in PUSH_DIRECTIONS}
+    for w, applied in enumerate(pushes_applied(rec, duration)):
+        directions = push_direction(applied[:, 1:3])
+        windows_end = applied[:, 0] + rec.push_window_s
+        felled = -1  # the push that fell the robot: the latest whose window holds the fall
+        if rec.fell[w]:
+            holding = np.flatnonzero(windows_end >= duration[w])
+            felled = int(holding[np.argmax(applied[holding, 0])]) if holding.size else -1
+        for k, direction in enumerate(directions):
+            outcome = counts[PUSH_DIRECTIONS[direction]]
+            outcome["pushes"] += 1
+            outcome["fell"] += int(k == felled)
+            outcome["came_through"] += int(k != felled and windows_end[k] <= duration[w])
+    return counts
 
 
 def _measure(per: str | None = None):
@@ -671,6 +707,7 @@ def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCES
         "peak_foot_force_n": {"left": float(force[..., 0].max()), "right": float(force[..., 1].max())},
         "duration_s": {"mean": float(duration.mean()), "min": float(duration.min())},
         "pushes": sum(len(p) for p in pushes_applied(rec, duration)),
+        "push_outcomes": push_outcomes(rec, duration),
         "gait": gait_summary(gait, rec.omega_0_rad_s, robot),
     } | ({"frontal": frontal_summary(rec)} if rec.free_root else {})
 
@@ -843,7 +880,21 @@ def format_table(results: dict[str, dict]) -> str:
                 f"{r['peak_foot_force_n']['left']:.0f} / {r['peak_foot_force_n']['right']:.0f}",
             )
         )
-    return _table(header, rows) + "\n\n" + format_gait_table(results)
+    tables = [_table(header, rows), format_gait_table(results)]
+    if any(r["pushes"] for r in results.values()):
+        tables.append(format_push_table(results))
+    return "\n\n".join(tables)
+
+
+def format_push_table(results: dict[str, dict]) -> str:
+    """One row per condition of :func:`push_outcomes`: per direction, the pushes that fell the robot and those it
+    came through, of all that began."""
+    header = ("pushes: fell / came through (of)", *PUSH_DIRECTIONS)
+    rows = []
+    for name, r in results.items():
+        cells = [f"{o['fell']} / {o['came_through']} ({o['pushes']})" for o in r["push_outcomes"].values()]
+        rows.append((name, *cells))
+    return _table(header, rows)
 
 
 def format_gait_table(results: dict[str, dict]) -> str:
