@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
 import torch
 from toy_env import ReachEnv
@@ -72,6 +74,35 @@ def test_evaluator_with_tracking_counts_episodes_without_a_fall_and_pools_the_wi
     assert evaluator.describe(evaluator.score(early_falls))["tracking_rms_m_s"] is None
     # every world running off (|x| > 2 m within 30 steps): no success
     assert evaluator.run(lambda obs: torch.ones(obs.shape[0], 1))["success_rate"] == 0.0
+
+
+class PushedReachEnv(ReachEnv):
+    """ReachEnv from x = 0 with one push per world (start [s], force [N]) and push windows of 0.2 + 0.8 s."""
+
+    config = SimpleNamespace(pushes=SimpleNamespace(duration=0.2, fall_window=0.8))
+    schedule = np.array([[[1.0, -80, 0, 0]], [[4.5, 80, 0, 0]], [[1.5, -80, 0, 0]], [[0.5, 80, 0, 0]]], dtype=float)
+
+    def _start(self, worlds):
+        super()._start(worlds)
+        self.x = torch.where(worlds, 0.0, self.x)
+        self.x0 = torch.where(worlds, 0.0, self.x0)
+
+    def push_schedule(self):
+        return self.schedule.copy()
+
+
+def test_evaluator_gives_each_push_direction_its_fall_share():
+    """Worlds 0, 1 stand still for the 5 s; worlds 2, 3 run off (|x| > 2 m) at 2.0 to 2.1 s. World 2's backward push
+    at 1.5 s holds that fall in its window (to 2.5 s), world 3's forward one at 0.5 s ended before it, world 0's
+    backward one at 1.0 s ended at 2.0 s, and world 1's forward one at 4.5 s is cut by the time limit: backwards 1 of
+    2 fell, forwards 0 of 1; no sideways push, no sideways share."""
+    env = PushedReachEnv(4)
+    evaluator = Evaluator(env, seconds=5.0, success_distance_m=1.0)
+    result = evaluator.run(lambda obs: torch.tensor([[0.0], [0.0], [1.0], [1.0]]))
+    assert result["fall_rate"] == 0.5
+    assert result["backwards_push_fall_share"] == 0.5 and result["forwards_push_fall_share"] == 0.0
+    assert "sideways_push_fall_share" not in result
+    assert "backwards_push_fall_share" not in Evaluator(ReachEnv(4), seconds=5.0).run(lambda obs: obs[:, :1] * 0)
 
 
 def test_training_with_evaluation_keeps_the_best_checkpoint_and_logs_time_to_walk(tmp_path):

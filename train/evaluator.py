@@ -8,7 +8,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from warpbiped.frontends.evaluate import TRACKING_SETTLE_S, TRACKING_WINDOW_S
+from warpbiped.frontends.evaluate import TRACKING_SETTLE_S, TRACKING_WINDOW_S, count_push_outcomes
 from warpbiped.train.loop import reset_env
 
 MARGIN_STEPS = 2
@@ -46,6 +46,10 @@ class Evaluator:
     as :func:`warpbiped.frontends.evaluate.tracking_rms` pools them. :meth:`score` then ranks by success, then by a
     lower tracking error, then by the distance (which ranks evaluations in which every episode fell before its first
     tracking window).
+
+    With pushes (an env with ``push_schedule()``, ``config.pushes.count`` > 0) the result also holds, per direction
+    that had a push whose window ended or felled the robot, ``DIRECTION_push_fall_share``: the share of those pushes
+    that felled it (:func:`~warpbiped.frontends.evaluate.count_push_outcomes`).
     """
 
     walking_success_rate = WALKING_SUCCESS_RATE
@@ -67,10 +71,13 @@ class Evaluator:
 
     @torch.no_grad()
     def run(self, policy: Callable[[Tensor], Tensor]) -> dict:
-        """Returns episodes, success_rate, distance_m (mean), fall_rate, nonfinite_resets."""
+        """Returns episodes, success_rate, distance_m (mean), fall_rate, nonfinite_resets (and the tracking error
+        and push fall shares the class describes)."""
         env = self.env
         obs = reset_env(env, self.seed)
+        pushes = env.push_schedule() if hasattr(env, "push_schedule") else None  # (world, push, 4), host
         running = torch.ones(env.num_worlds, dtype=torch.bool, device=env.device)
+        steps_run = torch.zeros(env.num_worlds, device=env.device)  # (world,) control steps of the episode
         distance = torch.zeros(env.num_worlds, device=env.device)
         fell = torch.zeros_like(running)
         blown_up = torch.zeros_like(running)
@@ -92,6 +99,7 @@ class Evaluator:
                     squares += torch.where(whole, (window_error / self.window) ** 2, 0.0)
                     windows += whole.float()
                     window_error.zero_()
+            steps_run += running.float()
             running &= ~ended
         success = ~running & (~fell & ~blown_up if self.tracking else distance >= self.success_distance_m)
         episodes, successes, falls, total, resets, square_sum, window_count = torch.stack(
@@ -114,6 +122,13 @@ class Evaluator:
         }
         if self.tracking:
             result["tracking_rms_m_s"] = math.sqrt(square_sum / window_count) if window_count else None
+        if pushes is not None and pushes.shape[1] > 0:
+            window = env.config.pushes.duration + env.config.pushes.fall_window
+            duration = steps_run.cpu().numpy() * env.control_dt
+            outcomes = count_push_outcomes(pushes, (fell | blown_up).cpu().numpy(), duration, window)
+            for direction, o in outcomes.items():
+                if o["fell"] + o["came_through"]:
+                    result[f"{direction}_push_fall_share"] = o["fell"] / (o["fell"] + o["came_through"])
         return result
 
     def score(self, result: dict) -> tuple[float, ...]:

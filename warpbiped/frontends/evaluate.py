@@ -433,20 +433,26 @@ def push_direction(force_xy: np.ndarray) -> np.ndarray:
 
 
 def push_outcomes(rec: Recording, duration: np.ndarray) -> dict:
-    """Per push direction (:data:`PUSH_DIRECTIONS`), the pushes that began before their episode ended, how many
-    felled the robot (the fall came within ``rec.push_window_s`` of the push's start; a fall in two windows is the
-    later push's) and how many it came through (still up that long after the start). A push whose window the
-    episode's time limit cut is in ``pushes`` but neither, so ``fell / (fell + came_through)`` is the share of the
-    pushes that fell it, unbiased by the time limit."""
+    """:func:`count_push_outcomes` of the recorded episodes (``duration`` [s] each, ``(world,)``)."""
+    return count_push_outcomes(rec.pushes, rec.fell, duration, rec.push_window_s)
+
+
+def count_push_outcomes(pushes: np.ndarray, fell: np.ndarray, duration: np.ndarray, window_s: float) -> dict:
+    """Per push direction (:data:`PUSH_DIRECTIONS`), of the ``pushes`` ``(world, push, 4)`` (start [s], force [N])
+    that began before their episode ended (after ``duration`` [s], ``(world,)``, in a fall where ``fell``), how many
+    felled the robot (the fall came within ``window_s`` of the push's start; a fall in two windows is the later
+    push's) and how many it came through (still up ``window_s`` after the start). A push whose window the episode's
+    time limit cut is in ``pushes`` but neither, so ``fell / (fell + came_through)`` is the share of the pushes
+    that fell it, unbiased by the time limit."""
     counts = {name: {"pushes": 0, "fell": 0, "came_through": 0} for name in PUSH_DIRECTIONS}
-    for w, applied in enumerate(pushes_applied(rec, duration)):
-        directions = push_direction(applied[:, 1:3])
-        windows_end = applied[:, 0] + rec.push_window_s
+    for w, world_pushes in enumerate(pushes):
+        applied = world_pushes[world_pushes[:, 0] < duration[w]]
+        windows_end = applied[:, 0] + window_s
         felled = -1  # the push that fell the robot: the latest whose window holds the fall
-        if rec.fell[w]:
+        if fell[w]:
             holding = np.flatnonzero(windows_end >= duration[w])
             felled = int(holding[np.argmax(applied[holding, 0])]) if holding.size else -1
-        for k, direction in enumerate(directions):
+        for k, direction in enumerate(push_direction(applied[:, 1:3])):
             outcome = counts[PUSH_DIRECTIONS[direction]]
             outcome["pushes"] += 1
             outcome["fell"] += int(k == felled)
