@@ -227,7 +227,8 @@ def main():
     except (FileNotFoundError, ValueError) as error:  # a missing checkpoint, a bad --set
         parser.error(str(error))
     r, dt = response, response.config.control_dt
-    counted = r.start + TRACE_WINDOW[1] <= args.seconds - dt  # the episode outlasts the push by the window
+    counted = r.start + TRACE_WINDOW[1] <= args.seconds - dt  # the episode outlasts the push by the window (and
+    # so by PEAK_WINDOW_S: the peak shares' steps are all recorded)
     print(
         f"{int(counted.sum())} of {args.worlds} pushes began at least {TRACE_WINDOW[1]:g} s before their episode's "
         "end; the others are left out"
@@ -244,24 +245,21 @@ def main():
             f"speed {np.median(r.slowest[mine]):.2f} m/s (median), pelvis pitch peak "
             f"{np.median(r.pitch_peak[mine]):.0f} deg (median; + forwards)"
         )
-    names = r.config.joint_names
+    groups = {
+        "backwards, fell": counted & (r.direction < 0) & fell,
+        "backwards, walked on": counted & (r.direction < 0) & ~fell,
+        "forwards": counted & (r.direction > 0),
+    }
     lags = np.arange(round(PEAK_WINDOW_S / dt))
-    for group, mine in (("backwards, fell", fell), ("backwards, walked on", ~fell), ("forwards", None)):
-        mine = counted & (r.direction > 0) if mine is None else counted & (r.direction < 0) & mine
+    for group, mine in groups.items():
         if not mine.any():
             continue
         rows = np.round(r.start[mine] / dt).astype(int)[:, None] + lags  # (world, lag): the steps after the push
-        inside = np.where(rows < len(r.traces["at_peak"]), rows, len(r.traces["at_peak"]) - 1)
-        share = np.nanmean(r.traces["at_peak"][inside, np.flatnonzero(mine)[:, None]], axis=(0, 1))  # (joint,)
-        cells = ", ".join(f"{name} {value:.2f}" for name, value in zip(names, share))
+        share = np.nanmean(r.traces["at_peak"][rows, np.flatnonzero(mine)[:, None]], axis=(0, 1))  # (joint,)
+        cells = ", ".join(f"{name} {value:.2f}" for name, value in zip(r.config.joint_names, share))
         print(f"{group}: share of the control steps in the {PEAK_WINDOW_S:g} s after the push at peak torque: {cells}")
     if args.plot:
         times, aligned = around_push(r.traces, r.start, dt)
-        groups = {
-            "backwards, fell": counted & (r.direction < 0) & fell,
-            "backwards, walked on": counted & (r.direction < 0) & ~fell,
-            "forwards": counted & (r.direction > 0),
-        }
         plot(times, aligned, groups, args.force, r.config.pushes.duration, args.plot)
         print(f"wrote {args.plot}")
 

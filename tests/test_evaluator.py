@@ -11,6 +11,7 @@ import pytest
 import torch
 from toy_env import ReachEnv
 
+from warpbiped.env import PushConfig
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import BEST, list_checkpoints
 from warpbiped.train.config import LoopConfig
@@ -79,7 +80,7 @@ def test_evaluator_with_tracking_counts_episodes_without_a_fall_and_pools_the_wi
 class PushedReachEnv(ReachEnv):
     """ReachEnv from x = 0 with one push per world (start [s], force [N]) and push windows of 0.2 + 0.8 s."""
 
-    config = SimpleNamespace(pushes=SimpleNamespace(duration=0.2, fall_window=0.8))
+    config = SimpleNamespace(pushes=PushConfig(duration=0.2, fall_window=0.8))
     schedule = np.array([[[1.0, -80, 0, 0]], [[4.5, 80, 0, 0]], [[1.5, -80, 0, 0]], [[0.5, 80, 0, 0]]], dtype=float)
 
     def _start(self, worlds):

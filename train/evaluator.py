@@ -123,9 +123,8 @@ class Evaluator:
         if self.tracking:
             result["tracking_rms_m_s"] = math.sqrt(square_sum / window_count) if window_count else None
         if pushes is not None and pushes.shape[1] > 0:
-            window = env.config.pushes.duration + env.config.pushes.fall_window
             duration = steps_run.cpu().numpy() * env.control_dt
-            outcomes = count_push_outcomes(pushes, (fell | blown_up).cpu().numpy(), duration, window)
+            outcomes = count_push_outcomes(pushes, (fell | blown_up).cpu().numpy(), duration, env.config.pushes.window)
             for direction, o in outcomes.items():
                 if o["fell"] + o["came_through"]:
                     result[f"{direction}_push_fall_share"] = o["fell"] / (o["fell"] + o["came_through"])

@@ -162,6 +162,11 @@ class PushConfig:
     curriculum_unit: str = "episode"
     """With the curriculum: what raises a world's level, a survived ``"episode"`` or each survived ``"push"``."""
 
+    @property
+    def window(self) -> float:
+        """How long after a push's start a fall is the push's [s]: ``duration + fall_window``."""
+        return self.duration + self.fall_window
+
     def __post_init__(self):
         if not (isinstance(self.count, int) and self.count >= 0):
             raise ValueError(f"pushes count={self.count!r} must be a whole number >= 0")

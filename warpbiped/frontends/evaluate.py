@@ -160,7 +160,7 @@ class Recording:
     pushes: np.ndarray
     """Each world's pushes, ``(world, push, 4)``: start time [s] and force (x, y, z) [N]."""
     push_window_s: float
-    """How long after a push's start a fall is the push's [s]: its duration plus ``PushConfig.fall_window``."""
+    """How long after a push's start a fall is the push's [s] (:attr:`PushConfig.window`)."""
     gait_offset_s: np.ndarray
     """Each world's initial gait clock [s], ``(world,)``."""
     grounds: list[GroundConfig]
@@ -314,7 +314,7 @@ def record(
         omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator, env.robot)),
         snapshots=[snapshots[i] for i in chosen],
         pushes=pushes,
-        push_window_s=env.config.pushes.duration + env.config.pushes.fall_window,
+        push_window_s=env.config.pushes.window,
         gait_offset_s=gait_offset,
         grounds=list(env.ground.configs),
         joint_names=env.robot.joint_names,
@@ -416,13 +416,14 @@ def stance_summary(values: np.ndarray) -> dict:
     }
 
 
-def pushes_applied(rec: Recording, duration: np.ndarray) -> list[np.ndarray]:
-    """Per world, the pushes (rows of start time and force) that began before its episode ended."""
-    return [world_pushes[world_pushes[:, 0] < duration[w]] for w, world_pushes in enumerate(rec.pushes)]
+def pushes_applied(pushes: np.ndarray, duration: np.ndarray) -> list[np.ndarray]:
+    """Per world, of its ``pushes`` ``(world, push, 4)`` (rows of start time [s] and force [N]), those that began
+    before its episode ended (after ``duration`` [s], ``(world,)``)."""
+    return [world_pushes[world_pushes[:, 0] < duration[w]] for w, world_pushes in enumerate(pushes)]
 
 
 PUSH_DIRECTIONS = ("forwards", "backwards", "sideways")
-"""The directions :func:`push_outcomes` tells apart: within 45° of +x, within 45° of −x, the rest."""
+"""The directions :func:`count_push_outcomes` tells apart: within 45° of +x, within 45° of −x, the rest."""
 
 
 def push_direction(force_xy: np.ndarray) -> np.ndarray:
@@ -430,11 +431,6 @@ def push_direction(force_xy: np.ndarray) -> np.ndarray:
     f_x ≥ |f_y|, backwards where −f_x ≥ |f_y|, else sideways."""
     fx, fy = force_xy[..., 0], np.abs(force_xy[..., 1])
     return np.where(fx >= fy, 0, np.where(-fx >= fy, 1, 2))
-
-
-def push_outcomes(rec: Recording, duration: np.ndarray) -> dict:
-    """:func:`count_push_outcomes` of the recorded episodes (``duration`` [s] each, ``(world,)``)."""
-    return count_push_outcomes(rec.pushes, rec.fell, duration, rec.push_window_s)
 
 
 def count_push_outcomes(pushes: np.ndarray, fell: np.ndarray, duration: np.ndarray, window_s: float) -> dict:
@@ -445,8 +441,7 @@ def count_push_outcomes(pushes: np.ndarray, fell: np.ndarray, duration: np.ndarr
     time limit cut is in ``pushes`` but neither, so ``fell / (fell + came_through)`` is the share of the pushes
     that fell it, unbiased by the time limit."""
     counts = {name: {"pushes": 0, "fell": 0, "came_through": 0} for name in PUSH_DIRECTIONS}
-    for w, world_pushes in enumerate(pushes):
-        applied = world_pushes[world_pushes[:, 0] < duration[w]]
+    for w, applied in enumerate(pushes_applied(pushes, duration)):
         windows_end = applied[:, 0] + window_s
         felled = -1  # the push that fell the robot: the latest whose window holds the fall
         if fell[w]:
@@ -712,8 +707,8 @@ def metrics(rec: Recording, robot: RobotConfig, success_distance: float = SUCCES
         "sinkage_m": {"mean": float(depth.mean()), "peak": float(depth.max())} if depth.size else None,
         "peak_foot_force_n": {"left": float(force[..., 0].max()), "right": float(force[..., 1].max())},
         "duration_s": {"mean": float(duration.mean()), "min": float(duration.min())},
-        "pushes": sum(len(p) for p in pushes_applied(rec, duration)),
-        "push_outcomes": push_outcomes(rec, duration),
+        "pushes": sum(len(p) for p in pushes_applied(rec.pushes, duration)),
+        "push_outcomes": count_push_outcomes(rec.pushes, rec.fell, duration, rec.push_window_s),
         "gait": gait_summary(gait, rec.omega_0_rad_s, robot),
     } | ({"frontal": frontal_summary(rec)} if rec.free_root else {})
 
@@ -736,7 +731,7 @@ def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
     gait = episode_gait(rec, env.robot)
     frontal = frontal_excursions(rec) if rec.free_root else {}
     rows = []
-    for w, world_pushes in enumerate(pushes_applied(rec, duration)):
+    for w, world_pushes in enumerate(pushes_applied(rec.pushes, duration)):
         soil = env.soils[w] if env.soils is not None else None
         rows.append(
             {
@@ -893,8 +888,8 @@ def format_table(results: dict[str, dict]) -> str:
 
 
 def format_push_table(results: dict[str, dict]) -> str:
-    """One row per condition of :func:`push_outcomes`: per direction, the pushes that fell the robot and those it
-    came through, of all that began."""
+    """One row per condition of its ``push_outcomes`` (:func:`count_push_outcomes`): per direction, the pushes that
+    fell the robot and those it came through, of all that began."""
     header = ("pushes: fell / came through (of)", *PUSH_DIRECTIONS)
     rows = []
     for name, r in results.items():
