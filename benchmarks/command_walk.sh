@@ -26,9 +26,18 @@
 # roll and yaw, sideways drift).
 # SET adds --set assignments to the training (e.g. SET="env.clock_action=0.5"; default none).
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
+# A SIGTERM or SIGINT to the script (e.g. from `timeout`) reaches every run it started: each training writes its
+# checkpoint (continue with RESUME=1), and the script exits once they have.
 # usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
 #        [PARTS="train eval study video push"] bash benchmarks/command_walk.sh
 set -u
+stop() {
+  trap - TERM INT
+  kill -TERM $(jobs -p) 2>/dev/null
+  wait
+  exit 143
+}
+trap stop TERM INT
 OUT=${OUT:-out/command_walk}
 SEEDS=${SEEDS:-0 1 2}
 WALL=${WALL:-480}

@@ -2,8 +2,10 @@
 --force N for the push's duration, forwards or backwards (random), at a uniform time after --after s. Of the pushes
 that began at least 1.5 s before their episode's end (a push later than that has no time to fell the robot), prints
 per direction the falls, when they came after the push began, the slowest forward speed and the largest pelvis pitch
-after it, and per joint the share of the control steps in the 0.4 s after the push at which the joint drives at its
-peak torque (CPU by default). ``--plot FILE`` draws, against the time since the push began, the medians of the forward
+after it, and per action, over the control steps in the 0.4 s after the push: the mean action, the shares at which
+the joint drives at its peak torque, at which the action is at its bound, and at which it is at its bound and the
+joint's torque has the other sign (the reference's joint PD overrules the residual); a clock action has the first
+and the third (CPU by default). ``--plot FILE`` draws, against the time since the push began, the medians of the forward
 speed of the centre of mass, the pelvis pitch, the margin of the extrapolated centre of mass behind the rear heel,
 and the number of worlds still up, for the backward pushes that fell the robot, those it walked through, and the
 forward pushes.
@@ -32,11 +34,11 @@ GRAVITY = 9.81
 TRACE_WINDOW = (-0.2, 1.5)
 """Time window [s] of the traces around each push's start."""
 
-AT_PEAK = 0.95
-"""A joint is at its peak torque when |τ| ≥ this share of τ_peak."""
+AT_LIMIT = 0.95
+"""A joint is at its peak torque when |τ| ≥ this share of τ_peak, an action at its bound when |a| ≥ this."""
 
-PEAK_WINDOW_S = 0.4
-"""The time [s] after a push's start over which the joints' shares at their peak torque are counted."""
+LIMIT_WINDOW_S = 0.4
+"""The time [s] after a push's start over which the shares at the limits are counted."""
 
 MEDIAN_WORLDS = 5
 """The plot draws a group's medians while at least this many of its worlds are up."""
@@ -89,8 +91,11 @@ class PushResponse:
     traces: dict[str, np.ndarray]
     """The state each control step starts from, NaN once a world has fallen, ``(step, world)`` each: ``com_x`` and
     ``com_height`` (above the lowest sole), the centre of mass's [m], ``heel_x``, the rear heel's [m], and ``pitch``,
-    the pelvis pitch [deg]; and ``at_peak`` ``(step, world, joint)``, 1 where the step's last physics substep drove
-    the joint at its peak torque (|τ| ≥ :data:`AT_PEAK` τ_peak), else 0."""
+    the pelvis pitch [deg]; ``at_peak`` ``(step, world, joint)``, 1 where the step's last physics substep drove
+    the joint at its peak torque (|τ| ≥ :data:`AT_LIMIT` τ_peak), else 0; ``at_bound`` ``(step, world, action)``,
+    1 where the step's action was at its bound (|a| ≥ :data:`AT_LIMIT`); and ``overruled`` ``(step, world, joint)``,
+    1 where the joint's action was at its bound and its torque of the other sign, the joint PD outweighing the
+    residual a τ_peak; and ``action`` ``(step, world, action)``, the action in [-1, 1]."""
 
 
 def push_response(
@@ -115,7 +120,13 @@ def push_response(
     steps = round(seconds / env.control_dt) - 1  # the last step truncates every episode
     traces = {name: np.full((steps, worlds), np.nan) for name in ("com_x", "com_height", "heel_x", "pitch")}
     peak = np.asarray(config.actuator.peak_torques(RobotConfig(name=config.robot)))  # (joint,) [N·m]
-    traces["at_peak"] = np.full((steps, worlds, len(peak)), np.nan)
+    for name, columns in (
+        ("at_peak", len(peak)),
+        ("overruled", len(peak)),
+        ("at_bound", env.action_dim),
+        ("action", env.action_dim),
+    ):
+        traces[name] = np.full((steps, worlds, columns), np.nan)
     for step in range(steps):
         body_q = env.snapshot().body_q  # the state this step starts from
         pitch = pelvis_pitch(env, body_q)
@@ -125,9 +136,19 @@ def push_response(
             traces[name][step] = np.where(walking, value, np.nan)
         traces["pitch"][step] = np.where(walking, pitch, np.nan)
         with torch.no_grad():
-            obs, _, terminated, _, info = env.step(policy(obs))
+            action = policy(obs).clamp(-1.0, 1.0)
+            obs, _, terminated, _, info = env.step(action)
+        action = action.cpu().numpy()  # (world, action)
         torque = env.control.joint_f.numpy()[env.indices.joint_dofs]  # (world, joint) [N·m]
-        traces["at_peak"][step] = np.where(walking[:, None], np.abs(torque) >= AT_PEAK * peak, np.nan)
+        at_bound = np.abs(action) >= AT_LIMIT
+        overruled = at_bound[:, : len(peak)] & (np.sign(torque) == -np.sign(action[:, : len(peak)]))
+        for name, value in (
+            ("at_peak", np.abs(torque) >= AT_LIMIT * peak),
+            ("at_bound", at_bound),
+            ("overruled", overruled),
+            ("action", action),
+        ):
+            traces[name][step] = np.where(walking[:, None], value, np.nan)
         t = (step + 1) * env.control_dt
         speed = (info["command_error_m_s"] + info["command_m_s"]).cpu().numpy()  # v_x [m/s]
         pushed = walking & (t >= start)
@@ -228,7 +249,7 @@ def main():
         parser.error(str(error))
     r, dt = response, response.config.control_dt
     counted = r.start + TRACE_WINDOW[1] <= args.seconds - dt  # the episode outlasts the push by the window (and
-    # so by PEAK_WINDOW_S: the peak shares' steps are all recorded)
+    # so by LIMIT_WINDOW_S: the limit shares' steps are all recorded)
     print(
         f"{int(counted.sum())} of {args.worlds} pushes began at least {TRACE_WINDOW[1]:g} s before their episode's "
         "end; the others are left out"
@@ -250,14 +271,22 @@ def main():
         "backwards, walked on": counted & (r.direction < 0) & ~fell,
         "forwards": counted & (r.direction > 0),
     }
-    lags = np.arange(round(PEAK_WINDOW_S / dt))
+    lags = np.arange(round(LIMIT_WINDOW_S / dt))
+    limits = (
+        ("action", "mean action"),
+        ("at_peak", "at peak torque"),
+        ("at_bound", "action at its bound"),
+        ("overruled", "action at its bound, overruled"),
+    )
     for group, mine in groups.items():
         if not mine.any():
             continue
         rows = np.round(r.start[mine] / dt).astype(int)[:, None] + lags  # (world, lag): the steps after the push
-        share = np.nanmean(r.traces["at_peak"][rows, np.flatnonzero(mine)[:, None]], axis=(0, 1))  # (joint,)
-        cells = ", ".join(f"{name} {value:.2f}" for name, value in zip(r.config.joint_names, share))
-        print(f"{group}: share of the control steps in the {PEAK_WINDOW_S:g} s after the push at peak torque: {cells}")
+        print(f"{group}: over the control steps in the {LIMIT_WINDOW_S:g} s after the push")
+        for trace, label in limits:
+            share = np.nanmean(r.traces[trace][rows, np.flatnonzero(mine)[:, None]], axis=(0, 1))  # (column,)
+            cells = ", ".join(f"{name} {value:.2f}" for name, value in zip(r.config.action_names, share))
+            print(f"  {label}: {cells}")
     if args.plot:
         times, aligned = around_push(r.traces, r.start, dt)
         plot(times, aligned, groups, args.force, r.config.pushes.duration, args.plot)

@@ -1,0 +1,42 @@
+"""benchmarks/command_walk.sh passes a SIGTERM on to the runs it started and waits for them."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "command_walk.sh"
+
+FAKE_TRAIN = """#!/usr/bin/env bash
+# a training that takes a while to write its checkpoint after a SIGTERM, as warpbiped train does
+out=""; while [ $# -gt 0 ]; do [ "$1" = --out ] && out=$2; shift; done
+trap 'kill $! 2>/dev/null; sleep 1; echo written > "$out.checkpoint"; exit 0' TERM
+echo started > "$out.started"
+sleep 60 & wait
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32" or shutil.which("bash") is None, reason="needs bash")
+def test_a_sigterm_reaches_every_training_and_the_script_waits_for_their_checkpoints(tmp_path):
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    for name, text in (("warpbiped", FAKE_TRAIN), ("nvidia-smi", "#!/usr/bin/env bash\necho fake card\n")):
+        (bin_dir / name).write_text(text)
+        (bin_dir / name).chmod(0o755)
+    out = tmp_path / "out"
+    env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}", "OUT": str(out), "SEEDS": "0 1"}
+    env["PARTS"] = "train"
+    script = subprocess.Popen(["bash", str(SCRIPT)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    runs = [out / "runs" / f"seed{seed}" for seed in (0, 1)]
+    deadline = time.monotonic() + 30.0
+    while not all(Path(f"{run}.started").exists() for run in runs):
+        assert script.poll() is None and time.monotonic() < deadline, "the trainings did not start"
+        time.sleep(0.05)
+    script.send_signal(signal.SIGTERM)  # to the script alone: it must pass the signal on
+    assert script.wait(timeout=30) == 128 + signal.SIGTERM
+    assert [Path(f"{run}.checkpoint").exists() for run in runs] == [True, True]
