@@ -138,6 +138,18 @@ def test_eval_bad_input_exits_2(capsys):
     assert "mud" in capsys.readouterr().err
 
 
+def test_eval_checks_every_condition_before_it_runs_one(tmp_path, capsys):
+    """The reference gait's rates at the fastest command are checked with the other conditions' settings, before
+    the first condition's episodes: a command whose gait outruns the motors ends the call at once, nothing
+    written."""
+    out = tmp_path / "out"
+    args = SHORT + ["--command", "0.5", "3.0", "--set", "env.gait_config.follows_command=true", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "at the command 3 m/s" in err and "omega_0" in err
+    assert not out.exists() or not any(out.iterdir())
+
+
 def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
     """A Recording of ``steps`` control steps of ``dt`` in ``worlds`` worlds: all alive, nothing loaded, nothing
     moving, then ``fields``."""

@@ -26,7 +26,7 @@ from warpbiped.cli.common import (
     naming_flags,
     soil_help,
 )
-from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.env import BipedEnv, EnvConfig, check_gait_speeds
 from warpbiped.env.memory import check_env_fits
 from warpbiped.frontends.evaluate import (
     Condition,
@@ -40,6 +40,7 @@ from warpbiped.frontends.evaluate import (
 from warpbiped.frontends.usd_export import UsdRecorder, check_usd_path, check_worlds
 from warpbiped.frontends.video import VideoRecorder, check_video
 from warpbiped.paths import check_output_folder
+from warpbiped.robot import RobotConfig
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
@@ -213,6 +214,7 @@ def run(args) -> None:
     with naming_flags({"ground": "--ground", "ground_ranges.enabled": "--ground random", "speed_range": "--command"}):
         configs = [condition.env_config(base) for condition in evaluated]  # all validated before any run
     for config in configs:
+        check_gait_speeds(config, RobotConfig(name=config.robot))
         check_env_fits(config, args.episodes, device, "--episodes")
     results, rows, written = {}, [], {}
     for condition, config in zip(evaluated, configs):

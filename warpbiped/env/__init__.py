@@ -499,7 +499,10 @@ def check_window(terrain: TerrainConfig, robot: RobotConfig) -> None:
 def check_gait_speeds(config: EnvConfig, robot: RobotConfig) -> None:
     """Raise ValueError when a joint's no-load speed omega_0 is below the reference gait's own peak rate of that
     joint at its fastest: the clock rate of the highest command (:meth:`GaitConfig.clock_rate`) times the fastest
-    clock action's 1 + ``clock_action``. Its motors could not move the robot along the reference."""
+    clock action's 1 + ``clock_action``. Its motors could not move the robot along the reference. Nothing to check
+    without the gait reference."""
+    if config.reference != "gait":
+        return
     gait, fastest = config.gait_config, config.command.speed_range[1]
     rate = gait.clock_rate(fastest) * (1.0 + config.clock_action)
     _, qd, _ = GaitReference(gait, robot).table(GAIT_TABLE_SAMPLES)
@@ -571,8 +574,7 @@ class BipedEnv:
         # rigid: one shape for every world (Newton's static ground shape)
         grounds = draw_grounds(config.ground_ranges, num_worlds, config.seed) if config.ground_ranges.enabled else None
         self.ground = Ground(num_worlds, grounds or config.ground, self.wp_device, shared=rigid)
-        if config.reference == "gait":
-            check_gait_speeds(config, robot)
+        check_gait_speeds(config, robot)
         biped = build_model(
             num_worlds,
             self.wp_device,
