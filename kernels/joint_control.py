@@ -279,13 +279,13 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
     @wp.kernel(module="unique")
     def clamp_actions(
         actions: wp.array2d(dtype=float),
-        clock_action: float,
+        clock_reach: wp.vec2,
         buffers: ControlBuffers,
         bad_action: wp.array(dtype=wp.bool),
     ):
         """Each action column clamped to [-1, 1] (a non-finite one is zeroed and the world flagged): for each joint k,
-        a_prev <- a; a_k <- the clamped a_k; the clock action a_c, the column after the joints where there is one
-        (``clock_action`` c > 0), gives ``clock_scale = 1 + c a_c``, else 1."""
+        a_prev <- a; a_k <- the clamped a_k; the clock action a_c, the column after the joints where there is one,
+        gives ``clock_scale = 1 + c a_c`` with ``clock_reach`` = (c for a_c > 0, c for a_c < 0), else 1."""
         world = wp.tid()
         bad = bool(False)
         scale = float(1.0)
@@ -299,7 +299,7 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
                 buffers.previous[world, k] = buffers.applied[world, k]
                 buffers.applied[world, k] = a
             else:
-                scale = 1.0 + clock_action * a
+                scale = 1.0 + wp.where(a > 0.0, clock_reach[0], clock_reach[1]) * a
         buffers.clock_scale[world] = scale
         bad_action[world] = bad
 

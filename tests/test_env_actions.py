@@ -112,16 +112,18 @@ def test_a_limited_gait_acceleration_starts_slow_and_ramps_the_clock_to_the_comm
         GaitConfig(acceleration=-1.0)
 
 
-@pytest.mark.parametrize("clock", [1.0, -0.5, 3.0])
-def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock):
+@pytest.mark.parametrize("clock, slow_reach", [(1.0, 0.0), (-0.5, 0.0), (3.0, 0.0), (-0.5, 0.8), (0.5, 0.8)])
+def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock, slow_reach):
     """clock_action c = 0.4, the last action a_c (clamped to [-1, 1]): over each control step the clock runs at
-    r (1 + c a_c), r = 1 (no command following), so after k steps t_g = t_0 + k (1 + c a_c) dt, and the joint-rate
-    reference is r (1 + c a_c) qd_gait(t_g); the joints' actions stay one column each."""
-    env = make_env(action="residual", reference="gait", clock_action=0.4)
+    r (1 + c a_c), r = 1 (no command following), with c = max(0.4, clock_slow_reach) for a_c < 0, so after k steps
+    t_g = t_0 + k (1 + c a_c) dt, and the joint-rate reference is r (1 + c a_c) qd_gait(t_g); the joints' actions
+    stay one column each."""
+    env = make_env(action="residual", reference="gait", clock_action=0.4, clock_slow_reach=slow_reach)
     assert env.action_dim == 8 and env.config.action_names[-1] == "gait_clock"
     env.reset()
     t0 = float(env.episodes.gait_offset.numpy()[0])
-    scale = 1.0 + 0.4 * max(-1.0, min(1.0, clock))
+    a = max(-1.0, min(1.0, clock))
+    scale = 1.0 + (0.4 if a > 0.0 else max(0.4, slow_reach)) * a
     actions = torch.zeros(1, 8)
     actions[0, -1] = clock
     steps, dt = 4, env.control_dt
@@ -144,6 +146,9 @@ def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock):
         (dict(clock_action=1.0), "clock_action=1.0 must be in"),
         (dict(clock_action=-0.1), "clock_action=-0.1 must be in"),
         (dict(clock_action=0.3, action="torque", reference="none"), "clock_action=0.3 needs the gait reference"),
+        (dict(clock_action=0.3, gait="residual", clock_slow_reach=1.0), "clock_slow_reach=1.0 must be in"),
+        (dict(clock_action=0.3, gait="residual", clock_slow_reach=-0.2), "clock_slow_reach=-0.2 must be in"),
+        (dict(gait="residual", clock_slow_reach=0.5), "clock_slow_reach=0.5 needs a clock action"),
     ],
 )
 def test_a_bad_clock_action_raises_naming_the_value(changes, message):
@@ -163,7 +168,7 @@ def test_a_cadence_past_the_motors_no_load_speed_raises_naming_the_command():
 
 def test_the_fastest_clock_action_counts_in_the_cadence_check():
     """At 2 m/s the reference's hips turn at up to 26 rad/s (35.2 available); a clock action of reach 0.5 makes
-    that 1.5 times as fast, 39 rad/s."""
+    that 1.5 times as fast, 39 rad/s; its slowing reach asks nothing of the motors."""
     config = EnvConfig(
         gait="residual",
         gait_config=GaitConfig(follows_command=True),
@@ -174,6 +179,7 @@ def test_the_fastest_clock_action_counts_in_the_cadence_check():
     message = r"left_hip joint = 35.2 rad/s .* at the command 2 m/s with the clock action.*, 38.8 rad/s"
     with pytest.raises(ValueError, match=message):
         BipedEnv(1, "cpu", dataclasses.replace(config, clock_action=0.5))
+    BipedEnv(1, "cpu", dataclasses.replace(config, clock_action=0.2, clock_slow_reach=0.9))  # slowing: no check
 
 
 def test_gait_shorthands_and_bad_action_modes():

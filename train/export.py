@@ -41,9 +41,9 @@ def action_scaling(trained) -> str:
     limits = ", ".join(f"{name} {limit:g}" for name, limit in zip(trained.joint_names, peaks, strict=True))
     residual = trained.action == "residual" and trained.reference == "gait"
     base = " added to the reference gait's joint PD torques (gait residual)" if residual else ""
-    clock = (
-        f"; gait_clock: the gait clock's rate x (1 + {trained.clock_action:g} action)" if trained.clock_action else ""
-    )
+    fast, slow = trained.clock_reach
+    reach = f"{fast:g} action" if fast == slow else f"{fast:g} action, {slow:g} action below 0"
+    clock = f"; gait_clock: the gait clock's rate x (1 + {reach})" if trained.clock_action else ""
     return (
         f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}{clock}; see "
         f"env_config for the action mode"

@@ -320,6 +320,10 @@ class EnvConfig:
     it a_c in [-1, 1], the clock runs at r (1 + ``clock_action`` a_c) over the control step, so that the policy can
     put a foot down sooner or later than the reference gait (a policy modulating its trajectory generator, Iscen et
     al. 2018); the foot placement still aims at the speed r v_gait. 0: no such action."""
+    clock_slow_reach: float = 0.0
+    """With a clock action: the reach s of its slowing half, a_c < 0, in [0, 1): there the clock runs at r (1 + s a_c),
+    s = max(``clock_action``, ``clock_slow_reach``) (0: as far as ``clock_action``). Slowing asks no motor for more
+    speed, so only ``clock_action`` counts in the cadence check (:func:`check_gait_speeds`)."""
     gait: dataclasses.InitVar[str | None] = None
     """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
     (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
@@ -410,6 +414,13 @@ class EnvConfig:
                 f"env clock_action={self.clock_action!r} needs the gait reference (its clock), not "
                 f"reference={self.reference!r}"
             )
+        if not (math.isfinite(self.clock_slow_reach) and 0.0 <= self.clock_slow_reach < 1.0):
+            raise ValueError(f"env clock_slow_reach={self.clock_slow_reach!r} must be in [0, 1)")
+        if self.clock_slow_reach > 0.0 and self.clock_action == 0.0:
+            raise ValueError(
+                f"env clock_slow_reach={self.clock_slow_reach!r} needs a clock action (clock_action > 0), not "
+                "clock_action=0"
+            )
 
     @property
     def substeps(self) -> int:
@@ -429,6 +440,12 @@ class EnvConfig:
     def joint_names(self) -> tuple[str, ...]:
         """The robot's actuated joints, in the order of actions and observations (:attr:`RobotConfig.joint_names`)."""
         return RobotConfig(name=self.robot).joint_names
+
+    @property
+    def clock_reach(self) -> tuple[float, float]:
+        """The clock action's reach (speeding, slowing): (``clock_action``, max(``clock_action``,
+        ``clock_slow_reach``))."""
+        return self.clock_action, max(self.clock_action, self.clock_slow_reach)
 
     @property
     def action_names(self) -> tuple[str, ...]:
@@ -948,7 +965,7 @@ class BipedEnv:
         wp.launch(
             self._joint_kernels.clamp_actions,
             n,
-            inputs=[self.actions, self.config.clock_action, self.buffers, self.bad_action],
+            inputs=[self.actions, wp.vec2(*self.config.clock_reach), self.buffers, self.bad_action],
             device=d,
         )
         if self.terrain is not None:
