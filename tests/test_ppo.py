@@ -102,7 +102,7 @@ def test_a_run_started_from_another_runs_checkpoint_takes_its_networks_and_norma
     with pytest.raises(CheckpointError, match="algo is 'ddpg' in the checkpoint but 'ppo'"):
         train(ReachEnv(16), config, tmp_path / "from_ddpg", loop, init_from=other["checkpoint"], progress=False)
     wider = dataclasses.replace(config, actor_hidden_sizes=(32, 32))
-    with pytest.raises(CheckpointError, match="hidden sizes"):
+    with pytest.raises(CheckpointError, match=r"algo.actor_hidden_sizes is \[.*\] in the checkpoint but \[32, 32\] in"):
         train(ReachEnv(16), wider, tmp_path / "wider", loop, init_from=first["checkpoint"], progress=False)
     with pytest.raises(ValueError, match="starts a run and resume continues one"):
         train(ReachEnv(16), config, tmp_path / "first", loop, init_from=first["checkpoint"], resume=True)

@@ -186,6 +186,21 @@ def check_trained_robot(path: str | os.PathLike, trained: str | None, robot: str
         )
 
 
+def check_network_sizes(path: str | os.PathLike, saved: dict, config: dict) -> None:
+    """Raise :class:`CheckpointError` naming ``path`` and each ``*hidden_sizes`` hyperparameter of ``config`` (this
+    run's, as a dict) that the checkpoint's hyperparameters ``saved`` hold otherwise: its networks would not load."""
+    differing = [
+        f"algo.{name} is {list(saved.get(name, []))} in the checkpoint but {list(sizes)} in this run"
+        for name, sizes in config.items()
+        if name.endswith("hidden_sizes") and list(saved.get(name, [])) != list(sizes)
+    ]
+    if differing:
+        raise CheckpointError(
+            f"checkpoint {path} holds networks of other sizes than this run's: {'; '.join(differing)} (use the "
+            "checkpoint's preset, or --set them)"
+        )
+
+
 def check_compatible(path: str | os.PathLike, state: dict, expected: dict) -> None:
     """Raise :class:`CheckpointError` naming ``path`` unless ``state`` matches every entry of ``expected``.
 

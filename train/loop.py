@@ -37,6 +37,7 @@ from warpbiped.train.checkpoint import (
     FOLDER,
     CheckpointError,
     check_compatible,
+    check_network_sizes,
     check_trained_robot,
     list_checkpoints,
     load_checkpoint,
@@ -338,6 +339,7 @@ class Run:
             if self.robot is not None:
                 check_trained_robot(self.init_from, trained_robot(initial), self.robot)
             check_compatible(self.init_from, initial, {k: self.identity[k] for k in ("algo", "obs_dim", "action_dim")})
+            check_network_sizes(self.init_from, initial.get("config", {}), self.identity["config"])
             self.record["init_from"] = str(self.init_from)
         if saved is not None and self.record["env"] is None:
             self.record["env"] = saved.get("env_config")
@@ -378,8 +380,7 @@ class Run:
                 normalizer.load_state_dict(self.initial["obs_normalizer"])
             except (KeyError, RuntimeError, ValueError) as error:
                 raise CheckpointError(
-                    f"init_from checkpoint {self.init_from} holds networks that do not fit this run's "
-                    f"(the hidden sizes must be the same): {error}"
+                    f"init_from checkpoint {self.init_from} holds networks that do not load into this run's: {error}"
                 ) from error
 
         def state() -> dict:
