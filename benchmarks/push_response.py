@@ -93,8 +93,8 @@ class PushResponse:
     ``com_height`` (above the lowest sole), the centre of mass's [m], ``heel_x``, the rear heel's [m], and ``pitch``,
     the pelvis pitch [deg]; ``at_peak`` ``(step, world, joint)``, 1 where the step's last physics substep drove
     the joint at its peak torque (|τ| ≥ :data:`AT_LIMIT` τ_peak), else 0; ``at_bound`` ``(step, world, action)``,
-    1 where the step's action was at its bound (|a| ≥ :data:`AT_LIMIT`); and ``overruled`` ``(step, world, joint)``,
-    1 where the joint's action was at its bound and its torque of the other sign, the joint PD outweighing the
+    1 where the step's action was at its bound (|a| ≥ :data:`AT_LIMIT`); ``overruled`` ``(step, world, joint)``, 1
+    where the joint's action was at its bound and its torque of the other sign, the joint PD outweighing the
     residual a τ_peak; and ``action`` ``(step, world, action)``, the action in [-1, 1]."""
 
 
@@ -272,7 +272,7 @@ def main():
         "forwards": counted & (r.direction > 0),
     }
     lags = np.arange(round(LIMIT_WINDOW_S / dt))
-    limits = (
+    summaries = (
         ("action", "mean action"),
         ("at_peak", "at peak torque"),
         ("at_bound", "action at its bound"),
@@ -283,9 +283,9 @@ def main():
             continue
         rows = np.round(r.start[mine] / dt).astype(int)[:, None] + lags  # (world, lag): the steps after the push
         print(f"{group}: over the control steps in the {LIMIT_WINDOW_S:g} s after the push")
-        for trace, label in limits:
-            share = np.nanmean(r.traces[trace][rows, np.flatnonzero(mine)[:, None]], axis=(0, 1))  # (column,)
-            cells = ", ".join(f"{name} {value:.2f}" for name, value in zip(r.config.action_names, share))
+        for trace, label in summaries:
+            means = np.nanmean(r.traces[trace][rows, np.flatnonzero(mine)[:, None]], axis=(0, 1))  # (column,)
+            cells = ", ".join(f"{name} {value:.2f}" for name, value in zip(r.config.action_names, means))
             print(f"  {label}: {cells}")
     if args.plot:
         times, aligned = around_push(r.traces, r.start, dt)

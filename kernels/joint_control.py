@@ -285,7 +285,8 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
     ):
         """Each action column clamped to [-1, 1] (a non-finite one is zeroed and the world flagged): for each joint k,
         a_prev <- a; a_k <- the clamped a_k; the clock action a_c, the column after the joints where there is one,
-        gives ``clock_scale = 1 + c a_c`` with ``clock_reach`` = (c for a_c > 0, c for a_c < 0), else 1."""
+        gives ``clock_scale = 1 + c a_c``, c = ``clock_reach[0]`` for a_c > 0 and ``clock_reach[1]`` otherwise
+        (:attr:`~warpbiped.env.EnvConfig.clock_reach`), else 1."""
         world = wp.tid()
         bad = bool(False)
         scale = float(1.0)

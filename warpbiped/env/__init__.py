@@ -317,9 +317,10 @@ class EnvConfig:
     """Joint-angle offset [rad] per unit ``position`` action."""
     clock_action: float = 0.0
     """With the ``gait`` reference: the reach of one more action, the last (``gait_clock``), on the gait clock. With
-    it a_c in [-1, 1], the clock runs at r (1 + ``clock_action`` a_c) over the control step, so that the policy can
-    put a foot down sooner or later than the reference gait (a policy modulating its trajectory generator, Iscen et
-    al. 2018); the foot placement still aims at the speed r v_gait. 0: no such action."""
+    it a_c in [-1, 1], the clock runs at r (1 + ``clock_action`` a_c) over the control step (for a_c < 0 as far as
+    ``clock_slow_reach`` lets it), so that the policy can put a foot down sooner or later than the reference gait (a
+    policy modulating its trajectory generator, Iscen et al. 2018); the foot placement still aims at the speed
+    r v_gait. 0: no such action."""
     clock_slow_reach: float = 0.0
     """With a clock action: the reach s of its slowing half, a_c < 0, in [0, 1): there the clock runs at r (1 + s a_c),
     s = max(``clock_action``, ``clock_slow_reach``) (0: as far as ``clock_action``). Slowing asks no motor for more
