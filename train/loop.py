@@ -318,7 +318,7 @@ class Run:
                 check_trained_robot(resumed_from, trained_robot(saved), self.robot)
             check_compatible(resumed_from, saved, self.identity)
             if config_path.exists():
-                added = check_resume_record(config_path, self.record, self._sections)  # also: config.json reads
+                added = check_resume_record(config_path, self.record, self._sections)  # raises if unreadable
                 if added:
                     shown = ", ".join(added)
                     print(f"--resume: {config_path} predates {shown}: resumed at their defaults", file=sys.stderr)
