@@ -298,8 +298,9 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         zero when the observation is not finite. Terminated: the robot has fallen
         (:func:`~warpbiped.kernels.falls.fallen`) or its state is not finite (``nonfinite``). Truncated: the episode's
         time is up. The command of the coming step is stored in ``commands.speed`` (and observed), v_x - v_cmd of this
-        one in ``commands.error``. The gait clock advances by r s control_dt (modulo the period; s: the clock action's
-        ``clock_scale``) and its rate r moves towards the coming command's
+        one in ``commands.error``. The gait clock advances by r s control_dt (s: the clock action's ``clock_scale``,
+        negative where it runs the gait backwards), wrapped into [0, period), and its rate r moves towards the coming
+        command's
         (:func:`~warpbiped.kernels.joint_control.next_gait_rate`).
         """
         world = wp.tid()
@@ -307,7 +308,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         episodes.time[world] = time
         episodes.length[world] = episodes.length[world] + 1
         clock = episodes.gait_clock[world] + episodes.gait_rate[world] * buffers.clock_scale[world] * rules.control_dt
-        episodes.gait_clock[world] = wp.mod(clock, gait.period)
+        episodes.gait_clock[world] = clock - gait.period * wp.floor(clock / gait.period)
         m = measure(tables, rules, episodes, state, buffers, commands, world)
         commands.speed[world] = m.next_command
         episodes.gait_rate[world] = next_gait_rate(gait, episodes.gait_rate[world], m.next_command, rules.control_dt)

@@ -112,12 +112,14 @@ def test_a_limited_gait_acceleration_starts_slow_and_ramps_the_clock_to_the_comm
         GaitConfig(acceleration=-1.0)
 
 
-@pytest.mark.parametrize("clock, slow_reach", [(1.0, 0.0), (-0.5, 0.0), (3.0, 0.0), (-0.5, 0.8), (0.5, 0.8)])
+@pytest.mark.parametrize(
+    "clock, slow_reach", [(1.0, 0.0), (-0.5, 0.0), (3.0, 0.0), (-0.5, 0.8), (0.5, 0.8), (-1.0, 1.5)]
+)
 def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock, slow_reach):
     """clock_action c = 0.4, the last action a_c (clamped to [-1, 1]): over each control step the clock runs at
     r (1 + c a_c), r = 1 (no command following), with c = max(0.4, clock_slow_reach) for a_c < 0, so after k steps
-    t_g = t_0 + k (1 + c a_c) dt, and the joint-rate reference is r (1 + c a_c) qd_gait(t_g); the joints' actions
-    stay one column each."""
+    t_g = t_0 + k (1 + c a_c) dt modulo the period (backwards for c a_c < -1), and the joint-rate reference is
+    r (1 + c a_c) qd_gait(t_g); the joints' actions stay one column each."""
     env = make_env(action="residual", reference="gait", clock_action=0.4, clock_slow_reach=slow_reach)
     assert env.action_dim == 8 and env.config.action_names[-1] == "gait_clock"
     env.reset()
@@ -140,13 +142,28 @@ def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock, slow
     assert env.step(actions)[-1]["bad_action"].all()
 
 
+def test_a_clock_running_backwards_wraps_into_the_period():
+    """clock_slow_reach 1.5 and a_c = -1: the clock runs at r (1 - 1.5) = -r / 2, so from t_g = 1 ms one control step
+    takes it past 0 to period + 1 ms - dt / 2, inside [0, period)."""
+    env = make_env(action="residual", reference="gait", clock_action=0.4, clock_slow_reach=1.5)
+    env.reset()
+    env.episodes.gait_clock.fill_(0.001)
+    actions = torch.zeros(1, 8)
+    actions[0, -1] = -1.0
+    env.step(actions)
+    period = env.config.gait_config.period
+    clock = float(env.episodes.gait_clock.numpy()[0])
+    assert 0.0 <= clock < period
+    assert clock == pytest.approx(period + 0.001 - 0.5 * env.control_dt, abs=1e-5)
+
+
 @pytest.mark.parametrize(
     "changes, message",
     [
         (dict(clock_action=1.0), "clock_action=1.0 must be in"),
         (dict(clock_action=-0.1), "clock_action=-0.1 must be in"),
         (dict(clock_action=0.3, action="torque", reference="none"), "clock_action=0.3 needs the gait reference"),
-        (dict(clock_action=0.3, gait="residual", clock_slow_reach=1.0), "clock_slow_reach=1.0 must be in"),
+        (dict(clock_action=0.3, gait="residual", clock_slow_reach=2.0), "clock_slow_reach=2.0 must be in"),
         (dict(clock_action=0.3, gait="residual", clock_slow_reach=-0.2), "clock_slow_reach=-0.2 must be in"),
         (dict(gait="residual", clock_slow_reach=0.5), "clock_slow_reach=0.5 needs a clock action"),
     ],

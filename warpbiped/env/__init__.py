@@ -322,9 +322,11 @@ class EnvConfig:
     policy modulating its trajectory generator, Iscen et al. 2018); the foot placement still aims at the speed
     r v_gait. 0: no such action."""
     clock_slow_reach: float = 0.0
-    """With a clock action: the reach s of its slowing half, a_c < 0, in [0, 1): there the clock runs at r (1 + s a_c),
-    s = max(``clock_action``, ``clock_slow_reach``) (0: as far as ``clock_action``). Slowing asks no motor for more
-    speed, so only ``clock_action`` counts in the cadence check (:func:`check_gait_speeds`)."""
+    """With a clock action: the reach s of its slowing half, a_c < 0, in [0, 2): there the clock runs at r (1 + s a_c),
+    s = max(``clock_action``, ``clock_slow_reach``) (0: as far as ``clock_action``). Past 1 the clock can run
+    backwards (for a_c < -1/s), the reference gait played in reverse: a step back, at up to r (s - 1) < r. Slowing
+    and reversing ask no motor for more speed than r does, so only ``clock_action`` counts in the cadence check
+    (:func:`check_gait_speeds`)."""
     gait: dataclasses.InitVar[str | None] = None
     """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
     (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
@@ -415,8 +417,8 @@ class EnvConfig:
                 f"env clock_action={self.clock_action!r} needs the gait reference (its clock), not "
                 f"reference={self.reference!r}"
             )
-        if not (math.isfinite(self.clock_slow_reach) and 0.0 <= self.clock_slow_reach < 1.0):
-            raise ValueError(f"env clock_slow_reach={self.clock_slow_reach!r} must be in [0, 1)")
+        if not (math.isfinite(self.clock_slow_reach) and 0.0 <= self.clock_slow_reach < 2.0):
+            raise ValueError(f"env clock_slow_reach={self.clock_slow_reach!r} must be in [0, 2)")
         if self.clock_slow_reach > 0.0 and self.clock_action == 0.0:
             raise ValueError(
                 f"env clock_slow_reach={self.clock_slow_reach!r} needs a clock action (clock_action > 0), not "
