@@ -2,7 +2,8 @@
 --force N for the push's duration, forwards or backwards (random), at a uniform time after --after s. Of the pushes
 that began at least 1.5 s before their episode's end (a push later than that has no time to fell the robot), prints
 per direction the falls, when they came after the push began, the slowest forward speed and the largest pelvis pitch
-after it, and per action, over the control steps in the 0.4 s after the push: the mean action, the shares at which
+after it, the falls by the reference gait's step phase at the push's start (its double support, then each third of
+the swing), and per action, over the control steps in the 0.4 s after the push: the mean action, the shares at which
 the joint drives at its peak torque, at which the action is at its bound, and at which it is at its bound and the
 joint's torque has the other sign (the reference's joint PD overrules the residual); a clock action has the first
 and the third (CPU by default). ``--plot FILE`` draws, against the time since the push began, the medians of the forward
@@ -42,6 +43,9 @@ LIMIT_WINDOW_S = 0.4
 
 MEDIAN_WORLDS = 5
 """The plot draws a group's medians while at least this many of its worlds are up."""
+
+SWING_THIRDS = 3
+"""The swing of a step is split into this many equal parts for the falls by step phase."""
 
 
 def pelvis_pitch(env: BipedEnv, body_q: np.ndarray) -> np.ndarray:
@@ -88,6 +92,9 @@ class PushResponse:
     """From the push's start to the fall or the end, the slowest forward speed [m/s] ..."""
     pitch_peak: np.ndarray
     """... and the pelvis pitch farthest from upright [deg], signed."""
+    step_phase: np.ndarray
+    """The reference gait's step phase when the push began, in [0, 1): 0 starts a step's double support, the swing
+    runs from ``double_support`` to 1."""
     traces: dict[str, np.ndarray]
     """The state each control step starts from, NaN once a world has fallen, ``(step, world)`` each: ``com_x`` and
     ``com_height`` (above the lowest sole), the centre of mass's [m], ``heel_x``, the rear heel's [m], and ``pitch``,
@@ -118,6 +125,8 @@ def push_response(
     slowest = np.full(worlds, np.inf)
     pitch_peak = np.zeros(worlds)
     steps = round(seconds / env.control_dt) - 1  # the last step truncates every episode
+    step_phase = np.zeros(worlds)
+    step_duration = config.gait_config.step_duration
     traces = {name: np.full((steps, worlds), np.nan) for name in ("com_x", "com_height", "heel_x", "pitch")}
     peak = np.asarray(config.actuator.peak_torques(RobotConfig(name=config.robot)))  # (joint,) [N·m]
     for name, columns in (
@@ -150,6 +159,9 @@ def push_response(
         ):
             traces[name][step] = np.where(walking[:, None], value, np.nan)
         t = (step + 1) * env.control_dt
+        clock = env.episodes.gait_clock.numpy()  # (world,) [s], the clock this step ended at
+        beginning = (t - env.control_dt < start) & (start <= t)  # the push began within this step
+        step_phase = np.where(beginning, (clock % step_duration) / step_duration, step_phase)
         speed = (info["command_error_m_s"] + info["command_m_s"]).cpu().numpy()  # v_x [m/s]
         pushed = walking & (t >= start)
         slowest = np.where(pushed, np.minimum(slowest, speed), slowest)
@@ -157,7 +169,7 @@ def push_response(
         fell = walking & terminated.cpu().numpy()
         fell_after = np.where(fell, t - start, fell_after)
         walking &= ~fell
-    return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, traces)
+    return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, step_phase, traces)
 
 
 def around_push(traces: dict[str, np.ndarray], start: np.ndarray, dt: float) -> tuple[np.ndarray, dict]:
@@ -223,6 +235,12 @@ def plot(times: np.ndarray, aligned: dict, groups: dict[str, np.ndarray], force:
     plt.close(fig)
 
 
+def phase_edges(double_support: float) -> np.ndarray:
+    """Edges of the step phases the falls are counted in: [0, double_support), then :data:`SWING_THIRDS` equal parts
+    of [double_support, 1]."""
+    return np.concatenate([[0.0], np.linspace(double_support, 1.0, SWING_THIRDS + 1)])
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", required=True)
@@ -266,6 +284,15 @@ def main():
             f"speed {np.median(r.slowest[mine]):.2f} m/s (median), pelvis pitch peak "
             f"{np.median(r.pitch_peak[mine]):.0f} deg (median; + forwards)"
         )
+        edges = phase_edges(r.config.gait_config.double_support)
+        part = np.digitize(r.step_phase, edges[1:-1])  # (world,): 0 double support, then the swing's parts
+        cells = ", ".join(
+            f"{label} {int((fell & mine & (part == k)).sum())} of {int((mine & (part == k)).sum())}"
+            for k, label in enumerate(
+                ["double support", *(f"swing {j + 1}/{SWING_THIRDS}" for j in range(SWING_THIRDS))]
+            )
+        )
+        print(f"  fell by the gait's step phase at the push's start: {cells}")
     groups = {
         "backwards, fell": counted & (r.direction < 0) & fell,
         "backwards, walked on": counted & (r.direction < 0) & ~fell,
