@@ -8,7 +8,8 @@
 #          condition EVAL_SET (--eval-set assignments; default: soft soil, flat, commands redrawn in [0.5, 1.5] m/s,
 #          3 pushes of 80 N: the best checkpoint is the one that falls least there, and the curves' time to target
 #          is that mix's; EVAL_SET="" evaluates the training env itself, with full pushes);
-#          RESUME=1 continues the runs in OUT up to WALL seconds in all;
+#          RESUME=1 continues the runs in OUT up to WALL seconds in all; INIT_FROM=CHECKPOINT starts each run from
+#          that checkpoint's weights instead (a fine-tune: --init-from);
 #   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition, in the groups of EVALS (default
 #          "speeds grounds soils pushes"): speeds, commanded 0.5 / 1.0 / 1.5 m/s on soft soil; at 1.0 m/s,
 #          grounds: slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m; soils: mid, lete_sand and
@@ -28,7 +29,8 @@
 # PARTS names the parts to run (default "train eval"); each part reads what the earlier ones wrote under OUT.
 # A SIGTERM or SIGINT to the script (e.g. from `timeout`) reaches every run it started: each training writes its
 # checkpoint (continue with RESUME=1), and the script exits once they have.
-# usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1] [EVALS="speeds pushes"] [ROBOT=biped7]
+# usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1 | INIT_FROM=CHECKPOINT]
+#        [EVALS="speeds pushes"] [ROBOT=biped7]
 #        [PARTS="train eval study video push"] bash benchmarks/command_walk.sh
 set -u
 stop() {
@@ -66,7 +68,8 @@ train() {
     warpbiped train $TASK --seed "$seed" --num-worlds "${NUM_WORLDS:-4096}" --eval-worlds 256 --eval-every-s "${EVAL_EVERY:-90}" \
       --eval-seconds "${EVAL_SECONDS:-30}" $EVAL_ARGS \
       --total-steps 2000000000 --set train.max_wall_s="$WALL" \
-      --out "$OUT/runs/seed$seed" ${RESUME:+--resume} >> "$OUT/train_seed$seed.log" 2>&1 &
+      --out "$OUT/runs/seed$seed" ${RESUME:+--resume} ${INIT_FROM:+--init-from "$INIT_FROM"} \
+      >> "$OUT/train_seed$seed.log" 2>&1 &
   done
   wait
   tail -n 2 "$OUT"/train_seed*.log | cut -c1-400

@@ -1,4 +1,5 @@
-"""benchmarks/command_walk.sh passes a SIGTERM on to the runs it started and waits for them."""
+"""benchmarks/command_walk.sh: it passes a SIGTERM on to the runs it started and waits for them, and hands INIT_FROM
+to each training."""
 
 import os
 import shutil
@@ -21,18 +22,32 @@ sleep 60 & wait
 """
 
 
-@pytest.mark.skipif(sys.platform == "win32" or shutil.which("bash") is None, reason="needs bash")
-def test_a_sigterm_reaches_every_training_and_the_script_waits_for_their_checkpoints(tmp_path):
+RECORD_ARGS = """#!/usr/bin/env bash
+# a training that writes its arguments next to its --out folder
+out=""; for a in "$@"; do [ "$prev" = --out ] && out=$a; prev=$a; done
+echo "$@" > "$out.args"
+"""
+
+NEEDS_BASH = pytest.mark.skipif(sys.platform == "win32" or shutil.which("bash") is None, reason="needs bash")
+
+
+def script_env(tmp_path: Path, warpbiped: str, **variables: str) -> dict:
+    """The environment of a script run whose PATH finds ``warpbiped`` (the script's text) and a fake nvidia-smi,
+    with OUT under ``tmp_path``, the seeds 0 and 1, the train part only, and ``variables``."""
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
-    for name, text in (("warpbiped", FAKE_TRAIN), ("nvidia-smi", "#!/usr/bin/env bash\necho fake card\n")):
+    for name, text in (("warpbiped", warpbiped), ("nvidia-smi", "#!/usr/bin/env bash\necho fake card\n")):
         (bin_dir / name).write_text(text)
         (bin_dir / name).chmod(0o755)
-    out = tmp_path / "out"
-    env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ['PATH']}", "OUT": str(out), "SEEDS": "0 1"}
-    env["PARTS"] = "train"
+    path = f"{bin_dir}{os.pathsep}{os.environ['PATH']}"
+    return {**os.environ, "PATH": path, "OUT": str(tmp_path / "out"), "SEEDS": "0 1", "PARTS": "train", **variables}
+
+
+@NEEDS_BASH
+def test_a_sigterm_reaches_every_training_and_the_script_waits_for_their_checkpoints(tmp_path):
+    env = script_env(tmp_path, FAKE_TRAIN)
     script = subprocess.Popen(["bash", str(SCRIPT)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    runs = [out / "runs" / f"seed{seed}" for seed in (0, 1)]
+    runs = [tmp_path / "out" / "runs" / f"seed{seed}" for seed in (0, 1)]
     deadline = time.monotonic() + 30.0
     while not all(Path(f"{run}.started").exists() for run in runs):
         assert script.poll() is None and time.monotonic() < deadline, "the trainings did not start"
@@ -40,3 +55,12 @@ def test_a_sigterm_reaches_every_training_and_the_script_waits_for_their_checkpo
     script.send_signal(signal.SIGTERM)  # to the script alone: it must pass the signal on
     assert script.wait(timeout=30) == 128 + signal.SIGTERM
     assert [Path(f"{run}.checkpoint").exists() for run in runs] == [True, True]
+
+
+@NEEDS_BASH
+def test_init_from_reaches_every_training(tmp_path):
+    env = script_env(tmp_path, RECORD_ARGS, INIT_FROM="some dir/best.pt")
+    subprocess.run(["bash", str(SCRIPT)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    for seed in (0, 1):
+        args = (tmp_path / "out" / "runs" / f"seed{seed}.args").read_text()
+        assert "--init-from some dir/best.pt" in args and "--resume" not in args
