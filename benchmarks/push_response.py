@@ -47,6 +47,9 @@ MEDIAN_WORLDS = 5
 SWING_THIRDS = 3
 """The swing of a step is split into this many equal parts for the falls by step phase."""
 
+PHASE_LABELS = ("double support", *(f"swing {j + 1}/{SWING_THIRDS}" for j in range(SWING_THIRDS)))
+"""The step phases' names, in the order of :func:`phase_edges`."""
+
 
 def pelvis_pitch(env: BipedEnv, body_q: np.ndarray) -> np.ndarray:
     """Each world's pelvis pitch atan2(up_x, up_z) [deg] (+: leaning forward), ``(world,)``."""
@@ -241,6 +244,15 @@ def phase_edges(double_support: float) -> np.ndarray:
     return np.concatenate([[0.0], np.linspace(double_support, 1.0, SWING_THIRDS + 1)])
 
 
+def falls_by_phase(step_phase: np.ndarray, fell: np.ndarray, mine: np.ndarray, double_support: float) -> str:
+    """Per step phase, "PHASE k of n": of the n worlds of ``mine`` whose push began in that phase, k fell."""
+    part = np.digitize(step_phase, phase_edges(double_support)[1:-1])  # (world,): 0 double support, then the swing
+    return ", ".join(
+        f"{label} {int((fell & mine & (part == k)).sum())} of {int((mine & (part == k)).sum())}"
+        for k, label in enumerate(PHASE_LABELS)
+    )
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", required=True)
@@ -284,14 +296,7 @@ def main():
             f"speed {np.median(r.slowest[mine]):.2f} m/s (median), pelvis pitch peak "
             f"{np.median(r.pitch_peak[mine]):.0f} deg (median; + forwards)"
         )
-        edges = phase_edges(r.config.gait_config.double_support)
-        part = np.digitize(r.step_phase, edges[1:-1])  # (world,): 0 double support, then the swing's parts
-        cells = ", ".join(
-            f"{label} {int((fell & mine & (part == k)).sum())} of {int((mine & (part == k)).sum())}"
-            for k, label in enumerate(
-                ["double support", *(f"swing {j + 1}/{SWING_THIRDS}" for j in range(SWING_THIRDS))]
-            )
-        )
+        cells = falls_by_phase(r.step_phase, fell, mine, r.config.gait_config.double_support)
         print(f"  fell by the gait's step phase at the push's start: {cells}")
     groups = {
         "backwards, fell": counted & (r.direction < 0) & fell,

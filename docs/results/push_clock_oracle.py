@@ -21,7 +21,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from checkpoint_env import soft_flat_config  # noqa: E402
-from push_response import TRACE_WINDOW, phase_edges  # noqa: E402
+from push_response import TRACE_WINDOW, falls_by_phase  # noqa: E402
 
 from warpbiped.env import BipedEnv  # noqa: E402
 from warpbiped.train.algorithms import load_policy  # noqa: E402
@@ -31,7 +31,7 @@ TRAINED_REACH = 0.9
 """The slowing reach the policy was trained with."""
 
 
-def falls_by_phase(reach: float, rules: list[tuple[float, float, float, float]], worlds: int, seconds: float):
+def oracle_pushes(reach: float, rules: list[tuple[float, float, float, float]], worlds: int, seconds: float):
     """(step phase at the push's start, push direction, fell, counted) per world, ``(world,)`` each."""
     config = soft_flat_config(str(CHECKPOINT), 1.0, seconds, seed=5)
     pushes = dataclasses.replace(config.pushes, count=1, force=80.0, earliest=3.0, curriculum_step=0.0)
@@ -74,16 +74,11 @@ def main():
         parser.error(f"--rule {args.rule!r}: each must be LO:HI:HOLD:A, four numbers")
     if any(len(rule) != 4 for rule in rules):
         parser.error(f"--rule {args.rule!r}: each must be LO:HI:HOLD:A, four numbers")
-    phase, direction, fell, counted, double_support = falls_by_phase(args.reach, rules, args.worlds, args.seconds)
-    part = np.digitize(phase, phase_edges(double_support)[1:-1])
-    labels = ["double support", "swing 1/3", "swing 2/3", "swing 3/3"]
+    phase, direction, fell, counted, double_support = oracle_pushes(args.reach, rules, args.worlds, args.seconds)
     print(f"reach {args.reach:g}, rules {args.rule or 'none'}")
     for sign, name in ((-1.0, "backwards"), (1.0, "forwards")):
         mine = counted & (direction == sign)
-        cells = ", ".join(
-            f"{label} {int((fell & mine & (part == k)).sum())} of {int((mine & (part == k)).sum())}"
-            for k, label in enumerate(labels)
-        )
+        cells = falls_by_phase(phase, fell, mine, double_support)
         print(f"  {name}: {int((fell & mine).sum())} of {int(mine.sum())} fell; {cells}")
 
 
