@@ -300,7 +300,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         time is up. The command of the coming step is stored in ``commands.speed`` (and observed), v_x - v_cmd of this
         one in ``commands.error``. The gait clock advances by r s control_dt (s: the clock action's ``clock_scale``,
         negative where it runs the gait backwards), wrapped into [0, period), and its rate r moves towards the coming
-        command's
+        command's; the observed foot forces become beta F + (1 - beta) F_seen (beta: ``rules.foot_force_filter``)
         (:func:`~warpbiped.kernels.joint_control.next_gait_rate`).
         """
         world = wp.tid()
@@ -309,6 +309,10 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         episodes.length[world] = episodes.length[world] + 1
         clock = episodes.gait_clock[world] + episodes.gait_rate[world] * buffers.clock_scale[world] * rules.control_dt
         episodes.gait_clock[world] = clock - gait.period * wp.floor(clock / gait.period)
+        for foot in range(2):
+            seen = episodes.foot_force_seen[world, foot]
+            beta = rules.foot_force_filter
+            episodes.foot_force_seen[world, foot] = beta * buffers.foot_force[world, foot] + (1.0 - beta) * seen
         m = measure(tables, rules, episodes, state, buffers, commands, world)
         commands.speed[world] = m.next_command
         episodes.gait_rate[world] = next_gait_rate(gait, episodes.gait_rate[world], m.next_command, rules.control_dt)
@@ -424,6 +428,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         for foot in range(2):
             buffers.foot_force[world, foot] = 0.0
             buffers.foot_load[world, foot] = 0.0
+            episodes.foot_force_seen[world, foot] = 0.0
         buffers.effort[world] = 0.0
         m = measure(tables, rules, episodes, state, buffers, commands, world)
         commands.speed[world] = m.next_command

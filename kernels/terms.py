@@ -143,8 +143,8 @@ def observe_pelvis_yaw_rate(m: Any, k: int) -> float:
 
 @wp.func
 def observe_foot_force(m: Any, k: int) -> float:
-    """Soil normal force / (M g)."""
-    return m.foot_force[k] * m.inverse_weight
+    """Observed soil normal force (through the sensor filter) / (M g)."""
+    return m.foot_force_seen[k] * m.inverse_weight
 
 
 @wp.func
@@ -201,7 +201,10 @@ OBSERVATION_TERMS = (
     ObservationTerm("pelvis_yaw", observe_pelvis_yaw, "pelvis (root) heading from the world's +x [rad], + turned left"),
     ObservationTerm("pelvis_yaw_rate", observe_pelvis_yaw_rate, "pelvis (root) yaw rate about the vertical [rad/s]"),
     ObservationTerm(
-        "foot_force", observe_foot_force, "soil normal force on each foot [body weights]", ("left", "right")
+        "foot_force",
+        observe_foot_force,
+        "soil normal force on each foot, through the sensor filter `foot_force_filter` [body weights]",
+        ("left", "right"),
     ),
     ObservationTerm(
         "gait_phase",
@@ -403,6 +406,8 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         """Mean squared normalised joint torque over the control step."""
         foot_force: wp.vec2
         """Mean soil normal force on the left and right foot [N]."""
+        foot_force_seen: wp.vec2
+        """The observed soil normal force on each foot, through the sensor filter [N]."""
         foot_slip: float
         """sum over loaded feet of the squared horizontal foot speed [m²/s²]."""
         gait_phase: float
@@ -470,6 +475,7 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         m.previous_action = joint_vector(buffers.previous, world)
         m.effort = buffers.effort[world]
         m.foot_force = wp.vec2(buffers.foot_force[world, 0], buffers.foot_force[world, 1])
+        m.foot_force_seen = wp.vec2(episodes.foot_force_seen[world, 0], episodes.foot_force_seen[world, 1])
         slip = float(0.0)
         flight = float(1.0)
         for f in range(2):

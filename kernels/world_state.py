@@ -127,6 +127,9 @@ class Episodes:
     """Rate of the gait clock over the control step [-]: 1, or v_g / v when the gait follows the command."""
     height_start: wp.array(dtype=float)
     """Centre-of-mass height above the undeformed ground under it at the episode's start [m]."""
+    foot_force_seen: wp.array2d(dtype=float)
+    """The observed soil normal force on each foot [N], ``(world, 2)``: the control steps' mean forces through the
+    sensor filter (``EpisodeRules.foot_force_filter``); 0 at the episode's start."""
 
 
 @wp.struct
@@ -181,6 +184,8 @@ class EpisodeRules:
     """Period of the gait clock [s] (the gait phase is 2 pi gait_clock / period)."""
     inverse_weight: float
     """1 / (M g) [1/N]: foot forces are observed in body weights."""
+    foot_force_filter: float
+    """Weight beta in (0, 1] of a control step's mean foot force in the observed one (1: unfiltered)."""
     columns: wp.array(dtype=int)
     """First observation column of each term of :data:`OBSERVATION_TERMS`, -1 where not observed, ``(terms,)``."""
     weights: wp.array(dtype=float)

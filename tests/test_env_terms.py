@@ -84,6 +84,24 @@ def test_named_columns_hold_the_named_quantities():
             assert obs[world, column].item() == pytest.approx(expected[name], rel=1e-4, abs=1e-5), name
 
 
+def test_the_observed_foot_force_is_the_step_means_through_the_sensor_filter():
+    """foot_force_filter beta = 0.4: F_seen,t = beta F_t + (1 - beta) F_seen,t-1 from 0 at the reset, F_t the control
+    step's mean soil force (info["foot_force_n"]), observed in body weights; beta = 1 observes F_t itself."""
+    config = EnvConfig(terrain=SMALL, seed=3, foot_force_filter=0.4)
+    env = BipedEnv(2, "cpu", config)
+    obs, _ = env.reset()
+    columns = [observation_names(config).index(f"foot_force_{side}") for side in ("left", "right")]
+    assert torch.all(obs[:, columns] == 0.0)
+    seen = np.zeros((2, 2))
+    for _ in range(5):
+        obs, *_, info = env.step(torch.zeros(2, env.action_dim))
+        seen = 0.4 * info["foot_force_n"].numpy() / RobotConfig().weight + 0.6 * seen
+        np.testing.assert_allclose(obs[:, columns].numpy(), seen, rtol=1e-5, atol=1e-7)
+    assert seen.min() > 0.05  # the robot stands on its feet: the filter has something to filter
+    with pytest.raises(ValueError, match="foot_force_filter=0.0 must be in"):
+        EnvConfig(foot_force_filter=0.0)
+
+
 def test_study_observation_is_the_studys_26_values_in_order():
     names = observation_names(EnvConfig(observation="study"))
     joints = list(JOINT_NAMES)

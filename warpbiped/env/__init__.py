@@ -321,6 +321,10 @@ class EnvConfig:
     ``clock_slow_reach`` lets it), so that the policy can put a foot down sooner or later than the reference gait (a
     policy modulating its trajectory generator, Iscen et al. 2018); the foot placement still aims at the speed
     r v_gait. 0: no such action."""
+    foot_force_filter: float = 1.0
+    """The foot-force sensor's first-order filter: each control step the observed soil normal force on a foot
+    becomes beta F + (1 - beta) F_seen, F the step's mean force, beta in (0, 1] this weight (a time constant of
+    control_dt (1 - beta) / beta; 1: the step's mean itself). The stance and flight measures use F unfiltered."""
     clock_slow_reach: float = 0.0
     """With a clock action: the reach s of its slowing half, a_c < 0, in [0, 2): there the clock runs at r (1 + s a_c),
     s = max(``clock_action``, ``clock_slow_reach``) (0: as far as ``clock_action``). Past 1 the clock can run
@@ -417,6 +421,8 @@ class EnvConfig:
                 f"env clock_action={self.clock_action!r} needs the gait reference (its clock), not "
                 f"reference={self.reference!r}"
             )
+        if not (math.isfinite(self.foot_force_filter) and 0.0 < self.foot_force_filter <= 1.0):
+            raise ValueError(f"env foot_force_filter={self.foot_force_filter!r} must be in (0, 1] (1: unfiltered)")
         if not (math.isfinite(self.clock_slow_reach) and 0.0 <= self.clock_slow_reach < 2.0):
             raise ValueError(f"env clock_slow_reach={self.clock_slow_reach!r} must be in [0, 2)")
         if self.clock_slow_reach > 0.0 and self.clock_action == 0.0:
@@ -772,6 +778,7 @@ class BipedEnv:
         r.rigid_ground = int(c.soil == RIGID)
         r.gait_period = c.gait_config.period
         r.inverse_weight = 1.0 / self.robot.weight
+        r.foot_force_filter = c.foot_force_filter
         r.columns = self._ints(observation_columns(c))  # (observation terms,)
         r.weights = wp.array(c.rewards.values(), dtype=float, device=self.wp_device)  # (reward terms,)
         return r
@@ -785,6 +792,7 @@ class BipedEnv:
         e.com_start, e.com_prev = self._zeros(n, dtype=wp.vec3), self._zeros(n, dtype=wp.vec3)
         e.gait_offset, e.gait_clock, e.height_start = self._zeros(n), self._zeros(n), self._zeros(n)
         e.gait_rate = self._ones(n)
+        e.foot_force_seen = self._zeros(n, 2)  # (world, foot) the observed soil normal force [N]
         return e
 
     def _reset_noise(self) -> kernels.ResetNoise:
