@@ -108,16 +108,36 @@ class PushResponse:
     residual a τ_peak; and ``action`` ``(step, world, action)``, the action in [-1, 1]."""
 
 
-def push_response(
-    checkpoint: str, force: float, command: float, worlds: int, seconds: float, after: float, device, assignments=()
-) -> PushResponse:
-    """Walk ``worlds`` worlds of the checkpoint's soft flat env (:func:`soft_flat_config`, changed by
-    ``assignments``, ``env.FIELD=VALUE``) with one push each, and record what it did."""
+def one_push_config(
+    checkpoint: str, force: float, command: float, seconds: float, after: float, assignments=()
+) -> EnvConfig:
+    """The checkpoint's soft flat env (:func:`soft_flat_config`) with one push per world of ``force`` [N] at a
+    uniform time after ``after`` [s] and no push curriculum, changed by ``assignments`` (``env.FIELD=VALUE``)."""
     config = soft_flat_config(checkpoint, command, seconds, seed=5)
     config = dataclasses.replace(
         config, pushes=dataclasses.replace(config.pushes, count=1, force=force, earliest=after, curriculum_step=0.0)
     )
-    config = apply_overrides({"env": config}, list(assignments))["env"]
+    return apply_overrides({"env": config}, list(assignments))["env"]
+
+
+def step_phase(env: BipedEnv) -> np.ndarray:
+    """Each world's reference gait step phase at its gait clock, in [0, 1) (see :attr:`PushResponse.step_phase`),
+    ``(world,)``."""
+    step_duration = env.config.gait_config.step_duration
+    return (env.episodes.gait_clock.numpy() % step_duration) / step_duration
+
+
+def counted_pushes(start: np.ndarray, seconds: float, dt: float) -> np.ndarray:
+    """The pushes counted, ``(world,)``: those whose episode of ``seconds`` outlasts the push's start ``start`` [s]
+    by the traces' window (and so by :data:`LIMIT_WINDOW_S`: the limit shares' steps are all recorded)."""
+    return start + TRACE_WINDOW[1] <= seconds - dt
+
+
+def push_response(
+    checkpoint: str, force: float, command: float, worlds: int, seconds: float, after: float, device, assignments=()
+) -> PushResponse:
+    """Walk ``worlds`` worlds of :func:`one_push_config` with one push each, and record what it did."""
+    config = one_push_config(checkpoint, force, command, seconds, after, assignments)
     env = BipedEnv(worlds, device, config)
     policy = load_policy(checkpoint, torch.device(env.device))
     obs, info = env.reset()
@@ -128,8 +148,7 @@ def push_response(
     slowest = np.full(worlds, np.inf)
     pitch_peak = np.zeros(worlds)
     steps = round(seconds / env.control_dt) - 1  # the last step truncates every episode
-    step_phase = np.zeros(worlds)
-    step_duration = config.gait_config.step_duration
+    phase_at_push = np.zeros(worlds)
     traces = {name: np.full((steps, worlds), np.nan) for name in ("com_x", "com_height", "heel_x", "pitch")}
     peak = np.asarray(config.actuator.peak_torques(RobotConfig(name=config.robot)))  # (joint,) [N·m]
     for name, columns in (
@@ -162,9 +181,8 @@ def push_response(
         ):
             traces[name][step] = np.where(walking[:, None], value, np.nan)
         t = (step + 1) * env.control_dt
-        clock = env.episodes.gait_clock.numpy()  # (world,) [s], the clock this step ended at
         beginning = (t - env.control_dt < start) & (start <= t)  # the push began within this step
-        step_phase = np.where(beginning, (clock % step_duration) / step_duration, step_phase)
+        phase_at_push = np.where(beginning, step_phase(env), phase_at_push)  # at the clock this step ended at
         speed = (info["command_error_m_s"] + info["command_m_s"]).cpu().numpy()  # v_x [m/s]
         pushed = walking & (t >= start)
         slowest = np.where(pushed, np.minimum(slowest, speed), slowest)
@@ -172,7 +190,7 @@ def push_response(
         fell = walking & terminated.cpu().numpy()
         fell_after = np.where(fell, t - start, fell_after)
         walking &= ~fell
-    return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, step_phase, traces)
+    return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, phase_at_push, traces)
 
 
 def around_push(traces: dict[str, np.ndarray], start: np.ndarray, dt: float) -> tuple[np.ndarray, dict]:
@@ -278,8 +296,7 @@ def main():
     except (FileNotFoundError, ValueError) as error:  # a missing checkpoint, a bad --set
         parser.error(str(error))
     r, dt = response, response.config.control_dt
-    counted = r.start + TRACE_WINDOW[1] <= args.seconds - dt  # the episode outlasts the push by the window (and
-    # so by LIMIT_WINDOW_S: the limit shares' steps are all recorded)
+    counted = counted_pushes(r.start, args.seconds, dt)
     print(
         f"{int(counted.sum())} of {args.worlds} pushes began at least {TRACE_WINDOW[1]:g} s before their episode's "
         "end; the others are left out"

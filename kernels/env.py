@@ -309,9 +309,9 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         episodes.length[world] = episodes.length[world] + 1
         clock = episodes.gait_clock[world] + episodes.gait_rate[world] * buffers.clock_scale[world] * rules.control_dt
         episodes.gait_clock[world] = clock - gait.period * wp.floor(clock / gait.period)
+        beta = rules.foot_force_filter
         for foot in range(2):
             seen = episodes.foot_force_seen[world, foot]
-            beta = rules.foot_force_filter
             episodes.foot_force_seen[world, foot] = beta * buffers.foot_force[world, foot] + (1.0 - beta) * seen
         m = measure(tables, rules, episodes, state, buffers, commands, world)
         commands.speed[world] = m.next_command

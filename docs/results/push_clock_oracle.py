@@ -12,7 +12,6 @@ runs at r (1 + R A), backwards for R A < -1). Prints the falls by step phase, as
 """
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -20,8 +19,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from checkpoint_env import soft_flat_config  # noqa: E402
-from push_response import TRACE_WINDOW, falls_by_phase  # noqa: E402
+from push_response import counted_pushes, falls_by_phase, one_push_config, step_phase  # noqa: E402
 
 from warpbiped.env import BipedEnv  # noqa: E402
 from warpbiped.train.algorithms import load_policy  # noqa: E402
@@ -33,15 +31,12 @@ TRAINED_REACH = 0.9
 
 def oracle_pushes(reach: float, rules: list[tuple[float, float, float, float]], worlds: int, seconds: float):
     """(step phase at the push's start, push direction, fell, counted) per world, ``(world,)`` each."""
-    config = soft_flat_config(str(CHECKPOINT), 1.0, seconds, seed=5)
-    pushes = dataclasses.replace(config.pushes, count=1, force=80.0, earliest=3.0, curriculum_step=0.0)
-    config = dataclasses.replace(config, clock_slow_reach=reach, pushes=pushes)
+    config = one_push_config(str(CHECKPOINT), 80.0, 1.0, seconds, 3.0, [f"env.clock_slow_reach={reach}"])
     env = BipedEnv(worlds, "cpu", config)
     policy = load_policy(str(CHECKPOINT), torch.device("cpu"))
     obs, _ = env.reset()
     schedule = env.push_schedule()[:, 0]  # (world, 4): start [s], force (x, y, z) [N]
     start, direction = schedule[:, 0], np.sign(schedule[:, 1])
-    step_duration = config.gait_config.step_duration
     phase = np.full(worlds, np.nan)
     fell = np.zeros(worlds, dtype=bool)
     for step in range(round(seconds / env.control_dt) - 1):
@@ -54,10 +49,9 @@ def oracle_pushes(reach: float, rules: list[tuple[float, float, float, float]], 
             ruled = (direction < 0) & (phase >= low) & (phase < high) & (start <= t) & (t < start + hold)
             action[torch.from_numpy(ruled), -1] = forced
         obs, _, terminated, _, _ = env.step(action)
-        now = env.episodes.gait_clock.numpy()
-        phase = np.where(np.isnan(phase) & (t + env.control_dt >= start), (now % step_duration) / step_duration, phase)
+        phase = np.where(np.isnan(phase) & (t + env.control_dt >= start), step_phase(env), phase)
         fell |= terminated.numpy() & ~fell
-    counted = start + TRACE_WINDOW[1] <= seconds - env.control_dt
+    counted = counted_pushes(start, seconds, env.control_dt)
     return phase, direction, fell, counted, config.gait_config.double_support
 
 
