@@ -4,6 +4,7 @@
     python benchmarks/train_throughput.py --device cuda:0 --algos td3 --set algo.cuda_graph=true
     python benchmarks/train_throughput.py --device cpu --num-worlds 4 --seconds 10 --algos ddpg,td3,ppo
     python benchmarks/train_throughput.py --device cuda:0 --algos ppo --task command --set env.robot=biped11
+    python benchmarks/train_throughput.py --device cuda:0 --algos ppo --task command --seconds 10 --profile 25
 
 For each algorithm, on one env (``--soil``, ``--gait``, ``--task``, the algorithm's ``--preset``, then ``--set``
 overrides of the ``algo``, ``train`` and ``env`` sections, as in ``warpbiped train``): first ``--seconds`` of env
@@ -11,12 +12,15 @@ steps with uniformly random actions (env only), then ``--seconds`` of training (
 metrics; no checkpoints but the last). Prints one JSON line per algorithm: the device's name, the task and robot,
 transitions/s and physics world-steps/s (transitions × physics steps per control step) of both, and their ratio.
 Training throughput is that of the metrics rows after the first (which holds compilation, graph capture and the
-random-action warm-up).
+random-action warm-up). ``--profile ROWS`` runs the training measurement under ``torch.profiler`` and prints, before
+its JSON line, the ROWS operators with the most self CUDA time and the ROWS with the most self CPU time (the env's
+CUDA graph replays as kernels of its own names).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import tempfile
 import time
@@ -61,6 +65,24 @@ def training(
     return (summary["transitions_per_s"] if rate is None else rate), summary
 
 
+@contextlib.contextmanager
+def profiled(rows: int):
+    """Profile CPU and CUDA activity inside the block and print the ``rows`` top operators by self CUDA time and by
+    self CPU time when it closes; ``rows`` 0: no profiling."""
+    if rows == 0:
+        yield
+        return
+    activities, keys = [torch.profiler.ProfilerActivity.CPU], ["self_cpu_time_total"]
+    if torch.cuda.is_available():
+        activities.append(torch.profiler.ProfilerActivity.CUDA)
+        keys.insert(0, "self_cuda_time_total")
+    with torch.profiler.profile(activities=activities) as profiler:
+        yield
+    averages = profiler.key_averages()
+    for key in keys:
+        print(averages.table(sort_by=key, row_limit=rows), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--device", default="cuda:0" if torch.cuda.is_available() else "cpu")
@@ -81,9 +103,14 @@ def main() -> None:
     parser.add_argument(
         "--task", default="study", choices=sorted(TASKS), help="the training task, as in warpbiped train"
     )
+    parser.add_argument(
+        "--profile", type=int, default=0, metavar="ROWS", help="print the training's top ROWS operators (0: off)"
+    )
     args = parser.parse_args()
     if args.num_worlds < 1 or args.seconds <= 0 or args.log_every < 1:
         parser.error("--num-worlds, --seconds and --log-every must be positive")
+    if args.profile < 0:
+        parser.error(f"--profile must be >= 0, got {args.profile}")
     preset = args.preset or ("fast" if args.device.startswith("cuda") else "cpu")
     assignments = [*TASKS[args.task], *args.set]
     env_assignments = [a for a in assignments if a.startswith("env.")]
@@ -96,7 +123,10 @@ def main() -> None:
     substeps = env_config.substeps
     for algo in args.algos.split(","):
         env_rate = env_only(env, args.seconds)
-        train_rate, summary = training(env, algo, preset, learner_assignments, env_config, args.seconds, args.log_every)
+        with profiled(args.profile):
+            train_rate, summary = training(
+                env, algo, preset, learner_assignments, env_config, args.seconds, args.log_every
+            )
         print(
             json.dumps(
                 {
