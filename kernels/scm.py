@@ -936,51 +936,79 @@ def neighbour(i: int, j: int, side: int):
     return wp.vec2i(i + (side % 2) * (side - 2), j + ((side + 1) % 2) * (side - 1))
 
 
-@wp.kernel
-def propagate_labels(
-    grid: SoilGrid,
-    windows: ShapeWindows,
-    patches: ContactPatches,
-    step_counter: wp.array(dtype=int),
-    changed: wp.array(dtype=int),
-):
-    """label <- min(label, labels of loaded 4-neighbours, label of the node the label names); changed <- 1
-    where a label went down.
+@wp.func
+def patch_root(patches: ContactPatches, world: int, label: int):
+    """Root of the patch tree through ``label``: follow label -> label of the node it names while that is
+    smaller; a root names itself."""
+    ny = patches.label.shape[2]
+    root = int(label)
+    parent = patches.label[world, root / ny, root % ny]
+    while parent < root:
+        root = parent
+        parent = patches.label[world, root / ny, root % ny]
+    return root
 
-    Repeated until no label changes, this converges to the smallest flat slot index of each connected patch
-    (its root).
-    """
+
+@wp.func
+def join_patches(patches: ContactPatches, world: int, a: int, b: int):
+    """Union of the trees through labels ``a`` and ``b``: the larger root is linked under the smaller by an atomic
+    min, retried from the value it met until both reach one root (Playne and Hawick 2018, "A new algorithm for
+    parallel connected-component labelling on GPUs"), so that every root stays the smallest label of its tree."""
+    ny = patches.label.shape[2]
+    x = int(a)
+    y = int(b)
+    joined = bool(False)
+    while not joined:
+        x = patch_root(patches, world, x)
+        y = patch_root(patches, world, y)
+        if x == y:
+            joined = True
+        else:
+            high = wp.max(x, y)
+            low = wp.min(x, y)
+            met = wp.atomic_min(patches.label, world, high / ny, high % ny, low)
+            joined = met == high
+            x = met
+            y = low
+
+
+@wp.kernel
+def join_neighbour_patches(
+    grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)
+):
+    """Join each loaded owned node's patch tree with those of its loaded neighbours (i, j-1) and (i-1, j): every
+    4-neighbour pair of loaded nodes once, since every loaded node is owned by one window. After it each patch is
+    one tree rooted at its smallest flat slot index."""
     world, k, lane = wp.tid()
     step = step_counter[0]
+    ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step)
         if node[2] >= 0:
-            old = patches.label[world, node[2], node[3]]
-            label = old
-            for side in range(4):
+            for side in range(2):
                 n = neighbour(node[0], node[1], side)
                 if in_contact(grid, world, n[0], n[1], step):
                     slot = node_slot(grid, n[0], n[1])
-                    label = wp.min(label, patches.label[world, slot[0], slot[1]])
-            named = label_slot(patches, label)
-            label = wp.min(label, patches.label[world, named[0], named[1]])
-            if label < old:
-                patches.label[world, node[2], node[3]] = label
-                changed[0] = 1
+                    join_patches(patches, world, node[2] * ny + node[3], slot[0] * ny + slot[1])
 
 
 @wp.kernel
-def clear_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
-    """Zero the area and perimeter sums at each patch root."""
+def flatten_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
+    """label <- root of the node's patch tree (after :func:`join_neighbour_patches`); zero the area and perimeter
+    sums at each root."""
     world, k, lane = wp.tid()
     ny = grid.node.shape[2]
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step_counter[0])
-        if node[2] >= 0 and patches.label[world, node[2], node[3]] == node[2] * ny + node[3]:
-            patches.area[world, node[2], node[3]] = 0.0
-            patches.perimeter[world, node[2], node[3]] = 0.0
+        if node[2] >= 0:
+            own = node[2] * ny + node[3]
+            root = patch_root(patches, world, own)
+            patches.label[world, node[2], node[3]] = root
+            if root == own:
+                patches.area[world, node[2], node[3]] = 0.0
+                patches.perimeter[world, node[2], node[3]] = 0.0
 
 
 @wp.func

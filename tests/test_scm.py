@@ -266,6 +266,64 @@ def test_two_separate_feet_make_two_patches_with_their_own_width():
         assert f[body, 2] / (lx * ly) == pytest.approx((COHESIVE.k_c / b + COHESIVE.k_phi) * 0.03**1.1, rel=0.02)
 
 
+def four_connected_minima(mask: np.ndarray) -> np.ndarray:
+    """Flood fill of a ``(nx, ny)`` bool mask: each True node's smallest flat index i * ny + j over its
+    4-connected component, -1 elsewhere."""
+    ny = mask.shape[1]
+    minimum = np.full(mask.shape, -1)
+    for start in zip(*np.nonzero(mask)):
+        if minimum[start] >= 0:
+            continue
+        component, frontier = [start], [start]
+        minimum[start] = 0
+        while frontier:
+            i, j = frontier.pop()
+            for n in ((i - 1, j), (i + 1, j), (i, j - 1), (i, j + 1)):
+                if 0 <= n[0] < mask.shape[0] and 0 <= n[1] < ny and mask[n] and minimum[n] < 0:
+                    minimum[n] = 0
+                    component.append(n)
+                    frontier.append(n)
+        minimum[tuple(np.transpose(component))] = min(i * ny + j for i, j in component)
+    return minimum
+
+
+def test_patch_labels_are_the_connected_components():
+    """Plates of six bodies per world: in world 0 a U, a bar across its open end (not touching it), a square
+    touching the U only at a corner (diagonal: another patch) and a lone square; in world 1 a snake of five bars
+    each touching the last, and a lone square. Each loaded node's label is its 4-connected component's smallest
+    flat index (a flood fill of the loaded nodes), and each patch's area sum is its node count times spacing^2."""
+    plates = [  # nodes covered (n_x, n_y), first node, world
+        ((20, 2), (5, 5), 0),
+        ((2, 12), (5, 5), 0),
+        ((2, 12), (23, 5), 0),
+        ((20, 2), (5, 20), 0),
+        ((3, 3), (25, 17), 0),
+        ((3, 3), (40, 10), 0),
+        ((10, 2), (5, 5), 1),
+        ((2, 10), (13, 7), 1),
+        ((10, 2), (15, 15), 1),
+        ((2, 10), (23, 5), 1),
+        ((10, 2), (25, 5), 1),
+        ((3, 3), (40, 20), 1),
+    ]
+    half = [(0.5 * SPACING * n[0], 0.5 * SPACING * n[1], 0.01) for n, _, _ in plates]
+    rig = Bodies(half, [world for _, _, world in plates], COHESIVE)
+    for body, (n, first, _) in enumerate(plates):
+        rig.q[body, :3] = (*plate_centre(*n, first=first), 0.0)
+    rig.step()
+    loaded = rig.terrain.loaded_mask()
+    label, area = rig.terrain.patches.label.numpy(), rig.terrain.patches.area.numpy()
+    ny = loaded.shape[2]
+    for world, patches in ((0, 4), (1, 2)):
+        expected = four_connected_minima(loaded[world])
+        roots = np.unique(expected[loaded[world]])
+        assert len(roots) == patches
+        np.testing.assert_array_equal(label[world][loaded[world]], expected[loaded[world]])
+        for root in roots:
+            nodes = np.count_nonzero(expected == root)
+            assert area[world, root // ny, root % ny] == pytest.approx(nodes * SPACING**2, rel=1e-5)
+
+
 @pytest.mark.parametrize("yaw_deg,mean_tolerance", [(0, 1e-6), (30, 0.05), (45, 0.05)])
 def test_patch_width_of_a_yawed_plate(yaw_deg, mean_tolerance):
     """b = 2 A / L of a 6 x 6 cm plate (0.03 m) pressed into lete_sand at yaw 0, 30, 45 deg, read back from the

@@ -301,8 +301,6 @@ class Terrain:
             wide.world_to_shape, wide.motion = w.world_to_shape, w.motion
             wide.start = wp.zeros(shapes.shape_ids.shape, dtype=wp.vec4i, device=self.device)  # (world, shape)
             self.wide_windows = wide
-        # set by a label sweep that lowered some label: the sweeps repeat while it is (a device-side loop)
-        self.labels_changed = wp.zeros(1, dtype=int, device=self.device)
         self.step_counter = wp.zeros(1, dtype=int, device=self.device)
         self.reset()
 
@@ -333,15 +331,10 @@ class Terrain:
         def launch_windows(kernel, inputs):  # one block of BLOCK_DIM threads per (world, shape) window
             wp.launch_tiled(kernel, dim=w.start.shape, inputs=inputs, block_dim=BLOCK_DIM, device=d)
 
-        def label_sweep():
-            self.labels_changed.zero_()
-            launch_windows(scm.propagate_labels, [g, w, patches, self.step_counter, self.labels_changed])
-
         if self.cohesive:
             launch_windows(scm.seed_patch_labels, [g, w, geo, patches, self.law, self.step_counter])
-            self.labels_changed.fill_(1)
-            wp.capture_while(self.labels_changed, label_sweep)
-            launch_windows(scm.clear_patches, [g, w, patches, self.step_counter])
+            launch_windows(scm.join_neighbour_patches, [g, w, patches, self.step_counter])
+            launch_windows(scm.flatten_patches, [g, w, patches, self.step_counter])
             launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
         dozing = self.bulldozing
         inputs = [g, w, geo, patches, dozing, self.law, self.soils, body_f, self.step_counter, dt]
