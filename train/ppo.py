@@ -318,7 +318,7 @@ class PPO:
                 "entropy": entropy.detach(),
                 "bound_loss": bound.detach(),
                 "kl": kl,
-                "learning_rate": torch.tensor(self.learning_rate, device=self.device),
+                "learning_rate": torch.full((), self.learning_rate, device=self.device),  # a fill, no host copy
                 "action_std": self.model.actor.log_std.detach().exp().mean(),
             }
         )
