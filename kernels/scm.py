@@ -912,7 +912,8 @@ def seed_patch_labels(
     step_counter: wp.array(dtype=int),
 ):
     """Probe every owned node (first pass when contact patches are needed), a new contact started by the soil
-    ``law``; seed its patch label with its own flat slot index."""
+    ``law``; seed a loaded node's patch label with its own flat slot index and zero its area and perimeter sums
+    (a patch's sums are kept at its root, one of its loaded nodes)."""
     world, k, lane = wp.tid()
     ny = grid.node.shape[2]
     win = block_window(windows, world, k)
@@ -923,6 +924,8 @@ def seed_patch_labels(
         if slot >= 0:
             grid.node[world, node_index[2], node_index[3]] = node
             patches.label[world, node_index[2], node_index[3]] = node_index[2] * ny + node_index[3]
+            patches.area[world, node_index[2], node_index[3]] = 0.0
+            patches.perimeter[world, node_index[2], node_index[3]] = 0.0
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -993,24 +996,6 @@ def join_neighbour_patches(
                     join_patches(patches, world, node[2] * ny + node[3], slot[0] * ny + slot[1])
 
 
-@wp.kernel
-def flatten_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
-    """label <- root of the node's patch tree (after :func:`join_neighbour_patches`); zero the area and perimeter
-    sums at each root."""
-    world, k, lane = wp.tid()
-    ny = grid.node.shape[2]
-    win = block_window(windows, world, k)
-    for local in range(lane, window_nodes(win), wp.block_dim()):
-        node = loaded_node(grid, windows, win, local, step_counter[0])
-        if node[2] >= 0:
-            own = node[2] * ny + node[3]
-            root = patch_root(patches, world, own)
-            patches.label[world, node[2], node[3]] = root
-            if root == own:
-                patches.area[world, node[2], node[3]] = 0.0
-                patches.perimeter[world, node[2], node[3]] = 0.0
-
-
 @wp.func
 def loaded_neighbourhood(grid: SoilGrid, world: int, i: int, j: int, step: int):
     """Which of the 8 neighbours of node (i, j) are loaded in ``step``: bit (di + 1) * 3 + (dj + 1) is set
@@ -1065,18 +1050,22 @@ def boundary_length(bits: int):
 
 @wp.kernel
 def sum_patches(grid: SoilGrid, windows: ShapeWindows, patches: ContactPatches, step_counter: wp.array(dtype=int)):
-    """A_patch += spacing^2 per node;  L_patch += spacing * :func:`boundary_length` per node."""
+    """label <- root of the node's patch tree (after :func:`join_neighbour_patches`); at the root
+    A_patch += spacing^2 and L_patch += spacing * :func:`boundary_length` per node."""
     world, k, lane = wp.tid()
     step = step_counter[0]
+    ny = grid.node.shape[2]
     h = grid.spacing
     win = block_window(windows, world, k)
     for local in range(lane, window_nodes(win), wp.block_dim()):
         node = loaded_node(grid, windows, win, local, step)
         if node[2] >= 0:
-            root = label_slot(patches, patches.label[world, node[2], node[3]])
+            root = patch_root(patches, world, node[2] * ny + node[3])
+            patches.label[world, node[2], node[3]] = root
+            at = label_slot(patches, root)
             length = boundary_length(loaded_neighbourhood(grid, world, node[0], node[1], step))
-            wp.atomic_add(patches.area, world, root[0], root[1], h * h)
-            wp.atomic_add(patches.perimeter, world, root[0], root[1], h * length)
+            wp.atomic_add(patches.area, world, at[0], at[1], h * h)
+            wp.atomic_add(patches.perimeter, world, at[0], at[1], h * length)
 
 
 # ----------------------------------------------------------------------------------------------------------

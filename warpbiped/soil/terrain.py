@@ -334,7 +334,6 @@ class Terrain:
         if self.cohesive:
             launch_windows(scm.seed_patch_labels, [g, w, geo, patches, self.law, self.step_counter])
             launch_windows(scm.join_neighbour_patches, [g, w, patches, self.step_counter])
-            launch_windows(scm.flatten_patches, [g, w, patches, self.step_counter])
             launch_windows(scm.sum_patches, [g, w, patches, self.step_counter])
         dozing = self.bulldozing
         inputs = [g, w, geo, patches, dozing, self.law, self.soils, body_f, self.step_counter, dt]
