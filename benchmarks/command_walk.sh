@@ -19,6 +19,9 @@
 #          (default 200) under the actuator model, and evaluated (10 m to succeed);
 #   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s (biped11: on flat soft soil,
 #          walk_3d.gif);
+#   throughput: benchmarks/train_throughput.py on the training's env (SET included), NUM_WORLDS worlds, PPO:
+#          THROUGHPUT_SECONDS (default 20) of env-only steps, then as long of training; its JSON line in
+#          throughput.txt;
 #   push:  each seed's best checkpoint pushed once per episode (benchmarks/push_response.py, 256 worlds of 8 s) at
 #          60 and 80 N: falls per direction, joints at peak torque, and the traces' plot push_traces_seedK_F.png.
 # ROBOT picks the robot (default biped7; biped11 for the frontal-plane biped with its free root: it trains with the
@@ -31,7 +34,7 @@
 # checkpoint (continue with RESUME=1), and the script exits once they have.
 # usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1 | INIT_FROM=CHECKPOINT]
 #        [EVALS="speeds pushes"] [ROBOT=biped7]
-#        [PARTS="train eval study video push"] bash benchmarks/command_walk.sh
+#        [PARTS="train eval study video push throughput"] bash benchmarks/command_walk.sh
 set -u
 stop() {
   trap - TERM INT
@@ -49,16 +52,17 @@ ROBOT=${ROBOT:-biped7}
 PARTS=${PARTS:-train eval}
 mkdir -p "$OUT/runs" "$OUT/eval"
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
-TASK="--algo ppo --gait residual --task command --soil random --set env.soil_ranges.k_phi=50000,2000000
+ENV_ARGS="--gait residual --task command --soil random --set env.soil_ranges.k_phi=50000,2000000
   --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80 --set env.robot=$ROBOT"
 DEFAULT_EVAL_SET="env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=0.5,1.5"
 DEFAULT_EVALS="speeds grounds soils pushes"
 if [ "$ROBOT" = biped11 ]; then
   DEFAULT_EVALS=frontal
-  TASK="$TASK --set env.assist.enabled=true --set env.ground_ranges.enabled=false --set env.pushes.count=0"
+  ENV_ARGS="$ENV_ARGS --set env.assist.enabled=true --set env.ground_ranges.enabled=false --set env.pushes.count=0"
   DEFAULT_EVAL_SET="env.soil=soft env.command.speed_range=1.0,1.0"
 fi
-for assignment in ${SET:-}; do TASK="$TASK --set $assignment"; done
+for assignment in ${SET:-}; do ENV_ARGS="$ENV_ARGS --set $assignment"; done
+TASK="--algo ppo $ENV_ARGS"
 E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
 EVAL_SET=${EVAL_SET-$DEFAULT_EVAL_SET}
 EVAL_ARGS=""; for assignment in $EVAL_SET; do EVAL_ARGS="$EVAL_ARGS --eval-set $assignment"; done
@@ -126,6 +130,12 @@ push() {
   tail -n 6 "$OUT"/push_response_seed*.txt
 }
 
+throughput() {
+  ${PYTHON:-python} benchmarks/train_throughput.py --device cuda:0 --num-worlds "${NUM_WORLDS:-4096}" \
+    --seconds "${THROUGHPUT_SECONDS:-20}" --algos ppo $ENV_ARGS > "$OUT/throughput.txt" 2>&1
+  tail -n 1 "$OUT/throughput.txt" | cut -c1-1000
+}
+
 for part in $PARTS; do
   case $part in
     train) train ;;
@@ -133,6 +143,10 @@ for part in $PARTS; do
     study) study ;;
     video) video ;;
     push) push ;;
-    *) echo "command_walk.sh: unknown part '$part' in PARTS (choose from: train eval study video push)" >&2; exit 2 ;;
+    throughput) throughput ;;
+    *)
+      echo "command_walk.sh: unknown part '$part' in PARTS (choose from: train eval study video push throughput)" >&2
+      exit 2
+      ;;
   esac
 done

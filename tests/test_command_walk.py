@@ -1,5 +1,5 @@
-"""benchmarks/command_walk.sh: it passes a SIGTERM on to the runs it started and waits for them, and hands INIT_FROM
-to each training."""
+"""benchmarks/command_walk.sh: it passes a SIGTERM on to the runs it started and waits for them, hands INIT_FROM
+to each training, and benchmarks the training's env (PARTS=throughput)."""
 
 import os
 import shutil
@@ -64,3 +64,17 @@ def test_init_from_reaches_every_training(tmp_path):
     for seed in (0, 1):
         args = (tmp_path / "out" / "runs" / f"seed{seed}.args").read_text()
         assert "--init-from some dir/best.pt" in args and "--resume" not in args
+
+
+@NEEDS_BASH
+def test_throughput_benchmarks_the_training_env(tmp_path):
+    """PARTS=throughput runs benchmarks/train_throughput.py on the training's env, SET included, with PPO."""
+    env = script_env(tmp_path, RECORD_ARGS, PARTS="throughput", NUM_WORLDS="8192", SET="env.clock_action=0.5")
+    python = tmp_path / "bin" / "python"
+    python.write_text(f'#!/usr/bin/env bash\necho "$@" > "{tmp_path}/python.args"\n')
+    python.chmod(0o755)
+    subprocess.run(["bash", str(SCRIPT)], env={**env, "PYTHON": str(python)}, stdout=subprocess.DEVNULL, check=True)
+    args = (tmp_path / "python.args").read_text().split()
+    assert args[:2] == ["benchmarks/train_throughput.py", "--device"]
+    assert args[args.index("--num-worlds") + 1] == "8192" and args[args.index("--algos") + 1] == "ppo"
+    assert "--algo" not in args and "--task" in args and "env.clock_action=0.5" in args
