@@ -264,6 +264,21 @@ class JointControlKernels:
     joint_torques: wp.Kernel
 
 
+@wp.func
+def clock_rate_scale(a: float, reach: wp.vec2, reverse: wp.vec2):
+    """The gait clock's rate over r for a clock action a in [-1, 1], with c_+, c_- = ``reach``
+    (:attr:`~warpbiped.env.EnvConfig.clock_reach`) and the reverse band (w, rho) = ``reverse``
+    (:attr:`~warpbiped.env.EnvConfig.clock_reverse`): 1 + c_+ a for a > 0; 1 + c_- a / (1 - w) for w - 1 <= a <= 0;
+    below, linear from 1 - c_- at a = w - 1 to -rho at a = -1 (w = 0: 1 + c_- a throughout)."""
+    if a > 0.0:
+        return 1.0 + reach[0] * a
+    knee = reverse[0] - 1.0
+    if a >= knee:
+        return 1.0 + reach[1] * a / (1.0 - reverse[0])
+    floor = 1.0 - reach[1]
+    return floor + (a - knee) / reverse[0] * (floor + reverse[1])
+
+
 @functools.cache
 def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
     """The joint-control kernels of a robot of ``layout``: its joint vectors ``layout.count`` long, a leg's hip,
@@ -280,13 +295,13 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
     def clamp_actions(
         actions: wp.array2d(dtype=float),
         clock_reach: wp.vec2,
+        clock_reverse: wp.vec2,
         buffers: ControlBuffers,
         bad_action: wp.array(dtype=wp.bool),
     ):
         """Each action column clamped to [-1, 1] (a non-finite one is zeroed and the world flagged): for each joint k,
         a_prev <- a; a_k <- the clamped a_k; the clock action a_c, the column after the joints where there is one,
-        gives ``clock_scale = 1 + c a_c``, c = ``clock_reach[0]`` for a_c > 0 and ``clock_reach[1]`` otherwise
-        (:attr:`~warpbiped.env.EnvConfig.clock_reach`), else 1."""
+        gives ``clock_scale`` = :func:`clock_rate_scale` (a_c), else 1."""
         world = wp.tid()
         bad = bool(False)
         scale = float(1.0)
@@ -300,7 +315,7 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
                 buffers.previous[world, k] = buffers.applied[world, k]
                 buffers.applied[world, k] = a
             else:
-                scale = 1.0 + wp.where(a > 0.0, clock_reach[0], clock_reach[1]) * a
+                scale = clock_rate_scale(a, clock_reach, clock_reverse)
         buffers.clock_scale[world] = scale
         bad_action[world] = bad
 

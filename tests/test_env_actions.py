@@ -112,20 +112,44 @@ def test_a_limited_gait_acceleration_starts_slow_and_ramps_the_clock_to_the_comm
         GaitConfig(acceleration=-1.0)
 
 
+def clock_scale(a: float, slow_reach: float, reverse: tuple[float, float]) -> float:
+    """The clock's rate over r for clock_action 0.4 and a clamped a_c = a: 1 + 0.4 a above 0; below, with
+    c = max(0.4, slow_reach) and the reverse band (w, rho), 1 + c a / (1 - w) down to a = w - 1, then the line from
+    there to -rho at a = -1."""
+    if a > 0.0:
+        return 1.0 + 0.4 * a
+    c, (w, rho) = max(0.4, slow_reach), reverse
+    if a >= w - 1.0:
+        return 1.0 + c * a / (1.0 - w)
+    return float(np.interp(a, [-1.0, w - 1.0], [-rho, 1.0 - c]))
+
+
 @pytest.mark.parametrize(
-    "clock, slow_reach", [(1.0, 0.0), (-0.5, 0.0), (3.0, 0.0), (-0.5, 0.8), (0.5, 0.8), (-1.0, 1.5)]
+    "clock, slow_reach, reverse",
+    [
+        (1.0, 0.0, (0.0, 0.0)),
+        (-0.5, 0.0, (0.0, 0.0)),
+        (3.0, 0.0, (0.0, 0.0)),
+        (-0.5, 0.8, (0.0, 0.0)),
+        (0.5, 0.8, (0.0, 0.0)),
+        (-1.0, 1.5, (0.0, 0.0)),
+        (-0.5, 1.0, (0.1, 0.9)),
+        (-0.95, 1.0, (0.1, 0.9)),
+        (-1.0, 0.8, (0.2, 0.5)),
+    ],
 )
-def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock, slow_reach):
+def test_the_clock_action_scales_the_gait_clock_for_its_control_step(clock, slow_reach, reverse):
     """clock_action c = 0.4, the last action a_c (clamped to [-1, 1]): over each control step the clock runs at
-    r (1 + c a_c), r = 1 (no command following), with c = max(0.4, clock_slow_reach) for a_c < 0, so after k steps
-    t_g = t_0 + k (1 + c a_c) dt modulo the period (backwards for c a_c < -1), and the joint-rate reference is
-    r (1 + c a_c) qd_gait(t_g); the joints' actions stay one column each."""
-    env = make_env(action="residual", reference="gait", clock_action=0.4, clock_slow_reach=slow_reach)
+    r s(a_c) (:func:`clock_scale`; r = 1, no command following), so after k steps t_g = t_0 + k s dt modulo the
+    period (backwards for s < 0), and the joint-rate reference is r s qd_gait(t_g); the joints' actions stay one
+    column each."""
+    env = make_env(
+        action="residual", reference="gait", clock_action=0.4, clock_slow_reach=slow_reach, clock_reverse=reverse
+    )
     assert env.action_dim == 8 and env.config.action_names[-1] == "gait_clock"
     env.reset()
     t0 = float(env.episodes.gait_offset.numpy()[0])
-    a = max(-1.0, min(1.0, clock))
-    scale = 1.0 + (0.4 if a > 0.0 else max(0.4, slow_reach)) * a
+    scale = clock_scale(max(-1.0, min(1.0, clock)), slow_reach, reverse)
     actions = torch.zeros(1, 8)
     actions[0, -1] = clock
     steps, dt = 4, env.control_dt
@@ -166,6 +190,14 @@ def test_a_clock_running_backwards_wraps_into_the_period():
         (dict(clock_action=0.3, gait="residual", clock_slow_reach=2.0), "clock_slow_reach=2.0 must be in"),
         (dict(clock_action=0.3, gait="residual", clock_slow_reach=-0.2), "clock_slow_reach=-0.2 must be in"),
         (dict(gait="residual", clock_slow_reach=0.5), "clock_slow_reach=0.5 needs a clock action"),
+        (dict(clock_action=0.3, gait="residual", clock_reverse=(1.0, 0.5)), r"clock_reverse=\(1.0, 0.5\) must be"),
+        (dict(clock_action=0.3, gait="residual", clock_reverse=(0.1, 1.5)), r"clock_reverse=\(0.1, 1.5\) must be"),
+        (dict(clock_action=0.3, gait="residual", clock_reverse=(0.0, 0.5)), "reverses the clock in no band"),
+        (dict(gait="residual", clock_reverse=(0.1, 0.5)), "needs a clock action"),
+        (
+            dict(clock_action=0.3, gait="residual", clock_slow_reach=1.5, clock_reverse=(0.1, 0.5)),
+            "clock_slow_reach=1.5",
+        ),
     ],
 )
 def test_a_bad_clock_action_raises_naming_the_value(changes, message):

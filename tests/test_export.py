@@ -102,3 +102,5 @@ def test_action_scaling_names_each_joints_limit_and_the_residual_base():
     clock = EnvConfig(gait="residual", clock_action=0.4)
     assert "gait_clock: the gait clock's rate x (1 + 0.4 action)" in action_scaling(clock)
     assert "gait_clock" not in residual and clock.action_names[-1] == "gait_clock"
+    band = action_scaling(dataclasses.replace(clock, clock_slow_reach=1.0, clock_reverse=(0.1, 0.9)))
+    assert "x (1 + 1 action / 0.9) down to action -0.9, then linearly to x -0.9 at -1" in band

@@ -331,6 +331,12 @@ class EnvConfig:
     backwards (for a_c < -1/s), the reference gait played in reverse: a step back, at up to r (s - 1) < r. Slowing
     and reversing ask no motor for more speed than r does, so only ``clock_action`` counts in the cadence check
     (:func:`check_gait_speeds`)."""
+    clock_reverse: tuple[float, float] = (0.0, 0.0)
+    """With a clock action: the reverse band (w, rho), w in [0, 1), rho in [0, 1]. For w > 0 the slowing half's last
+    w of the action runs the clock backwards: for a_c in [w - 1, 0] the clock runs at r (1 + s a_c / (1 - w)) (the
+    slowing of ``clock_slow_reach``, then at most 1, squeezed into the rest of the range), and from there linearly
+    down to -rho r at a_c = -1, so that a policy can step back without giving up the breadth of its slowing.
+    (0, 0): no band."""
     gait: dataclasses.InitVar[str | None] = None
     """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
     (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
@@ -425,6 +431,17 @@ class EnvConfig:
             raise ValueError(f"env foot_force_filter={self.foot_force_filter!r} must be in (0, 1] (1: unfiltered)")
         if not (math.isfinite(self.clock_slow_reach) and 0.0 <= self.clock_slow_reach < 2.0):
             raise ValueError(f"env clock_slow_reach={self.clock_slow_reach!r} must be in [0, 2)")
+        band, back = reverse = tuple(self.clock_reverse)
+        if not (len(reverse) == 2 and 0.0 <= band < 1.0 and 0.0 <= back <= 1.0):
+            raise ValueError(f"env clock_reverse={reverse!r} must be (w, rho) with w in [0, 1) and rho in [0, 1]")
+        if back > 0.0 and band == 0.0:
+            raise ValueError(f"env clock_reverse={reverse!r} reverses the clock in no band: w must be > 0")
+        if band > 0.0 and (self.clock_action == 0.0 or self.clock_slow_reach > 1.0):
+            raise ValueError(
+                f"env clock_reverse={reverse!r} needs a clock action (clock_action > 0) that the slowing reach alone "
+                f"does not reverse (clock_slow_reach <= 1), not clock_action={self.clock_action!r}, "
+                f"clock_slow_reach={self.clock_slow_reach!r}"
+            )
         if self.clock_slow_reach > 0.0 and self.clock_action == 0.0:
             raise ValueError(
                 f"env clock_slow_reach={self.clock_slow_reach!r} needs a clock action (clock_action > 0), not "
@@ -976,7 +993,13 @@ class BipedEnv:
         wp.launch(
             self._joint_kernels.clamp_actions,
             n,
-            inputs=[self.actions, wp.vec2(*self.config.clock_reach), self.buffers, self.bad_action],
+            inputs=[
+                self.actions,
+                wp.vec2(*self.config.clock_reach),
+                wp.vec2(*self.config.clock_reverse),
+                self.buffers,
+                self.bad_action,
+            ],
             device=d,
         )
         if self.terrain is not None:
