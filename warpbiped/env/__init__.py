@@ -333,10 +333,10 @@ class EnvConfig:
     (:func:`check_gait_speeds`)."""
     clock_reverse: tuple[float, float] = (0.0, 0.0)
     """With a clock action: the reverse band (w, rho), w in [0, 1), rho in [0, 1]. For w > 0 the slowing half's last
-    w of the action runs the clock backwards: for a_c in [w - 1, 0] the clock runs at r (1 + s a_c / (1 - w)) (the
-    slowing of ``clock_slow_reach``, then at most 1, squeezed into the rest of the range), and from there linearly
-    down to -rho r at a_c = -1, so that a policy can step back without giving up the breadth of its slowing.
-    (0, 0): no band."""
+    w of the action runs the clock backwards: for a_c in [w - 1, 0] the clock runs at r (1 + s a_c / (1 - w)) (s the
+    slowing reach above, at most 1 with a band, squeezed into the rest of the range), and from there linearly down
+    to -rho r at a_c = -1, so that a policy can step back without giving up the breadth of its slowing. (0, 0): no
+    band."""
     gait: dataclasses.InitVar[str | None] = None
     """Shorthand that sets (action, reference) (:data:`GAIT_MODES`): ``off`` (torque, none), ``track``
     (torque, gait), ``residual`` (residual, gait), ``stand`` (residual, stand). Not stored."""
