@@ -21,7 +21,9 @@ COHESIVE = SoilParams(k_phi=0.2e6, k_c=2e4, n=1.1)
 class Bodies:
     """Kinematic boxes, one body each, placed by hand: arrays laid out as Newton's state."""
 
-    def __init__(self, half_extents, world_of_body, soil, config=CONFIG, shape_types=None, com=None, inv_mass=None):
+    def __init__(
+        self, half_extents, world_of_body, soil, config=CONFIG, shape_types=None, com=None, inv_mass=None, device="cpu"
+    ):
         n = len(half_extents)
         num_worlds = max(world_of_body) + 1
         ids = [[s for s in range(n) if world_of_body[s] == w] for w in range(num_worlds)]
@@ -32,21 +34,22 @@ class Bodies:
             shape_type=types,
             scale=half_extents,
             shape_ids=ids,
-            device="cpu",
+            device=device,
             body_inv_mass=inv_mass,
         )
-        self.terrain = Terrain(num_worlds, self.shapes, soil, config, "cpu")
+        self.device = device
+        self.terrain = Terrain(num_worlds, self.shapes, soil, config, device)
         self.q = np.tile(np.array([0, 0, 0, 0, 0, 0, 1], dtype=np.float32), (n, 1))
         self.qd = np.zeros((n, 6), dtype=np.float32)
         self.com = np.zeros((n, 3), dtype=np.float32) if com is None else np.asarray(com, dtype=np.float32)
-        self.body_f = wp.zeros(n, dtype=wp.spatial_vector, device="cpu")
+        self.body_f = wp.zeros(n, dtype=wp.spatial_vector, device=device)
 
     def step(self):
         self.body_f.zero_()
         self.terrain.step(
-            wp.array(self.q, dtype=wp.transform, device="cpu"),
-            wp.array(self.qd, dtype=wp.spatial_vector, device="cpu"),
-            wp.array(self.com, dtype=wp.vec3, device="cpu"),
+            wp.array(self.q, dtype=wp.transform, device=self.device),
+            wp.array(self.qd, dtype=wp.spatial_vector, device=self.device),
+            wp.array(self.com, dtype=wp.vec3, device=self.device),
             self.body_f,
             DT,
         )
@@ -287,11 +290,18 @@ def four_connected_minima(mask: np.ndarray) -> np.ndarray:
     return minimum
 
 
-def test_patch_labels_are_the_connected_components():
+CUDA = pytest.param(
+    "cuda:0", marks=[pytest.mark.cuda, pytest.mark.skipif(not wp.is_cuda_available(), reason="needs CUDA")]
+)
+
+
+@pytest.mark.parametrize("device", ["cpu", CUDA])
+def test_patch_labels_are_the_connected_components(device):
     """Plates of six bodies per world: in world 0 a U, a bar across its open end (not touching it), a square
     touching the U only at a corner (diagonal: another patch) and a lone square; in world 1 a snake of five bars
     each touching the last, and a lone square. Each loaded node's label is its 4-connected component's smallest
-    flat index (a flood fill of the loaded nodes), and each patch's area sum is its node count times spacing^2."""
+    flat index (a flood fill of the loaded nodes), and each patch's area sum is its node count times spacing^2; on
+    CUDA too, where the union-find's threads race."""
     plates = [  # nodes covered (n_x, n_y), first node, world
         ((20, 2), (5, 5), 0),
         ((2, 12), (5, 5), 0),
@@ -307,7 +317,7 @@ def test_patch_labels_are_the_connected_components():
         ((3, 3), (40, 20), 1),
     ]
     half = [(0.5 * SPACING * n[0], 0.5 * SPACING * n[1], 0.01) for n, _, _ in plates]
-    rig = Bodies(half, [world for _, _, world in plates], COHESIVE)
+    rig = Bodies(half, [world for _, _, world in plates], COHESIVE, device=device)
     for body, (n, first, _) in enumerate(plates):
         rig.q[body, :3] = (*plate_centre(*n, first=first), 0.0)
     rig.step()
