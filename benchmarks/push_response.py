@@ -127,6 +127,12 @@ def step_phase(env: BipedEnv) -> np.ndarray:
     return (env.episodes.gait_clock.numpy() % step_duration) / step_duration
 
 
+def phase_at_push(phase: np.ndarray, start: np.ndarray, t: float, env: BipedEnv) -> np.ndarray:
+    """``phase`` ``(world,)`` with :func:`step_phase` where the push (at ``start`` [s]) began within the control step
+    that ended at ``t`` [s], taken at the clock that step ended at."""
+    return np.where((t - env.control_dt < start) & (start <= t), step_phase(env), phase)
+
+
 def counted_pushes(start: np.ndarray, seconds: float, dt: float) -> np.ndarray:
     """The pushes counted, ``(world,)``: those whose episode of ``seconds`` outlasts the push's start ``start`` [s]
     by the traces' window (and so by :data:`LIMIT_WINDOW_S`: the limit shares' steps are all recorded)."""
@@ -148,7 +154,7 @@ def push_response(
     slowest = np.full(worlds, np.inf)
     pitch_peak = np.zeros(worlds)
     steps = round(seconds / env.control_dt) - 1  # the last step truncates every episode
-    phase_at_push = np.zeros(worlds)
+    phase = np.zeros(worlds)
     traces = {name: np.full((steps, worlds), np.nan) for name in ("com_x", "com_height", "heel_x", "pitch")}
     peak = np.asarray(config.actuator.peak_torques(RobotConfig(name=config.robot)))  # (joint,) [N·m]
     for name, columns in (
@@ -181,8 +187,7 @@ def push_response(
         ):
             traces[name][step] = np.where(walking[:, None], value, np.nan)
         t = (step + 1) * env.control_dt
-        beginning = (t - env.control_dt < start) & (start <= t)  # the push began within this step
-        phase_at_push = np.where(beginning, step_phase(env), phase_at_push)  # at the clock this step ended at
+        phase = phase_at_push(phase, start, t, env)
         speed = (info["command_error_m_s"] + info["command_m_s"]).cpu().numpy()  # v_x [m/s]
         pushed = walking & (t >= start)
         slowest = np.where(pushed, np.minimum(slowest, speed), slowest)
@@ -190,7 +195,7 @@ def push_response(
         fell = walking & terminated.cpu().numpy()
         fell_after = np.where(fell, t - start, fell_after)
         walking &= ~fell
-    return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, phase_at_push, traces)
+    return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, phase, traces)
 
 
 def around_push(traces: dict[str, np.ndarray], start: np.ndarray, dt: float) -> tuple[np.ndarray, dict]:

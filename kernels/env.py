@@ -300,8 +300,8 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         time is up. The command of the coming step is stored in ``commands.speed`` (and observed), v_x - v_cmd of this
         one in ``commands.error``. The gait clock advances by r s control_dt (s: the clock action's ``clock_scale``,
         negative where it runs the gait backwards), wrapped into [0, period), and its rate r moves towards the coming
-        command's; the observed foot forces become beta F + (1 - beta) F_seen (beta: ``rules.foot_force_filter``)
-        (:func:`~warpbiped.kernels.joint_control.next_gait_rate`).
+        command's (:func:`~warpbiped.kernels.joint_control.next_gait_rate`). The observed foot forces become
+        beta F + (1 - beta) F_seen (beta: ``rules.foot_force_filter``).
         """
         world = wp.tid()
         time = episodes.time[world] + rules.control_dt

@@ -43,13 +43,16 @@ def action_scaling(trained) -> str:
     base = " added to the reference gait's joint PD torques (gait residual)" if residual else ""
     fast, slow = trained.clock_reach
     band, back = trained.clock_reverse
-    reach = f"{fast:g} action" if fast == slow else f"{fast:g} action, {slow:g} action below 0"
-    clock = f"; gait_clock: the gait clock's rate x (1 + {reach})" if trained.clock_action else ""
-    if band > 0.0:
+    if not trained.clock_action:
+        clock = ""
+    elif band > 0.0:
         clock = (
             f"; gait_clock: the gait clock's rate x (1 + {fast:g} action) above 0, x (1 + {slow:g} action / "
             f"{1.0 - band:g}) down to action {band - 1.0:g}, then linearly to x -{back:g} at -1"
         )
+    else:
+        reach = f"{fast:g} action" if fast == slow else f"{fast:g} action, {slow:g} action below 0"
+        clock = f"; gait_clock: the gait clock's rate x (1 + {reach})"
     return (
         f"joint torque = action x torque limit [N m] ({limits}), clamped to the limits{base}{clock}; see "
         f"env_config for the action mode"

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from push_response import counted_pushes, falls_by_phase, one_push_config, step_phase  # noqa: E402
+from push_response import counted_pushes, falls_by_phase, one_push_config, phase_at_push  # noqa: E402
 
 from warpbiped.env import BipedEnv  # noqa: E402
 from warpbiped.train.algorithms import load_policy  # noqa: E402
@@ -49,7 +49,7 @@ def oracle_pushes(reach: float, rules: list[tuple[float, float, float, float]], 
             ruled = (direction < 0) & (phase >= low) & (phase < high) & (start <= t) & (t < start + hold)
             action[torch.from_numpy(ruled), -1] = forced
         obs, _, terminated, _, _ = env.step(action)
-        phase = np.where(np.isnan(phase) & (t + env.control_dt >= start), step_phase(env), phase)
+        phase = phase_at_push(phase, start, t + env.control_dt, env)
         fell |= terminated.numpy() & ~fell
     counted = counted_pushes(start, seconds, env.control_dt)
     return phase, direction, fell, counted, config.gait_config.double_support
