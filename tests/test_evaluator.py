@@ -127,6 +127,25 @@ def test_training_with_evaluation_keeps_the_best_checkpoint_and_logs_time_to_wal
     load_policy(tmp_path / "checkpoints" / BEST, "cpu")
 
 
+def test_progress_output_has_a_line_per_evaluation_with_its_row(tmp_path, capsys):
+    """Without a terminal each evaluation prints ``eval env_step N wall_s W success S falls F dist_m D`` on stderr,
+    the values of its metrics row (a log file of a run shows how its evaluations went)."""
+    evaluator = Evaluator(ReachEnv(8), seconds=2.0, success_distance_m=0.05)
+    loop = LoopConfig(total_transitions=8 * 16 * 2, log_every=16, checkpoint_every=32)
+    train(ReachEnv(8), PRESETS["cpu"](), tmp_path, loop, evaluator=evaluator, eval_every_s=1e-3)
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    evals = [row for row in rows if row["row"] == "eval"]
+    lines = [line.split() for line in capsys.readouterr().err.splitlines() if line.startswith("eval ")]
+    assert len(lines) == len(evals) == 2
+    for words, row in zip(lines, evals):
+        shown = dict(zip(words[1::2], words[2::2]))
+        assert int(shown["env_step"]) == row["env_step"]
+        assert float(shown["wall_s"]) == pytest.approx(row["wall_s"], abs=0.05)
+        for label, key in (("success", "success_rate"), ("falls", "fall_rate"), ("dist_m", "distance_m")):
+            assert float(shown[label]) == pytest.approx(row[f"eval/{key}"], rel=1e-3, abs=1e-6)
+        assert "tracking_m_s" not in shown  # the reach task has no command
+
+
 def test_evaluator_counts_blown_up_worlds_without_a_nan_distance():
     """Worlds 0-1 get NaN actions (their x and distance turn NaN, they run to the time limit), 2-3 stand still,
     4-7 run past 2 m (falls)."""

@@ -451,6 +451,7 @@ class Run:
         if not self.walked and result["success_rate"] >= self.evaluator.walking_success_rate:
             self.walked = True
             row["time_to_walk_s"], row["transitions_to_walk"] = self.last_eval_wall, self.transitions
+        self.progress.show_eval(row)
         with self.signals.held():
             self.log.write_eval(row)
             score = self.evaluator.score(result)

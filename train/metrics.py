@@ -326,12 +326,27 @@ PROGRESS_FIELDS = {
     "dist_m": "episode_distance_m",
     "falls": "fall_rate",
 }
-"""Label -> row key of what the progress output shows."""
+"""Label -> row key of what the progress output shows of a training row."""
+
+EVAL_PROGRESS_FIELDS = {
+    "success": "eval/success_rate",
+    "falls": "eval/fall_rate",
+    "dist_m": "eval/distance_m",
+    "tracking_m_s": "eval/tracking_rms_m_s",
+    "backwards_push_falls": "eval/backwards_push_fall_share",
+}
+"""Label -> row key of what the progress output shows of an evaluation row (those the evaluation has)."""
+
+
+def progress_line(head: str, row: dict, fields: dict[str, str]) -> str:
+    """``head`` and then ``label value`` for each of ``fields`` the row holds (not None), to 4 digits."""
+    shown = [f"{label} {row[name]:.4g}" for label, name in fields.items() if row.get(name) is not None]
+    return " ".join([head, *shown])
 
 
 class Progress:
     """Progress output of rank 0: a tqdm bar when stderr is a terminal, else one plain line per log row (for
-    log files); nothing when disabled."""
+    log files); a line per evaluation either way; nothing when disabled."""
 
     def __init__(self, enabled: bool, total: int, initial: int):
         self.enabled = enabled and distributed.is_main()
@@ -344,19 +359,26 @@ class Progress:
             self.bar.update(transitions)
 
     def show(self, row: dict) -> None:
+        """A training row: the bar's postfix, or a line ``env_step N transitions T transitions/s R ...``."""
         if not self.enabled:
             return
-        shown = {label: row[name] for label, name in PROGRESS_FIELDS.items() if row.get(name) is not None}
         if self.bar is not None:
+            shown = {label: row[name] for label, name in PROGRESS_FIELDS.items() if row.get(name) is not None}
             self.bar.set_postfix({label: f"{value:.3g}" for label, value in shown.items()}, refresh=False)
             return
-        text = " ".join(f"{label} {value:.4g}" for label, value in shown.items())
-        print(
-            f"env_step {row['env_step']} transitions {row['transitions']} "
-            f"transitions/s {row['transitions_per_s']:.4g} {text}",
-            file=sys.stderr,
-            flush=True,
-        )
+        head = f"env_step {row['env_step']} transitions {row['transitions']}"
+        head += f" transitions/s {row['transitions_per_s']:.4g}"
+        print(progress_line(head, row, PROGRESS_FIELDS), file=sys.stderr, flush=True)
+
+    def show_eval(self, row: dict) -> None:
+        """An evaluation row: a line ``eval env_step N wall_s W success S ...`` (above the bar, if there is one)."""
+        if not self.enabled:
+            return
+        line = progress_line(f"eval env_step {row['env_step']} wall_s {row['wall_s']:.1f}", row, EVAL_PROGRESS_FIELDS)
+        if self.bar is not None:
+            self.bar.write(line, file=sys.stderr)
+        else:
+            print(line, file=sys.stderr, flush=True)
 
     def close(self) -> None:
         if self.bar is not None:
