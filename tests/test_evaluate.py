@@ -225,7 +225,8 @@ def test_metrics_arithmetic():
 
 
 def test_push_outcomes_give_each_fall_to_the_push_whose_window_holds_it():
-    """Four worlds of 10 s (steps of 0.5 s), pushes' windows 1.2 s; hand-counted outcomes per direction."""
+    """Four worlds of 10 s (steps of 0.5 s), pushes' windows 1.2 s; hand-counted outcomes per direction. World 2's
+    fall is in no window: its last push before it, sideways, came through and fell it later."""
     alive = np.ones((20, 4), dtype=bool)
     alive[9:, 1] = False  # world 1 falls at 4.5 s: 0.5 s into its backward push at 4 s
     alive[13:, 2] = False  # world 2 falls at 6.5 s, 3.5 s after its sideways push: no push's fall
@@ -241,12 +242,13 @@ def test_push_outcomes_give_each_fall_to_the_push_whose_window_holds_it():
     m = metrics(rec, RobotConfig())
     assert m["pushes"] == 7
     assert m["push_outcomes"] == {
-        "forwards": {"pushes": 2, "fell": 0, "came_through": 2},
-        "backwards": {"pushes": 3, "fell": 1, "came_through": 1},
-        "sideways": {"pushes": 2, "fell": 0, "came_through": 2},
+        "forwards": {"pushes": 2, "fell": 0, "came_through": 2, "fell_later": 0},
+        "backwards": {"pushes": 3, "fell": 1, "came_through": 1, "fell_later": 0},
+        "sideways": {"pushes": 2, "fell": 0, "came_through": 2, "fell_later": 1},
     }
     table = format_table({"soft": m})
-    assert "pushes: fell / came through (of)" in table and "1 / 1 (3)" in table
+    assert "pushes: fell / came through (of), fell later" in table
+    assert "1 / 1 (3), 0" in table and "0 / 2 (2), 1" in table
     assert "pushes:" not in format_table({"soft": metrics(synthetic(4, 1), RobotConfig())})
 
 

@@ -439,19 +439,26 @@ def count_push_outcomes(pushes: np.ndarray, fell: np.ndarray, duration: np.ndarr
     felled the robot (the fall came within ``window_s`` of the push's start; a fall in two windows is the later
     push's) and how many it came through (still up ``window_s`` after the start). A push whose window the episode's
     time limit cut is in ``pushes`` but neither, so ``fell / (fell + came_through)`` is the share of the pushes
-    that fell it, unbiased by the time limit."""
-    counts = {name: {"pushes": 0, "fell": 0, "came_through": 0} for name in PUSH_DIRECTIONS}
+    that fell it, unbiased by the time limit. ``fell_later`` counts, of the pushes it came through, the last push
+    before a fall that no window holds: a robot that falls slowly after a push, past ``window_s``."""
+    counts = {name: {"pushes": 0, "fell": 0, "came_through": 0, "fell_later": 0} for name in PUSH_DIRECTIONS}
     for w, applied in enumerate(pushes_applied(pushes, duration)):
         windows_end = applied[:, 0] + window_s
-        felled = -1  # the push that fell the robot: the latest whose window holds the fall
-        if fell[w]:
+        # felled: the push that fell the robot, the latest whose window holds the fall; later: where no window
+        # holds it, the latest push before it
+        felled = later = -1
+        if fell[w] and applied.shape[0]:
             holding = np.flatnonzero(windows_end >= duration[w])
-            felled = int(holding[np.argmax(applied[holding, 0])]) if holding.size else -1
+            if holding.size:
+                felled = int(holding[np.argmax(applied[holding, 0])])
+            else:
+                later = int(np.argmax(applied[:, 0]))
         for k, direction in enumerate(push_direction(applied[:, 1:3])):
             outcome = counts[PUSH_DIRECTIONS[direction]]
             outcome["pushes"] += 1
             outcome["fell"] += int(k == felled)
             outcome["came_through"] += int(k != felled and windows_end[k] <= duration[w])
+            outcome["fell_later"] += int(k == later)
     return counts
 
 
@@ -889,11 +896,13 @@ def format_table(results: dict[str, dict]) -> str:
 
 def format_push_table(results: dict[str, dict]) -> str:
     """One row per condition of its ``push_outcomes`` (:func:`count_push_outcomes`): per direction, the pushes that
-    fell the robot and those it came through, of all that began."""
-    header = ("pushes: fell / came through (of)", *PUSH_DIRECTIONS)
+    fell the robot and those it came through, of all that began, and of those it came through the ones it fell
+    after later (past the window, before another push)."""
+    header = ("pushes: fell / came through (of), fell later", *PUSH_DIRECTIONS)
     rows = []
     for name, r in results.items():
-        cells = [f"{o['fell']} / {o['came_through']} ({o['pushes']})" for o in r["push_outcomes"].values()]
+        outcomes = r["push_outcomes"].values()
+        cells = [f"{o['fell']} / {o['came_through']} ({o['pushes']}), {o['fell_later']}" for o in outcomes]
         rows.append((name, *cells))
     return _table(header, rows)
 
