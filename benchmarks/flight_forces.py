@@ -1,13 +1,15 @@
-"""What the flight share counts: a policy walks at --command m/s on soft flat soil, and for the control steps after
-the first 2 s this prints the share in which both soles' mean soil normal forces stay below each of several
+"""What the flight share counts: a policy walks at --command m/s on flat --soil (default soft), and for the control
+steps after the first 2 s this prints the share in which both soles' mean soil normal forces stay below each of several
 thresholds (the flight share's is ``STANCE_WEIGHT_SHARE`` of the weight; 1 N is a sole off the ground), how many
 control steps each flight lasts, and what the soles carry during one (CPU by default).
 
     python benchmarks/flight_forces.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
         --command 1.0 --worlds 16 --seconds 10
+    python benchmarks/flight_forces.py --checkpoint CHECKPOINT --soil lete_sand
 """
 
 import argparse
+import dataclasses
 
 import numpy as np
 import torch
@@ -22,9 +24,10 @@ SETTLE_S = 2.0
 """Seconds left out at the start of each episode [s]."""
 
 
-def sole_forces(checkpoint: str, command: float, worlds: int, seconds: float, device: str) -> np.ndarray:
+def sole_forces(checkpoint: str, soil: str, command: float, worlds: int, seconds: float, device: str) -> np.ndarray:
     """Both soles' mean soil normal force per control step after ``SETTLE_S`` [N], ``(step, world, 2)``."""
-    env = BipedEnv(worlds, device, soft_flat_config(checkpoint, command, seconds, seed=5))
+    config = dataclasses.replace(soft_flat_config(checkpoint, command, seconds, seed=5), soil=soil)
+    env = BipedEnv(worlds, device, config)
     policy = load_policy(checkpoint, torch.device(env.device))
     obs, _ = env.reset()
     forces = []
@@ -55,12 +58,13 @@ def run_lengths(flags: np.ndarray) -> list[int]:
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--checkpoint", required=True)
+    parser.add_argument("--soil", default="soft", help="a soil preset (default soft)")
     parser.add_argument("--command", type=float, default=1.0, help="commanded speed [m/s] (default 1.0)")
     parser.add_argument("--worlds", type=int, default=16)
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
-    forces = sole_forces(args.checkpoint, args.command, args.worlds, args.seconds, args.device)
+    forces = sole_forces(args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.device)
     weight = RobotConfig(name=load_env_config(args.checkpoint).robot).weight
     stance = STANCE_WEIGHT_SHARE * weight
     for threshold in (stance, stance / 2, stance / 4, 5.0, 1.0):
