@@ -198,14 +198,17 @@ def push_response(
     return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, phase, traces)
 
 
-def around_push(traces: dict[str, np.ndarray], start: np.ndarray, dt: float) -> tuple[np.ndarray, dict]:
+def around_push(
+    traces: dict[str, np.ndarray], start: np.ndarray, dt: float, extra: dict[str, np.ndarray] | None = None
+) -> tuple[np.ndarray, dict]:
     """The traces over :data:`TRACE_WINDOW` around each world's push start: times since the start [s] ``(k,)`` and
-    per trace ``(k, world)``, with the forward speed v (central differences of the centre of mass x) [m/s] and the
-    margin of the extrapolated centre of mass ξ = x + v / ω₀, ω₀ = √(g / l) (Hof), behind the rear heel, ξ − x_heel
-    [m] (< 0: ξ lies behind the feet, and only a step back stops the fall) added."""
+    per trace ``(k, world)``: the forward speed v (central differences of the centre of mass x) [m/s], the margin of
+    the extrapolated centre of mass ξ = x + v / ω₀, ω₀ = √(g / l) (Hof), behind the rear heel, ξ − x_heel [m] (< 0:
+    ξ lies behind the feet, and only a step back stops the fall), the pitch, and each ``extra`` ``(step, world)``
+    trace."""
     speed = np.gradient(traces["com_x"], dt, axis=0)
     xcom = traces["com_x"] + speed / np.sqrt(GRAVITY / traces["com_height"])
-    series = {"speed": speed, "margin": xcom - traces["heel_x"], "pitch": traces["pitch"]}
+    series = {"speed": speed, "margin": xcom - traces["heel_x"], "pitch": traces["pitch"], **(extra or {})}
     lags = np.arange(round(TRACE_WINDOW[0] / dt), round(TRACE_WINDOW[1] / dt) + 1)
     rows = np.round(start / dt).astype(int)[None, :] + lags[:, None]  # (k, world): the step of each lag
     inside = (rows >= 0) & (rows < len(speed))
