@@ -943,12 +943,13 @@ def neighbour(i: int, j: int, side: int):
 def patch_root(patches: ContactPatches, world: int, label: int):
     """Root of the patch tree through ``label``: follow label -> label of the node it names while that is
     smaller; a root names itself."""
-    ny = patches.label.shape[2]
     root = int(label)
-    parent = patches.label[world, root / ny, root % ny]
+    at = label_slot(patches, root)
+    parent = patches.label[world, at[0], at[1]]
     while parent < root:
         root = parent
-        parent = patches.label[world, root / ny, root % ny]
+        at = label_slot(patches, root)
+        parent = patches.label[world, at[0], at[1]]
     return root
 
 
@@ -957,7 +958,6 @@ def join_patches(patches: ContactPatches, world: int, a: int, b: int):
     """Union of the trees through labels ``a`` and ``b``: the larger root is linked under the smaller by an atomic
     min, retried from the value it met until both reach one root (Playne and Hawick 2018, "A new algorithm for
     parallel connected-component labelling on GPUs"), so that every root stays the smallest label of its tree."""
-    ny = patches.label.shape[2]
     x = int(a)
     y = int(b)
     joined = bool(False)
@@ -969,7 +969,8 @@ def join_patches(patches: ContactPatches, world: int, a: int, b: int):
         else:
             high = wp.max(x, y)
             low = wp.min(x, y)
-            met = wp.atomic_min(patches.label, world, high / ny, high % ny, low)
+            at = label_slot(patches, high)
+            met = wp.atomic_min(patches.label, world, at[0], at[1], low)
             joined = met == high
             x = met
             y = low
