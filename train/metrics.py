@@ -338,10 +338,14 @@ EVAL_PROGRESS_FIELDS = {
 """Label -> row key of what the progress output shows of an evaluation row (those the evaluation has)."""
 
 
+def shown_fields(row: dict, fields: dict[str, str]) -> dict[str, float]:
+    """Label -> value of each of ``fields`` (label -> row key) the row holds (not None)."""
+    return {label: row[name] for label, name in fields.items() if row.get(name) is not None}
+
+
 def progress_line(head: str, row: dict, fields: dict[str, str]) -> str:
-    """``head`` and then ``label value`` for each of ``fields`` the row holds (not None), to 4 digits."""
-    shown = [f"{label} {row[name]:.4g}" for label, name in fields.items() if row.get(name) is not None]
-    return " ".join([head, *shown])
+    """``head`` and then ``label value`` for each of :func:`shown_fields`, to 4 digits."""
+    return " ".join([head, *(f"{label} {value:.4g}" for label, value in shown_fields(row, fields).items())])
 
 
 class Progress:
@@ -363,7 +367,7 @@ class Progress:
         if not self.enabled:
             return
         if self.bar is not None:
-            shown = {label: row[name] for label, name in PROGRESS_FIELDS.items() if row.get(name) is not None}
+            shown = shown_fields(row, PROGRESS_FIELDS)
             self.bar.set_postfix({label: f"{value:.3g}" for label, value in shown.items()}, refresh=False)
             return
         head = f"env_step {row['env_step']} transitions {row['transitions']}"
