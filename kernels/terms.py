@@ -31,6 +31,7 @@ from warpbiped.kernels.world_state import (
     torso_up,
     yaw_angle,
 )
+from warpbiped.robot import GRAVITY
 
 FOOT_LOADED_FORCE = wp.constant(1.0)
 """Soil normal force [N] above which a foot is loaded."""
@@ -44,6 +45,14 @@ COMMAND_STREAM = wp.constant(0xC0DE)
 """Mixed into an episode's stream to derive the streams of its commands, apart from its reset draws."""
 COT_SPEED_FLOOR = wp.constant(0.5)
 """Least speed [m/s] the ``power`` term divides by (a command near 0 would make it unbounded)."""
+HEEL_CLEARANCE = wp.constant(0.03)
+"""Distance [m] the ``heel_margin`` term asks the extrapolated centre of mass to keep ahead of the rear heel: a
+third of the sole's length, less than the half a sole the robot keeps standing still."""
+XCOM_MIN_HEIGHT = wp.constant(0.05)
+"""Least pendulum length [m] of the extrapolated centre of mass (a robot on the ground would make omega_0
+unbounded)."""
+GRAVITY_ACCELERATION = wp.constant(GRAVITY)
+"""g [m/s²]."""
 
 
 @wp.struct
@@ -315,6 +324,14 @@ def reward_flight(m: Any) -> float:
     return -m.flight
 
 
+@wp.func
+def reward_heel_margin(m: Any) -> float:
+    """-max(0, d_0 - (xi - x_heel)) [m], d_0 = ``HEEL_CLEARANCE``: how far the extrapolated centre of mass
+    xi = x_c + v_x / omega_0 (Hof; omega_0 = sqrt(g / l), l the centre of mass's height above the lowest sole) comes
+    closer than d_0 to the rear heel x_heel, or behind it, where only a step back stops a backward fall (penalty)."""
+    return -wp.max(0.0, HEEL_CLEARANCE - m.heel_margin)
+
+
 @dataclasses.dataclass(frozen=True)
 class RewardTerm:
     """One reward term: ``weight * func(m)`` goes into the reward and ``info["reward_terms"][name]``."""
@@ -342,6 +359,11 @@ REWARD_TERMS = (
         "power", reward_power, f"per unit mean mechanical power / (M g max(|v_cmd|, {COT_SPEED_FLOOR} m/s)) (penalty)"
     ),
     RewardTerm("flight", reward_flight, "per control step with neither foot in stance (penalty)"),
+    RewardTerm(
+        "heel_margin",
+        reward_heel_margin,
+        f"per m the extrapolated centre of mass comes closer than {HEEL_CLEARANCE} m to the rear heel (penalty)",
+    ),
 )
 """Every reward term, in the order of ``EpisodeRules.weights`` and ``info["reward_terms"]``."""
 
@@ -416,6 +438,10 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         """Mean total mechanical power P = sum_k |tau_k qd_k| over the control step [W]."""
         flight: float
         """1 when neither foot is in stance (see :func:`measure`), else 0."""
+        heel_margin: float
+        """xi - x_heel [m]: the extrapolated centre of mass xi = x_c + v_x / sqrt(g / l) ahead of the rear heel
+        (the rearmost of the soles' back lower edges), l = max(z_c - z_heel,low, ``XCOM_MIN_HEIGHT``) the centre of
+        mass's height above the lower heel."""
         command: float
         """Commanded forward speed v_cmd over the control step [m/s]."""
         next_command: float
@@ -478,8 +504,13 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         m.foot_force_seen = wp.vec2(episodes.foot_force_seen[world, 0], episodes.foot_force_seen[world, 1])
         slip = float(0.0)
         flight = float(1.0)
+        heel_x = float(wp.inf)
+        heel_z = float(wp.inf)
         for f in range(2):
             foot = tables.feet[world, f]
+            heel = wp.transform_point(state.body_q[foot], tables.heel)
+            heel_x = wp.min(heel_x, heel[0])
+            heel_z = wp.min(heel_z, heel[2])
             p = wp.transform_get_translation(state.body_q[foot])
             sole = p[2] - tables.sole_offset - ground_level(rules.ground, world, p[0], p[1])
             touching = rules.rigid_ground != 0 and sole < FOOT_CONTACT_HEIGHT
@@ -490,6 +521,8 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
                 flight = 0.0
         m.foot_slip = slip
         m.flight = flight
+        omega_0 = wp.sqrt(GRAVITY_ACCELERATION / wp.max(m.com[2] - heel_z, XCOM_MIN_HEIGHT))
+        m.heel_margin = m.com[0] + m.com_velocity[0] / omega_0 - heel_x
         m.gait_phase = 2.0 * wp.pi * episodes.gait_clock[world] / rules.gait_period
         power = float(0.0)
         for k in range(joints):

@@ -84,6 +84,8 @@ class RobotTables:
     body_com: wp.array(dtype=wp.vec3)
     sole_offset: float
     """Height of a foot body's origin above its sole [m]."""
+    heel: wp.vec3
+    """The heel, the lower edge at the back of a sole, in its foot body's frame [m]."""
 
 
 @wp.struct

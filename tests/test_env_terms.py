@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import newton
 import numpy as np
 import pytest
 import torch
@@ -15,8 +16,8 @@ from warpbiped.env import (
     observation_names,
 )
 from warpbiped.env.snapshot import rotate
-from warpbiped.kernels.terms import OBSERVATION_TERMS, STANCE_WEIGHT_SHARE
-from warpbiped.robot import JOINT_NAMES, RobotConfig
+from warpbiped.kernels.terms import HEEL_CLEARANCE, OBSERVATION_TERMS, STANCE_WEIGHT_SHARE
+from warpbiped.robot import GRAVITY, JOINT_NAMES, RobotConfig
 
 
 def host_measurements(env, world):
@@ -32,6 +33,8 @@ def host_measurements(env, world):
     up = rotate(body_q[torso, 3:], np.array([0.0, 0.0, 1.0]))
     pelvis = ix.pelvis_body[world]
     feet = ix.foot_bodies[world]
+    length, _, thickness = env.robot.foot_size
+    heel = np.array([-length / 2, 0.0, -thickness / 2])  # the foot's box is centred at its body's origin
     return {
         "com": (mass[:, None] * points).sum(0) / mass.sum(),
         "com_v": (mass[:, None] * body_qd[bodies, :3]).sum(0) / mass.sum(),
@@ -45,7 +48,15 @@ def host_measurements(env, world):
         "qd": env.state_0.joint_qd.numpy()[ix.joint_dofs[world]],
         "foot_v": body_qd[feet, :3],
         "sole_z": body_q[feet, 2] - env.robot.foot_size[2] / 2,
+        "heel": np.array([rotate(q[3:], heel) + q[:3] for q in body_q[feet]]),  # (foot, 3)
     }
+
+
+def heel_margin(env, m) -> float:
+    """xi - x_heel [m]: the extrapolated centre of mass x_c + v_x / sqrt(g / l) ahead of the rear heel, l the
+    centre of mass's height above the lower heel."""
+    omega_0 = np.sqrt(GRAVITY / (m["com"][2] - m["heel"][:, 2].min()))
+    return m["com"][0] + m["com_v"][0] / omega_0 - m["heel"][:, 0].min()
 
 
 def expected_observation(env, world, action, com_start):
@@ -154,6 +165,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
         "flight": -float(not in_stance.any()),
         "roll": -(np.arctan2(-m["pelvis_up"][1], m["pelvis_up"][2]) ** 2),  # planar root: 0
         "yaw": -(np.arctan2(m["pelvis_forward"][1], m["pelvis_forward"][0]) ** 2),  # planar root: 0
+        "heel_margin": -max(0.0, HEEL_CLEARANCE - heel_margin(env, m)),
     }
     assert sorted(raw) == sorted(REWARD_TERMS)
     assert loaded.any() and raw["foot_slip"] < 0 and raw["orientation"] < 0
@@ -161,3 +173,21 @@ def test_each_reward_term_is_its_weight_times_its_formula():
         value = info["reward_terms"][name][0].item()
         assert value == pytest.approx(getattr(weights, name) * raw[name], rel=1e-4, abs=1e-6), name
     torch.testing.assert_close(sum(info["reward_terms"].values()), reward)
+
+
+def test_the_heel_margin_term_penalises_an_extrapolated_centre_of_mass_near_or_behind_the_rear_heel():
+    """World 0 starts moving backwards at 2 m/s, world 1 forwards at 1 m/s: after a control step world 0's xi lies
+    behind its rear heel (-(d_0 - (xi - x_heel)) per m, d_0 = ``HEEL_CLEARANCE``), world 1's well ahead (0)."""
+    weights = RewardWeights(forward=0.0, lateral=0.0, vertical=0.0, heel_margin=2.0)
+    env = BipedEnv(2, "cpu", EnvConfig(terrain=SMALL, rewards=weights, seed=1))
+    env.reset()
+    qd = env.state_0.joint_qd.numpy()  # a view on the CPU
+    qd[env.indices.root_dofs[:, 0]] = (-2.0, 1.0)
+    newton.eval_fk(env.model, env.state_0.joint_q, env.state_0.joint_qd, env.state_0)
+    _, reward, *_, info = env.step(torch.zeros(2, env.action_dim))
+    margins = [heel_margin(env, host_measurements(env, world)) for world in range(2)]
+    assert margins[0] < 0.0 < HEEL_CLEARANCE < margins[1]
+    term = info["reward_terms"]["heel_margin"].numpy()
+    assert term[0] == pytest.approx(-2.0 * (HEEL_CLEARANCE - margins[0]), rel=1e-4)
+    assert term[1] == 0.0
+    np.testing.assert_allclose(reward.numpy(), term, rtol=1e-6)
