@@ -29,9 +29,6 @@ from warpbiped.robot import RobotConfig
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.config import apply_overrides
 
-GRAVITY = 9.81
-"""Gravity [m/s²] of the extrapolated centre of mass's pendulum."""
-
 TRACE_WINDOW = (-0.2, 1.5)
 """Time window [s] of the traces around each push's start."""
 
@@ -58,27 +55,6 @@ def pelvis_pitch(env: BipedEnv, body_q: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(up[:, 0], up[:, 2]))
 
 
-def centre_of_mass(env: BipedEnv, body_q: np.ndarray) -> np.ndarray:
-    """Each world's centre of mass c = Σ_b m_b (p_b + R_b c_b) / Σ_b m_b [m], ``(world, 3)``."""
-    pose = body_q.reshape(env.num_worlds, -1, 7)  # (world, body, 7)
-    mass = env.model.body_mass.numpy().reshape(env.num_worlds, -1, 1)  # (world, body, 1)
-    offset = env.model.body_com.numpy().reshape(env.num_worlds, -1, 3)  # (world, body, 3)
-    return (mass * (pose[..., :3] + rotate(pose[..., 3:], offset))).sum(axis=1) / mass.sum(axis=1)
-
-
-def soles(env: BipedEnv, body_q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each world's rear heel x, the lower edge at the back of the rearmost sole [m], and the lowest sole's height
-    z [m], ``(world,)`` each."""
-    layout = env.layout
-    feet = body_q[layout.foot_bodies]  # (world, 2, 7)
-    shape = layout.shape_transform[layout.foot_shapes]  # (world, 2, 7)
-    half = layout.shape_scale[layout.foot_shapes]  # (world, 2, 3)
-    heel_in_shape = np.stack([-half[..., 0], np.zeros_like(half[..., 0]), -half[..., 2]], axis=-1)
-    heel_in_foot = shape[..., :3] + rotate(shape[..., 3:], heel_in_shape)
-    heel = feet[..., :3] + rotate(feet[..., 3:], heel_in_foot)  # (world, 2, 3)
-    return heel[..., 0].min(axis=1), heel[..., 2].min(axis=1)
-
-
 @dataclasses.dataclass
 class PushResponse:
     """What one push per world did, ``(world,)`` arrays unless said otherwise."""
@@ -99,13 +75,15 @@ class PushResponse:
     """The reference gait's step phase when the push began, in [0, 1): 0 starts a step's double support, the swing
     runs from ``double_support`` to 1."""
     traces: dict[str, np.ndarray]
-    """The state each control step starts from, NaN once a world has fallen, ``(step, world)`` each: ``com_x`` and
-    ``com_height`` (above the lowest sole), the centre of mass's [m], ``heel_x``, the rear heel's [m], and ``pitch``,
-    the pelvis pitch [deg]; ``at_peak`` ``(step, world, joint)``, 1 where the step's last physics substep drove
-    the joint at its peak torque (|τ| ≥ :data:`AT_LIMIT` τ_peak), else 0; ``at_bound`` ``(step, world, action)``,
-    1 where the step's action was at its bound (|a| ≥ :data:`AT_LIMIT`); ``overruled`` ``(step, world, joint)``, 1
-    where the joint's action was at its bound and its torque of the other sign, the joint PD outweighing the
-    residual a τ_peak; and ``action`` ``(step, world, action)``, the action in [-1, 1]."""
+    """Each control step of each world, NaN from the step a world fell in on, ``(step, world)`` each: ``speed``, the
+    centre of mass's forward speed over the step [m/s], and at the step's end ``margin``, the extrapolated centre
+    of mass ξ ahead of the rear heel (``info["heel_margin_m"]``: < 0, ξ lies behind both feet and only a step back
+    stops the fall) [m], and ``pitch``, the pelvis pitch [deg]; ``at_peak`` ``(step, world, joint)``, 1 where the
+    step's last physics substep drove the joint at its peak torque (|τ| ≥ :data:`AT_LIMIT` τ_peak), else 0;
+    ``at_bound`` ``(step, world, action)``, 1 where the step's action was at its bound (|a| ≥ :data:`AT_LIMIT`);
+    ``overruled`` ``(step, world, joint)``, 1 where the joint's action was at its bound and its torque of the other
+    sign, the joint PD outweighing the residual a τ_peak; and ``action`` ``(step, world, action)``, the action in
+    [-1, 1]."""
 
 
 def one_push_config(
@@ -155,7 +133,7 @@ def push_response(
     pitch_peak = np.zeros(worlds)
     steps = round(seconds / env.control_dt) - 1  # the last step truncates every episode
     phase = np.zeros(worlds)
-    traces = {name: np.full((steps, worlds), np.nan) for name in ("com_x", "com_height", "heel_x", "pitch")}
+    traces = {name: np.full((steps, worlds), np.nan) for name in ("speed", "margin", "pitch")}
     peak = np.asarray(config.actuator.peak_torques(RobotConfig(name=config.robot)))  # (joint,) [N·m]
     for name, columns in (
         ("at_peak", len(peak)),
@@ -165,53 +143,47 @@ def push_response(
     ):
         traces[name] = np.full((steps, worlds, columns), np.nan)
     for step in range(steps):
-        body_q = env.snapshot().body_q  # the state this step starts from
-        pitch = pelvis_pitch(env, body_q)
-        com = centre_of_mass(env, body_q)
-        heel_x, sole_z = soles(env, body_q)
-        for name, value in (("com_x", com[:, 0]), ("com_height", com[:, 2] - sole_z), ("heel_x", heel_x)):
-            traces[name][step] = np.where(walking, value, np.nan)
-        traces["pitch"][step] = np.where(walking, pitch, np.nan)
         with torch.no_grad():
             action = policy(obs).clamp(-1.0, 1.0)
             obs, _, terminated, _, info = env.step(action)
+        fell = walking & terminated.cpu().numpy()
+        up = walking & ~fell  # a world that fell in this step has been reset to its next episode's start
         action = action.cpu().numpy()  # (world, action)
         torque = env.control.joint_f.numpy()[env.indices.joint_dofs]  # (world, joint) [N·m]
         at_bound = np.abs(action) >= AT_LIMIT
         overruled = at_bound[:, : len(peak)] & (np.sign(torque) == -np.sign(action[:, : len(peak)]))
+        speed = (info["command_error_m_s"] + info["command_m_s"]).cpu().numpy()  # v_x [m/s]
+        pitch = pelvis_pitch(env, env.snapshot().body_q)
         for name, value in (
+            ("speed", speed),
+            ("margin", info["heel_margin_m"].cpu().numpy()),
+            ("pitch", pitch),
             ("at_peak", np.abs(torque) >= AT_LIMIT * peak),
             ("at_bound", at_bound),
             ("overruled", overruled),
             ("action", action),
         ):
-            traces[name][step] = np.where(walking[:, None], value, np.nan)
+            traces[name][step] = np.where(up if np.ndim(value) == 1 else up[:, None], value, np.nan)
         t = (step + 1) * env.control_dt
         phase = phase_at_push(phase, start, t, env)
-        speed = (info["command_error_m_s"] + info["command_m_s"]).cpu().numpy()  # v_x [m/s]
         pushed = walking & (t >= start)
         slowest = np.where(pushed, np.minimum(slowest, speed), slowest)
-        pitch_peak = np.where(pushed & (np.abs(pitch) > np.abs(pitch_peak)), pitch, pitch_peak)
-        fell = walking & terminated.cpu().numpy()
+        pitch_peak = np.where(pushed & up & (np.abs(pitch) > np.abs(pitch_peak)), pitch, pitch_peak)
         fell_after = np.where(fell, t - start, fell_after)
-        walking &= ~fell
+        walking = up
     return PushResponse(config, start, direction, fell_after, slowest, pitch_peak, phase, traces)
 
 
 def around_push(
     traces: dict[str, np.ndarray], start: np.ndarray, dt: float, extra: dict[str, np.ndarray] | None = None
 ) -> tuple[np.ndarray, dict]:
-    """The traces over :data:`TRACE_WINDOW` around each world's push start: times since the start [s] ``(k,)`` and
-    per trace ``(k, world)``: the forward speed v (central differences of the centre of mass x) [m/s], the margin of
-    the extrapolated centre of mass ξ = x + v / ω₀, ω₀ = √(g / l) (Hof), behind the rear heel, ξ − x_heel [m] (< 0:
-    ξ lies behind the feet, and only a step back stops the fall), the pitch, and each ``extra`` ``(step, world)``
-    trace."""
-    speed = np.gradient(traces["com_x"], dt, axis=0)
-    xcom = traces["com_x"] + speed / np.sqrt(GRAVITY / traces["com_height"])
-    series = {"speed": speed, "margin": xcom - traces["heel_x"], "pitch": traces["pitch"], **(extra or {})}
+    """The traces ``speed``, ``margin`` and ``pitch`` (:attr:`PushResponse.traces`) and each ``extra`` ``(step,
+    world)`` trace over :data:`TRACE_WINDOW` around each world's push start: times since the start [s] ``(k,)``, at
+    the end of each control step, and per trace ``(k, world)``."""
+    series = {name: traces[name] for name in ("speed", "margin", "pitch")} | (extra or {})
     lags = np.arange(round(TRACE_WINDOW[0] / dt), round(TRACE_WINDOW[1] / dt) + 1)
-    rows = np.round(start / dt).astype(int)[None, :] + lags[:, None]  # (k, world): the step of each lag
-    inside = (rows >= 0) & (rows < len(speed))
+    rows = np.round(start / dt).astype(int)[None, :] + lags[:, None] - 1  # (k, world): the step ending at each lag
+    inside = (rows >= 0) & (rows < len(traces["speed"]))
     columns = np.broadcast_to(np.arange(len(start)), rows.shape)
     aligned = {
         name: np.where(inside, values[np.clip(rows, 0, len(values) - 1), columns], np.nan)

@@ -298,7 +298,8 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         zero when the observation is not finite. Terminated: the robot has fallen
         (:func:`~warpbiped.kernels.falls.fallen`) or its state is not finite (``nonfinite``). Truncated: the episode's
         time is up. The command of the coming step is stored in ``commands.speed`` (and observed), v_x - v_cmd of this
-        one in ``commands.error``. The gait clock advances by r s control_dt (s: the clock action's ``clock_scale``,
+        one in ``commands.error``, the extrapolated centre of mass's margin ahead of the rear heel in
+        ``buffers.heel_margin``. The gait clock advances by r s control_dt (s: the clock action's ``clock_scale``,
         negative where it runs the gait backwards), wrapped into [0, period), and its rate r moves towards the coming
         command's (:func:`~warpbiped.kernels.joint_control.next_gait_rate`). The observed foot forces become
         beta F + (1 - beta) F_seen (beta: ``rules.foot_force_filter``).
@@ -317,6 +318,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         commands.speed[world] = m.next_command
         episodes.gait_rate[world] = next_gait_rate(gait, episodes.gait_rate[world], m.next_command, rules.control_dt)
         commands.error[world] = forward_speed(m) - m.command
+        buffers.heel_margin[world] = m.heel_margin
         finite = write_observation(m, rules, world, obs)
         total = float(0.0)
         for i in range(wp.static(len(REWARD_TERMS))):

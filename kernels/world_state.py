@@ -162,6 +162,9 @@ class ControlBuffers:
     clock_scale: wp.array(dtype=float)
     """Factor 1 + c a_c of the clock action on the gait clock's rate over the control step (1 without one),
     ``(world,)``."""
+    heel_margin: wp.array(dtype=float)
+    """The extrapolated centre of mass ahead of the rear heel at the control step's end, xi - x_heel [m]
+    (:func:`~warpbiped.kernels.terms.measurement_funcs`' ``Measurements.heel_margin``), ``(world,)``."""
 
 
 @wp.struct

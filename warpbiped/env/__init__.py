@@ -865,6 +865,7 @@ class BipedEnv:
         b.joint_speed_peak = self._zeros(n, joints)  # (world, joint) largest |qd| over a control step [rad/s]
         b.envelope_share = self._zeros(n)  # (world,) share of torques on the motor envelope over a control step
         b.clock_scale = self._ones(n)  # (world,) the clock action's factor on the gait clock's rate
+        b.heel_margin = self._zeros(n)  # (world,) xi - x_heel at the control step's end [m]
         return b
 
     def _make_outputs(self):
@@ -892,6 +893,7 @@ class BipedEnv:
             "joint_power_w": view(b.joint_power),
             "joint_speed_peak_rad_s": view(b.joint_speed_peak),
             "envelope_share": view(b.envelope_share),
+            "heel_margin_m": view(b.heel_margin),
             **{name: view(level) for name, level in self.curriculum_levels.items()},
             "command_m_s": view(k.speed),
             "command_error_m_s": view(k.error),
