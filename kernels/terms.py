@@ -327,7 +327,7 @@ def reward_flight(m: Any) -> float:
 @wp.func
 def reward_heel_margin(m: Any) -> float:
     """-max(0, d_0 - (xi - x_heel)) [m], d_0 = ``HEEL_CLEARANCE``: how far the extrapolated centre of mass
-    xi = x_c + v_x / omega_0 (Hof; omega_0 = sqrt(g / l), l the centre of mass's height above the lowest sole) comes
+    xi = x_c + v_x / omega_0 (Hof; omega_0 = sqrt(g / l), l the centre of mass's height above the lower heel) comes
     closer than d_0 to the rear heel x_heel, or behind it, where only a step back stops a backward fall (penalty)."""
     return -wp.max(0.0, HEEL_CLEARANCE - m.heel_margin)
 
