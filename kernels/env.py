@@ -57,7 +57,7 @@ class ResetNoise:
 
 @wp.struct
 class Pushes:
-    """Random pushes of the torso: ``count`` per episode, each a horizontal force of ``force`` [N] for
+    """Random pushes of the robot: ``count`` per episode, each a horizontal force of ``force`` [N] for
     ``duration`` [s]; push k starts at a uniform time in the k-th of ``count`` equal slots of
     [``earliest``, episode end)."""
 
@@ -81,6 +81,8 @@ class Pushes:
     """Change of the level per step of the curriculum (:func:`advance_push_levels`)."""
     per_push: int
     """1: the level rises after each push the robot came through; 0: after each episode that reached its limit."""
+    spread: int
+    """1: a push acts on every body b as m_b F / M (no moment about the centre of mass); 0: on the torso alone."""
     control_dt: float
     """Control step [s]: the episode time advances by it between two launches of :func:`advance_push_levels`."""
 
@@ -227,7 +229,9 @@ def apply_pushes(
     substep_time: float,
     body_f: wp.array(dtype=wp.spatial_vector),
 ):
-    """body_f[torso] += the force of every push active at t = time + substep_time (start <= t < start + duration)."""
+    """F = the sum of the forces of every push active at t = time + substep_time (start <= t < start + duration):
+    body_f[torso] += F, or with ``pushes.spread`` body_f[b] += m_b F / M on each body b of the world (M = sum m_b),
+    all at the bodies' centres of mass."""
     world = wp.tid()
     t = episodes.time[world] + substep_time
     force = wp.vec3(0.0)
@@ -235,8 +239,16 @@ def apply_pushes(
         start = pushes.start[world, p]
         if t >= start and t < start + pushes.duration:
             force += pushes.vector[world, p]
-    torso = tables.torso[world]
-    body_f[torso] = body_f[torso] + wp.spatial_vector(force, wp.vec3(0.0))
+    if pushes.spread == 0:
+        torso = tables.torso[world]
+        body_f[torso] = body_f[torso] + wp.spatial_vector(force, wp.vec3(0.0))
+        return
+    first = world * tables.bodies_per_world
+    mass = float(0.0)
+    for b in range(first, first + tables.bodies_per_world):
+        mass += tables.body_mass[b]
+    for b in range(first, first + tables.bodies_per_world):
+        body_f[b] = body_f[b] + wp.spatial_vector(force * (tables.body_mass[b] / mass), wp.vec3(0.0))
 
 
 @wp.kernel

@@ -10,6 +10,7 @@ from small import SMALL
 
 from warpbiped.env import AssistConfig, BipedEnv, EnvConfig, PushConfig
 from warpbiped.env.randomization import LOG_UNIFORM, SoilRanges, SoleLoad, draw_soils, parameter_fields, sinkage_range
+from warpbiped.env.snapshot import rotate
 from warpbiped.frontends.evaluate import controller_env_config
 from warpbiped.kernels import env as kernels
 from warpbiped.robot import RobotConfig
@@ -173,6 +174,35 @@ def test_pushes_change_the_trajectory_only_after_their_start():
         after = end > start[world] + env.control_dt
         assert before.any() and after.any()
         assert (rows[after, world] - quiet[after, world]).abs().amax(dim=1).min() > 1e-4
+
+
+@pytest.mark.parametrize("point", ["torso", "com"])
+def test_a_push_acts_on_the_torso_or_on_every_body_by_its_mass(point):
+    """F = (80, 0, 0) N: on the torso it is body_f[torso] alone, with a moment (x_torso - x_c) x F about the centre
+    of mass; spread (``com``), body b gets m_b F / M, which sum to F with no moment about the centre of mass."""
+    env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, pushes=PushConfig(count=1, force=80.0, point=point)))
+    env.reset()
+    env.pushes.start.numpy()[:] = 0.0  # views on the CPU: the push is on from the episode's start
+    env.pushes.vector.numpy()[:] = (80.0, 0.0, 0.0)
+    body_f = wp.zeros(env.model.body_count, dtype=wp.spatial_vector, device="cpu")
+    wp.launch(kernels.apply_pushes, 1, inputs=[env.tables, env.pushes, env.episodes, 0.0, body_f], device="cpu")
+    force, torque = body_f.numpy()[:, :3], body_f.numpy()[:, 3:]
+    mass = env.model.body_mass.numpy()
+    body_q = env.state_0.body_q.numpy()
+    centres = np.array([rotate(q[3:], c) + q[:3] for q, c in zip(body_q, env.model.body_com.numpy())])
+    com = (mass[:, None] * centres).sum(0) / mass.sum()
+    np.testing.assert_array_equal(torque, 0.0)
+    np.testing.assert_allclose(force.sum(0), (80.0, 0.0, 0.0), rtol=1e-5)
+    moment = np.cross(centres - com, force).sum(0)  # about the centre of mass [N m]
+    if point == "com":
+        np.testing.assert_allclose(force[:, 0], 80.0 * mass / mass.sum(), rtol=1e-5)
+        np.testing.assert_allclose(moment, 0.0, atol=1e-4)
+    else:
+        torso = env.indices.torso_body[0]
+        np.testing.assert_array_equal(np.delete(force, torso, axis=0), 0.0)
+        assert moment[1] == pytest.approx(80.0 * (centres[torso, 2] - com[2]), rel=1e-5) and moment[1] > 10.0
+    with pytest.raises(ValueError, match="pushes point='pelvis'"):
+        PushConfig(point="pelvis")
 
 
 def test_push_levels_rise_after_a_time_limit_fall_after_a_fall_and_stay_in_0_1():

@@ -120,12 +120,14 @@ RANDOM_SOIL = "random"
 
 
 PUSH_CURRICULUM_UNITS = ("episode", "push")
+PUSH_POINTS = ("torso", "com")
 """What raises a world's push level (:attr:`PushConfig.curriculum_unit`)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class PushConfig:
-    """Random horizontal pushes of the torso (a force at its centre of mass, after the soil wrenches).
+    """Random horizontal pushes of the robot (after the soil wrenches): a force at the torso's centre of mass, or
+    spread over the bodies in proportion to their masses (``point``).
 
     Each episode has ``count`` pushes of ``force`` [N] for ``duration`` [s]; push k starts at a uniform time
     in the k-th of ``count`` equal slots of [``earliest``, episode end), in a random direction: ±x with the
@@ -161,6 +163,11 @@ class PushConfig:
     """With the curriculum: how long after a push ends a fall still counts against the push level [s]."""
     curriculum_unit: str = "episode"
     """With the curriculum: what raises a world's level, a survived ``"episode"`` or each survived ``"push"``."""
+    point: str = "torso"
+    """Where a push acts: ``"torso"``, a force F at the torso's centre of mass, which also turns the robot about its
+    centre of mass (moment (x_torso - x_c) × F); ``"com"``, the force m_b F / M on each body b at its centre of mass,
+    which moves the centre of mass alone, with no moment about it (every link's velocity changes alike, as where a
+    simulator pushes by setting the base's velocity)."""
 
     @property
     def window(self) -> float:
@@ -172,6 +179,8 @@ class PushConfig:
             raise ValueError(f"pushes count={self.count!r} must be a whole number >= 0")
         if not 0.0 <= self.curriculum_step <= 1.0:
             raise ValueError(f"pushes curriculum_step={self.curriculum_step!r} must be in [0, 1]")
+        if self.point not in PUSH_POINTS:
+            raise ValueError(f"pushes point={self.point!r} must be one of {', '.join(PUSH_POINTS)}")
         if self.curriculum_unit not in PUSH_CURRICULUM_UNITS:
             raise ValueError(
                 f"pushes curriculum_unit={self.curriculum_unit!r} must be one of {', '.join(PUSH_CURRICULUM_UNITS)}"
@@ -833,6 +842,7 @@ class BipedEnv:
         p.fall_window = c.pushes.fall_window
         p.curriculum_step = c.pushes.curriculum_step
         p.per_push = int(c.pushes.curriculum_unit == "push")
+        p.spread = int(c.pushes.point == "com")
         p.control_dt = c.control_dt
         return p  # p.level: (world,) [-]
 
