@@ -114,13 +114,14 @@ def test_eval_flags_are_shorthands_of_set_and_start_from_the_defaults():
     """Each randomisation flag gives the env --set gives; a checkpoint's own noise and pushes are not kept."""
     parser = build_parser("eval")
     flags = ["--seed", "3", "--reset-noise", "0.1", "--fixed-phase", "--push", "2", "--push-force", "20"]
+    flags += ["--push-point", "com"]
     sets = ["env.seed=3", "env.reset_noise_rad=0.1", "env.reset_noise_rad_s=1.0", "env.random_phase=false"]
-    sets += ["env.pushes.count=2", "env.pushes.force=20"]
+    sets += ["env.pushes.count=2", "env.pushes.force=20", "env.pushes.point=com"]
     trained = EnvConfig(seed=7, reset_noise_rad=0.3, reset_noise_rad_s=0.0, pushes=PushConfig(count=5, force=9.0))
     given = evaluated_env(parser.parse_args(["eval", *flags]), trained)
     assert given == evaluated_env(parser.parse_args(["eval", *(f"--set={a}" for a in sets)]), trained)
     assert (given.seed, given.reset_noise_rad, given.reset_noise_rad_s, given.random_phase) == (3, 0.1, 1.0, False)
-    assert given.pushes == PushConfig(count=2, force=20.0)
+    assert given.pushes == PushConfig(count=2, force=20.0, point="com")
     plain = evaluated_env(parser.parse_args(["eval", "--seconds", "7"]), trained)
     default = EnvConfig()
     assert (plain.seed, plain.reset_noise_rad, plain.reset_noise_rad_s) == (0, default.reset_noise_rad, 0.5)
@@ -134,6 +135,8 @@ def test_eval_bad_input_exits_2(capsys):
     assert "--checkpoint" in capsys.readouterr().err
     assert main(SHORT + ["--reset-noise", "-0.1"]) == 2
     assert "--reset-noise=-0.1" in capsys.readouterr().err
+    assert main(SHORT + ["--push", "1", "--push-point", "pelvis"]) == 2
+    assert "point='pelvis'" in capsys.readouterr().err
     assert main(SHORT + ["--soil", "soft", "mud"]) == 2
     assert "mud" in capsys.readouterr().err
 

@@ -62,6 +62,7 @@ ENV_FLAGS = (
     EnvFlag("--push-force", "pushes.force", float, rule="non_negative"),
     EnvFlag("--push-duration", "pushes.duration", float, rule="positive"),
     EnvFlag("--push-earliest", "pushes.earliest", float, rule="non_negative"),
+    EnvFlag("--push-point", "pushes.point"),
 )
 """The eval's shorthands of ``--set env.FIELD=VALUE``."""
 EVALUATED_FIELDS = ("seed", "reset_noise_rad", "reset_noise_rad_s", "random_phase", "pushes")
