@@ -11,10 +11,11 @@
 #          RESUME=1 continues the runs in OUT up to WALL seconds in all; INIT_FROM=CHECKPOINT starts each run from
 #          that checkpoint's weights instead (a fine-tune: --init-from);
 #   eval:  each run's best checkpoint, 256 randomised 30 s episodes per condition, in the groups of EVALS (default
-#          "speeds grounds soils pushes"): speeds, commanded 0.5 / 1.0 / 1.5 m/s on soft soil; at 1.0 m/s,
-#          grounds: slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m; soils: mid, lete_sand and
-#          soft_half_kphi; pushes: soft soil with 3 pushes of 80 N; frontal (biped11's default): soft, mid and
-#          lete_sand at 1.0 m/s, flat;
+#          "speeds grounds soils pushes pushes_com"): speeds, commanded 0.5 / 1.0 / 1.5 m/s on soft soil; at
+#          1.0 m/s, grounds: slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m; soils: mid, lete_sand and
+#          soft_half_kphi; pushes: soft soil with 3 pushes of 80 N at the torso; pushes_com: the same pushes at
+#          the centre of mass (env.pushes.point=com); frontal (biped11's default): soft, mid and lete_sand at
+#          1.0 m/s, flat;
 #   study: the study's setup (torque actions, its observation and reward, alive bonus) trained WALL_STUDY seconds
 #          (default 200) under the actuator model, and evaluated (10 m to succeed);
 #   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s (biped11: on flat soft soil,
@@ -55,7 +56,7 @@ nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/gpu
 ENV_ARGS="--gait residual --task command --soil random --set env.soil_ranges.k_phi=50000,2000000
   --set env.ground_ranges.enabled=true --set env.pushes.count=3 --set env.pushes.force=80 --set env.robot=$ROBOT"
 DEFAULT_EVAL_SET="env.soil=soft env.ground_ranges.enabled=false env.command.speed_range=0.5,1.5"
-DEFAULT_EVALS="speeds grounds soils pushes"
+DEFAULT_EVALS="speeds grounds soils pushes pushes_com"
 if [ "$ROBOT" = biped11 ]; then
   DEFAULT_EVALS=frontal
   ENV_ARGS="$ENV_ARGS --set env.assist.enabled=true --set env.ground_ranges.enabled=false --set env.pushes.count=0"
@@ -84,6 +85,7 @@ declare -A GROUP=(
   [grounds]="--soil soft --ground slope:6 slope:-6 rough:0.02:0.5 --command 1.0"
   [soils]="--soil mid lete_sand soft_half_kphi --ground flat --command 1.0"
   [pushes]="--soil soft --ground flat --command 1.0 --push 3 --push-force 80"
+  [pushes_com]="--soil soft --ground flat --command 1.0 --push 3 --push-force 80 --push-point com"
   [frontal]="--soil soft mid lete_sand --ground flat --command 1.0"
 )
 
