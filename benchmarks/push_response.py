@@ -13,6 +13,7 @@ forward pushes.
 
     python benchmarks/push_response.py --checkpoint docs/results/runs/ppo_command_bound_seed0/checkpoint.pt \\
         --force 80 --worlds 64 --seconds 8 --after 3 --plot push_traces.png
+    python benchmarks/push_response.py --checkpoint CHECKPOINT --set env.pushes.point=com   # at the centre of mass
 """
 
 import argparse
