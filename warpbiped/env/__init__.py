@@ -783,8 +783,7 @@ class BipedEnv:
         )
         t.body_mass, t.body_com = self.model.body_mass, self.model.body_com
         t.sole_offset = self.layout.sole_offset
-        length, _, thickness = self.robot.foot_size  # the foot's box is centred at its body's origin
-        t.heel = wp.vec3(-0.5 * length, 0.0, -0.5 * thickness)
+        t.heel = wp.vec3(-0.5 * self.robot.foot_size[0], 0.0, -self.layout.sole_offset)  # the sole's back edge
         return t
 
     def _root_coords(self) -> tuple[wp.array, wp.array, wp.array]:
