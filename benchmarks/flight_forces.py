@@ -1,7 +1,8 @@
 """What the flight share counts: a policy walks at --command m/s on flat --soil (default soft), and for the control
 steps after the first 2 s this prints the share in which both soles' mean soil normal forces stay below each of several
 thresholds (the flight share's is ``STANCE_WEIGHT_SHARE`` of the weight; 1 N is a sole off the ground), how many
-control steps each flight lasts, and what the soles carry during one (CPU by default).
+control steps each flight lasts, what the soles carry during one, and the airborne share (the physics steps with
+neither sole loaded, ``info["airborne_share"]``) (CPU by default).
 
     python benchmarks/flight_forces.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
         --command 1.0 --worlds 16 --seconds 10
@@ -24,19 +25,23 @@ SETTLE_S = 2.0
 """Seconds left out at the start of each episode [s]."""
 
 
-def sole_forces(checkpoint: str, soil: str, command: float, worlds: int, seconds: float, device: str) -> np.ndarray:
-    """Both soles' mean soil normal force per control step after ``SETTLE_S`` [N], ``(step, world, 2)``."""
+def sole_forces(
+    checkpoint: str, soil: str, command: float, worlds: int, seconds: float, device: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Both soles' mean soil normal force per control step after ``SETTLE_S`` [N], ``(step, world, 2)``, and the
+    steps' airborne shares, ``(step, world)``."""
     config = dataclasses.replace(soft_flat_config(checkpoint, command, seconds, seed=5), soil=soil)
     env = BipedEnv(worlds, device, config)
     policy = load_policy(checkpoint, torch.device(env.device))
     obs, _ = env.reset()
-    forces = []
+    forces, airborne = [], []
     for step in range(round(seconds / env.control_dt) - 1):  # the last step truncates every episode
         with torch.no_grad():
             obs, _, _, _, info = env.step(policy(obs))
         if step * env.control_dt >= SETTLE_S:
             forces.append(info["foot_force_n"].cpu().numpy().copy())
-    return np.array(forces)
+            airborne.append(info["airborne_share"].cpu().numpy().copy())
+    return np.array(forces), np.array(airborne)
 
 
 def run_lengths(flags: np.ndarray) -> list[int]:
@@ -64,7 +69,7 @@ def main():
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args()
-    forces = sole_forces(args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.device)
+    forces, airborne = sole_forces(args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.device)
     weight = RobotConfig(name=load_env_config(args.checkpoint).robot).weight
     stance = STANCE_WEIGHT_SHARE * weight
     for threshold in (stance, stance / 2, stance / 4, 5.0, 1.0):
@@ -76,6 +81,7 @@ def main():
     carried = forces[flight].sum(axis=-1)
     if carried.size:
         print(f"during a flight step the soles carry {np.median(carried):.1f} N together (median)")
+    print(f"airborne (neither sole above 1 N) in {airborne.mean():.4f} of the physics steps")
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from warpbiped.kernels.joint_control import (
     reference_angle,
     start_gait_rate,
 )
-from warpbiped.kernels.terms import REWARD_TERMS, Commands, command_speed, forward_speed, measurement_funcs
+from warpbiped.kernels.terms import FOOT_LOADED_FORCE, REWARD_TERMS, Commands, command_speed, forward_speed, measurement_funcs
 from warpbiped.kernels.world_state import (
     ControlBuffers,
     EpisodeRules,
@@ -91,12 +91,18 @@ class Pushes:
 def accumulate_foot_forces(
     body_f: wp.array(dtype=wp.spatial_vector), tables: RobotTables, weight: float, buffers: ControlBuffers
 ):
-    """foot_force[w, f] += weight * vertical soil force on foot f this physics step [N] (weight = 1 / substeps);
-    foot_load[w, f] = that force."""
-    world, foot = wp.tid()
-    force = wp.spatial_top(body_f[tables.feet[world, foot]])[2]
-    buffers.foot_force[world, foot] += weight * force
-    buffers.foot_load[world, foot] = force
+    """foot_force[w, f] += weight F_f and foot_load[w, f] = F_f, F_f the vertical soil force on foot f this physics
+    step [N] (weight = 1 / substeps); airborne[w] += weight when no foot is loaded, F_f <= ``FOOT_LOADED_FORCE``
+    for both."""
+    world = wp.tid()
+    airborne = float(weight)
+    for foot in range(2):
+        force = wp.spatial_top(body_f[tables.feet[world, foot]])[2]
+        buffers.foot_force[world, foot] += weight * force
+        buffers.foot_load[world, foot] = force
+        if force > FOOT_LOADED_FORCE:
+            airborne = 0.0
+    buffers.airborne[world] += airborne
 
 
 @wp.kernel

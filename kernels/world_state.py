@@ -152,6 +152,10 @@ class ControlBuffers:
     """Mean over the control step's physics steps of mean_k (tau_k / tau_max,k)^2, ``(world,)``."""
     foot_load: wp.array2d(dtype=float)
     """Soil normal force on each foot in the last physics step [N], ``(world, 2)``."""
+    airborne: wp.array(dtype=float)
+    """Share of the control step's physics steps in which neither foot was loaded (soil normal force at most
+    ``FOOT_LOADED_FORCE`` on both) [-], ``(world,)``: the gait's airborne share, a flight in the gait literature's
+    sense."""
     joint_power: wp.array2d(dtype=float)
     """Mean mechanical power |tau_k qd_k| of each joint over the control step [W], ``(world, joint)``."""
     joint_speed_peak: wp.array2d(dtype=float)

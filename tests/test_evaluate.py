@@ -163,6 +163,7 @@ def synthetic(steps: int, worlds: int, dt: float = 0.5, **fields) -> Recording:
         foot_force_n=np.zeros((steps, worlds, 2)),
         sole_depth_m=np.zeros((steps, worlds, 2)),
         foot_loaded=np.zeros((steps, worlds, 2), bool),
+        airborne_share=np.ones((steps, worlds)),
         foot_xy_m=np.zeros((steps, worlds, 2, 2)),
         foot_yaw_rad=np.zeros((steps, worlds, 2)),
         joint_power_w=np.zeros((steps, worlds, joints)),
@@ -265,7 +266,8 @@ def test_feet_loaded_by_soil_force_or_on_rigid_ground_by_sole_height():
 
 
 def test_gait_measures_of_a_known_walk():
-    """One world, 10 steps of 0.1 s, 1 m: left stance steps 0-3, flight 4-5, right stance 6-9; the left knee
+    """One world, 10 steps of 0.1 s, 1 m: left stance steps 0-3, flight 4-5 (both soles off the ground in half
+    of step 4's physics steps and all of step 5's), right stance 6-9; the left knee
     reaches k rad/s at step k, the hip's power alternates 0 / 20 W, 30 % of the torques on the envelope."""
     steps, dt, weight = 10, 0.1, 100.0
     force = np.zeros((steps, 1, 2))
@@ -274,6 +276,8 @@ def test_gait_measures_of_a_known_walk():
     speed[:, 0, 2] = np.arange(steps)
     power = np.zeros((steps, 1, 7))
     power[1::2, 0, 1] = 20.0
+    airborne = np.zeros((steps, 1))
+    airborne[4:6, 0] = (0.5, 1.0)
     rec = synthetic(
         steps,
         1,
@@ -281,6 +285,7 @@ def test_gait_measures_of_a_known_walk():
         distance_m=np.linspace(0.1, 1.0, steps)[:, None],
         foot_force_n=force,
         foot_loaded=feet_loaded(force, np.zeros_like(force), weight, rigid=False),
+        airborne_share=airborne,
         joint_power_w=power,
         joint_speed_peak_rad_s=speed,
         envelope_share=np.full((steps, 1), 0.3),
@@ -290,7 +295,7 @@ def test_gait_measures_of_a_known_walk():
     gait = episode_gait(rec, robot)
     assert gait.speed_m_s[0] == pytest.approx(1.0)
     assert gait.froude[0] == pytest.approx(1.0 / (9.81 * 0.48)) and robot.standing_hip_height == pytest.approx(0.48)
-    assert gait.flight_share[0] == pytest.approx(0.2)
+    assert gait.flight_share[0] == pytest.approx(0.2) and gait.airborne_share[0] == pytest.approx(0.15)
     np.testing.assert_allclose(gait.duty_factor[0], [0.4, 0.4])
     assert gait.cadence_hz[0] == pytest.approx(1.0)  # one touchdown (the right foot's, at step 6) in 1 s
     assert gait.step_length_m[0] == pytest.approx(1.0)

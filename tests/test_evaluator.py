@@ -174,6 +174,7 @@ def gait_info(force, power, speed, envelope, nonfinite, done, distance):
         peak[world, k] = value
     return {
         "foot_force_n": torch.tensor(force),
+        "airborne_share": (torch.tensor(force) <= 1.0).all(dim=1).float() * 0.5,
         "joint_power_w": joint_power,
         "joint_speed_peak_rad_s": peak,
         "envelope_share": torch.tensor(envelope),
@@ -210,6 +211,7 @@ def test_training_rows_sum_the_gait_on_the_device_and_stay_finite(tmp_path, stan
     assert row["power_mean_w"] == pytest.approx(7 * (1 + 2 + 3) / 3) and row["envelope_share"] == pytest.approx(0.3)
     assert row["joint_speed_peak_rad_s"] == 8.0 and row["joint_speed_peak_share"] == 8.0 / 16.0
     assert row["flight_share"] == (pytest.approx(2 / 3) if stance_force_n else None)
+    assert row["airborne_share"] == (pytest.approx(0.5 * 2 / 3) if stance_force_n else None)
     assert row["push_level"] == pytest.approx(0.5) and row["assist_level"] == pytest.approx(0.75)
 
     (written,) = [json.loads(line, parse_constant=refuse) for line in (tmp_path / "metrics.jsonl").open()]

@@ -224,13 +224,14 @@ def four_soils_table(runs: dict) -> str:
     return markdown_table(["run", "setup", *soils], rows)
 
 
-GAIT_HEADER = ["success", "falls", "distance [m]", "speed [m/s]", "Fr", "flight", "peak \\|q̇\\|/ω₀ (max)"]
+GAIT_HEADER = ["success", "falls", "distance [m]", "speed [m/s]", "Fr", "flight", "airborne"]
+GAIT_HEADER += ["peak \\|q̇\\|/ω₀ (max)"]
 GAIT_HEADER += ["power mean / peak [W]", "CoT", "on envelope"]
 
 
 def gait_cells(soil: dict) -> list[str]:
     """A condition's outcome and gait: success, falls, mean distance, then medians over episodes (the peak joint
-    speed share: its largest)."""
+    speed share: its largest; the airborne share: — for an evaluation older than it)."""
     gait = soil["gait"]
     median = {key: value["median"] for key, value in gait.items() if isinstance(value, dict) and "median" in value}
     return [
@@ -240,6 +241,7 @@ def gait_cells(soil: dict) -> list[str]:
         f"{median['speed_m_s']:.2f}",
         f"{median['froude']:.2f}",
         f"{median['flight_share']:.2f}",
+        f"{median['airborne_share']:.3f}" if "airborne_share" in median else "—",
         f"{gait['speed_peak_share']['max']:.2f}",
         f"{median['power_mean_w']:.0f} / {median['power_peak_w']:.0f}",
         f"{median['cost_of_transport']:.1f}",

@@ -64,7 +64,7 @@ class GaitLog:
     stance_force_n: float | None
     """A foot is in stance while its soil normal force exceeds this [N]
     (:data:`~warpbiped.kernels.terms.STANCE_WEIGHT_SHARE` of the weight); None on rigid ground, which reports no
-    soil forces: no flight share."""
+    soil forces: no flight or airborne share."""
     omega_0_rad_s: Tensor
     """No-load speed of each joint's motor, ``(joint,)`` [rad/s]
     (:func:`~warpbiped.frontends.evaluate.motor_no_load_speeds`)."""
@@ -114,7 +114,8 @@ class MetricsLog:
     With a :class:`GaitLog` (a BipedEnv), also: nonfinite_resets (worlds whose state turned non-finite),
     episode_speed_m_s (mean forward speed distance / duration of the ended episodes with a finite distance),
     and over the (world, env step) samples of finite state: flight_share (share with both feet's mean soil normal
-    force at most ``stance_force_n``; not on rigid ground), power_mean_w (mean sum_k |tau_k qd_k| [W]),
+    force at most ``stance_force_n``) and airborne_share (mean share of the physics steps with neither foot loaded,
+    ``info["airborne_share"]``), neither on rigid ground, power_mean_w (mean sum_k |tau_k qd_k| [W]),
     envelope_share (mean share of torques on the actuator envelope), push_level and assist_level (the mean
     curriculum levels of :class:`~warpbiped.env.PushConfig` and :class:`~warpbiped.env.AssistConfig`; 1 without
     them), joint_speed_peak_rad_s and
@@ -223,6 +224,7 @@ class MetricsLog:
         if g.stance_force_n is not None:
             flight = (info["foot_force_n"] <= g.stance_force_n).all(dim=1)
             self._add("flight_share", (finite & flight).sum())
+            self._add("airborne_share", torch.where(finite, info["airborne_share"], 0).sum())
         if g.tracking:
             self._add("tracking_error_m_s", torch.where(finite, info["command_error_m_s"].abs(), 0).sum())
         speed = torch.where(finite[:, None], info["joint_speed_peak_rad_s"], 0)  # (world, joint) [rad/s]
@@ -287,7 +289,10 @@ class MetricsLog:
             row |= {
                 "nonfinite_resets": int(sums["nonfinite_resets"]),
                 "episode_speed_m_s": mean("episode_speed_m_s", sums["measured_episodes"]),
-                "flight_share": mean("flight_share", finite_samples) if "flight_share" in sums else None,
+                **{
+                    name: mean(name, finite_samples) if name in sums else None
+                    for name in ("flight_share", "airborne_share")
+                },
                 "tracking_error_m_s": mean("tracking_error_m_s", finite_samples) if self.gait.tracking else None,
                 **{name: mean(name, finite_samples) for name in ("power_mean_w", "envelope_share")},
                 **{name: sums[name] / new_transitions for name in self.gait.curriculum_levels},

@@ -870,6 +870,7 @@ class BipedEnv:
         b.foot_force = self._zeros(n, 2)  # (world, foot) mean soil normal force over a control step [N]
         b.effort = self._zeros(n)  # (world,) mean squared normalised torque over a control step
         b.foot_load = self._zeros(n, 2)  # (world, foot) soil normal force of the last physics step [N]
+        b.airborne = self._zeros(n)  # (world,) share of the control step's physics steps with neither foot loaded
         b.joint_power = self._zeros(n, joints)  # (world, joint) mean |tau qd| over a control step [W]
         b.joint_speed_peak = self._zeros(n, joints)  # (world, joint) largest |qd| over a control step [rad/s]
         b.envelope_share = self._zeros(n)  # (world,) share of torques on the motor envelope over a control step
@@ -899,6 +900,7 @@ class BipedEnv:
             "episode_distance_m": view(e.last_distance),
             "episode_time_s": view(e.time),
             "foot_force_n": view(b.foot_force),
+            "airborne_share": view(b.airborne),
             "joint_power_w": view(b.joint_power),
             "joint_speed_peak_rad_s": view(b.joint_speed_peak),
             "envelope_share": view(b.envelope_share),
@@ -935,7 +937,7 @@ class BipedEnv:
             self.terrain.step(s0.body_q, s0.body_qd, self.model.body_com, s0.body_f, self.config.physics_dt)
             wp.launch(
                 kernels.accumulate_foot_forces,
-                (self.num_worlds, 2),
+                self.num_worlds,
                 inputs=[s0.body_f, self.tables, 1.0 / self.config.substeps, self.buffers],
                 device=self.wp_device,
             )
@@ -1017,7 +1019,7 @@ class BipedEnv:
         )
         if self.terrain is not None:
             self.terrain.follow(self.state_0.body_q)
-        for buffer in ("foot_force", "effort", "joint_power", "joint_speed_peak", "envelope_share"):
+        for buffer in ("foot_force", "airborne", "effort", "joint_power", "joint_speed_peak", "envelope_share"):
             getattr(self.buffers, buffer).zero_()
         for substep in range(self.config.substeps):
             self._physics_step(substep)

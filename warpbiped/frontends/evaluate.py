@@ -121,6 +121,10 @@ class Recording:
     sole_depth_m: np.ndarray
     foot_loaded: np.ndarray
     """Whether each foot is in stance (:func:`feet_loaded`), ``(step, world, foot)``."""
+    airborne_share: np.ndarray
+    """Share of the control step's physics steps with neither sole loaded (``info["airborne_share"]``; on rigid
+    ground, which has no soil forces, 1 while both soles are more than ``FOOT_CONTACT_HEIGHT`` up at the step's
+    end, else 0), ``(step, world)``."""
     foot_xy_m: np.ndarray
     """Horizontal position of each sole centre, ``(step, world, foot, 2)`` [m]."""
     foot_yaw_rad: np.ndarray
@@ -255,7 +259,8 @@ def record(
     distance = np.zeros(n)  # (world,) [m]
     if on_frame is not None:
         on_frame(alive.copy())
-    readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "foot_xy_m", "foot_yaw_rad")
+    readings = ("time_s", "distance_m", "foot_force_n", "sole_depth_m", "foot_loaded", "airborne_share")
+    readings += ("foot_xy_m", "foot_yaw_rad")
     readings += ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "action_bound_share", "command_m_s")
     readings += ("command_error_m_s",)
     readings += ("alive", "pelvis_roll_rad", "pelvis_yaw_rad", "pelvis_drift_m")
@@ -284,7 +289,10 @@ def record(
         rows["distance_m"].append(distance)
         rows["foot_force_n"].append(force)
         rows["sole_depth_m"].append(np.maximum(-sole_height, 0.0))
-        rows["foot_loaded"].append(feet_loaded(force, sole_height, env.robot.weight, rigid))
+        loaded = feet_loaded(force, sole_height, env.robot.weight, rigid)
+        rows["foot_loaded"].append(loaded)
+        airborne = (~loaded.any(axis=-1)).astype(float) if rigid else info["airborne_share"].cpu().numpy().copy()
+        rows["airborne_share"].append(airborne)
         rows["foot_xy_m"].append(feet[..., :2].copy())
         rows["foot_yaw_rad"].append(pelvis_angles(feet[..., 3:])[1])
         for key in ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_error_m_s"):
@@ -479,6 +487,9 @@ class EpisodeGait:
     """Froude number v^2 / (g l), l = ``RobotConfig.standing_hip_height`` (thigh + shank + sole, 0.48 m)."""
     flight_share: np.ndarray = _measure()
     """Share of the control steps with neither foot in stance."""
+    airborne_share: np.ndarray = _measure()
+    """Share of the physics steps with neither sole loaded (:attr:`Recording.airborne_share`): a flight phase as
+    the gait literature counts one, no foot on the ground."""
     duty_factor: np.ndarray = _measure("foot")
     """Share of the control steps with the foot in stance."""
     cadence_hz: np.ndarray = _measure()
@@ -583,6 +594,7 @@ def episode_gait(rec: Recording, robot: RobotConfig) -> EpisodeGait:
         speed_m_s=speed,
         froude=speed**2 / (GRAVITY * robot.standing_hip_height),
         flight_share=_over_episode(~rec.foot_loaded.any(axis=-1), alive, _mean),
+        airborne_share=_over_episode(rec.airborne_share, alive, _mean),
         duty_factor=_over_episode(rec.foot_loaded, alive, _mean),
         cadence_hz=cadence,
         step_length_m=_ratio(speed, cadence),
@@ -915,6 +927,7 @@ def format_gait_table(results: dict[str, dict]) -> str:
         "speed [m/s]",
         "Fr",
         "flight",
+        "airborne",
         "duty L / R",
         "steps/s",
         "step [m]",
@@ -940,6 +953,7 @@ def format_gait_table(results: dict[str, dict]) -> str:
                 _cell(g["speed_m_s"]["median"], ".3f"),
                 _cell(g["froude"]["median"], ".3f"),
                 _cell(g["flight_share"]["median"], ".2f"),
+                _cell(g["airborne_share"]["median"], ".3f"),
                 _pair(g["duty_factor"]["left"]["median"], g["duty_factor"]["right"]["median"], ".2f"),
                 _cell(g["cadence_hz"]["median"], ".2f"),
                 _cell(g["step_length_m"]["median"], ".3f"),
