@@ -25,7 +25,14 @@ from warpbiped.kernels.joint_control import (
     reference_angle,
     start_gait_rate,
 )
-from warpbiped.kernels.terms import FOOT_LOADED_FORCE, REWARD_TERMS, Commands, command_speed, forward_speed, measurement_funcs
+from warpbiped.kernels.terms import (
+    FOOT_LOADED_FORCE,
+    REWARD_TERMS,
+    Commands,
+    command_speed,
+    forward_speed,
+    measurement_funcs,
+)
 from warpbiped.kernels.world_state import (
     ControlBuffers,
     EpisodeRules,
