@@ -325,6 +325,13 @@ def reward_flight(m: Any) -> float:
 
 
 @wp.func
+def reward_airborne(m: Any) -> float:
+    """-(share of the control step's physics steps with neither sole loaded): a flight at the physics step's
+    resolution, also the short bounces of a sole off a stiff soil within a control step (penalty)."""
+    return -m.airborne
+
+
+@wp.func
 def reward_heel_margin(m: Any) -> float:
     """-max(0, d_0 - (xi - x_heel)) [m], d_0 = ``HEEL_CLEARANCE``: how far the extrapolated centre of mass
     xi = x_c + v_x / omega_0 (Hof; omega_0 = sqrt(g / l), l the centre of mass's height above the lower heel) comes
@@ -359,6 +366,7 @@ REWARD_TERMS = (
         "power", reward_power, f"per unit mean mechanical power / (M g max(|v_cmd|, {COT_SPEED_FLOOR} m/s)) (penalty)"
     ),
     RewardTerm("flight", reward_flight, "per control step with neither foot in stance (penalty)"),
+    RewardTerm("airborne", reward_airborne, "per unit share of the physics steps with neither sole loaded (penalty)"),
     RewardTerm(
         "heel_margin",
         reward_heel_margin,
@@ -438,6 +446,9 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
         """Mean total mechanical power P = sum_k |tau_k qd_k| over the control step [W]."""
         flight: float
         """1 when neither foot is in stance (see :func:`measure`), else 0."""
+        airborne: float
+        """Share of the control step's physics steps with neither sole loaded (``ControlBuffers.airborne``; on
+        rigid ground ``flight``)."""
         heel_margin: float
         """xi - x_heel [m]: the extrapolated centre of mass xi = x_c + v_x / sqrt(g / l) ahead of the rear heel
         (the rearmost of the soles' back lower edges), l = max(z_c - z_heel,low, ``XCOM_MIN_HEIGHT``) the centre of
@@ -521,6 +532,9 @@ def measurement_funcs(layout: JointLayout) -> MeasurementFuncs:
                 flight = 0.0
         m.foot_slip = slip
         m.flight = flight
+        m.airborne = buffers.airborne[world]
+        if rules.rigid_ground != 0:
+            m.airborne = flight
         omega_0 = wp.sqrt(GRAVITY_ACCELERATION / wp.max(m.com[2] - heel_z, XCOM_MIN_HEIGHT))
         m.heel_margin = m.com[0] + m.com_velocity[0] / omega_0 - heel_x
         m.gait_phase = 2.0 * wp.pi * episodes.gait_clock[world] / rules.gait_period

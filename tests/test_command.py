@@ -82,13 +82,14 @@ def test_tracking_and_power_terms_are_their_closed_forms_of_the_state():
 def test_the_flight_term_fires_when_neither_foot_is_in_stance_and_the_airborne_share_when_neither_is_loaded():
     """Standing, each sole bears about half the weight: no flight, never airborne; lifted 30 cm, neither: flight,
     airborne in every physics step of the control step."""
-    env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, gait="stand", rewards=RewardWeights(flight=2.0)))
+    rewards = RewardWeights(flight=2.0, airborne=3.0)
+    env = BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, gait="stand", rewards=rewards))
     env.reset()
     for _ in range(5):
         _, _, _, _, info = env.step(torch.zeros(1, 7))
     stance = STANCE_WEIGHT_SHARE * env.robot.weight
     assert (info["foot_force_n"] > stance).all() and info["reward_terms"]["flight"].item() == 0.0
-    assert info["airborne_share"].item() == 0.0
+    assert info["airborne_share"].item() == 0.0 and info["reward_terms"]["airborne"].item() == 0.0
     s = env.state_0
     q = s.joint_q.numpy().copy()
     q[env._root_z.numpy()] += 0.3  # lift the robot 30 cm: both soles off the soil
@@ -97,6 +98,7 @@ def test_the_flight_term_fires_when_neither_foot_is_in_stance_and_the_airborne_s
     _, _, terminated, _, info = env.step(torch.zeros(1, 7))
     assert not terminated.item() and (info["foot_force_n"] == 0.0).all()
     assert info["reward_terms"]["flight"].item() == -2.0 and info["airborne_share"].item() == pytest.approx(1.0)
+    assert info["reward_terms"]["airborne"].item() == pytest.approx(-3.0)
 
 
 def test_the_ground_draw_covers_its_ranges_and_repeats():

@@ -163,6 +163,7 @@ def test_each_reward_term_is_its_weight_times_its_formula():
         "tracking": np.exp(-(((m["com"][0] - com_prev[0]) / env.control_dt - command) ** 2) / 0.5**2),
         "power": -info["joint_power_w"][0].sum().item() / (RobotConfig().weight * max(abs(command), 0.5)),
         "flight": -float(not in_stance.any()),
+        "airborne": -info["airborne_share"][0].item(),
         "roll": -(np.arctan2(-m["pelvis_up"][1], m["pelvis_up"][2]) ** 2),  # planar root: 0
         "yaw": -(np.arctan2(m["pelvis_forward"][1], m["pelvis_forward"][0]) ** 2),  # planar root: 0
         "heel_margin": -max(0.0, HEEL_CLEARANCE - heel_margin(env, m)),
