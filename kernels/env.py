@@ -344,6 +344,7 @@ def episode_kernels(layout: JointLayout) -> EpisodeKernels:
         episodes.gait_rate[world] = next_gait_rate(gait, episodes.gait_rate[world], m.next_command, rules.control_dt)
         commands.error[world] = forward_speed(m) - m.command
         buffers.heel_margin[world] = m.heel_margin
+        buffers.airborne[world] = m.airborne
         finite = write_observation(m, rules, world, obs)
         total = float(0.0)
         for i in range(wp.static(len(REWARD_TERMS))):

@@ -155,7 +155,8 @@ class ControlBuffers:
     airborne: wp.array(dtype=float)
     """Share of the control step's physics steps in which neither foot was loaded (soil normal force at most
     ``FOOT_LOADED_FORCE`` on both) [-], ``(world,)``: the gait's airborne share, a flight in the gait literature's
-    sense."""
+    sense. On rigid ground, which has no soil forces, the control step's end writes the ``flight`` measurement
+    there."""
     joint_power: wp.array2d(dtype=float)
     """Mean mechanical power |tau_k qd_k| of each joint over the control step [W], ``(world, joint)``."""
     joint_speed_peak: wp.array2d(dtype=float)

@@ -101,6 +101,25 @@ def test_the_flight_term_fires_when_neither_foot_is_in_stance_and_the_airborne_s
     assert info["reward_terms"]["airborne"].item() == pytest.approx(-3.0)
 
 
+def test_on_rigid_ground_the_airborne_share_is_the_flight_rule_by_sole_height():
+    """Rigid ground has no soil forces: standing (soles within ``FOOT_CONTACT_HEIGHT``), never airborne; lifted 30 cm,
+    airborne, and the ``airborne`` term with it."""
+    rewards = RewardWeights(flight=2.0, airborne=3.0)
+    env = BipedEnv(1, "cpu", EnvConfig(soil="rigid", gait="stand", rewards=rewards))
+    env.reset()
+    for _ in range(5):
+        _, _, _, _, info = env.step(torch.zeros(1, 7))
+    assert info["airborne_share"].item() == 0.0 and info["reward_terms"]["airborne"].item() == 0.0
+    s = env.state_0
+    q = s.joint_q.numpy().copy()
+    q[env._root_z.numpy()] += 0.3
+    s.joint_q.assign(q)
+    newton.eval_fk(env.model, s.joint_q, s.joint_qd, s)
+    _, _, terminated, _, info = env.step(torch.zeros(1, 7))
+    assert not terminated.item() and info["airborne_share"].item() == 1.0
+    assert info["reward_terms"]["flight"].item() == -2.0 and info["reward_terms"]["airborne"].item() == -3.0
+
+
 def test_the_ground_draw_covers_its_ranges_and_repeats():
     ranges = GroundRanges(
         enabled=True, shares=(0.2, 0.3, 0.5), slope_deg=(-6.0, 10.0), amplitude=(0.01, 0.03), wavelength=(0.4, 1.6)

@@ -123,8 +123,8 @@ class Recording:
     """Whether each foot is in stance (:func:`feet_loaded`), ``(step, world, foot)``."""
     airborne_share: np.ndarray
     """Share of the control step's physics steps with neither sole loaded (``info["airborne_share"]``; on rigid
-    ground, which has no soil forces, 1 while both soles are more than ``FOOT_CONTACT_HEIGHT`` up at the step's
-    end, else 0), ``(step, world)``."""
+    ground, which has no soil forces, the env's 1 while both soles are more than ``FOOT_CONTACT_HEIGHT`` up at the
+    step's end, else 0), ``(step, world)``."""
     foot_xy_m: np.ndarray
     """Horizontal position of each sole centre, ``(step, world, foot, 2)`` [m]."""
     foot_yaw_rad: np.ndarray
@@ -289,10 +289,8 @@ def record(
         rows["distance_m"].append(distance)
         rows["foot_force_n"].append(force)
         rows["sole_depth_m"].append(np.maximum(-sole_height, 0.0))
-        loaded = feet_loaded(force, sole_height, env.robot.weight, rigid)
-        rows["foot_loaded"].append(loaded)
-        airborne = (~loaded.any(axis=-1)).astype(float) if rigid else info["airborne_share"].cpu().numpy().copy()
-        rows["airborne_share"].append(airborne)
+        rows["foot_loaded"].append(feet_loaded(force, sole_height, env.robot.weight, rigid))
+        rows["airborne_share"].append(info["airborne_share"].cpu().numpy().copy())
         rows["foot_xy_m"].append(feet[..., :2].copy())
         rows["foot_yaw_rad"].append(pelvis_angles(feet[..., 3:])[1])
         for key in ("joint_power_w", "joint_speed_peak_rad_s", "envelope_share", "command_error_m_s"):
