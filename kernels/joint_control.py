@@ -227,10 +227,18 @@ def lateral_placement(
 
 
 @wp.func
-def servo_torque(control: JointControl, buffers: ControlBuffers, world: int, k: int, servo: float) -> float:
-    """A servo's torque on joint k with the residual action: clamp(servo + s_tau a_k tau_peak,k, +-tau_peak,k)."""
+def ramped_action(buffers: ControlBuffers, world: int, k: int, ramp_weight: float) -> float:
+    """The action a_k reaching joint k: a_prev,k + w (a_k - a_prev,k), w = ``ramp_weight`` (1: a_k itself; see
+    :attr:`~warpbiped.robot.ActuatorConfig.command_ramp`)."""
+    previous = buffers.previous[world, k]
+    return previous + ramp_weight * (buffers.applied[world, k] - previous)
+
+
+@wp.func
+def servo_torque(control: JointControl, k: int, servo: float, a: float) -> float:
+    """A servo's torque on joint k with the residual action a: clamp(servo + s_tau a tau_peak,k, +-tau_peak,k)."""
     limit = control.actuators.tau_peak[k]
-    return wp.clamp(servo + control.torque_scale * buffers.applied[world, k] * limit, -limit, limit)
+    return wp.clamp(servo + control.torque_scale * a * limit, -limit, limit)
 
 
 @wp.func
@@ -399,6 +407,7 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         episodes: Episodes,
         substep_time: float,
         step_weight: float,
+        ramp_weight: float,
         state: RobotState,
         joint_f: wp.array(dtype=float),
     ):
@@ -410,7 +419,8 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         tau_k = the motor envelope at qd_k applied to tau_cmd,k (:func:`~warpbiped.kernels.actuator.motor_torque`)
 
         with s_tau = ``torque_scale``, s_q = ``angle_scale`` (torque actions: kp = kd = 0, s_tau = 1; position: s_q =
-        action scale; residual: s_tau = 1). With w = ``step_weight`` = 1 / substeps, over the control step:
+        action scale; residual: s_tau = 1) and a_k the action ramped by ``ramp_weight`` (:func:`ramped_action`).
+        With w = ``step_weight`` = 1 / substeps, over the control step:
         ``effort += w mean_k (tau_k / tau_peak,k)^2``, ``joint_power_k += w |tau_k qd_k|``, ``envelope_share += w
         mean_k on_envelope_k``, ``joint_speed_peak_k = max(joint_speed_peak_k, |qd_k|)``. The reference is stored in
         ``buffers.q_ref``, ``qd_ref``.
@@ -436,11 +446,13 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
                 if swing_progress(control.gait, time, leg) >= 0.0:
                     swing_leg = leg
         tau = JointVector()
+        action = JointVector()
         for k in range(joints):
             c = tables.coords[world, k]
             d = tables.dofs[world, k]
             limit = control.actuators.tau_peak[k]
-            a = buffers.applied[world, k]
+            a = ramped_action(buffers, world, k, ramp_weight)
+            action[k] = a
             q_ref = reference_angle(control, time, k) + feedback[k]
             qd_ref = float(0.0)
             if control.reference == REFERENCE_GAIT:
@@ -456,12 +468,12 @@ def joint_control_kernels(layout: JointLayout) -> JointControlKernels:
         if single and control.balance.pitch_kp > 0.0:
             k = hip_joint + leg_stride * (1 - swing_leg)  # the stance hip
             servo = stance_hip_torque(control, tables, state, world, tau, swing_leg)
-            tau[k] = servo_torque(control, buffers, world, k, servo)
+            tau[k] = servo_torque(control, k, servo, action[k])
         if wp.static(has_roll):
             if single and control.balance.roll_kp > 0.0:
                 k = hip_roll_joint + leg_stride * (1 - swing_leg)  # the stance hip roll
                 servo = stance_hip_roll_torque(control, tau, swing_leg, roll)
-                tau[k] = servo_torque(control, buffers, world, k, servo)
+                tau[k] = servo_torque(control, k, servo, action[k])
         effort = float(0.0)
         on_envelope = float(0.0)
         for k in range(joints):

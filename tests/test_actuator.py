@@ -11,7 +11,7 @@ import torch
 import warp as wp
 from small import SMALL
 
-from warpbiped.env import BipedEnv, EnvConfig
+from warpbiped.env import BipedEnv, EnvConfig, RewardWeights
 from warpbiped.kernels.actuator import Actuators, motor_torque
 from warpbiped.robot import JOINT_NAMES, ActuatorConfig, RobotConfig
 from warpbiped.robot.gait import GaitConfig
@@ -175,3 +175,40 @@ def test_no_load_speed_below_the_gait_is_refused():
     slow = dataclasses.replace(DC, omega_0=(70.0, 35.0, 5.0, 70.0))  # the gait's knees turn at about 7 rad/s
     with pytest.raises(ValueError, match="omega_0 of the left_knee joint = 5 rad/s is below"):
         BipedEnv(1, "cpu", EnvConfig(terrain=SMALL, gait="residual", actuator=slow, gait_config=GaitConfig()))
+
+
+@pytest.mark.parametrize("ramp", [0.0, 0.002, 0.004])
+def test_command_ramp_reaches_the_new_action_linearly(ramp):
+    """Torque actions on the ideal actuator, 4 physics steps per control step: with the ramp T the physics step s
+    (s = 1 … 4) gets a_prev + w_s (a - a_prev), w_s = min(1, s dt / T), so the step's mean squared normalised torque
+    (the ``torque`` term) is mean_s (a_prev + w_s (a - a_prev))^2: from rest to a = 0.5, then to -0.5."""
+    ideal = dataclasses.replace(DC, model="ideal", command_ramp=ramp)
+    config = EnvConfig(
+        terrain=SMALL,
+        control_dt=4e-3,
+        episode_seconds=1.0,
+        action="torque",
+        reference="none",
+        actuator=ideal,
+        rewards=RewardWeights(forward=0.0, lateral=0.0, vertical=0.0, alive=0.0, torque=1.0),
+    )
+    env = BipedEnv(1, "cpu", config)
+    env.reset(seed=3)
+    w = np.ones(4) if ramp == 0.0 else np.minimum(1.0, np.arange(1, 5) * 1e-3 / ramp)
+    previous = 0.0
+    for a in (0.5, -0.5):
+        info = env.step(torch.full((1, 7), a))[-1]
+        expected = np.mean((previous + w * (a - previous)) ** 2)
+        assert -info["reward_terms"]["torque"].item() == pytest.approx(expected, rel=1e-5)
+        previous = a
+
+
+@pytest.mark.parametrize("ramp, match", [(-0.01, "command_ramp=-0.01"), (float("nan"), "command_ramp=nan")])
+def test_bad_command_ramp_is_named(ramp, match):
+    with pytest.raises(ValueError, match=match):
+        dataclasses.replace(DC, command_ramp=ramp)
+
+
+def test_command_ramp_longer_than_a_control_step_is_refused():
+    with pytest.raises(ValueError, match=r"actuator.command_ramp=0.03 s is longer than a control step"):
+        EnvConfig(actuator=dataclasses.replace(DC, command_ramp=0.03))

@@ -395,6 +395,11 @@ class EnvConfig:
         steps = self.control_dt / self.physics_dt
         if not (steps >= 1 and abs(steps - round(steps)) < 1e-6):
             raise ValueError(f"control_dt={self.control_dt} must be a whole multiple of physics_dt={self.physics_dt}")
+        if self.actuator.command_ramp > self.control_dt:
+            raise ValueError(
+                f"env actuator.command_ramp={self.actuator.command_ramp!r} s is longer than a control step "
+                f"(control_dt={self.control_dt} s)"
+            )
         if not (math.isfinite(self.episode_seconds) and self.episode_seconds >= self.control_dt):
             raise ValueError(
                 f"env episode_seconds={self.episode_seconds!r} must be finite and at least one control step "
@@ -927,6 +932,7 @@ class BipedEnv:
                 self.episodes,
                 substep * self.config.physics_dt,
                 1.0 / self.config.substeps,
+                self.config.actuator.ramp_weight(substep * self.config.physics_dt, self.config.physics_dt),
                 robot_state(s0),
                 self.control.joint_f,
             ],

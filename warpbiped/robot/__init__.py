@@ -275,6 +275,12 @@ class ActuatorConfig:
 
     (Isaac Lab's ``DCMotor`` clip). ``ideal``: the box clip +-tau_peak at any speed (the study's robot).
 
+    ``command_ramp`` T: a new control step's actions reach the joints over T seconds, linearly from the previous
+    step's, a(t) = a_prev + min(1, (t + dt) / T) (a - a_prev) at the step's physics time t (dt the physics step),
+    instead of as a step (T = 0, the zero-order hold). A policy's torque and target steps at the control rate ring
+    a stiff, lightly damped soil contact; the ramp interpolates them, as a joint controller that runs faster than
+    the policy interpolates its setpoints.
+
     Values per joint class (:data:`JOINT_CLASSES`: torso, hip, knee, ankle; ``biped11``'s hip and ankle roll joints
     have the motors of their segment's class, the hip's and the ankle's). The default is one motor class, a
     7520-class actuator of 88 N·m peak and 32 rad/s no-load speed, geared to each joint's peak torque (80 N·m at
@@ -288,10 +294,15 @@ class ActuatorConfig:
     """Peak torque [N·m] of torso, hip, knee, ankle; a normalised torque action of 1 asks for it."""
     omega_0: tuple[float, float, float, float] = (_geared(40.0), _geared(80.0), _geared(80.0), _geared(40.0))
     """No-load speed [rad/s] of torso, hip, knee, ankle (unused by ``ideal``)."""
+    command_ramp: float = 0.0
+    """Time T [s] over which a control step's actions ramp from the previous step's; 0: held from the first physics
+    step. At most ``EnvConfig.control_dt``."""
 
     def __post_init__(self):
         if self.model not in ACTUATOR_MODELS:
             raise ValueError(f"actuator model={self.model!r}; choose one of {ACTUATOR_MODELS}")
+        if not (math.isfinite(self.command_ramp) and self.command_ramp >= 0.0):
+            raise ValueError(f"actuator command_ramp={self.command_ramp!r} s must be finite and >= 0")
         for name in ("tau_peak", "omega_0"):
             values = tuple(getattr(self, name))
             if len(values) != len(JOINT_CLASSES):
@@ -299,6 +310,11 @@ class ActuatorConfig:
             for joint, value in zip(JOINT_CLASSES, values):
                 if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                     raise ValueError(f"actuator {name} of the {joint}={value!r} must be finite and > 0")
+
+    def ramp_weight(self, time: float, dt: float) -> float:
+        """min(1, (time + dt) / T) of :attr:`command_ramp` T at a control step's physics time ``time`` [s] (1 for
+        T = 0)."""
+        return 1.0 if self.command_ramp == 0.0 else min(1.0, (time + dt) / self.command_ramp)
 
     def _per_joint(self, values, robot: RobotConfig) -> list[float]:
         """``values`` (one per joint class) of each of ``robot``'s joints, in its joint order."""
