@@ -2,11 +2,13 @@
 steps after the first 2 s this prints the share in which both soles' mean soil normal forces stay below each of several
 thresholds (the flight share's is ``STANCE_WEIGHT_SHARE`` of the weight; 1 N is a sole off the ground), how many
 control steps each flight lasts, what the soles carry during one, and the airborne share (the physics steps with
-neither sole loaded, ``info["airborne_share"]``) (CPU by default).
+neither sole loaded, ``info["airborne_share"]``), with the airborne physics steps by their place in the control step
+and the runs of them by length (CPU by default). ``--set`` changes the env as in ``warpbiped eval`` (e.g.
+``--set env.actuator.command_ramp=0.02``).
 
     python benchmarks/flight_forces.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
         --command 1.0 --worlds 16 --seconds 10
-    python benchmarks/flight_forces.py --checkpoint CHECKPOINT --soil lete_sand
+    python benchmarks/flight_forces.py --checkpoint CHECKPOINT --soil lete_sand [--set env.actuator.command_ramp=0.02]
 """
 
 import argparse
@@ -20,28 +22,41 @@ from warpbiped.env import BipedEnv
 from warpbiped.kernels.terms import STANCE_WEIGHT_SHARE
 from warpbiped.robot import RobotConfig
 from warpbiped.train.algorithms import load_env_config, load_policy
+from warpbiped.train.config import apply_overrides
 
 SETTLE_S = 2.0
 """Seconds left out at the start of each episode [s]."""
 
 
 def sole_forces(
-    checkpoint: str, soil: str, command: float, worlds: int, seconds: float, device: str
-) -> tuple[np.ndarray, np.ndarray]:
-    """Both soles' mean soil normal force per control step after ``SETTLE_S`` [N], ``(step, world, 2)``, and the
-    steps' airborne shares, ``(step, world)``."""
+    checkpoint: str, soil: str, command: float, worlds: int, seconds: float, device: str, assignments: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Both soles' mean soil normal force per control step after ``SETTLE_S`` [N], ``(step, world, 2)``, the steps'
+    airborne shares, ``(step, world)``, whether each physics step was airborne, ``(step, substep, world)``, and the
+    physics step [s]."""
     config = dataclasses.replace(soft_flat_config(checkpoint, command, seconds, seed=5), soil=soil)
+    config = apply_overrides({"env": config}, assignments)["env"]
     env = BipedEnv(worlds, device, config)
     policy = load_policy(checkpoint, torch.device(env.device))
+    physics_step, airborne_steps = env._physics_step, []
+
+    def probed_physics_step(substep: int):  # a probe of the env's physics step: did this one leave both soles unloaded
+        before = env.buffers.airborne.numpy().copy()
+        physics_step(substep)
+        airborne_steps.append(env.buffers.airborne.numpy() > before)
+
+    env._physics_step = probed_physics_step  # on the CPU the env calls it each physics step (no captured graph)
     obs, _ = env.reset()
-    forces, airborne = [], []
+    forces, airborne, by_substep = [], [], []
     for step in range(round(seconds / env.control_dt) - 1):  # the last step truncates every episode
+        airborne_steps.clear()
         with torch.no_grad():
             obs, _, _, _, info = env.step(policy(obs))
         if step * env.control_dt >= SETTLE_S:
             forces.append(info["foot_force_n"].cpu().numpy().copy())
             airborne.append(info["airborne_share"].cpu().numpy().copy())
-    return np.array(forces), np.array(airborne)
+            by_substep.append(np.array(airborne_steps))
+    return np.array(forces), np.array(airborne), np.array(by_substep), config.physics_dt
 
 
 def run_lengths(flags: np.ndarray) -> list[int]:
@@ -67,9 +82,14 @@ def main():
     parser.add_argument("--command", type=float, default=1.0, help="commanded speed [m/s] (default 1.0)")
     parser.add_argument("--worlds", type=int, default=16)
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", default="cpu", help="cpu (default; the physics-step probe needs it)")
+    parser.add_argument("--set", action="append", default=[], metavar="env.FIELD=VALUE", help="change the env")
     args = parser.parse_args()
-    forces, airborne = sole_forces(args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.device)
+    if args.device != "cpu":
+        parser.error(f"--device {args.device!r}: the physics-step probe runs on the CPU only")
+    forces, airborne, by_substep, physics_dt = sole_forces(
+        args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.device, args.set
+    )
     weight = RobotConfig(name=load_env_config(args.checkpoint).robot).weight
     stance = STANCE_WEIGHT_SHARE * weight
     for threshold in (stance, stance / 2, stance / 4, 5.0, 1.0):
@@ -82,6 +102,18 @@ def main():
     if carried.size:
         print(f"during a flight step the soles carry {np.median(carried):.1f} N together (median)")
     print(f"airborne (neither sole above 1 N) in {airborne.mean():.4f} of the physics steps")
+    shares = by_substep.mean(axis=(0, 2))
+    print("airborne by physics step of the control step (1, 2, ...):", " ".join(f"{x:.2f}" for x in shares))
+    runs = np.array(run_lengths(by_substep.reshape(-1, by_substep.shape[-1])))  # along the physics steps' time
+    if runs.size:
+        ms = 1e3 * physics_dt
+        per_step = runs.size / (by_substep.shape[0] * by_substep.shape[2])
+        long_share = runs[runs * ms >= 10.0].sum() / runs.sum()
+        print(
+            f"airborne runs: {runs.size} ({per_step:.2f} per control step and world), median {np.median(runs) * ms:.0f}"
+            f" ms, p90 {np.percentile(runs, 90) * ms:.0f} ms, longest {runs.max() * ms:.0f} ms; {long_share:.2f} of"
+            " the airborne physics steps in runs of 10 ms or more"
+        )
 
 
 if __name__ == "__main__":

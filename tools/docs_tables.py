@@ -284,7 +284,13 @@ def soil_laws_table(runs: dict) -> str:
     return markdown_table(["run", "trained under", "evaluated under", "episodes, where", *GAIT_HEADER], rows)
 
 
-COMMAND_RUNS = ("ppo_command_slow_reach_seed", "ppo_command_bound_seed", "ppo_command_clock_seed")
+COMMAND_RUNS = (
+    "ppo_command_ramp_finetune_seed",
+    "ppo_command_ramp_seed",
+    "ppo_command_slow_reach_seed",
+    "ppo_command_bound_seed",
+    "ppo_command_clock_seed",
+)
 """Name prefixes of the command task's current series, the runs of the ``command`` table (the earlier series stay in
 the ``runs`` and ``evals`` tables)."""
 
