@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 from types import SimpleNamespace
 
 import numpy as np
@@ -104,8 +105,10 @@ def test_eval_episodes_differ_under_noise_and_repeat_under_the_same_seed(seeded_
 def test_eval_without_noise_repeats_one_episode(tmp_path, capsys):
     out = tmp_path / "quiet"
     assert main(SHORT + ["--soil", "rigid", "--reset-noise", "0", "--fixed-phase", "--out", str(out)]) == 0
-    table = capsys.readouterr().out.splitlines()
+    printed = capsys.readouterr()
+    table = printed.out.splitlines()
     assert table[0].split()[:2] == ["condition", "episodes"] and table[1].split()[:2] == ["rigid", "2"]
+    assert re.search(r"^\[1/1\] rigid: 2 episodes of 0.25 s in \d+\.\d s, fall rate [01]\.\d\d$", printed.err, re.M)
     rows = episodes(out)
     assert rows[0]["distance_m"] == rows[1]["distance_m"] and rows[0]["gait_offset_s"] == "0.0"
 

@@ -3,7 +3,8 @@ file and a video of the run (:mod:`warpbiped.frontends.evaluate`).
 
 The env's randomisation flags (seed, reset noise, gait phase, pushes) are shorthands of ``--set env.FIELD=VALUE``
 (:data:`ENV_FLAGS`). Unless set, those fields take :class:`~warpbiped.env.EnvConfig`'s defaults, also for a
-checkpoint trained with others, so that every controller meets the same episodes.
+checkpoint trained with others, so that every controller meets the same episodes. Each condition's line of progress
+(its episodes, wall time and fall rate) goes to stderr as it ends; the table to stdout at the end.
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import sys
+import time
 
 from warpbiped.cli.common import (
     EnvFlag,
@@ -218,8 +221,15 @@ def run(args) -> None:
         check_gait_speeds(config, RobotConfig(name=config.robot))
         check_env_fits(config, args.episodes, device, "--episodes")
     results, rows, written = {}, [], {}
-    for condition, config in zip(evaluated, configs):
+    for number, (condition, config) in enumerate(zip(evaluated, configs), 1):
+        start = time.perf_counter()
         result, condition_rows, files = _run_condition(args, chosen, condition, config, device, policy, usd)
+        print(
+            f"[{number}/{len(evaluated)}] {condition.name}: {args.episodes} episodes of {args.seconds:g} s in"
+            f" {time.perf_counter() - start:.1f} s, fall rate {result['fall_rate']:.2f}",
+            file=sys.stderr,
+            flush=True,
+        )
         results[condition.name] = {"condition": dataclasses.asdict(condition), **result}
         rows += [{"condition": condition.name, **row} for row in condition_rows]
         written |= files
