@@ -15,7 +15,7 @@
 #          1.0 m/s, grounds: slopes of +6 and -6 deg, rough ground of 2 cm at 0.5 m; soils: mid, lete_sand and
 #          soft_half_kphi; pushes: soft soil with 3 pushes of 80 N at the torso; pushes_com: the same pushes at
 #          the centre of mass (env.pushes.point=com); frontal (biped11's default): soft, mid and lete_sand at
-#          1.0 m/s, flat;
+#          1.0 m/s, flat; BATCH=1 runs each group's conditions at once in one env (warpbiped eval --batch);
 #   study: the study's setup (torque actions, its observation and reward, alive bonus) trained WALL_STUDY seconds
 #          (default 200) under the actuator model, and evaluated (10 m to succeed);
 #   video: a GIF of the best seed (BEST, default 0) walking up a 6 deg slope at 1 m/s (biped11: on flat soft soil,
@@ -34,7 +34,7 @@
 # A SIGTERM or SIGINT to the script (e.g. from `timeout`) reaches every run it started: each training writes its
 # checkpoint (continue with RESUME=1), and the script exits once they have.
 # usage: OUT=out/command_walk [SEEDS="0 1 2"] [NUM_WORLDS=4096] [WALL=480] [RESUME=1 | INIT_FROM=CHECKPOINT]
-#        [EVALS="speeds pushes"] [ROBOT=biped7]
+#        [EVALS="speeds pushes"] [BATCH=1] [ROBOT=biped7]
 #        [PARTS="train eval study video push throughput"] bash benchmarks/command_walk.sh
 set -u
 stop() {
@@ -64,7 +64,7 @@ if [ "$ROBOT" = biped11 ]; then
 fi
 for assignment in ${SET:-}; do ENV_ARGS="$ENV_ARGS --set $assignment"; done
 TASK="--algo ppo $ENV_ARGS"
-E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0"
+E="--controller policy --episodes 256 --seconds 30 --seed 2 --device cuda:0 ${BATCH:+--batch}"
 EVAL_SET=${EVAL_SET-$DEFAULT_EVAL_SET}
 EVAL_ARGS=""; for assignment in $EVAL_SET; do EVAL_ARGS="$EVAL_ARGS --eval-set $assignment"; done
 

@@ -57,15 +57,15 @@ GRAVITY_ACCELERATION = wp.constant(GRAVITY)
 
 @wp.struct
 class Commands:
-    """The commanded forward speed v_cmd of each world: uniform in [``low``, ``high``] at an episode's start and
+    """The commanded forward speed v_cmd of each world: uniform in its [``low``, ``high``] at an episode's start and
     every ``resample_steps`` control steps after, each draw from the random stream of (seed, world, episode count,
     draw index) (:func:`command_speed`)."""
 
     seed: int
-    low: float
-    """[m/s]"""
-    high: float
-    """[m/s]"""
+    low: wp.array(dtype=float)
+    """[m/s], ``(world,)``"""
+    high: wp.array(dtype=float)
+    """[m/s], ``(world,)``"""
     resample_steps: int
     """Control steps between draws."""
     sigma: float
@@ -82,7 +82,8 @@ def command_speed(commands: Commands, world: int, episode: int, steps: int) -> f
     in [0, 1) from the stream of draw i = steps // resample_steps, derived from the episode's stream."""
     rng = episode_stream(commands.seed, world, episode)
     rng = wp.rand_init(int(rng) ^ COMMAND_STREAM, steps // commands.resample_steps)
-    return commands.low + (commands.high - commands.low) * wp.randf(rng)
+    low = commands.low[world]
+    return low + (commands.high[world] - low) * wp.randf(rng)
 
 
 # ---------------------------------------------------------------- observation terms: (m, entry k) -> value

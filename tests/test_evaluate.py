@@ -1,6 +1,7 @@
 """`warpbiped eval`: the metrics file, the episode table, the plots, randomised episodes, the metrics arithmetic."""
 
 import csv
+import dataclasses
 import json
 import re
 from types import SimpleNamespace
@@ -329,7 +330,8 @@ def test_a_zero_length_episode_and_a_standing_one_write_no_nan(tmp_path):
     assert gait["cost_of_transport"]["episodes"] == 0 and gait["cost_of_transport"]["median"] is None
     assert gait["flight_share"]["episodes"] == 1 and gait["joints"]["torso"]["power_mean_w"]["episodes"] == 1
     assert m["cost_of_transport"] is None and m["mean_forward_speed_m_s"] == 0.0
-    env = SimpleNamespace(robot=RobotConfig(), soils=None, config=SimpleNamespace(soil="rigid", seed=0))
+    config = SimpleNamespace(soil="rigid", seed=0)
+    env = SimpleNamespace(robot=RobotConfig(), soils=None, config=config, blocks=(config,), block_worlds=2)
     rows = episode_rows(rec, env)
     assert rows[1]["nonfinite"] is True and rows[1]["duration_s"] == 0.0
     assert rows[1]["speed_m_s"] == rows[1]["flight_share"] == rows[1]["left_knee_speed_peak_rad_s"] == ""
@@ -413,3 +415,43 @@ def test_record_ends_a_blown_up_world_at_its_last_finite_step(monkeypatch):
     distance, duration = episode_distances(rec)
     assert distance[1] == rec.distance_m[1, 1] and np.isfinite(distance).all() and duration[1] == 2 * env.control_dt
     assert [row["nonfinite"] for row in episode_rows(rec, env)] == [False, True]
+
+
+def test_eval_batch_runs_each_condition_in_its_block_as_alone(tmp_path, capsys):
+    """``--batch``: soft and mid soil in one env of two blocks walk as they do each in its own env (without reset
+    noise or a random phase every episode of a condition is the same, so only float rounding may differ), and
+    each block's rows name its soil, its soil's k_phi and worlds counted from the block's first."""
+    args = SHORT + ["--soil", "soft", "mid", "--seconds", "0.5", "--reset-noise", "0", "--fixed-phase"]
+    assert main(args + ["--out", str(tmp_path / "alone")]) == 0
+    assert main(args + ["--batch", "--out", str(tmp_path / "batch")]) == 0
+    assert "2 conditions x 2 episodes at once in" in capsys.readouterr().err
+    alone, batch = episodes(tmp_path / "alone"), episodes(tmp_path / "batch")
+    assert [(r["soil"], r["world"], r["k_phi"]) for r in batch] == [(r["soil"], r["world"], r["k_phi"]) for r in alone]
+    assert [r["k_phi"] for r in batch] == ["200000.0", "200000.0", "2000000.0", "2000000.0"]
+    for a, b in zip(alone, batch):
+        assert float(b["distance_m"]) == pytest.approx(float(a["distance_m"]), rel=0.01)
+    soft, mid = (float(batch[i]["sinkage_peak_m"]) for i in (0, 2))
+    assert soft > 2.0 * mid  # the blocks are on their own soils
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--soil", "soft", "rigid"], "rigid ground takes one env to itself"),
+        (["--video", "x.gif"], "--batch runs the conditions together"),
+    ],
+)
+def test_eval_batch_bad_combinations_exit_2(extra, match, tmp_path, capsys):
+    assert main(SHORT + ["--batch", *extra, "--out", str(tmp_path / "out")]) == 2
+    assert match in capsys.readouterr().err
+
+
+def test_blocks_may_differ_only_in_soil_ground_and_command():
+    base = EnvConfig(soil="soft")
+    other = dataclasses.replace(base, physics_dt=0.0005)
+    with pytest.raises(ValueError, match=r"block 1 differs in physics_dt"):
+        BipedEnv(2, "cpu", base, blocks=(base, other))
+    with pytest.raises(ValueError, match="block 1 is on rigid ground"):
+        BipedEnv(2, "cpu", base, blocks=(base, dataclasses.replace(base, soil="rigid")))
+    with pytest.raises(ValueError, match="num_worlds=3 does not split into 2 equal blocks"):
+        BipedEnv(3, "cpu", base, blocks=(base, base))

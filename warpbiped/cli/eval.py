@@ -36,6 +36,7 @@ from warpbiped.frontends.evaluate import (
     conditions,
     controller_env_config,
     evaluate,
+    evaluate_blocks,
     format_table,
     write_report,
     zero_policy,
@@ -44,6 +45,7 @@ from warpbiped.frontends.usd_export import UsdRecorder, check_usd_path, check_wo
 from warpbiped.frontends.video import VideoRecorder, check_video
 from warpbiped.paths import check_output_folder
 from warpbiped.robot import RobotConfig
+from warpbiped.soil import RIGID
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
@@ -97,6 +99,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default: the env's commands, env.command)",
     )
     parser.add_argument("--episodes", type=int, default=4, help="episodes per condition, one per world (default 4)")
+    parser.add_argument(
+        "--batch",
+        action="store_true",
+        help="run every condition at once, in one env of episodes x conditions worlds (not with rigid ground, --usd "
+        "or --video), for the GPU, where a few hundred worlds leave it mostly idle; the episodes' random draws differ "
+        "from one env per condition",
+    )
     parser.add_argument("--seconds", type=float, default=20.0, help="episode length [s] (default 20)")
     add_env_flags(parser, ENV_FLAGS)
     parser.add_argument(
@@ -140,6 +149,10 @@ def _check_outputs(args, evaluated: list[Condition]):
     if (args.usd or args.video) and len(evaluated) > 1:
         names = " ".join(condition.name for condition in evaluated)
         raise ValueError(f"--usd and --video record one condition (soil, ground, command), got {names}")
+    if args.batch and (args.usd or args.video):
+        raise ValueError("--batch runs the conditions together; --usd and --video record one condition alone")
+    if args.batch and any(condition.soil == RIGID for condition in evaluated) and len(evaluated) > 1:
+        raise ValueError("--batch: rigid ground takes one env to itself; evaluate it apart from the other conditions")
     usd = None
     if args.usd:
         usd = check_usd_path(args.usd, "--usd")
@@ -169,6 +182,20 @@ def _run_condition(args, chosen: str, condition: Condition, config: EnvConfig, d
             env, policy, args.seconds, f"{args.out}/{condition.name}", title, on_frame, args.success_distance
         )
     return result, rows, {path: recorder.frames for path, recorder in recorders.items()}
+
+
+def _run_batch(args, chosen: str, evaluated: list[Condition], configs: list[EnvConfig], device: str, policy):
+    """Every condition at once, a block of ``--episodes`` worlds each; [(result, rows)] per condition. Prints the
+    batch's wall time (stderr)."""
+    start = time.perf_counter()
+    env = BipedEnv(args.episodes * len(configs), device, configs[0], blocks=tuple(configs))
+    policy = zero_policy(env) if chosen == "reference" else policy
+    out_dirs = [f"{args.out}/{condition.name}" for condition in evaluated]
+    titles = [f"{chosen}, {condition.name}" for condition in evaluated]
+    runs = evaluate_blocks(env, policy, args.seconds, out_dirs, titles, success_distance=args.success_distance)
+    took = time.perf_counter() - start
+    print(f"{len(configs)} conditions x {args.episodes} episodes at once in {took:.1f} s", file=sys.stderr, flush=True)
+    return runs
 
 
 def evaluated_env(args, base: EnvConfig) -> EnvConfig:
@@ -219,14 +246,19 @@ def run(args) -> None:
         configs = [condition.env_config(base) for condition in evaluated]  # all validated before any run
     for config in configs:
         check_gait_speeds(config, RobotConfig(name=config.robot))
-        check_env_fits(config, args.episodes, device, "--episodes")
+        check_env_fits(config, args.episodes * (len(configs) if args.batch else 1), device, "--episodes")
     results, rows, written = {}, [], {}
+    runs = _run_batch(args, chosen, evaluated, configs, device, policy) if args.batch else None
     for number, (condition, config) in enumerate(zip(evaluated, configs), 1):
         start = time.perf_counter()
-        result, condition_rows, files = _run_condition(args, chosen, condition, config, device, policy, usd)
+        if runs is None:
+            result, condition_rows, files = _run_condition(args, chosen, condition, config, device, policy, usd)
+            took = f"{time.perf_counter() - start:.1f} s"
+        else:
+            (result, condition_rows), files, took = runs[number - 1], {}, "the batch"
         print(
             f"[{number}/{len(evaluated)}] {condition.name}: {args.episodes} episodes of {args.seconds:g} s in"
-            f" {time.perf_counter() - start:.1f} s, fall rate {result['fall_rate']:.2f}",
+            f" {took}, fall rate {result['fall_rate']:.2f}",
             file=sys.stderr,
             flush=True,
         )

@@ -21,6 +21,10 @@ motor envelope (DC motor: less torque the faster a joint drives) at the physics 
 ``control.joint_f``. **Non-finite actions are zeroed** (on the
 device, without a host round trip) and flagged in ``info["bad_action"]``; a wrong shape raises.
 
+**Blocks of worlds** (``BipedEnv(..., blocks=configs)``): the worlds split into equal, consecutive blocks, each with
+its own soil, ground and command range and every other setting shared (:func:`check_blocks`), so that one env runs
+several conditions of an evaluation at once.
+
 One control step applies the actions and runs ``control_dt / physics_dt`` physics steps of: clear body
 forces, SCM wrenches into ``state.body_f``, Newton solver step. On CUDA the whole control step, resets
 included, is captured once as a CUDA graph and replayed.
@@ -597,6 +601,42 @@ def no_soil(device) -> SoilGrid:
     return grid
 
 
+BLOCK_FIELDS = ("soil", "soil_ranges", "ground", "ground_ranges", "command.speed_range")
+"""The settings in which the blocks of one env (:func:`check_blocks`) may differ."""
+
+
+def check_blocks(config: EnvConfig, blocks: tuple[EnvConfig, ...], num_worlds: int) -> int:
+    """The worlds per block of ``num_worlds`` split into ``blocks``: a ``ValueError`` names a block that differs from
+    ``config`` outside :data:`BLOCK_FIELDS`, a rigid block among several (rigid ground is one shape for every world),
+    or a world count that does not split evenly."""
+    if not blocks or num_worlds % len(blocks):
+        raise ValueError(f"num_worlds={num_worlds} does not split into {len(blocks)} equal blocks")
+    for index, block in enumerate(blocks):
+        command = dataclasses.replace(block.command, speed_range=config.command.speed_range)
+        shared = dataclasses.replace(
+            block,
+            soil=config.soil,
+            soil_ranges=config.soil_ranges,
+            ground=config.ground,
+            ground_ranges=config.ground_ranges,
+            command=command,
+        )
+        if shared != config:
+            fields = [f.name for f in dataclasses.fields(config) if getattr(shared, f.name) != getattr(config, f.name)]
+            raise ValueError(f"block {index} differs in {', '.join(fields)}; blocks may differ only in {BLOCK_FIELDS}")
+        if block.soil == RIGID and len(blocks) > 1:
+            raise ValueError(f"block {index} is on rigid ground, which takes one env to itself")
+    return num_worlds // len(blocks)
+
+
+def block_grounds(config: EnvConfig, num_worlds: int) -> tuple[GroundConfig, ...]:
+    """The grounds of ``num_worlds`` worlds of ``config``: drawn from ``ground_ranges`` where enabled, else its
+    ``ground``."""
+    if config.ground_ranges.enabled:
+        return draw_grounds(config.ground_ranges, num_worlds, config.seed)
+    return (config.ground,) * num_worlds
+
+
 def robot_state(state: newton.State) -> world_state.RobotState:
     """The Warp struct of a Newton state's body and joint arrays."""
     r = world_state.RobotState()
@@ -607,14 +647,26 @@ def robot_state(state: newton.State) -> world_state.RobotState:
 class BipedEnv:
     """``num_worlds`` bipeds stepping in parallel on ``device`` (see the module docstring)."""
 
-    def __init__(self, num_worlds: int, device=None, config: EnvConfig = EnvConfig(), robot: RobotConfig | None = None):
-        """``robot``: the robot's numbers, its variant ``config.robot`` (default: that variant's defaults)."""
+    def __init__(
+        self,
+        num_worlds: int,
+        device=None,
+        config: EnvConfig = EnvConfig(),
+        robot: RobotConfig | None = None,
+        blocks: tuple[EnvConfig, ...] | None = None,
+    ):
+        """``robot``: the robot's numbers, its variant ``config.robot`` (default: that variant's defaults).
+        ``blocks``: the configs of equal, consecutive blocks of the worlds (:func:`check_blocks`; default: one block,
+        ``config``)."""
         if num_worlds < 1:
             raise ValueError(f"num_worlds={num_worlds} must be at least 1")
         robot = robot or RobotConfig(name=config.robot)
         if robot.name != config.robot:
             raise ValueError(f"RobotConfig name={robot.name!r} is not the env's robot={config.robot!r}")
         self.config, self.robot, self.num_worlds = config, robot, num_worlds
+        self.blocks = tuple(blocks) if blocks else (config,)
+        """Each block's config; block b holds the worlds ``b * block_worlds`` to ``(b + 1) * block_worlds - 1``."""
+        self.block_worlds = check_blocks(config, self.blocks, num_worlds)
         self.wp_device = wp.get_device(device)
         self.device = wp.device_to_torch(self.wp_device)
         self.control_dt = config.control_dt
@@ -629,9 +681,10 @@ class BipedEnv:
 
         rigid = config.soil == RIGID
         # rigid: one shape for every world (Newton's static ground shape)
-        grounds = draw_grounds(config.ground_ranges, num_worlds, config.seed) if config.ground_ranges.enabled else None
-        self.ground = Ground(num_worlds, grounds or config.ground, self.wp_device, shared=rigid)
-        check_gait_speeds(config, robot)
+        grounds = [ground for block in self.blocks for ground in block_grounds(block, self.block_worlds)]
+        self.ground = Ground(num_worlds, grounds, self.wp_device, shared=rigid)
+        for block in self.blocks:
+            check_gait_speeds(block, robot)
         biped = build_model(
             num_worlds,
             self.wp_device,
@@ -650,16 +703,16 @@ class BipedEnv:
         self.initial_q = wp.clone(self.model.joint_q)
         self.solver, self.collision, self.contacts = self._make_solver(rigid)
         self.terrain = None
-        self.soils = self._soils(num_worlds)
+        self.soils = self._soils()
         if not rigid:
             check_window(config.terrain, robot)
             shapes = ContactShapes.from_model(self.model, self.indices.soil_shapes)
-            stiffest = max(self.soils, key=lambda soil: soil.elastic)  # the explicit step's limit
+            stiffest = max(range(num_worlds), key=lambda w: self.soils[w].elastic)  # the explicit step's limit
             check_soil_step(
                 self.model,
                 self.indices.soil_shapes[0],
-                stiffest,
-                config.soil,
+                self.soils[stiffest],
+                self.blocks[stiffest // self.block_worlds].soil,
                 config.physics_dt,
                 config.terrain.spacing,
             )
@@ -695,14 +748,17 @@ class BipedEnv:
         collision = newton.CollisionPipeline(self.model)
         return solver, collision, collision.contacts()
 
-    def _soils(self, num_worlds: int) -> list[SoilParams] | None:
-        """Each world's soil (None on rigid ground)."""
-        c = self.config
-        if c.soil == RIGID:
+    def _soils(self) -> list[SoilParams] | None:
+        """Each world's soil, block by block (None on rigid ground)."""
+        if self.config.soil == RIGID:
             return None
-        if c.soil == RANDOM_SOIL:
-            return draw_soils(c.soil_ranges, num_worlds, c.seed, SoleLoad.of_robot(self.robot))
-        return [soil_preset(c.soil)] * num_worlds
+        soils, n = [], self.block_worlds
+        for block in self.blocks:
+            if block.soil == RANDOM_SOIL:
+                soils += draw_soils(block.soil_ranges, n, block.seed, SoleLoad.of_robot(self.robot))
+            else:
+                soils += [soil_preset(block.soil)] * n
+        return soils
 
     def _make_joint_control(self) -> joint_control.JointControl:
         c, d = self.config, self.wp_device
@@ -861,7 +917,10 @@ class BipedEnv:
     def _commands(self) -> terms.Commands:
         c, n = self.config, self.num_worlds
         k = terms.Commands()
-        k.seed, (k.low, k.high), k.sigma = c.seed, c.command.speed_range, c.command.sigma
+        k.seed, k.sigma = c.seed, c.command.sigma
+        ranges = np.repeat([block.command.speed_range for block in self.blocks], self.block_worlds, axis=0)
+        k.low = wp.array(ranges[:, 0], dtype=float, device=self.wp_device)  # (world,) [m/s]
+        k.high = wp.array(ranges[:, 1], dtype=float, device=self.wp_device)  # (world,) [m/s]
         k.resample_steps = int(round(c.command.resample_s / c.control_dt))
         k.speed = self._zeros(n)  # (world,) [m/s]
         k.error = self._zeros(n)  # (world,) [m/s]
@@ -1130,11 +1189,13 @@ class BipedEnv:
     def set_command_range(self, low: float, high: float) -> None:
         """Command speeds in [``low``, ``high``] m/s from the next control step on, within the running episodes (a
         step of the command, e.g. 1.0 then 1.5 m/s): each draw keeps its uniform number u, v_cmd = low + (high - low)
-        u. ``config.command.speed_range`` follows; a ValueError names a range outside ±MAX_COMMAND_SPEED."""
+        u, in every world. ``config.command.speed_range`` (and each block's) follows; a ValueError names a range outside
+        ±MAX_COMMAND_SPEED."""
         command = dataclasses.replace(self.config.command, speed_range=(float(low), float(high)))  # validates
         self.config = dataclasses.replace(self.config, command=command)
-        self.commands.low, self.commands.high = command.speed_range
-        self._graph = None  # the range is baked into a captured graph
+        self.blocks = tuple(dataclasses.replace(block, command=command) for block in self.blocks)
+        self.commands.low.fill_(command.speed_range[0])
+        self.commands.high.fill_(command.speed_range[1])
 
     def push_schedule(self) -> np.ndarray:
         """The pushes of each world's current episode: ``(world, push, 4)`` rows of start time [s] and force

@@ -234,7 +234,20 @@ def record(
     seconds: float,
     on_frame: Callable[[np.ndarray], None] | None = None,
 ) -> Recording:
-    """Run every world's first episode (at most ``seconds``) under ``policy``; see :class:`Recording`.
+    """The :class:`Recording` of an env of one block (:func:`record_blocks`)."""
+    if len(env.blocks) != 1:
+        raise ValueError(f"record takes an env of one block, not {len(env.blocks)}: use record_blocks")
+    return record_blocks(env, policy, seconds, on_frame)[0]
+
+
+def record_blocks(
+    env: BipedEnv,
+    policy: Callable[[torch.Tensor], torch.Tensor],
+    seconds: float,
+    on_frame: Callable[[np.ndarray], None] | None = None,
+) -> list[Recording]:
+    """Run every world's first episode (at most ``seconds``) under ``policy``; one :class:`Recording` per block of
+    the env (``env.blocks``), its snapshots those of the block's first world.
 
     A world whose state turns non-finite ends its episode at the last finite step: its distance is the one
     before, and the step's readings are masked out. ``on_frame(active)``, if given, is called after the reset
@@ -265,7 +278,8 @@ def record(
     readings += ("command_error_m_s",)
     readings += ("alive", "pelvis_roll_rad", "pelvis_yaw_rad", "pelvis_drift_m")
     rows = {key: [] for key in readings}
-    snapshots = []
+    firsts = range(0, n, env.block_worlds)  # each block's first world, whose snapshots its recording keeps
+    snapshots = [[] for _ in firsts]
     for step in range(steps):
         rows["command_m_s"].append(info["command_m_s"].cpu().numpy().copy())  # the coming step's
         action = policy(obs)
@@ -300,57 +314,66 @@ def record(
         frontal = np.where(ended, frontal, (*pelvis_angles(pelvis[:, 3:]), pelvis[:, 1] - pelvis_y0))
         for key, values in zip(("pelvis_roll_rad", "pelvis_yaw_rad", "pelvis_drift_m"), frontal, strict=True):
             rows[key].append(values)
-        if alive[0] and not ended[0]:  # (an ended world already shows its next episode's start)
-            snapshots.append(_side_view(now, (step + 1) * env.control_dt))
+        for block, world in enumerate(firsts):
+            if alive[world] and not ended[world]:  # (an ended world already shows its next episode's start)
+                snapshots[block].append(_side_view(now, (step + 1) * env.control_dt, world))
         if on_frame is not None:
             on_frame(alive & ~ended)
         alive &= ~ended
         if not alive.any():
             break
-    chosen = np.linspace(0, len(snapshots) - 1, min(SNAPSHOTS, len(snapshots))).round().astype(int)
     recorded = {k: np.array(v) for k, v in rows.items()}
-    low, high = env.config.command.speed_range
-    if not (env.config.command.observed or low == high):  # commands drawn, neither shown nor asked for: no tracking
-        for key in ("command_m_s", "command_error_m_s"):
-            recorded[key] = np.full_like(recorded[key], np.nan)
-    return Recording(
-        **recorded,
-        fell=fell,
-        nonfinite=nonfinite,
-        omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator, env.robot)),
-        snapshots=[snapshots[i] for i in chosen],
-        pushes=pushes,
-        push_window_s=env.config.pushes.window,
-        gait_offset_s=gait_offset,
-        grounds=list(env.ground.configs),
-        joint_names=env.robot.joint_names,
-        free_root=env.config.root_joint == "free",
-    )
+    tracked = [
+        block.command.observed or block.command.speed_range[0] == block.command.speed_range[1] for block in env.blocks
+    ]
+    untracked = ~np.repeat(tracked, env.block_worlds)  # (world,): commands drawn, neither shown nor asked for
+    for key in ("command_m_s", "command_error_m_s"):
+        recorded[key][:, untracked] = np.nan
+    recordings = []
+    for block, shots in enumerate(snapshots):
+        worlds = slice(block * env.block_worlds, (block + 1) * env.block_worlds)
+        chosen = np.linspace(0, len(shots) - 1, min(SNAPSHOTS, len(shots))).round().astype(int)
+        recordings.append(
+            Recording(
+                **{key: values if key == "time_s" else values[:, worlds] for key, values in recorded.items()},
+                fell=fell[worlds],
+                nonfinite=nonfinite[worlds],
+                omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator, env.robot)),
+                snapshots=[shots[i] for i in chosen],
+                pushes=pushes[worlds],
+                push_window_s=env.config.pushes.window,
+                gait_offset_s=gait_offset[worlds],
+                grounds=list(env.ground.configs[worlds]),
+                joint_names=env.robot.joint_names,
+                free_root=env.config.root_joint == "free",
+            )
+        )
+    return recordings
 
 
-def _side_view(now: Snapshot, time_s: float) -> dict:
-    """World 0 from the side: each body's box outline in (x, z) and the ground profile under the left foot
+def _side_view(now: Snapshot, time_s: float, world: int = 0) -> dict:
+    """``world`` from the side: each body's box outline in (x, z) and the ground profile under the left foot
     (the soil window's levels, or the rigid ground's shape)."""
     layout, body_q = now.layout, now.body_q
     outlines = []
-    for s in layout.shapes[0]:
+    for s in layout.shapes[world]:
         p, q = body_q[layout.shape_body[s], :3], body_q[layout.shape_body[s], 3:]
         hx, _, hz = layout.shape_scale[s]
         corners = np.array([[-hx, 0, -hz], [hx, 0, -hz], [hx, 0, hz], [-hx, 0, hz], [-hx, 0, -hz]])
         outlines.append((rotate(q, corners) + p)[:, [0, 2]])
-    foot = body_q[layout.foot_bodies[0, 0]]
-    soil = now.soil(0)
+    foot = body_q[layout.foot_bodies[world, 0]]
+    soil = now.soil(world)
     if soil is not None:
         row = int(np.argmin(np.abs(soil.ys - foot[1])))
         profile = (soil.xs, soil.nodes["level"][:, row].copy())
     else:
         xs = foot[0] + np.linspace(-1.0, 1.0, 201)
-        profile = (xs, now.ground_level(0, xs, foot[1]))
+        profile = (xs, now.ground_level(world, xs, foot[1]))
     return {
         "time_s": time_s,
         "outlines": outlines,
         "profile": profile,
-        "ground_z": float(now.ground_level(0, foot[0], foot[1])),
+        "ground_z": float(now.ground_level(world, foot[0], foot[1])),
         "soil_window": soil is not None,
     }
 
@@ -742,17 +765,18 @@ def ground_columns(ground: GroundConfig) -> dict:
     }
 
 
-def episode_rows(rec: Recording, env: BipedEnv) -> list[dict]:
-    """One row per episode (world) of ``episodes.csv``."""
+def episode_rows(rec: Recording, env: BipedEnv, block: int = 0) -> list[dict]:
+    """One row per episode (world of the env's ``block``, counted from the block's first) of ``episodes.csv``."""
     distance, duration = episode_distances(rec)
     gait = episode_gait(rec, env.robot)
     frontal = frontal_excursions(rec) if rec.free_root else {}
+    first = block * env.block_worlds
     rows = []
     for w, world_pushes in enumerate(pushes_applied(rec.pushes, duration)):
-        soil = env.soils[w] if env.soils is not None else None
+        soil = env.soils[first + w] if env.soils is not None else None
         rows.append(
             {
-                "soil": env.config.soil,
+                "soil": env.blocks[block].soil,
                 "world": w,
                 "seed": env.config.seed,
                 "distance_m": float(distance[w]),
@@ -979,14 +1003,35 @@ def evaluate(
 ) -> tuple[dict, list[dict]]:
     """Record, draw the plots into ``out_dir``; return the metrics and the :func:`episode_rows`.
 
-    ``on_frame`` is passed to :func:`record`.
+    ``on_frame`` is passed to :func:`record`; the env has one block (else :func:`evaluate_blocks`).
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    rec = record(env, policy, seconds, on_frame)
-    result = metrics(rec, env.robot, success_distance)
-    plot(rec, out, title)
-    return result, episode_rows(rec, env)
+    if len(env.blocks) != 1:
+        raise ValueError(f"evaluate takes an env of one block, not {len(env.blocks)}: use evaluate_blocks")
+    return evaluate_blocks(env, policy, seconds, [out_dir], [title], on_frame, success_distance)[0]
+
+
+def evaluate_blocks(
+    env: BipedEnv,
+    policy,
+    seconds: float,
+    out_dirs: Sequence[str | Path],
+    titles: Sequence[str],
+    on_frame=None,
+    success_distance: float = SUCCESS_DISTANCE,
+) -> list[tuple[dict, list[dict]]]:
+    """:func:`evaluate` of each block of the env at once (:func:`record_blocks`): its plots into its ``out_dirs``
+    entry, under its ``titles`` entry; per block, the metrics and the :func:`episode_rows`."""
+    if not len(out_dirs) == len(titles) == len(env.blocks):
+        raise ValueError(
+            f"{len(env.blocks)} blocks need as many out_dirs and titles, got {len(out_dirs)}, {len(titles)}"
+        )
+    results = []
+    for block, rec in enumerate(record_blocks(env, policy, seconds, on_frame)):
+        out = Path(out_dirs[block])
+        out.mkdir(parents=True, exist_ok=True)
+        plot(rec, out, titles[block])
+        results.append((metrics(rec, env.robot, success_distance), episode_rows(rec, env, block)))
+    return results
 
 
 def write_report(out_dir: str | Path, settings: dict, results: dict[str, dict], rows: Sequence[dict]):
