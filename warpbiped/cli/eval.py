@@ -198,6 +198,19 @@ def _run_batch(args, chosen: str, evaluated: list[Condition], configs: list[EnvC
     return runs
 
 
+def _runs(args, chosen: str, evaluated: list[Condition], configs: list[EnvConfig], device: str, policy, usd):
+    """(result, rows, {file: frames}, how long it took) of each condition as it ends: one env per condition, or
+    with ``--batch`` all in one (:func:`_run_batch`)."""
+    if args.batch:
+        for result, rows in _run_batch(args, chosen, evaluated, configs, device, policy):
+            yield result, rows, {}, "the batch"
+        return
+    for condition, config in zip(evaluated, configs):
+        start = time.perf_counter()
+        result, rows, files = _run_condition(args, chosen, condition, config, device, policy, usd)
+        yield result, rows, files, f"{time.perf_counter() - start:.1f} s"
+
+
 def evaluated_env(args, base: EnvConfig) -> EnvConfig:
     """The env of every condition before its own changes: ``base`` (the controller's) with
     :data:`EVALUATED_FIELDS` at their defaults, the episode length ``--seconds``, then the flags' and ``--set``'s
@@ -248,14 +261,8 @@ def run(args) -> None:
         check_gait_speeds(config, RobotConfig(name=config.robot))
         check_env_fits(config, args.episodes * (len(configs) if args.batch else 1), device, "--episodes")
     results, rows, written = {}, [], {}
-    runs = _run_batch(args, chosen, evaluated, configs, device, policy) if args.batch else None
-    for number, (condition, config) in enumerate(zip(evaluated, configs), 1):
-        start = time.perf_counter()
-        if runs is None:
-            result, condition_rows, files = _run_condition(args, chosen, condition, config, device, policy, usd)
-            took = f"{time.perf_counter() - start:.1f} s"
-        else:
-            (result, condition_rows), files, took = runs[number - 1], {}, "the batch"
+    runs = _runs(args, chosen, evaluated, configs, device, policy, usd)
+    for number, (condition, (result, condition_rows, files, took)) in enumerate(zip(evaluated, runs), 1):
         print(
             f"[{number}/{len(evaluated)}] {condition.name}: {args.episodes} episodes of {args.seconds:g} s in"
             f" {took}, fall rate {result['fall_rate']:.2f}",

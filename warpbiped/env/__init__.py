@@ -612,15 +612,13 @@ def check_blocks(config: EnvConfig, blocks: tuple[EnvConfig, ...], num_worlds: i
     if not blocks or num_worlds % len(blocks):
         raise ValueError(f"num_worlds={num_worlds} does not split into {len(blocks)} equal blocks")
     for index, block in enumerate(blocks):
-        command = dataclasses.replace(block.command, speed_range=config.command.speed_range)
-        shared = dataclasses.replace(
-            block,
-            soil=config.soil,
-            soil_ranges=config.soil_ranges,
-            ground=config.ground,
-            ground_ranges=config.ground_ranges,
-            command=command,
-        )
+        shared = block
+        for name in BLOCK_FIELDS:  # "outer" or "outer.inner": that field of ``block`` set to ``config``'s
+            outer, _, inner = name.partition(".")
+            value = getattr(config, outer)
+            if inner:
+                value = dataclasses.replace(getattr(shared, outer), **{inner: getattr(value, inner)})
+            shared = dataclasses.replace(shared, **{outer: value})
         if shared != config:
             fields = [f.name for f in dataclasses.fields(config) if getattr(shared, f.name) != getattr(config, f.name)]
             raise ValueError(f"block {index} differs in {', '.join(fields)}; blocks may differ only in {BLOCK_FIELDS}")

@@ -329,6 +329,7 @@ def record_blocks(
     untracked = ~np.repeat(tracked, env.block_worlds)  # (world,): commands drawn, neither shown nor asked for
     for key in ("command_m_s", "command_error_m_s"):
         recorded[key][:, untracked] = np.nan
+    omega_0 = np.array(motor_no_load_speeds(env.config.actuator, env.robot))
     recordings = []
     for block, shots in enumerate(snapshots):
         worlds = slice(block * env.block_worlds, (block + 1) * env.block_worlds)
@@ -338,7 +339,7 @@ def record_blocks(
                 **{key: values if key == "time_s" else values[:, worlds] for key, values in recorded.items()},
                 fell=fell[worlds],
                 nonfinite=nonfinite[worlds],
-                omega_0_rad_s=np.array(motor_no_load_speeds(env.config.actuator, env.robot)),
+                omega_0_rad_s=omega_0,
                 snapshots=[shots[i] for i in chosen],
                 pushes=pushes[worlds],
                 push_window_s=env.config.pushes.window,
