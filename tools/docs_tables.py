@@ -285,11 +285,11 @@ def soil_laws_table(runs: dict) -> str:
 
 
 COMMAND_RUNS = (
+    "ppo_command_ramp_com_seed",
     "ppo_command_ramp_finetune_seed",
+    "ppo_command_no_ramp_finetune_seed",
     "ppo_command_ramp_seed",
     "ppo_command_slow_reach_seed",
-    "ppo_command_bound_seed",
-    "ppo_command_clock_seed",
 )
 """Name prefixes of the command task's current series, the runs of the ``command`` table (the earlier series stay in
 the ``runs`` and ``evals`` tables)."""
@@ -306,7 +306,7 @@ def command_table(runs: dict) -> str:
             rms = soil["gait"]["tracking_rms_m_s"]
             tracking = f"{rms['median']:.3f} / {rms['p90']:.3f}" if rms.get("median") is not None else "—"
             push = result["pushes"]
-            pushes = f", {push['count']} pushes of {push['force']:g} N" if push["count"] else ""
+            pushes = f", {push['count']} pushes of {push['force']:g} N at the {push.get('point', 'torso')}" if push["count"] else ""
             where = episodes_cell(run, file, result)
             rows.append([link(name), condition + pushes, where, tracking, *gait_cells(soil)[1:]])
     header = ["run", "condition", "episodes, where", "tracking RMS median / p90 [m/s]", *GAIT_HEADER[1:]]
