@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 
 from warpbiped.cli import main
-from warpbiped.train.curves import band_limits, on_grid, parse_target, run_curve, seed_band, stack_runs, time_to_target
+from warpbiped.train.curves import (
+    band_limits,
+    chained_curve,
+    on_grid,
+    parse_target,
+    run_curve,
+    seed_band,
+    stack_runs,
+    time_to_target,
+)
 
 
 def write_run(folder, evals):
@@ -37,6 +46,18 @@ def test_curve_against_env_steps_reads_their_column(tmp_path):
     steps, value = run_curve(write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5)]) / "metrics.jsonl", x="env_step")
     np.testing.assert_array_equal(steps, [100.0, 300.0])
     np.testing.assert_array_equal(value, [0.0, 0.5])
+
+
+def test_chained_curve_draws_each_continuation_after_the_runs_before_it(tmp_path):
+    first = write_run(tmp_path / "a", [(1.0, 0.0), (3.0, 0.5)]) / "metrics.jsonl"
+    second = write_run(tmp_path / "b", [(2.0, 1.0)]) / "metrics.jsonl"
+    wall, value = chained_curve([first, second])
+    np.testing.assert_array_equal(wall, [1.0, 3.0, 3.0 + 2.0])  # b begins where a's last row is, at 3 s
+    np.testing.assert_array_equal(value, [0.0, 0.5, 1.0])
+    steps, _ = chained_curve([first, second], x="env_step")
+    np.testing.assert_array_equal(steps, [100.0, 300.0, 300.0 + 200.0])
+    alone = chained_curve([first])
+    np.testing.assert_array_equal(alone[0], run_curve(first)[0])
 
 
 def test_band_is_the_mean_and_std_over_the_runs_that_have_started():
@@ -74,6 +95,10 @@ def test_cli_prints_each_runs_time_to_target_and_refuses_a_bad_one(tmp_path, cap
         "PPO: a eval/success_rate >=0.95: 2 (wall_s)" in printed
         and "PPO: b eval/success_rate >=0.95: not reached" in printed
     )
+    assert main(["curves", "--group", "PPO", f"{b}+{a}", "--target", ">=0.95", "--out", str(out)]) == 0
+    assert "PPO: b+a eval/success_rate >=0.95: 3.5 (wall_s)" in capsys.readouterr().out  # a's 2 s after b's 1.5 s
+    assert main(["curves", "--group", "PPO", f"{a}+{tmp_path / 'missing'}", "--out", str(out)]) == 2
+    assert "missing" in capsys.readouterr().err
     out.unlink()
     assert main(["curves", "--group", "PPO", str(a), "--target", "0.95", "--out", str(out)]) == 2
     assert "--target '0.95'" in capsys.readouterr().err and not out.exists()
@@ -108,7 +133,7 @@ def test_plot_draws_every_group_beyond_the_colour_cycle(tmp_path, monkeypatch):
 
     saved = []
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", lambda fig, *args, **kwargs: saved.append(fig))
-    groups = {f"g{i}": [write_run(tmp_path / f"r{i}", [(1.0, i / 12)]) / "metrics.jsonl"] for i in range(12)}
+    groups = {f"g{i}": [[write_run(tmp_path / f"r{i}", [(1.0, i / 12)]) / "metrics.jsonl"]] for i in range(12)}
     plot_curves(groups, tmp_path / "curves.png")
     labels = [text.get_text() for text in saved[0].axes[0].get_legend().get_texts()]
     assert labels == [f"g{i} (1 seed)" for i in range(12)]

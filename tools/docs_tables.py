@@ -306,7 +306,8 @@ def command_table(runs: dict) -> str:
             rms = soil["gait"]["tracking_rms_m_s"]
             tracking = f"{rms['median']:.3f} / {rms['p90']:.3f}" if rms.get("median") is not None else "—"
             push = result["pushes"]
-            pushes = f", {push['count']} pushes of {push['force']:g} N at the {push.get('point', 'torso')}" if push["count"] else ""
+            point = push.get("point", "torso")  # the files of the code before push points were pushed at the torso
+            pushes = f", {push['count']} pushes of {push['force']:g} N at the {point}" if push["count"] else ""
             where = episodes_cell(run, file, result)
             rows.append([link(name), condition + pushes, where, tracking, *gait_cells(soil)[1:]])
     header = ["run", "condition", "episodes, where", "tracking RMS median / p90 [m/s]", *GAIT_HEADER[1:]]

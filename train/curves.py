@@ -35,6 +35,28 @@ def run_curve(
     return position, value
 
 
+def run_end(metrics_file: str | Path, x: str = "wall_s") -> float:
+    """The largest ``x`` (:data:`X_AXES`) of any row of one run's ``metrics.jsonl``: where a run that continues it
+    (``--init-from`` its last checkpoint) begins."""
+    rows = [json.loads(line) for line in Path(metrics_file).read_text().splitlines() if line.strip()]
+    return max(float(row[x]) for row in rows if row.get(x) is not None)
+
+
+def chained_curve(
+    metrics_files: list[str | Path], key: str = "eval/success_rate", x: str = "wall_s"
+) -> tuple[np.ndarray, np.ndarray]:
+    """(x, value) of a run and the runs that continue it, in order (each started with ``--init-from`` the previous
+    one's last checkpoint): each file's :func:`run_curve` shifted by the sum of the earlier files' :func:`run_end`,
+    so that ``x`` counts the training of the whole chain. One file is :func:`run_curve` itself."""
+    positions, values, offset = [], [], 0.0
+    for metrics_file in metrics_files:
+        position, value = run_curve(metrics_file, key, x)
+        positions.append(position + offset)
+        values.append(value)
+        offset += run_end(metrics_file, x)
+    return np.concatenate(positions), np.concatenate(values)
+
+
 def parse_target(text: str) -> tuple[str, float]:
     """``">=0.97"`` or ``"<=0.1"`` as (comparison, threshold); a ValueError names anything else."""
     match = re.fullmatch(r"\s*(>=|<=)\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*", text)
@@ -82,14 +104,15 @@ def band_limits(stacked: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def plot_curves(
-    groups: dict[str, list[Path]],
+    groups: dict[str, list[list[Path]]],
     out: Path,
     key: str = "eval/success_rate",
     title: str = "",
     x: str = "wall_s",
     target: tuple[str, float] | None = None,
 ) -> dict[str, list[float | None]]:
-    """One panel: per group (a label and its runs' ``metrics.jsonl``), each run thin and the seeds' mean ± std
+    """One panel: per group (a label and its runs, each the ``metrics.jsonl`` of a run and of the runs that continue
+    it, :func:`chained_curve`), each run thin and the seeds' mean ± std
     band (clipped to the runs' extremes, :func:`band_limits`), against ``x`` (:data:`X_AXES`). With a ``target``
     (:func:`parse_target`) a dashed line at its threshold and a dot where each run first meets it; returns each
     group's runs' :func:`time_to_target` (empty without a target)."""
@@ -101,8 +124,8 @@ def plot_curves(
     fig, ax = plt.subplots(figsize=(10, 4))
     colors = itertools.cycle(plt.rcParams["axes.prop_cycle"].by_key()["color"])
     reached = {}
-    for (label, files), color in zip(groups.items(), colors):
-        curves = [run_curve(f, key, x) for f in files]
+    for (label, runs), color in zip(groups.items(), colors):
+        curves = [chained_curve(chain, key, x) for chain in runs]
         if target is not None:
             reached[label] = [time_to_target(position, value, target) for position, value in curves]
             times = [t for t in reached[label] if t is not None]

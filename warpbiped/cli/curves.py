@@ -16,7 +16,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         required=True,
         metavar=("LABEL", "RUN"),
-        help="a label and its runs (run folders or metrics.jsonl files); repeat for each group",
+        help="a label and its runs (run folders or metrics.jsonl files; A+B: run B continued run A, started with"
+        " --init-from its last checkpoint, and is drawn after it); repeat for each group",
     )
     parser.add_argument(
         "--key",
@@ -35,21 +36,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="image file (.png, .svg or .pdf)")
 
 
+CHAIN = "+"
+"""Joins a run and the runs that continue it in one ``--group`` entry."""
+
+
+def metrics_file(run: str) -> Path:
+    """A run folder's ``metrics.jsonl``, or the file itself."""
+    return Path(run) / "metrics.jsonl" if Path(run).is_dir() else Path(run)
+
+
 def run(args) -> None:
     groups = {}
     for label, *runs in args.group:
         if not runs:
             raise ValueError(f"--group {label}: give a label and at least one run")
-        files = [Path(run) / "metrics.jsonl" if Path(run).is_dir() else Path(run) for run in runs]
-        missing = [str(f) for f in files if not f.is_file()]
+        chains = [[metrics_file(part) for part in run.split(CHAIN)] for run in runs]
+        missing = [str(f) for chain in chains for f in chain if not f.is_file()]
         if missing:
             raise ValueError(f"--group {label}: no metrics file {', '.join(missing)}")
-        groups[label] = files
+        groups[label] = chains
     target = None if args.target is None else parse_target(args.target)
     out = check_output_file(args.out, "--out", PLOT_SUFFIXES)
     reached = plot_curves(groups, out, args.key, args.title, args.x, target)
     for label, times in reached.items():
-        for file, t in zip(groups[label], times):
+        for chain, t in zip(groups[label], times):
             when = "not reached" if t is None else f"{t:g} ({args.x})"
-            print(f"{label}: {file.parent.name} {args.key} {args.target}: {when}")
+            name = CHAIN.join(f.parent.name for f in chain)
+            print(f"{label}: {name} {args.key} {args.target}: {when}")
     print(f"wrote {out}")
