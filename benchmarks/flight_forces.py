@@ -90,6 +90,8 @@ def main():
     forces, airborne, by_substep, physics_dt = sole_forces(
         args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.device, args.set
     )
+    changes = "".join(f" --set {assignment}" for assignment in args.set)
+    print(f"{args.checkpoint}: {args.soil}, {args.command:g} m/s, {args.worlds} worlds of {args.seconds:g} s{changes}")
     weight = RobotConfig(name=load_env_config(args.checkpoint).robot).weight
     stance = STANCE_WEIGHT_SHARE * weight
     for threshold in (stance, stance / 2, stance / 4, 5.0, 1.0):
