@@ -29,7 +29,7 @@ from warpbiped.cli.common import (
     naming_flags,
     soil_help,
 )
-from warpbiped.env import BipedEnv, EnvConfig, check_gait_speeds
+from warpbiped.env import BipedEnv, EnvConfig, check_blocks, check_gait_speeds
 from warpbiped.env.memory import check_env_fits
 from warpbiped.frontends.evaluate import (
     Condition,
@@ -45,7 +45,6 @@ from warpbiped.frontends.usd_export import UsdRecorder, check_usd_path, check_wo
 from warpbiped.frontends.video import VideoRecorder, check_video
 from warpbiped.paths import check_output_folder
 from warpbiped.robot import RobotConfig
-from warpbiped.soil import RIGID
 from warpbiped.train.algorithms import load_policy
 from warpbiped.train.checkpoint import check_trained_robot
 from warpbiped.train.config import apply_overrides
@@ -151,8 +150,6 @@ def _check_outputs(args, evaluated: list[Condition]):
         raise ValueError(f"--usd and --video record one condition (soil, ground, command), got {names}")
     if args.batch and (args.usd or args.video):
         raise ValueError("--batch runs the conditions together; --usd and --video record one condition alone")
-    if args.batch and any(condition.soil == RIGID for condition in evaluated) and len(evaluated) > 1:
-        raise ValueError("--batch: rigid ground takes one env to itself; evaluate it apart from the other conditions")
     usd = None
     if args.usd:
         usd = check_usd_path(args.usd, "--usd")
@@ -257,6 +254,8 @@ def run(args) -> None:
         check_trained_robot(args.checkpoint, trained.robot, base.robot)
     with naming_flags({"ground": "--ground", "ground_ranges.enabled": "--ground random", "speed_range": "--command"}):
         configs = [condition.env_config(base) for condition in evaluated]  # all validated before any run
+    if args.batch:
+        check_blocks(configs[0], tuple(configs), args.episodes * len(configs))
     for config in configs:
         check_gait_speeds(config, RobotConfig(name=config.robot))
         check_env_fits(config, args.episodes * (len(configs) if args.batch else 1), device, "--episodes")

@@ -623,7 +623,7 @@ def check_blocks(config: EnvConfig, blocks: tuple[EnvConfig, ...], num_worlds: i
             fields = [f.name for f in dataclasses.fields(config) if getattr(shared, f.name) != getattr(config, f.name)]
             raise ValueError(f"block {index} differs in {', '.join(fields)}; blocks may differ only in {BLOCK_FIELDS}")
         if block.soil == RIGID and len(blocks) > 1:
-            raise ValueError(f"block {index} is on rigid ground, which takes one env to itself")
+            raise ValueError(f"block {index} is on rigid ground; rigid ground takes one env to itself")
     return num_worlds // len(blocks)
 
 
