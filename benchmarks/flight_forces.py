@@ -3,8 +3,8 @@ steps after the first 2 s this prints the share in which both soles' mean soil n
 thresholds (the flight share's is ``STANCE_WEIGHT_SHARE`` of the weight; 1 N is a sole off the ground), how many
 control steps each flight lasts, what the soles carry during one, and the airborne share (the physics steps with
 neither sole loaded, ``info["airborne_share"]``), with the airborne physics steps by their place in the control step
-and the runs of them by length (CPU by default). ``--set`` changes the env as in ``warpbiped eval`` (e.g.
-``--set env.actuator.command_ramp=0.02``).
+and the runs of them by length (on the CPU, where each physics step runs uncaptured). ``--set`` changes the env as
+in ``warpbiped eval`` (e.g. ``--set env.actuator.command_ramp=0.02``).
 
     python benchmarks/flight_forces.py --checkpoint docs/results/runs/ppo_command_clock_seed2/checkpoint.pt \\
         --command 1.0 --worlds 16 --seconds 10
@@ -29,14 +29,14 @@ SETTLE_S = 2.0
 
 
 def sole_forces(
-    checkpoint: str, soil: str, command: float, worlds: int, seconds: float, device: str, assignments: list[str]
+    checkpoint: str, soil: str, command: float, worlds: int, seconds: float, assignments: list[str]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Both soles' mean soil normal force per control step after ``SETTLE_S`` [N], ``(step, world, 2)``, the steps'
     airborne shares, ``(step, world)``, whether each physics step was airborne, ``(step, substep, world)``, and the
     physics step [s]."""
     config = dataclasses.replace(soft_flat_config(checkpoint, command, seconds, seed=5), soil=soil)
     config = apply_overrides({"env": config}, assignments)["env"]
-    env = BipedEnv(worlds, device, config)
+    env = BipedEnv(worlds, "cpu", config)  # the CPU: the probe below needs each physics step uncaptured
     policy = load_policy(checkpoint, torch.device(env.device))
     physics_step, airborne_steps = env._physics_step, []
 
@@ -82,13 +82,10 @@ def main():
     parser.add_argument("--command", type=float, default=1.0, help="commanded speed [m/s] (default 1.0)")
     parser.add_argument("--worlds", type=int, default=16)
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--device", default="cpu", help="cpu (default; the physics-step probe needs it)")
     parser.add_argument("--set", action="append", default=[], metavar="env.FIELD=VALUE", help="change the env")
     args = parser.parse_args()
-    if args.device != "cpu":
-        parser.error(f"--device {args.device!r}: the physics-step probe runs on the CPU only")
     forces, airborne, by_substep, physics_dt = sole_forces(
-        args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.device, args.set
+        args.checkpoint, args.soil, args.command, args.worlds, args.seconds, args.set
     )
     changes = "".join(f" --set {assignment}" for assignment in args.set)
     print(f"{args.checkpoint}: {args.soil}, {args.command:g} m/s, {args.worlds} worlds of {args.seconds:g} s{changes}")
