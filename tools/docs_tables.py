@@ -286,6 +286,7 @@ def soil_laws_table(runs: dict) -> str:
 
 COMMAND_RUNS = (
     "ppo_command_ramp_com_seed",
+    "ppo_command_airborne5_seed",
     "ppo_command_ramp_finetune_seed",
     "ppo_command_no_ramp_finetune_seed",
     "ppo_command_ramp_seed",
